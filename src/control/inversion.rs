@@ -1,0 +1,126 @@
+//! Thrust and attitude inversion (CONTROL.md §4, the paper's garbled
+//! formulas corrected): a virtual acceleration u (world ENU, m/s², gravity
+//! excluded) and the yaw ψ become the collective thrust U1 and the roll and
+//! pitch references φ_c, θ_c, with the tilt and thrust limits applied.
+//!
+//! With a = u + g e3 and (U1/m) R e3 = a:
+//! U1 = m‖a‖, φ_c = asin((a_x sψ − a_y cψ)/‖a‖), θ_c = atan2(a_x cψ + a_y sψ, a_z).
+//! atan2 avoids the paper's singularity at ψ = ±90°.
+
+use nalgebra::Vector3;
+
+use crate::params::Params;
+use crate::plant::G;
+
+/// Limits of the inversion (shared by every controller).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inversion {
+    /// Nominal mass m̂, kg.
+    pub mass: f64,
+    /// Maximum tilt of the thrust vector, rad.
+    pub tilt_max: f64,
+    /// Minimum vertical acceleration incl. gravity, m/s².
+    pub az_min: f64,
+    /// Maximum collective thrust, N.
+    pub thrust_max: f64,
+}
+
+/// Thrust and attitude references.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThrustAttitude {
+    /// Collective thrust U1, N.
+    pub thrust: f64,
+    /// Roll reference φ_c, rad.
+    pub roll: f64,
+    /// Pitch reference θ_c, rad.
+    pub pitch: f64,
+    /// The acceleration (incl. gravity) actually commanded after limits, m/s².
+    pub acc: Vector3<f64>,
+    /// True when a limit changed the demand.
+    pub limited: bool,
+}
+
+impl Inversion {
+    pub fn new(p: &Params, mass: f64, thrust_max: f64) -> Self {
+        Self {
+            mass,
+            tilt_max: p.get("CTL_TILT_MAX").to_radians(),
+            az_min: p.get("CTL_AZ_MIN") * G,
+            thrust_max: thrust_max * p.get("CTL_THR_MAX"),
+        }
+    }
+
+    /// Inverts `u` (world ENU, m/s², without gravity) at measured yaw `yaw`.
+    pub fn invert(&self, u: &Vector3<f64>, yaw: f64) -> ThrustAttitude {
+        let mut a = u + Vector3::new(0.0, 0.0, G);
+        if !a.iter().all(|x| x.is_finite()) {
+            a = Vector3::new(0.0, 0.0, G);
+        }
+        let mut limited = false;
+        let a_max = self.thrust_max / self.mass;
+        if a.z < self.az_min {
+            a.z = self.az_min;
+            limited = true;
+        }
+        if a.z > a_max {
+            a.z = a_max;
+            limited = true;
+        }
+        // Vertical first (PX4's priority): the horizontal part gets what the
+        // tilt limit and the thrust limit leave.
+        let h = (a.x * a.x + a.y * a.y).sqrt();
+        let h_max = (a.z * self.tilt_max.tan()).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
+        if h > h_max {
+            let k = h_max / h;
+            a.x *= k;
+            a.y *= k;
+            limited = true;
+        }
+        let n = a.norm();
+        let (sp, cp) = yaw.sin_cos();
+        ThrustAttitude {
+            thrust: self.mass * n,
+            roll: ((a.x * sp - a.y * cp) / n).clamp(-1.0, 1.0).asin(),
+            pitch: (a.x * cp + a.y * sp).atan2(a.z),
+            acc: a,
+            limited,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{thrust_axis, wrap_pi};
+
+    #[test]
+    fn inversion_reproduces_the_acceleration() {
+        // For any yaw, the thrust along R(φ_c, θ_c, ψ) e3 gives back a.
+        let p = Params::default();
+        let inv = Inversion::new(&p, 0.65, 13.0);
+        for k in 0..16 {
+            let yaw = wrap_pi(k as f64 * 0.5);
+            let u = Vector3::new(1.5, -2.0, 0.7);
+            let ta = inv.invert(&u, yaw);
+            assert!(!ta.limited);
+            let f = thrust_axis(&Vector3::new(ta.roll, ta.pitch, yaw)) * ta.thrust / 0.65;
+            assert!(
+                (f - (u + Vector3::new(0.0, 0.0, G))).norm() < 1e-9,
+                "yaw {yaw}"
+            );
+        }
+    }
+
+    #[test]
+    fn tilt_and_thrust_are_limited() {
+        let p = Params::default();
+        let inv = Inversion::new(&p, 0.65, 13.0);
+        let ta = inv.invert(&Vector3::new(50.0, 0.0, -20.0), 0.0);
+        assert!(ta.limited);
+        assert!((ta.acc.z - 0.5 * G).abs() < 1e-12);
+        let tilt = (ta.acc.x.hypot(ta.acc.y)).atan2(ta.acc.z);
+        assert!(tilt <= 35f64.to_radians() + 1e-9);
+        let ta = inv.invert(&Vector3::new(0.0, 0.0, 100.0), 0.0);
+        assert!(ta.thrust <= 13.0 * 0.95 + 1e-9);
+    }
+}

@@ -1,0 +1,228 @@
+//! PX4-style cascaded PID baseline (CONTROL.md §7), the comparison for the
+//! paper's controller. Structure after PX4's `mc_pos_control` and
+//! `mc_att_control` (read, not copied):
+//!
+//! ```text
+//! position P → velocity PID (→ acceleration, + ẍ_ref feed-forward)
+//!   → thrust vector → [shared inversion] → attitude setpoint (φ_c, θ_c, ψ_ref)
+//!   → quaternion attitude P → body-rate setpoint (+ yaw-rate feed-forward)
+//!   → rate PID (normalised torque × OS4 torque authority) → [shared mixer]
+//! ```
+//!
+//! Gains are the `MPC_*`/`MC_*` parameters with PX4's defaults. PX4's rate
+//! loop outputs torque normalised to the airframe's authority, so it is
+//! scaled by l·b·Ω_max² (roll/pitch) and 2·d·Ω_max² (yaw) of OS4. Both loops
+//! run at the control rate (1 kHz default). Derivative terms act on filtered
+//! measured derivatives (PX4's D-term low-pass), not on setpoint steps.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::inversion::Inversion;
+use super::mixer::Mixer;
+use super::{ControlInput, Controller};
+use crate::math::filters::LowPass1;
+use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
+use crate::params::Params;
+use crate::plant::VehicleParams;
+
+/// Velocity-derivative low pass (PX4 MPC_VELD_LP default 5 Hz), s.
+const VEL_D_TAU: f64 = 1.0 / (2.0 * std::f64::consts::PI * 5.0);
+/// Rate D-term low pass (PX4 MC_DTERM_CUTOFF 30 Hz), s.
+const RATE_D_TAU: f64 = 1.0 / (2.0 * std::f64::consts::PI * 30.0);
+/// Horizontal acceleration integrator limit, m/s² (bounds wind-up).
+const VEL_INT_LIM: f64 = 5.0;
+
+#[derive(Debug, Clone, Copy)]
+struct Gains {
+    pos_p: Vector3<f64>,
+    vel_p: Vector3<f64>,
+    vel_i: Vector3<f64>,
+    vel_d: Vector3<f64>,
+    att_p: Vector3<f64>,
+    rate_p: Vector3<f64>,
+    rate_i: Vector3<f64>,
+    rate_d: Vector3<f64>,
+    rate_int_lim: f64,
+    rate_max: Vector3<f64>,
+    vel_xy_max: f64,
+    vel_up_max: f64,
+    vel_dn_max: f64,
+}
+
+impl Gains {
+    fn new(p: &Params) -> Self {
+        let xy = |n: &str| p.get(n);
+        Self {
+            pos_p: Vector3::new(xy("MPC_XY_P"), xy("MPC_XY_P"), p.get("MPC_Z_P")),
+            vel_p: Vector3::new(
+                xy("MPC_XY_VEL_P_ACC"),
+                xy("MPC_XY_VEL_P_ACC"),
+                p.get("MPC_Z_VEL_P_ACC"),
+            ),
+            vel_i: Vector3::new(
+                xy("MPC_XY_VEL_I_ACC"),
+                xy("MPC_XY_VEL_I_ACC"),
+                p.get("MPC_Z_VEL_I_ACC"),
+            ),
+            vel_d: Vector3::new(
+                xy("MPC_XY_VEL_D_ACC"),
+                xy("MPC_XY_VEL_D_ACC"),
+                p.get("MPC_Z_VEL_D_ACC"),
+            ),
+            att_p: Vector3::new(p.get("MC_ROLL_P"), p.get("MC_PITCH_P"), p.get("MC_YAW_P")),
+            rate_p: Vector3::new(
+                p.get("MC_ROLLRATE_P"),
+                p.get("MC_PITCHRATE_P"),
+                p.get("MC_YAWRATE_P"),
+            ),
+            rate_i: Vector3::new(
+                p.get("MC_ROLLRATE_I"),
+                p.get("MC_PITCHRATE_I"),
+                p.get("MC_YAWRATE_I"),
+            ),
+            rate_d: Vector3::new(p.get("MC_ROLLRATE_D"), p.get("MC_PITCHRATE_D"), 0.0),
+            rate_int_lim: p.get("MC_RR_INT_LIM"),
+            rate_max: Vector3::new(
+                p.get("MC_ROLLRATE_MAX").to_radians(),
+                p.get("MC_PITCHRATE_MAX").to_radians(),
+                p.get("MC_YAWRATE_MAX").to_radians(),
+            ),
+            vel_xy_max: p.get("MPC_XY_VEL_MAX"),
+            vel_up_max: p.get("MPC_Z_VEL_MAX_UP"),
+            vel_dn_max: p.get("MPC_Z_VEL_MAX_DN"),
+        }
+    }
+}
+
+/// The cascaded PID controller.
+#[derive(Debug, Clone)]
+pub struct PidController {
+    g: Gains,
+    inv: Inversion,
+    mixer: Mixer,
+    /// Full-scale torque of the normalised rate-loop output, N·m.
+    torque_scale: Vector3<f64>,
+    vel_int: Vector3<f64>,
+    vel_prev: Option<Vector3<f64>>,
+    vel_dot: [LowPass1; 3],
+    rate_int: Vector3<f64>,
+    rate_prev: Option<Vector3<f64>>,
+    rate_dot: [LowPass1; 3],
+}
+
+impl PidController {
+    pub fn new(p: &Params, dt: f64) -> Self {
+        let v = VehicleParams::nominal(p);
+        let mixer = Mixer::new(&v);
+        let w2 = v.rotor_max * v.rotor_max;
+        Self {
+            g: Gains::new(p),
+            inv: Inversion::new(p, v.mass, mixer.thrust_max()),
+            mixer,
+            torque_scale: Vector3::new(v.arm * v.kt * w2, v.arm * v.kt * w2, 2.0 * v.kd * w2),
+            vel_int: Vector3::zeros(),
+            vel_prev: None,
+            vel_dot: [LowPass1::new(VEL_D_TAU, dt); 3],
+            rate_int: Vector3::zeros(),
+            rate_prev: None,
+            rate_dot: [LowPass1::new(RATE_D_TAU, dt); 3],
+        }
+    }
+}
+
+impl Controller for PidController {
+    fn name(&self) -> &'static str {
+        "pid"
+    }
+
+    fn reset(&mut self, _meas: &QuadState, _reference: &Reference) {
+        self.vel_int = Vector3::zeros();
+        self.vel_prev = None;
+        self.rate_int = Vector3::zeros();
+        self.rate_prev = None;
+        for f in self.vel_dot.iter_mut().chain(self.rate_dot.iter_mut()) {
+            f.y = 0.0;
+        }
+    }
+
+    fn update(&mut self, input: &ControlInput) -> ControlOutput {
+        let (m, r, dt) = (input.meas, input.reference, input.dt);
+        let g = &self.g;
+
+        // Position P with velocity feed-forward, limited like PX4.
+        let mut vel_sp = g.pos_p.component_mul(&(r.pos_enu - m.pos_enu)) + r.vel_enu;
+        let h = vel_sp.xy().norm();
+        if h > g.vel_xy_max {
+            let k = g.vel_xy_max / h;
+            vel_sp.x *= k;
+            vel_sp.y *= k;
+        }
+        vel_sp.z = vel_sp.z.clamp(-g.vel_dn_max, g.vel_up_max);
+
+        // Velocity PID → acceleration, D on the filtered measured acceleration.
+        let vel_err = vel_sp - m.vel_enu;
+        let acc_meas = match self.vel_prev {
+            Some(prev) => (m.vel_enu - prev) / dt,
+            None => Vector3::zeros(),
+        };
+        self.vel_prev = Some(m.vel_enu);
+        let mut acc_d = Vector3::zeros();
+        for i in 0..3 {
+            acc_d[i] = self.vel_dot[i].update(acc_meas[i]);
+        }
+        let acc_sp = g.vel_p.component_mul(&vel_err) + self.vel_int - g.vel_d.component_mul(&acc_d)
+            + r.acc_enu;
+
+        let ta = self.inv.invert(&acc_sp, r.yaw);
+        // Conditional integration (PX4's anti-windup): freeze while limited.
+        if !ta.limited {
+            self.vel_int += g.vel_i.component_mul(&vel_err) * dt;
+            self.vel_int = self.vel_int.map(|x| x.clamp(-VEL_INT_LIM, VEL_INT_LIM));
+        }
+
+        // Quaternion attitude P (PX4 AttitudeControl, without yaw weighting).
+        let q = UnitQuaternion::from_euler_angles(m.euler.x, m.euler.y, m.euler.z);
+        let q_sp = UnitQuaternion::from_euler_angles(ta.roll, ta.pitch, r.yaw);
+        let qe = q.inverse() * q_sp;
+        let sign = if qe.w >= 0.0 { 2.0 } else { -2.0 };
+        let e = Vector3::new(qe.i, qe.j, qe.k) * sign;
+        let yaw_ff = q.inverse_transform_vector(&Vector3::new(0.0, 0.0, r.yaw_rate));
+        let mut rate_sp = g.att_p.component_mul(&e) + yaw_ff;
+        for i in 0..3 {
+            rate_sp[i] = rate_sp[i].clamp(-g.rate_max[i], g.rate_max[i]);
+        }
+
+        // Rate PID → normalised torque → N·m.
+        let w = m.omega_flu;
+        let rate_err = rate_sp - w;
+        let w_dot = match self.rate_prev {
+            Some(prev) => (w - prev) / dt,
+            None => Vector3::zeros(),
+        };
+        self.rate_prev = Some(w);
+        let mut w_dot_f = Vector3::zeros();
+        for i in 0..3 {
+            w_dot_f[i] = self.rate_dot[i].update(w_dot[i]);
+        }
+        let torque_norm =
+            g.rate_p.component_mul(&rate_err) + self.rate_int - g.rate_d.component_mul(&w_dot_f);
+        let wrench = Wrench {
+            thrust: ta.thrust,
+            torque_flu: torque_norm.component_mul(&self.torque_scale),
+        };
+        let alloc = self.mixer.allocate(&wrench);
+        if !alloc.saturated {
+            self.rate_int += g.rate_i.component_mul(&rate_err) * dt;
+            let lim = g.rate_int_lim;
+            self.rate_int = self.rate_int.map(|x| x.clamp(-lim, lim));
+        }
+
+        ControlOutput {
+            rotor_cmd: alloc.rotors,
+            wrench_sp: wrench,
+            att_ref: Vector3::new(ta.roll, ta.pitch, r.yaw),
+            dist_est: Vector3::zeros(),
+            saturated: alloc.saturated,
+        }
+    }
+}

@@ -1,0 +1,221 @@
+//! The `quadsitl` command line (SPEC §3): `fly`, `bench`, `params`.
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use quadsitl::control::ControllerKind;
+use quadsitl::params::Params;
+use quadsitl::scenario::Scenario;
+use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
+
+#[derive(Parser)]
+#[command(
+    name = "quadsitl",
+    version,
+    about = "OS4 quadrotor SITL: SMDO + nonlinear H-infinity control, MAVLink v2 over UDP"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Fly a scenario headless (no sockets, as fast as the CPU allows).
+    Fly(FlyArgs),
+    /// Measure the step cost and real-time factor of the full loop.
+    Bench(BenchArgs),
+    /// Print the parameter table.
+    Params {
+        /// Print the README's Markdown table instead.
+        #[arg(long)]
+        markdown: bool,
+    },
+}
+
+#[derive(clap::Args)]
+struct FlyArgs {
+    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet) or a scenario file.
+    scenario: String,
+    /// Controller.
+    #[arg(long, default_value = "pid")]
+    controller: String,
+    /// Seed of every random stream (overrides SIM_SEED).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Parameter override NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+    /// Print one JSON object instead of the human summary.
+    #[arg(long)]
+    json: bool,
+    /// Write the time series to this CSV file.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<std::path::PathBuf>,
+    /// Write every N-th physics step to the CSV.
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    csv_every: u64,
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Controller.
+    #[arg(long, default_value = "pid")]
+    controller: String,
+    /// Scenario to fly.
+    #[arg(long, default_value = "circle")]
+    scenario: String,
+    /// Repetitions (the best is reported).
+    #[arg(long, default_value_t = 3)]
+    repeat: u32,
+}
+
+fn parse_overrides(list: &[String]) -> Result<Vec<(String, f64)>, String> {
+    list.iter()
+        .map(|s| {
+            let mut probe = Params::default();
+            probe
+                .set_assignment(s)
+                .map_err(|e| format!("--param {s}: {e}"))?;
+            let (n, v) = s.split_once('=').expect("checked by set_assignment");
+            Ok((
+                n.trim().to_string(),
+                v.trim().parse::<f64>().expect("checked"),
+            ))
+        })
+        .collect()
+}
+
+fn cmd_fly(a: FlyArgs) -> ExitCode {
+    let bad = |msg: String| {
+        eprintln!("quadsitl fly: {msg}");
+        ExitCode::from(2)
+    };
+    let controller: ControllerKind = match a.controller.parse() {
+        Ok(c) => c,
+        Err(e) => return bad(format!("--controller: {e}")),
+    };
+    let sc = match Scenario::load(&a.scenario) {
+        Ok(s) => s,
+        Err(e) => return bad(e),
+    };
+    let overrides = match parse_overrides(&a.params) {
+        Ok(o) => o,
+        Err(e) => return bad(e),
+    };
+    let opt = FlyOptions {
+        controller,
+        overrides,
+        seed: a.seed,
+        csv_every: a.csv_every,
+    };
+    let mut file = match &a.csv {
+        Some(path) => match std::fs::File::create(path) {
+            Ok(f) => Some(std::io::BufWriter::new(f)),
+            Err(e) => return bad(format!("{}: cannot create: {e}", path.display())),
+        },
+        None => None,
+    };
+    let result = fly(&sc, &opt, file.as_mut().map(|f| f as &mut dyn Write));
+    if let Some(mut f) = file {
+        if let Err(e) = f.flush() {
+            return bad(format!("--csv: {e}"));
+        }
+    }
+    let report = match result {
+        Ok(r) => r,
+        Err(FlyError::Io(e)) => return bad(format!("--csv: {e}")),
+        Err(e) => return bad(e.to_string()),
+    };
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string(&report).expect("report serialises")
+        );
+    } else {
+        println!("{}", report.summary());
+    }
+    if report.ok {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!(
+            "quadsitl fly: flight failed at t = {:.3} s: {}",
+            report.failure_t.unwrap_or(0.0),
+            report.failure.as_deref().unwrap_or("unknown")
+        );
+        ExitCode::from(1)
+    }
+}
+
+fn cmd_bench(a: BenchArgs) -> ExitCode {
+    let controller: ControllerKind = match a.controller.parse() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("quadsitl bench: --controller: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let sc = match Scenario::load(&a.scenario) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("quadsitl bench: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let opt = FlyOptions {
+        controller,
+        ..Default::default()
+    };
+    let mut best: Option<quadsitl::sim::flight::FlightReport> = None;
+    for _ in 0..a.repeat.max(1) {
+        match fly(&sc, &opt, None) {
+            Ok(r) => {
+                if best.as_ref().is_none_or(|b| r.wall_s < b.wall_s) {
+                    best = Some(r);
+                }
+            }
+            Err(e) => {
+                eprintln!("quadsitl bench: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let r = best.expect("at least one run");
+    let steps = r.sim_s * Params::default().get("SIM_RATE_HZ");
+    println!(
+        "bench: {} with {} ({}), {:.0} physics steps at {} Hz",
+        sc.name,
+        r.controller,
+        if r.ok { "ok" } else { "FAILED" },
+        steps,
+        Params::default().get("SIM_RATE_HZ")
+    );
+    println!(
+        "  step cost {:.0} ns per physics step (full loop: plant RK4, sensors, controller, mixer)",
+        r.wall_s / steps * 1e9
+    );
+    println!(
+        "  real-time factor {:.0}x (best of {})",
+        r.rtf,
+        a.repeat.max(1)
+    );
+    ExitCode::SUCCESS
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Fly(a) => cmd_fly(a),
+        Cmd::Bench(a) => cmd_bench(a),
+        Cmd::Params { markdown } => {
+            if markdown {
+                print!("{}", Params::table_markdown());
+            } else {
+                print!("{}", Params::table_text());
+            }
+            ExitCode::SUCCESS
+        }
+    }
+}

@@ -1,0 +1,132 @@
+//! Discrete filters, exact for a zero-order-hold input at a fixed step.
+
+/// First-order low pass 1/(τs + 1), discretised exactly: y ← a y + (1 − a) x,
+/// a = e^(−Δt/τ) (CONTROL.md §3, rule 2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowPass1 {
+    a: f64,
+    pub y: f64,
+}
+
+impl LowPass1 {
+    pub fn new(tau: f64, dt: f64) -> Self {
+        Self {
+            a: (-dt / tau).exp(),
+            y: 0.0,
+        }
+    }
+    pub fn update(&mut self, x: f64) -> f64 {
+        self.y = self.a * self.y + (1.0 - self.a) * x;
+        self.y
+    }
+}
+
+/// Two cascaded [`LowPass1`]: the SMDO's 1/(τs + 1)².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowPass2 {
+    s1: LowPass1,
+    s2: LowPass1,
+}
+
+impl LowPass2 {
+    pub fn new(tau: f64, dt: f64) -> Self {
+        Self {
+            s1: LowPass1::new(tau, dt),
+            s2: LowPass1::new(tau, dt),
+        }
+    }
+    pub fn update(&mut self, x: f64) -> f64 {
+        let m = self.s1.update(x);
+        self.s2.update(m)
+    }
+    pub fn value(&self) -> f64 {
+        self.s2.y
+    }
+    pub fn reset(&mut self, y: f64) {
+        self.s1.y = y;
+        self.s2.y = y;
+    }
+}
+
+/// Second-order command filter ω²/(s² + 2ζωs + ω²) giving the filtered
+/// command and its first two derivatives (CONTROL.md §4), integrated with
+/// the exact discretisation of the critically damped case (ζ = 1) so it is
+/// stable at any step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandFilter {
+    w: f64,
+    /// Filtered value.
+    pub x: f64,
+    /// First derivative.
+    pub xd: f64,
+    /// Second derivative (from the last update).
+    pub xdd: f64,
+    // Exact ZOH state transition of [x, xd] for ζ = 1.
+    phi: [[f64; 2]; 2],
+    gam: [f64; 2],
+}
+
+impl CommandFilter {
+    pub fn new(w: f64, dt: f64) -> Self {
+        let e = (-w * dt).exp();
+        let phi = [
+            [e * (1.0 + w * dt), e * dt],
+            [-w * w * dt * e, e * (1.0 - w * dt)],
+        ];
+        let gam = [1.0 - e * (1.0 + w * dt), w * w * dt * e];
+        Self {
+            w,
+            x: 0.0,
+            xd: 0.0,
+            xdd: 0.0,
+            phi,
+            gam,
+        }
+    }
+
+    /// Resets to rest at `x`.
+    pub fn reset(&mut self, x: f64) {
+        self.x = x;
+        self.xd = 0.0;
+        self.xdd = 0.0;
+    }
+
+    /// Advances one step with input `u`; returns the filtered value.
+    pub fn update(&mut self, u: f64) -> f64 {
+        let x = self.phi[0][0] * self.x + self.phi[0][1] * self.xd + self.gam[0] * u;
+        let xd = self.phi[1][0] * self.x + self.phi[1][1] * self.xd + self.gam[1] * u;
+        self.x = x;
+        self.xd = xd;
+        self.xdd = self.w * self.w * (u - x) - 2.0 * self.w * xd;
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lowpass2_steps_to_input() {
+        let mut f = LowPass2::new(0.01, 0.001);
+        for _ in 0..200 {
+            f.update(3.0);
+        }
+        assert!((f.value() - 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn command_filter_matches_continuous_step_response() {
+        // Critically damped: x(t) = 1 − (1 + ωt) e^(−ωt).
+        let (w, dt) = (20.0, 0.001);
+        let mut f = CommandFilter::new(w, dt);
+        for _ in 0..100 {
+            f.update(1.0);
+        }
+        let t: f64 = 0.1;
+        let exact = 1.0 - (1.0 + w * t) * (-w * t).exp();
+        let exact_d = w * w * t * (-w * t).exp();
+        assert!((f.x - exact).abs() < 1e-12, "{} vs {}", f.x, exact);
+        assert!((f.xd - exact_d).abs() < 1e-9);
+    }
+}

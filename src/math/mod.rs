@@ -1,0 +1,104 @@
+//! Small numerical helpers shared by plant and controllers: ZYX Euler
+//! kinematics (paper eq. 3–4), angle wrapping and discrete filters.
+
+pub mod filters;
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut x = a % two_pi;
+    if x <= -std::f64::consts::PI {
+        x += two_pi;
+    } else if x > std::f64::consts::PI {
+        x -= two_pi;
+    }
+    x
+}
+
+/// Rotation body (FLU) → world (ENU) for ZYX Euler angles (φ, θ, ψ):
+/// R = Rz(ψ) Ry(θ) Rx(φ), the paper's R_r.
+pub fn rot_zyx(euler: &Vector3<f64>) -> Matrix3<f64> {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    let (sp, cp) = euler.z.sin_cos();
+    Matrix3::new(
+        cp * ct,
+        cp * st * sf - sp * cf,
+        cp * st * cf + sp * sf,
+        sp * ct,
+        sp * st * sf + cp * cf,
+        sp * st * cf - cp * sf,
+        -st,
+        ct * sf,
+        ct * cf,
+    )
+}
+
+/// Third column of R(η): the world direction of body z (thrust axis).
+pub fn thrust_axis(euler: &Vector3<f64>) -> Vector3<f64> {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    let (sp, cp) = euler.z.sin_cos();
+    Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct)
+}
+
+/// Euler-angle rates from body rates: η̇ = W(η)⁻¹ ω, with
+/// W = [[1,0,−sθ],[0,cφ,sφcθ],[0,−sφ,cφcθ]] (paper's R_t). Singular at θ = ±90°.
+pub fn euler_rates(euler: &Vector3<f64>, omega: &Vector3<f64>) -> Vector3<f64> {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    let tt = st / ct;
+    Vector3::new(
+        omega.x + sf * tt * omega.y + cf * tt * omega.z,
+        cf * omega.y - sf * omega.z,
+        (sf * omega.y + cf * omega.z) / ct,
+    )
+}
+
+/// Body rates from Euler-angle rates: ω = W(η) η̇.
+pub fn body_rates(euler: &Vector3<f64>, euler_dot: &Vector3<f64>) -> Vector3<f64> {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    Vector3::new(
+        euler_dot.x - st * euler_dot.z,
+        cf * euler_dot.y + sf * ct * euler_dot.z,
+        -sf * euler_dot.y + cf * ct * euler_dot.z,
+    )
+}
+
+/// Tilt of the body z axis from world up, rad.
+pub fn tilt(euler: &Vector3<f64>) -> f64 {
+    (euler.x.cos() * euler.y.cos()).clamp(-1.0, 1.0).acos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_is_in_half_open_interval() {
+        use std::f64::consts::PI;
+        assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(0.5) - 0.5).abs() < 1e-15);
+        assert!((wrap_pi(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotation_is_orthonormal_and_matches_thrust_axis() {
+        let e = Vector3::new(0.3, -0.4, 1.2);
+        let r = rot_zyx(&e);
+        assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12);
+        assert!((r.column(2) - thrust_axis(&e)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn euler_and_body_rates_are_inverse() {
+        let e = Vector3::new(0.3, -0.4, 1.2);
+        let w = Vector3::new(0.7, -1.1, 0.25);
+        let back = body_rates(&e, &euler_rates(&e, &w));
+        assert!((back - w).norm() < 1e-12);
+    }
+}

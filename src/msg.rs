@@ -1,0 +1,98 @@
+//! Messages passed between the stages of the loop.
+//!
+//! Frames: world ENU (x east, y north, z up), body FLU (x forward, y left,
+//! z up), Euler angles ZYX (roll φ, pitch θ, yaw ψ) as in the paper. SI units,
+//! radians. MAVLink's NED/FRD appears only in the link layer.
+
+use nalgebra::Vector3;
+
+/// The 12-state rigid-body state of the paper (eq. 1–6): truth in the plant,
+/// truth plus noise when it comes out of `sensors`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuadState {
+    /// Position, world ENU, m.
+    pub pos_enu: Vector3<f64>,
+    /// Velocity, world ENU, m/s.
+    pub vel_enu: Vector3<f64>,
+    /// Euler angles (φ, θ, ψ), ZYX, rad.
+    pub euler: Vector3<f64>,
+    /// Body angular rates (p, q, r), FLU, rad/s.
+    pub omega_flu: Vector3<f64>,
+}
+
+impl Default for QuadState {
+    fn default() -> Self {
+        Self {
+            pos_enu: Vector3::zeros(),
+            vel_enu: Vector3::zeros(),
+            euler: Vector3::zeros(),
+            omega_flu: Vector3::zeros(),
+        }
+    }
+}
+
+/// What the controller is asked to track: a smooth reference with the
+/// derivatives the SMDO needs (ẍ_c) and the yaw command with its rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference {
+    /// Position, world ENU, m.
+    pub pos_enu: Vector3<f64>,
+    /// Velocity, world ENU, m/s.
+    pub vel_enu: Vector3<f64>,
+    /// Acceleration, world ENU, m/s².
+    pub acc_enu: Vector3<f64>,
+    /// Yaw ψ_c (ENU: 0 = facing east, counter-clockwise positive), rad.
+    pub yaw: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate: f64,
+}
+
+impl Reference {
+    /// Holding still at `pos` with heading `yaw`.
+    pub fn hold(pos: Vector3<f64>, yaw: f64) -> Self {
+        Self {
+            pos_enu: pos,
+            vel_enu: Vector3::zeros(),
+            acc_enu: Vector3::zeros(),
+            yaw,
+            yaw_rate: 0.0,
+        }
+    }
+}
+
+/// Total thrust and body torques: the paper's U = (U1, U2, U3, U4).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Wrench {
+    /// Collective thrust U1 along body z, N.
+    pub thrust: f64,
+    /// Body torques (τ_φ, τ_θ, τ_ψ), FLU, N·m.
+    pub torque_flu: Vector3<f64>,
+}
+
+/// What a controller produces each control tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// Rotor speed commands Ω1..Ω4 after allocation and saturation, rad/s.
+    pub rotor_cmd: [f64; 4],
+    /// Wrench the controller asked for (before allocation).
+    pub wrench_sp: Wrench,
+    /// Attitude reference (φ_c, θ_c, ψ_c) from the inversion, rad.
+    pub att_ref: Vector3<f64>,
+    /// Disturbance estimate, world ENU, m/s² (SMDO's v̂_eq; zero for
+    /// controllers without an observer).
+    pub dist_est: Vector3<f64>,
+    /// True when the allocator had to cut roll/pitch, yaw or collective.
+    pub saturated: bool,
+}
+
+impl Default for ControlOutput {
+    fn default() -> Self {
+        Self {
+            rotor_cmd: [0.0; 4],
+            wrench_sp: Wrench::default(),
+            att_ref: Vector3::zeros(),
+            dist_est: Vector3::zeros(),
+            saturated: false,
+        }
+    }
+}

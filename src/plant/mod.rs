@@ -1,0 +1,360 @@
+//! The OS4 quadrotor plant: 6-DOF Newton–Euler rigid body, integrated with
+//! fixed-step RK4 and zero-order-hold rotor speeds (default 1 kHz).
+//!
+//! Equations (CONTROL.md §2; paper eq. 1–5 with the full nonlinear terms):
+//!
+//! ```text
+//! ṗ = v
+//! m v̇ = R(η) e3 U1 − m g e3 − K_t (v − v_wind) + F_d
+//! η̇ = W(η)⁻¹ ω
+//! J ω̇ = −ω×Jω − J_r ω×(0,0,Ω_r) − K_r ω + τ + τ_d,   Ω_r = −Ω1+Ω2−Ω3+Ω4
+//! [U1, τx, τy, τz] = M [Ω1² … Ω4²]  ("+" frame, rotor 1 at +x, rotor 2 at +y)
+//! ```
+//!
+//! World ENU, body FLU, SI units. Ground contact at z = 0 keeps a vehicle
+//! whose thrust does not lift it at rest (no falling through, no bounce).
+//! The plant knows its *true* parameters (nominal scaled by the uncertainty
+//! of `SIM_UNC_PCT`); controllers only get the nominal [`VehicleParams`].
+
+pub mod disturbance;
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+
+use crate::math::{euler_rates, thrust_axis};
+use crate::msg::QuadState;
+use crate::params::Params;
+
+pub use disturbance::Disturbance;
+
+/// Gravity, m/s².
+pub const G: f64 = 9.81;
+
+/// Physical parameters of the vehicle (nominal values are what controllers assume).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleParams {
+    /// Mass, kg.
+    pub mass: f64,
+    /// Arm length (centre to rotor axis), m.
+    pub arm: f64,
+    /// Principal inertia (I_xx, I_yy, I_zz), kg·m².
+    pub inertia: Vector3<f64>,
+    /// Rotor inertia J_r, kg·m².
+    pub jr: f64,
+    /// Thrust factor b, N·s².
+    pub kt: f64,
+    /// Drag-torque factor d, N·m·s².
+    pub kd: f64,
+    /// Rotor speed limit, rad/s.
+    pub rotor_max: f64,
+    /// Translational drag K_t (world axes), N·s/m.
+    pub drag: Vector3<f64>,
+    /// Rotational drag K_r, N·m·s/rad.
+    pub drag_rot: f64,
+}
+
+impl VehicleParams {
+    /// Nominal parameters from the `SIM_*` rows.
+    pub fn nominal(p: &Params) -> Self {
+        Self {
+            mass: p.get("SIM_MASS"),
+            arm: p.get("SIM_ARM_LEN"),
+            inertia: Vector3::new(p.get("SIM_IXX"), p.get("SIM_IYY"), p.get("SIM_IZZ")),
+            jr: p.get("SIM_JR"),
+            kt: p.get("SIM_KT"),
+            kd: p.get("SIM_KD"),
+            rotor_max: p.get("SIM_ROTOR_MAX"),
+            drag: Vector3::new(
+                p.get("SIM_DRAG_X"),
+                p.get("SIM_DRAG_Y"),
+                p.get("SIM_DRAG_Z"),
+            ),
+            drag_rot: p.get("SIM_DRAG_ROT"),
+        }
+    }
+
+    /// The plant's true parameters: mass, inertia, rotor inertia and the aero
+    /// (drag) coefficients scaled by `SIM_UNC_PCT` (mode 0: one factor; mode 1:
+    /// a seeded factor per parameter within ±|pct|). Thrust and drag-torque
+    /// factors stay nominal, so +30 % is a heavier vehicle on the same rotors
+    /// (CONTROL.md §3: −30 % mass gives a 0.43 g hover disturbance).
+    pub fn uncertain(p: &Params) -> Self {
+        let nominal = Self::nominal(p);
+        let pct = p.get("SIM_UNC_PCT") / 100.0;
+        if pct == 0.0 {
+            return nominal;
+        }
+        let mode = p.get("SIM_UNC_MODE") as i64;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x5eed_0c4a);
+        let mut factor = || {
+            if mode == 1 {
+                1.0 + rng.random_range(-pct.abs()..=pct.abs())
+            } else {
+                1.0 + pct
+            }
+        };
+        Self {
+            mass: nominal.mass * factor(),
+            inertia: Vector3::new(
+                nominal.inertia.x * factor(),
+                nominal.inertia.y * factor(),
+                nominal.inertia.z * factor(),
+            ),
+            jr: nominal.jr * factor(),
+            drag: nominal.drag * factor(),
+            drag_rot: nominal.drag_rot * factor(),
+            ..nominal
+        }
+    }
+
+    /// Rotor speed that hovers the vehicle, √(mg/4b), rad/s.
+    pub fn hover_rotor_speed(&self) -> f64 {
+        (self.mass * G / (4.0 * self.kt)).sqrt()
+    }
+
+    /// Collective thrust U1 and body torques from rotor speeds (the mixer
+    /// matrix M of CONTROL.md §2).
+    pub fn wrench(&self, omega: &[f64; 4]) -> (f64, Vector3<f64>) {
+        let w2 = [
+            omega[0] * omega[0],
+            omega[1] * omega[1],
+            omega[2] * omega[2],
+            omega[3] * omega[3],
+        ];
+        let u1 = self.kt * (w2[0] + w2[1] + w2[2] + w2[3]);
+        let lb = self.arm * self.kt;
+        let tau = Vector3::new(
+            lb * (w2[1] - w2[3]),
+            lb * (w2[2] - w2[0]),
+            self.kd * (-w2[0] + w2[1] - w2[2] + w2[3]),
+        );
+        (u1, tau)
+    }
+}
+
+/// Why the plant stopped being a flyable vehicle.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantFault {
+    #[error("state is not finite (NaN/inf)")]
+    NotFinite,
+    #[error("diverged: {0}")]
+    Diverged(&'static str),
+    #[error("crashed into the ground at {speed:.1} m/s, tilt {tilt_deg:.0} deg")]
+    Crashed { speed: f64, tilt_deg: f64 },
+}
+
+/// Inputs held constant over one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StepInput {
+    u1: f64,
+    tau: Vector3<f64>,
+    omega_r: f64,
+    force: Vector3<f64>,
+    torque: Vector3<f64>,
+    wind: Vector3<f64>,
+}
+
+/// Touch-down faster than this (or tilted more than [`CRASH_TILT`]) is a crash.
+pub const CRASH_SPEED: f64 = 3.0;
+/// Tilt at ground contact that counts as a crash, rad (60°).
+pub const CRASH_TILT: f64 = 1.047;
+
+/// The simulated vehicle: true state, true parameters, disturbances.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    pub params: VehicleParams,
+    pub state: QuadState,
+    pub disturbance: Disturbance,
+    /// Motor failure mask (bit i: rotor i+1 gives no thrust).
+    pub motor_fail: u32,
+    /// Rotor speeds actually applied in the last step (after limits and failures), rad/s.
+    pub rotor_applied: [f64; 4],
+    /// True while the ground holds the vehicle.
+    pub on_ground: bool,
+}
+
+impl Plant {
+    pub fn new(p: &Params, initial: QuadState) -> Self {
+        let mut plant = Self {
+            params: VehicleParams::uncertain(p),
+            state: initial,
+            disturbance: Disturbance::new(p),
+            motor_fail: p.get("SIM_MOT_FAIL") as u32,
+            rotor_applied: [0.0; 4],
+            on_ground: false,
+        };
+        plant.on_ground = plant.state.pos_enu.z <= 0.0;
+        plant
+    }
+
+    /// Re-reads every `SIM_*` parameter that may change in flight.
+    pub fn apply_params(&mut self, p: &Params) {
+        self.params = VehicleParams::uncertain(p);
+        self.disturbance.apply_params(p);
+        self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
+    }
+
+    fn deriv(&self, s: &QuadState, u: &StepInput) -> QuadState {
+        let vp = &self.params;
+        let acc = thrust_axis(&s.euler) * (u.u1 / vp.mass) - Vector3::new(0.0, 0.0, G)
+            + (u.force - vp.drag.component_mul(&(s.vel_enu - u.wind))) / vp.mass;
+        let w = s.omega_flu;
+        let j = vp.inertia;
+        let jw = j.component_mul(&w);
+        let gyro = vp.jr * w.cross(&Vector3::new(0.0, 0.0, u.omega_r));
+        let torque = -w.cross(&jw) - gyro - vp.drag_rot * w + u.tau + u.torque;
+        QuadState {
+            pos_enu: s.vel_enu,
+            vel_enu: acc,
+            euler: euler_rates(&s.euler, &w),
+            omega_flu: torque.component_div(&j),
+        }
+    }
+
+    /// Advances the plant by `dt` seconds from sim time `t` with rotor speed
+    /// commands `rotor_cmd` (clipped to [0, Ω_max], failed rotors at 0).
+    pub fn step(&mut self, t: f64, dt: f64, rotor_cmd: &[f64; 4]) -> Result<(), PlantFault> {
+        let mut omega = [0.0; 4];
+        for (k, w) in omega.iter_mut().enumerate() {
+            let cmd = if rotor_cmd[k].is_finite() {
+                rotor_cmd[k]
+            } else {
+                0.0
+            };
+            *w = if self.motor_fail & (1 << k) != 0 {
+                0.0
+            } else {
+                cmd.clamp(0.0, self.params.rotor_max)
+            };
+        }
+        self.rotor_applied = omega;
+        let (u1, tau) = self.params.wrench(&omega);
+        let (force, torque) = self.disturbance.at(t, dt);
+        let input = StepInput {
+            u1,
+            tau,
+            omega_r: -omega[0] + omega[1] - omega[2] + omega[3],
+            force,
+            torque,
+            wind: self.disturbance.wind,
+        };
+
+        // Resting on the ground: stays there until thrust and disturbance lift it.
+        let lift = u1 * thrust_axis(&self.state.euler).z + force.z - self.params.mass * G;
+        if self.on_ground && lift <= 0.0 {
+            self.rest_on_ground();
+            return Ok(());
+        }
+        self.on_ground = false;
+
+        let s0 = self.state;
+        let k1 = self.deriv(&s0, &input);
+        let k2 = self.deriv(&add(&s0, &k1, dt / 2.0), &input);
+        let k3 = self.deriv(&add(&s0, &k2, dt / 2.0), &input);
+        let k4 = self.deriv(&add(&s0, &k3, dt), &input);
+        let mut s = s0;
+        s.pos_enu += (k1.pos_enu + 2.0 * k2.pos_enu + 2.0 * k3.pos_enu + k4.pos_enu) * (dt / 6.0);
+        s.vel_enu += (k1.vel_enu + 2.0 * k2.vel_enu + 2.0 * k3.vel_enu + k4.vel_enu) * (dt / 6.0);
+        s.euler += (k1.euler + 2.0 * k2.euler + 2.0 * k3.euler + k4.euler) * (dt / 6.0);
+        s.omega_flu +=
+            (k1.omega_flu + 2.0 * k2.omega_flu + 2.0 * k3.omega_flu + k4.omega_flu) * (dt / 6.0);
+        // Yaw is an angle: keep it bounded so long flights do not lose precision.
+        s.euler.z = crate::math::wrap_pi(s.euler.z);
+        self.state = s;
+        self.check()?;
+
+        if self.state.pos_enu.z < 0.0 {
+            let speed = self.state.vel_enu.norm();
+            let tilt = crate::math::tilt(&self.state.euler);
+            if speed > CRASH_SPEED || tilt > CRASH_TILT {
+                return Err(PlantFault::Crashed {
+                    speed,
+                    tilt_deg: tilt.to_degrees(),
+                });
+            }
+            self.rest_on_ground();
+        }
+        Ok(())
+    }
+
+    fn rest_on_ground(&mut self) {
+        // A level floor: the skids level the vehicle and friction stops it.
+        let yaw = self.state.euler.z;
+        self.state.pos_enu.z = 0.0;
+        self.state.vel_enu = Vector3::zeros();
+        self.state.euler = Vector3::new(0.0, 0.0, yaw);
+        self.state.omega_flu = Vector3::zeros();
+        self.on_ground = true;
+    }
+
+    fn check(&self) -> Result<(), PlantFault> {
+        let s = &self.state;
+        let finite = s.pos_enu.iter().all(|x| x.is_finite())
+            && s.vel_enu.iter().all(|x| x.is_finite())
+            && s.euler.iter().all(|x| x.is_finite())
+            && s.omega_flu.iter().all(|x| x.is_finite());
+        if !finite {
+            return Err(PlantFault::NotFinite);
+        }
+        if s.pos_enu.amax() > 1e5 || s.vel_enu.amax() > 500.0 {
+            return Err(PlantFault::Diverged("position or velocity out of bounds"));
+        }
+        if s.omega_flu.amax() > 200.0 {
+            return Err(PlantFault::Diverged("body rate above 200 rad/s"));
+        }
+        // The Euler model is singular at θ = ±90° (CONTROL.md §9 risk 4).
+        if s.euler.y.cos().abs() < 1e-3 {
+            return Err(PlantFault::Diverged(
+                "tumbled through pitch ±90° (Euler singularity)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn add(s: &QuadState, d: &QuadState, h: f64) -> QuadState {
+    QuadState {
+        pos_enu: s.pos_enu + d.pos_enu * h,
+        vel_enu: s.vel_enu + d.vel_enu * h,
+        euler: s.euler + d.euler * h,
+        omega_flu: s.omega_flu + d.omega_flu * h,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn airborne() -> QuadState {
+        QuadState {
+            pos_enu: Vector3::new(0.0, 0.0, 100.0),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn uncertainty_scales_mass_not_rotors() {
+        let mut p = Params::default();
+        p.set("SIM_UNC_PCT", 30.0).unwrap();
+        let vp = VehicleParams::uncertain(&p);
+        assert!((vp.mass - 0.65 * 1.3).abs() < 1e-12);
+        assert!((vp.inertia.z - 1.3e-2 * 1.3).abs() < 1e-12);
+        assert_eq!(vp.kt, 3.13e-5);
+        p.set("SIM_UNC_MODE", 1.0).unwrap();
+        let r = VehicleParams::uncertain(&p);
+        assert!(r.mass >= 0.65 * 0.7 && r.mass <= 0.65 * 1.3);
+        assert_ne!(
+            r.inertia.x, r.inertia.y,
+            "independent factors per parameter"
+        );
+    }
+
+    #[test]
+    fn failed_motor_gives_no_thrust() {
+        let mut p = Params::default();
+        p.set("SIM_MOT_FAIL", 1.0).unwrap();
+        let mut plant = Plant::new(&p, airborne());
+        plant.step(0.0, 0.001, &[300.0; 4]).unwrap();
+        assert_eq!(plant.rotor_applied, [0.0, 300.0, 300.0, 300.0]);
+    }
+}

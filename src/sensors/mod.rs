@@ -1,0 +1,77 @@
+//! Measurement model: the controller never sees the truth. Each of the 12
+//! states gets white Gaussian noise of variance `SIM_NOISE_VAR` per sample
+//! (CONTROL.md §6.3 reading (a)), from a generator seeded by `SIM_SEED`, so
+//! the same seed gives the same flight bit for bit.
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::math::wrap_pi;
+use crate::msg::QuadState;
+use crate::params::Params;
+
+/// Seeded noisy measurement of the plant state.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    sigma: f64,
+    rng: rand::rngs::StdRng,
+}
+
+impl Sensors {
+    pub fn new(p: &Params) -> Self {
+        Self {
+            sigma: p.get("SIM_NOISE_VAR").sqrt(),
+            rng: rand::rngs::StdRng::seed_from_u64(p.get("SIM_SEED") as u64),
+        }
+    }
+
+    pub fn apply_params(&mut self, p: &Params) {
+        self.sigma = p.get("SIM_NOISE_VAR").sqrt();
+    }
+
+    /// Truth plus noise (exactly the truth when the variance is zero).
+    pub fn measure(&mut self, truth: &QuadState) -> QuadState {
+        if self.sigma == 0.0 {
+            return *truth;
+        }
+        let mut m = *truth;
+        let s = self.sigma;
+        let mut n = || -> f64 {
+            let z: f64 = StandardNormal.sample(&mut self.rng);
+            s * z
+        };
+        for i in 0..3 {
+            m.pos_enu[i] += n();
+        }
+        for i in 0..3 {
+            m.vel_enu[i] += n();
+        }
+        for i in 0..3 {
+            m.euler[i] += n();
+        }
+        for i in 0..3 {
+            m.omega_flu[i] += n();
+        }
+        m.euler.z = wrap_pi(m.euler.z);
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_has_the_configured_variance() {
+        let mut p = Params::default();
+        p.set("SIM_NOISE_VAR", 0.001).unwrap();
+        let mut s = Sensors::new(&p);
+        let truth = QuadState::default();
+        let n = 20_000;
+        let var: f64 = (0..n)
+            .map(|_| s.measure(&truth).pos_enu.x.powi(2))
+            .sum::<f64>()
+            / n as f64;
+        assert!((var - 0.001).abs() < 0.0001, "{var}");
+    }
+}
