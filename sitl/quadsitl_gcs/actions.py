@@ -1,0 +1,54 @@
+"""MAVSDK action sequences the scripts share (take off, land)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+
+async def wait_armable(drone, timeout: float = 20.0) -> None:
+    """MAVSDK's health: armable needs SYS_STATUS PREARM_CHECK (MAVLINK.md §1)."""
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    tel = TelemetryAsync(drone)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        h = await tel.health()
+        if h.is_armable and h.is_local_position_ok:
+            return
+        await asyncio.sleep(0.3)
+    raise TimeoutError(f"MAVSDK health not armable after {timeout:.0f} s: {h}")
+
+
+async def takeoff(drone, v, alt: float, timeout: float = 60.0, log=print) -> None:
+    """Arm and take off to `alt` m above home (MIS_TAKEOFF_ALT, PX4 style)."""
+    from mavsdk.asyncio.plugins.action import ActionAsync
+
+    act = ActionAsync(drone)
+    await wait_armable(drone)
+    await act.set_takeoff_altitude(float(alt))
+    await act.arm()
+    await act.takeoff()
+    log(f"armed, taking off to {alt:.1f} m")
+    deadline = time.monotonic() + timeout
+    while True:
+        v._check_daemon()
+        p = v.position_enu()
+        if p is not None and abs(p[2] - alt) < 0.15:
+            break
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"takeoff: altitude {p[2] if p is not None else '?'} after {timeout:.0f} s")
+        await asyncio.sleep(0.1)
+
+
+async def land(drone, v, timeout: float = 60.0, log=print) -> None:
+    from mavsdk.asyncio.plugins.action import ActionAsync
+
+    await ActionAsync(drone).land()
+    deadline = time.monotonic() + timeout
+    while v.armed:
+        v._check_daemon()
+        if time.monotonic() > deadline:
+            raise TimeoutError("land: still armed")
+        await asyncio.sleep(0.2)
+    log("landed and disarmed")

@@ -1,0 +1,91 @@
+"""What every `sitl/fly_*.py` script shares: its command line, and either
+connecting to a daemon that is already running or starting one for the
+flight (and always stopping the one it started).
+
+Command line:
+    --connect URL    the flight link of a running daemon (pymavlink URL for
+                     pymavlink scripts, MAVSDK URL for MAVSDK scripts);
+                     without it the script starts `quadsitl run` itself
+    --telemetry URL  the pymavlink link the tracking error is measured on
+                     (MAVSDK scripts; default: the daemon's GCS link)
+    --speed X        sim/wall speed of the daemon the script starts (and the
+                     first guess of the sim clock's rate when connecting)
+    --json FILE      write the tracking result as JSON
+    --log-dir DIR    where a started daemon writes its records
+    --qgc            a started daemon also sends to 127.0.0.1:14550, so
+                     QGroundControl shows the flight
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+
+from .daemon import Daemon, install_sigterm_handler
+from .link import Vehicle
+
+# Default links of a daemon started without flags (SPEC §3). pymavlink talks
+# to the GCS link through its local port 18570, so it never needs to bind
+# 14550 and QGroundControl can keep it.
+DEFAULT_PYMAVLINK = "udpout:127.0.0.1:18570"
+DEFAULT_MAVSDK = "udpin://0.0.0.0:14540"
+
+
+def parser(description: str, *, mavsdk: bool) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--connect", metavar="URL",
+                    help=("MAVSDK URL of a running daemon, e.g. " + DEFAULT_MAVSDK) if mavsdk else
+                    ("pymavlink URL of a running daemon, e.g. " + DEFAULT_PYMAVLINK + " or udpin:0.0.0.0:14550"))
+    if mavsdk:
+        ap.add_argument("--telemetry", metavar="URL",
+                        help=f"pymavlink URL the error is measured on (default with --connect: {DEFAULT_PYMAVLINK})")
+    ap.add_argument("--speed", type=float, default=1.0, help="sim/wall speed factor (default 1)")
+    ap.add_argument("--json", metavar="FILE", help="write the tracking result as JSON")
+    ap.add_argument("--log-dir", metavar="DIR", help="records directory of a started daemon")
+    ap.add_argument("--controller", help="controller of a started daemon (smdo-hinf|pid)")
+    ap.add_argument("--qgc", action="store_true", help="a started daemon also streams to QGC on 127.0.0.1:14550")
+    ap.add_argument("--timeout", type=float, default=300.0, help="give up after this many wall seconds")
+    return ap
+
+
+@contextlib.contextmanager
+def session(args, *, mavsdk: bool, params: dict | None = None):
+    """Yields (daemon or None, flight URL, telemetry Vehicle).
+
+    For pymavlink scripts the telemetry Vehicle is the flight link itself;
+    for MAVSDK scripts it is a second, pymavlink, link on the GCS side that
+    records timestamped LOCAL_POSITION_NED (MAVSDK's telemetry carries no
+    vehicle timestamps)."""
+    install_sigterm_handler()
+    daemon = None
+    vehicle = None
+    try:
+        if args.connect:
+            url = args.connect
+            tel_url = (getattr(args, "telemetry", None) or DEFAULT_PYMAVLINK) if mavsdk else url
+        else:
+            extra = ["--link", "udpout:127.0.0.1:14550"] if args.qgc else []
+            daemon = Daemon(args.speed, params=params, log_dir=args.log_dir,
+                            controller=args.controller, extra_args=extra)
+            print(f"starting: {' '.join(daemon.command())}", file=sys.stderr)
+            daemon.start()
+            url = daemon.api_mavsdk if mavsdk else daemon.gcs_pymavlink
+            tel_url = daemon.gcs_pymavlink
+        vehicle = Vehicle(tel_url, speed_hint=args.speed, daemon=daemon)
+        vehicle.wait_heartbeat(20)
+        yield daemon, url, vehicle
+    finally:
+        if vehicle is not None:
+            vehicle.close()
+        if daemon is not None:
+            daemon.stop()
+            if daemon.log_dir:
+                print(f"records: {daemon.log_dir}", file=sys.stderr)
+
+
+def finish(result, args) -> int:
+    print(result.summary())
+    if args.json:
+        result.write(args.json)
+    return 0

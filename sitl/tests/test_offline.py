@@ -1,0 +1,99 @@
+"""Tests that need no running daemon: the shared reference trajectories
+agree with what `quadsitl fly` flies, the metrics, `plot.py` on a headless
+CSV, and the helper failing loudly when the daemon cannot start."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import needs_binary, run_script
+
+from quadsitl_gcs import metrics, trajectory
+from quadsitl_gcs.daemon import Daemon, DaemonDied
+from quadsitl_gcs.paths import quadsitl_bin
+
+PAPER = ("hover", "sinusoid", "circle")
+
+
+@pytest.fixture(scope="module")
+def headless_csv(tmp_path_factory):
+    """The three paper flights, headless, as CSV (a few tens of ms each)."""
+    out = {}
+    d = tmp_path_factory.mktemp("headless")
+    for sc in PAPER:
+        p = d / f"{sc}.csv"
+        subprocess.run([str(quadsitl_bin()), "fly", sc, "--csv", str(p)], check=True,
+                       capture_output=True)
+        out[sc] = p
+    return out
+
+
+@needs_binary
+@pytest.mark.parametrize("name", PAPER + ("sinusoid-lscaled", "circle-quiet"))
+def test_reference_matches_the_daemons(name, tmp_path):
+    """Scripts and daemon read the same missions/*.toml: the reference the
+    script computes equals the ref_* columns `quadsitl fly` logs."""
+    import plot
+
+    csv = tmp_path / "f.csv"
+    subprocess.run([str(quadsitl_bin()), "fly", name, "--csv", str(csv)], check=True, capture_output=True)
+    d = plot.read_csv(csv)
+    sc = trajectory.load(name)
+    ref = sc.pos_enu(d["t"])
+    for i, c in enumerate("xyz"):
+        np.testing.assert_allclose(d[f"ref_{c}"], ref[:, i], atol=1e-9, err_msg=c)
+    np.testing.assert_allclose(d["ref_vx"], sc.vel_enu(d["t"])[:, 0], atol=1e-9)
+    np.testing.assert_allclose(d["ref_ax"], sc.acc_enu(d["t"])[:, 0], atol=1e-9)
+    np.testing.assert_allclose(d["ref_yaw"], sc.yaw_enu(d["t"]), atol=1e-9)
+
+
+def test_frames_round_trip():
+    p = np.array([1.0, 2.0, 3.0])  # ENU
+    assert np.allclose(trajectory.enu_to_ned(p), [2.0, 1.0, -3.0])
+    assert np.allclose(trajectory.ned_to_enu(trajectory.enu_to_ned(p)), p)
+    assert math.isclose(float(trajectory.yaw_enu_to_ned(math.pi / 4)), math.pi / 4)
+    assert math.isclose(float(trajectory.yaw_enu_to_ned(math.pi / 3)), math.pi / 6)
+    assert math.isclose(float(trajectory.yaw_enu_to_ned(0.0)), math.pi / 2)
+    home = (46.5191, 6.5668, 400.0)
+    lat, lon, alt = trajectory.ned_to_global(1.0, 4.0, -5.0, home)
+    n, e, dn = trajectory.global_to_ned(lat, lon, alt, home)
+    assert abs(n - 1.0) < 1e-9 and abs(e - 4.0) < 1e-9 and abs(dn + 5.0) < 1e-9
+    # One metre north is ~9e-6 deg of latitude anywhere (111 km per degree).
+    assert 8.9e-6 < lat - home[0] < 9.1e-6
+
+
+def test_metrics():
+    t = np.arange(0, 30, 0.1)
+    err = np.where((t > 20) & (t < 22), 0.5, 0.01)
+    peak, rec = metrics.recovery(t, err, 20.0)
+    assert peak == 0.5 and rec == pytest.approx(2.0, abs=0.11)
+    assert metrics.rms([3.0, 4.0]) == pytest.approx(math.sqrt(12.5))
+    pos = np.array([[4.0, 0.0, 5.0], [0.0, 4.1, 5.0], [-3.9, 0.0, 5.0]])
+    assert np.allclose(metrics.circle_error(pos, (0, 0), 4.0, 5.0), [0.0, 0.1, 0.1])
+
+
+@needs_binary
+def test_plot_csv(headless_csv, tmp_path):
+    for sc, csv in headless_csv.items():
+        r = run_script("plot.py", csv, "--out", tmp_path)
+        assert r.returncode == 0, r.stderr
+        for fig in ("position_3d", "position", "euler", "rotors", "disturbance"):
+            png = tmp_path / f"{sc}_{fig}.png"
+            assert png.exists() and png.stat().st_size > 5000, png
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@needs_binary
+def test_helper_raises_with_stderr_when_the_daemon_cannot_start():
+    """A daemon that exits at start-up (here: an unknown parameter, SPEC §9
+    exit 2) makes Daemon.start() raise DaemonDied carrying its stderr."""
+    d = Daemon(4, params={"NO_SUCH_PARAM": 1}, startup_timeout=10)
+    with pytest.raises(DaemonDied) as ei:
+        d.start()
+    assert ei.value.returncode not in (None, 0)
+    assert ei.value.stderr.strip(), "stderr should be captured"
+    assert ei.value.stderr.strip()[-200:] in str(ei.value)
+    assert not d.alive()
