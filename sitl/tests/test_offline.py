@@ -97,3 +97,25 @@ def test_helper_raises_with_stderr_when_the_daemon_cannot_start():
     assert ei.value.stderr.strip(), "stderr should be captured"
     assert ei.value.stderr.strip()[-200:] in str(ei.value)
     assert not d.alive()
+
+
+@pytest.mark.skipif(not __import__("conftest").RUN_AVAILABLE,
+                    reason="waits on issue 4: `quadsitl run` is not in this build")
+def test_helper_raises_with_stderr_when_the_daemon_dies_in_flight():
+    """A daemon killed while a client waits on it: the wait raises DaemonDied
+    (with whatever the daemon wrote to stderr), not a bare timeout, and the
+    process is reaped."""
+    import os
+    import signal
+
+    from quadsitl_gcs.link import Vehicle
+
+    with Daemon(4) as d:
+        with Vehicle(d.gcs_pymavlink, daemon=d) as v:
+            v.wait_heartbeat()
+            os.kill(d.proc.pid, signal.SIGKILL)
+            with pytest.raises(DaemonDied) as ei:
+                v.wait(lambda: False, 10, "something that never comes")
+            assert ei.value.returncode == -signal.SIGKILL
+            assert "quadsitl stderr" in str(ei.value)
+    assert not d.alive()

@@ -1,0 +1,210 @@
+"""Issue 4's Python tests: pymavlink and MAVSDK-Python 4.x against the
+built daemon, as their users write them (no helper in between, except the
+daemon start/stop)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+
+import pytest
+from conftest import SPEED, needs_run
+from pymavlink import mavutil
+
+from quadsitl_gcs.link import mavsdk_system
+from quadsitl_gcs.trajectory import global_to_ned, ned_to_global
+
+mavlink = mavutil.mavlink
+pytestmark = needs_run
+
+
+def _recv(m, mtype, timeout=5.0, cond=None):
+    """recv_match until `mtype` (satisfying cond) or the wall-clock timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        msg = m.recv_match(type=mtype, blocking=True, timeout=max(0.01, deadline - time.monotonic()))
+        if msg is not None and msg.get_srcComponent() == 1 and (cond is None or cond(msg)):
+            return msg
+    raise AssertionError(f"no {mtype} within {timeout} s")
+
+
+def _ack(m, command, timeout=3.0):
+    return _recv(m, "COMMAND_ACK", timeout, lambda a: a.command == command)
+
+
+def _gcs_heartbeat(m):
+    m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+
+def test_pymavlink_heartbeat_arm_takeoff_modes_land(daemon):
+    d = daemon()
+    m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
+    try:
+        hb = m.wait_heartbeat(timeout=10)
+        assert hb is not None, "no HEARTBEAT"
+        assert hb.type == mavlink.MAV_TYPE_QUADROTOR
+        assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        assert m.target_system == d.sysid and m.target_component == 1
+        assert m.mode_mapping() is not None and "MISSION" in m.mode_mapping()
+        _gcs_heartbeat(m)
+
+        # HEARTBEAT is on the wall clock (MAVLINK.md §4): ~1 Hz whatever --speed.
+        t0 = time.monotonic()
+        n = 0
+        while time.monotonic() - t0 < 3.0:
+            if m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None and \
+                    m.messages["HEARTBEAT"].get_srcComponent() == 1:
+                n += 1
+        assert 2 <= n <= 4, f"{n} heartbeats in 3 s wall at --speed {SPEED}"
+
+        # Arm through pymavlink's own helper (a COMMAND_LONG 400, p1 = 1).
+        deadline = time.monotonic() + 10
+        while True:
+            _gcs_heartbeat(m)
+            m.arducopter_arm()
+            ack = _ack(m, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+            if ack.result == mavlink.MAV_RESULT_ACCEPTED or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)  # pre-arm checks may need the first sensor data
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        _recv(m, "HEARTBEAT", 3, lambda h: h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert m.motors_armed()
+
+        # Takeoff with NaN altitude: MIS_TAKEOFF_ALT (2.5 m default).
+        m.mav.command_long_send(m.target_system, m.target_component, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
+                                math.nan, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        assert _ack(m, mavlink.MAV_CMD_NAV_TAKEOFF).result == mavlink.MAV_RESULT_ACCEPTED
+        lp = _recv(m, "LOCAL_POSITION_NED", 60 / SPEED + 10, lambda p: abs(p.z + 2.5) < 0.1)
+        assert abs(lp.x) < 0.2 and abs(lp.y) < 0.2
+
+        # PX4 mode names through pymavlink's set_mode (DO_SET_MODE), checked
+        # in the next heartbeat as QGC and MAVSDK do.
+        for name in ("POSCTL", "LOITER"):
+            _gcs_heartbeat(m)
+            m.set_mode(name)
+            assert _ack(m, mavlink.MAV_CMD_DO_SET_MODE).result == mavlink.MAV_RESULT_ACCEPTED
+            _recv(m, "HEARTBEAT", 3, lambda h: mavutil.interpret_px4_mode(h.base_mode, h.custom_mode) == name)
+            assert m.flightmode == name
+
+        # A refusal: an unknown command is UNSUPPORTED at once.
+        m.mav.command_long_send(m.target_system, m.target_component, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
+        assert _ack(m, 31999).result == mavlink.MAV_RESULT_UNSUPPORTED
+
+        m.set_mode("LAND")
+        _recv(m, "HEARTBEAT", 60 / SPEED + 15,
+              lambda h: not h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        lp = _recv(m, "LOCAL_POSITION_NED", 3)
+        assert abs(lp.z) < 0.1, f"disarmed at {-lp.z:.2f} m"
+    finally:
+        m.close()
+
+
+def test_pymavlink_takeoff_denied_when_disarmed(daemon):
+    d = daemon()
+    m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
+    try:
+        m.wait_heartbeat(timeout=10)
+        m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
+                                math.nan, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        assert _ack(m, mavlink.MAV_CMD_NAV_TAKEOFF).result == mavlink.MAV_RESULT_DENIED
+        st = _recv(m, "STATUSTEXT", 3)
+        assert st.text, "a DENIED command comes with a STATUSTEXT saying why"
+    finally:
+        m.close()
+
+
+async def _wait_alt(tel, rel_alt, tol=0.15, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    async for p in tel.subscribe_position():
+        if abs(p.relative_altitude_m - rel_alt) < tol:
+            return p
+        if time.monotonic() > deadline:
+            raise AssertionError(f"altitude {p.relative_altitude_m:.2f} m, wanted {rel_alt} m")
+
+
+async def _wait_pos(tel, lat, lon, tol_m=0.3, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    async for p in tel.subscribe_position():
+        n, e, _ = global_to_ned(p.latitude_deg, p.longitude_deg, 0.0, (lat, lon, 0.0))
+        if math.hypot(n, e) < tol_m:
+            return p
+        if time.monotonic() > deadline:
+            raise AssertionError(f"still {math.hypot(n, e):.2f} m from the goal")
+
+
+async def _wait_armed(tel, armed: bool, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    async for a in tel.subscribe_armed():
+        if a == armed:
+            return
+        if time.monotonic() > deadline:
+            raise AssertionError(f"armed is still {a}")
+
+
+async def test_mavsdk_instance_ports_health_arm_takeoff_goto_rtl_params(daemon):
+    """MAVSDK on `udpin://0.0.0.0:14540+N` of a daemon started with
+    `--instance N` (the flag-free PX4 port scheme, shifted)."""
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+
+    from quadsitl_gcs.daemon import free_instance
+
+    n = free_instance()
+    d = daemon(instance=n)
+    async with mavsdk_system(f"udpin://0.0.0.0:{14540 + n}") as drone:
+        act, tel, par = ActionAsync(drone), TelemetryAsync(drone), ParamAsync(drone)
+        deadline = time.monotonic() + 15
+        while not await tel.health_all_ok():
+            assert time.monotonic() < deadline, f"health not all OK: {await tel.health()}"
+            await asyncio.sleep(0.3)
+
+        # Parameters: get, set (echoed bit-identically, or MAVSDK would fail), get back.
+        alt = await par.get_param_float("MIS_TAKEOFF_ALT")
+        assert alt == pytest.approx(2.5)
+        await par.set_param_float("MIS_TAKEOFF_ALT", 3.0)
+        assert await par.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(3.0)
+        assert await act.get_takeoff_altitude() == pytest.approx(3.0)
+        assert d.sysid == 1 + n and await par.get_param_int("MAV_SYS_ID") == 1 + n
+
+        await act.arm()
+        await act.takeoff()
+        await _wait_alt(tel, 3.0, timeout=60 / SPEED + 15)
+        await act.hold()
+        await asyncio.sleep(1.0)
+        assert await tel.flight_mode() == FlightMode.HOLD
+        p = await _wait_alt(tel, 3.0)
+
+        home = await tel.home()
+        lat, lon, _ = ned_to_global(3.0, 2.0, 0.0, (home.latitude_deg, home.longitude_deg, 0.0))
+        await act.goto_location(lat, lon, home.absolute_altitude_m + 3.0, 0.0)
+        await _wait_pos(tel, lat, lon, timeout=60 / SPEED + 15)
+
+        await act.return_to_launch()
+        await _wait_armed(tel, False, timeout=120 / SPEED + 20)
+        p = await tel.position()
+        n_, e_, _ = global_to_ned(p.latitude_deg, p.longitude_deg, 0.0,
+                                  (home.latitude_deg, home.longitude_deg, 0.0))
+        assert math.hypot(n_, e_) < 0.5 and abs(p.relative_altitude_m) < 0.2
+
+
+async def test_mavsdk_takeoff_land(daemon):
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    d = daemon()
+    async with mavsdk_system(d.api_mavsdk) as drone:
+        act, tel = ActionAsync(drone), TelemetryAsync(drone)
+        deadline = time.monotonic() + 15
+        while not (await tel.health()).is_armable:
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.3)
+        await act.arm()
+        await act.takeoff()
+        await _wait_alt(tel, 2.5, timeout=60 / SPEED + 15)
+        assert await tel.in_air()
+        await act.land()
+        await _wait_armed(tel, False, timeout=60 / SPEED + 15)
+        assert not await tel.in_air()
