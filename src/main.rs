@@ -40,7 +40,7 @@ struct FlyArgs {
     /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet) or a scenario file.
     scenario: String,
     /// Controller.
-    #[arg(long, default_value = "pid")]
+    #[arg(long, default_value = "smdo-hinf")]
     controller: String,
     /// Seed of every random stream (overrides SIM_SEED).
     #[arg(long)]
@@ -62,7 +62,7 @@ struct FlyArgs {
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Controller.
-    #[arg(long, default_value = "pid")]
+    #[arg(long, default_value = "smdo-hinf")]
     controller: String,
     /// Scenario to fly.
     #[arg(long, default_value = "circle")]

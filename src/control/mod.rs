@@ -2,15 +2,22 @@
 //! behind the [`Controller`] trait, so `--controller` switches them on the
 //! same plant, allocator, rates and noise.
 //!
+//! - [`smdo_hinf`] (default): the paper's SMDO translation control
+//!   ([`smdo`]) with the nonlinear H∞ attitude controller ([`hinf`]);
+//! - [`se3`]: geometric SE(3) baseline (Lee, Leok & McClamroch 2010);
 //! - [`pid`]: PX4-style cascade (position P → velocity PID → thrust vector →
 //!   attitude P → rate PID), the comparison baseline.
 //!
 //! All of them share [`inversion`] (virtual acceleration → U1, φ_c, θ_c) and
 //! [`mixer`] (wrench → rotor speeds with PX4-style saturation).
 
+pub mod hinf;
 pub mod inversion;
 pub mod mixer;
 pub mod pid;
+pub mod se3;
+pub mod smdo;
+pub mod smdo_hinf;
 
 use std::fmt;
 use std::str::FromStr;
@@ -45,16 +52,26 @@ pub trait Controller: Send {
 /// Which controller to build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControllerKind {
+    /// The paper's SMDO + nonlinear H∞ (the default).
+    SmdoHinf,
     /// PX4-style cascaded PID baseline.
     Pid,
+    /// Geometric SE(3) baseline (Lee et al. 2010, RotorPy gains).
+    Se3,
 }
 
 impl ControllerKind {
-    pub const ALL: &'static [ControllerKind] = &[ControllerKind::Pid];
+    pub const ALL: &'static [ControllerKind] = &[
+        ControllerKind::SmdoHinf,
+        ControllerKind::Pid,
+        ControllerKind::Se3,
+    ];
 
     pub fn as_str(&self) -> &'static str {
         match self {
+            ControllerKind::SmdoHinf => "smdo-hinf",
             ControllerKind::Pid => "pid",
+            ControllerKind::Se3 => "se3",
         }
     }
 }
@@ -94,6 +111,8 @@ pub enum ControlError {
 pub fn build(kind: ControllerKind, p: &Params) -> Result<Box<dyn Controller>, ControlError> {
     let dt = 1.0 / p.get("CTL_RATE_HZ");
     match kind {
+        ControllerKind::SmdoHinf => Ok(Box::new(smdo_hinf::SmdoHinf::new(p, dt)?)),
         ControllerKind::Pid => Ok(Box::new(pid::PidController::new(p, dt))),
+        ControllerKind::Se3 => Ok(Box::new(se3::Se3Controller::new(p, dt))),
     }
 }

@@ -1,0 +1,116 @@
+//! Geometric SE(3) tracking controller, the baseline most quadrotor
+//! simulators ship (Lee, Leok & McClamroch, CDC 2010, arXiv:1003.2005, in
+//! the form of RotorPy's `SE3Control`; CONTROL.md §7). Written from the
+//! equations, not from RotorPy's code.
+//!
+//! ```text
+//! F_des = m̂ (−k_p e_x − k_d e_v + ẍ_d + g e3)          e_x = p − p_d, e_v = v − v_d
+//! b3_d = F_des/‖F_des‖,  b2_d = b3_d × b1_c/‖·‖,  b1_d = b2_d × b3_d,  b1_c = (cψ_d, sψ_d, 0)
+//! U1 = F_des · R e3
+//! e_R = ½ (R_dᵀR − RᵀR_d)^∨,   e_ω = ω − (0, 0, ψ̇_d)
+//! M = Ĵ(−k_R e_R − k_ω e_ω) + ω × Ĵω
+//! ```
+//!
+//! RotorPy's gains are per unit mass and per unit inertia, so they transfer
+//! to OS4 through m̂ and Ĵ: k_p = (6.5, 6.5, 15) 1/s², k_d = (4, 4, 9) 1/s,
+//! k_R = 310 1/s², k_ω = 57 1/s (attitude ω_n ≈ 17.6 rad/s). No integral
+//! action, as published (a steady error under mass mismatch is expected).
+//! For a fair comparison F_des/m̂ passes through the shared [`Inversion`]
+//! limits (tilt ≤ `CTL_TILT_MAX`, thrust limits) and the torque through the
+//! shared [`Mixer`]. Runs at the control rate.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::inversion::Inversion;
+use super::mixer::Mixer;
+use super::{ControlInput, Controller};
+use crate::math::rot_zyx;
+use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
+use crate::params::Params;
+use crate::plant::VehicleParams;
+
+/// RotorPy `SE3Control` position gains per unit mass, 1/s².
+const KP_POS: [f64; 3] = [6.5, 6.5, 15.0];
+/// RotorPy velocity gains per unit mass, 1/s.
+const KD_POS: [f64; 3] = [4.0, 4.0, 9.0];
+/// RotorPy attitude gain per unit inertia, 1/s².
+const KP_ATT: f64 = 310.0;
+/// RotorPy body-rate gain per unit inertia, 1/s.
+const KD_ATT: f64 = 57.0;
+
+/// The geometric controller (stateless apart from its design).
+#[derive(Debug, Clone)]
+pub struct Se3Controller {
+    inertia: Vector3<f64>,
+    inv: Inversion,
+    mixer: Mixer,
+    mass: f64,
+}
+
+impl Se3Controller {
+    pub fn new(p: &Params, _dt: f64) -> Self {
+        let v = VehicleParams::nominal(p);
+        let mixer = Mixer::new(&v);
+        Self {
+            inertia: v.inertia,
+            inv: Inversion::new(p, v.mass, mixer.thrust_max()),
+            mixer,
+            mass: v.mass,
+        }
+    }
+}
+
+fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
+    Vector3::new(m[(2, 1)], m[(0, 2)], m[(1, 0)])
+}
+
+impl Controller for Se3Controller {
+    fn name(&self) -> &'static str {
+        "se3"
+    }
+
+    fn reset(&mut self, _meas: &QuadState, _reference: &Reference) {}
+
+    fn update(&mut self, input: &ControlInput) -> ControlOutput {
+        let (m, r) = (input.meas, input.reference);
+        let ex = m.pos_enu - r.pos_enu;
+        let ev = m.vel_enu - r.vel_enu;
+        let kp = Vector3::from(KP_POS);
+        let kd = Vector3::from(KD_POS);
+        let u = -kp.component_mul(&ex) - kd.component_mul(&ev) + r.acc_enu;
+        // The shared limits; the yaw argument only affects φ_c/θ_c, unused here.
+        let ta = self.inv.invert(&u, m.euler.z);
+        let b3d = ta.acc / ta.acc.norm();
+        let b1c = Vector3::new(r.yaw.cos(), r.yaw.sin(), 0.0);
+        let mut b2d = b3d.cross(&b1c);
+        let n = b2d.norm();
+        b2d = if n > 1e-9 { b2d / n } else { Vector3::y() };
+        let b1d = b2d.cross(&b3d);
+        let rd = Matrix3::from_columns(&[b1d, b2d, b3d]);
+        let rot = rot_zyx(&m.euler);
+        let thrust = (self.mass * ta.acc).dot(&rot.column(2)).max(0.0);
+
+        let e_r = 0.5 * vee(&(rd.transpose() * rot - rot.transpose() * rd));
+        let e_w = m.omega_flu - Vector3::new(0.0, 0.0, r.yaw_rate);
+        let jw = self.inertia.component_mul(&m.omega_flu);
+        let torque =
+            self.inertia.component_mul(&(-KP_ATT * e_r - KD_ATT * e_w)) + m.omega_flu.cross(&jw);
+        let wrench = Wrench {
+            thrust,
+            torque_flu: torque,
+        };
+        let alloc = self.mixer.allocate(&wrench);
+        let att_ref = Vector3::new(
+            rd[(2, 1)].atan2(rd[(2, 2)]),
+            (-rd[(2, 0)]).clamp(-1.0, 1.0).asin(),
+            rd[(1, 0)].atan2(rd[(0, 0)]),
+        );
+        ControlOutput {
+            rotor_cmd: alloc.rotors,
+            wrench_sp: wrench,
+            att_ref,
+            dist_est: Vector3::zeros(),
+            saturated: alloc.saturated,
+        }
+    }
+}
