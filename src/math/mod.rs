@@ -36,25 +36,64 @@ pub fn rot_zyx(euler: &Vector3<f64>) -> Matrix3<f64> {
     )
 }
 
+/// Sines and cosines of the three Euler angles, computed once and shared by
+/// the functions that need them (the plant's RK4 stages and the 1 kHz
+/// controllers call several per step; sin_cos dominates their cost).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    pub sf: f64,
+    pub cf: f64,
+    pub st: f64,
+    pub ct: f64,
+    pub sp: f64,
+    pub cp: f64,
+}
+
+impl EulerTrig {
+    #[inline]
+    pub fn new(euler: &Vector3<f64>) -> Self {
+        let (sf, cf) = euler.x.sin_cos();
+        let (st, ct) = euler.y.sin_cos();
+        let (sp, cp) = euler.z.sin_cos();
+        Self {
+            sf,
+            cf,
+            st,
+            ct,
+            sp,
+            cp,
+        }
+    }
+
+    /// See [`thrust_axis`].
+    #[inline]
+    pub fn thrust_axis(&self) -> Vector3<f64> {
+        let (sf, cf, st, ct, sp, cp) = (self.sf, self.cf, self.st, self.ct, self.sp, self.cp);
+        Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct)
+    }
+
+    /// See [`euler_rates`].
+    #[inline]
+    pub fn euler_rates(&self, omega: &Vector3<f64>) -> Vector3<f64> {
+        let (sf, cf, st, ct) = (self.sf, self.cf, self.st, self.ct);
+        let tt = st / ct;
+        Vector3::new(
+            omega.x + sf * tt * omega.y + cf * tt * omega.z,
+            cf * omega.y - sf * omega.z,
+            (sf * omega.y + cf * omega.z) / ct,
+        )
+    }
+}
+
 /// Third column of R(η): the world direction of body z (thrust axis).
 pub fn thrust_axis(euler: &Vector3<f64>) -> Vector3<f64> {
-    let (sf, cf) = euler.x.sin_cos();
-    let (st, ct) = euler.y.sin_cos();
-    let (sp, cp) = euler.z.sin_cos();
-    Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct)
+    EulerTrig::new(euler).thrust_axis()
 }
 
 /// Euler-angle rates from body rates: η̇ = W(η)⁻¹ ω, with
 /// W = [[1,0,−sθ],[0,cφ,sφcθ],[0,−sφ,cφcθ]] (paper's R_t). Singular at θ = ±90°.
 pub fn euler_rates(euler: &Vector3<f64>, omega: &Vector3<f64>) -> Vector3<f64> {
-    let (sf, cf) = euler.x.sin_cos();
-    let (st, ct) = euler.y.sin_cos();
-    let tt = st / ct;
-    Vector3::new(
-        omega.x + sf * tt * omega.y + cf * tt * omega.z,
-        cf * omega.y - sf * omega.z,
-        (sf * omega.y + cf * omega.z) / ct,
-    )
+    EulerTrig::new(euler).euler_rates(omega)
 }
 
 /// Body rates from Euler-angle rates: ω = W(η) η̇.
@@ -100,5 +139,23 @@ mod tests {
         let w = Vector3::new(0.7, -1.1, 0.25);
         let back = body_rates(&e, &euler_rates(&e, &w));
         assert!((back - w).norm() < 1e-12);
+    }
+
+    #[test]
+    fn shared_trig_gives_the_same_bits() {
+        let e = Vector3::<f64>::new(0.3, -0.4, 1.2);
+        let w = Vector3::new(0.7, -1.1, 0.25);
+        let (sf, cf) = e.x.sin_cos();
+        let (st, ct) = e.y.sin_cos();
+        let (sp, cp) = e.z.sin_cos();
+        let axis = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
+        assert_eq!(thrust_axis(&e), axis);
+        let tt = st / ct;
+        let rates = Vector3::new(
+            w.x + sf * tt * w.y + cf * tt * w.z,
+            cf * w.y - sf * w.z,
+            (sf * w.y + cf * w.z) / ct,
+        );
+        assert_eq!(euler_rates(&e, &w), rates);
     }
 }

@@ -21,7 +21,7 @@ pub mod disturbance;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 
-use crate::math::{euler_rates, thrust_axis};
+use crate::math::{thrust_axis, EulerTrig};
 use crate::msg::QuadState;
 use crate::params::Params;
 
@@ -196,7 +196,9 @@ impl Plant {
 
     fn deriv(&self, s: &QuadState, u: &StepInput) -> QuadState {
         let vp = &self.params;
-        let acc = thrust_axis(&s.euler) * (u.u1 / vp.mass) - Vector3::new(0.0, 0.0, G)
+        // One set of sin/cos per RK4 stage serves both kinematic terms.
+        let trig = EulerTrig::new(&s.euler);
+        let acc = trig.thrust_axis() * (u.u1 / vp.mass) - Vector3::new(0.0, 0.0, G)
             + (u.force - vp.drag.component_mul(&(s.vel_enu - u.wind))) / vp.mass;
         let w = s.omega_flu;
         let j = vp.inertia;
@@ -206,7 +208,7 @@ impl Plant {
         QuadState {
             pos_enu: s.vel_enu,
             vel_enu: acc,
-            euler: euler_rates(&s.euler, &w),
+            euler: trig.euler_rates(&w),
             omega_flu: torque.component_div(&j),
         }
     }
