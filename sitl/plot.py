@@ -158,7 +158,10 @@ def fig_disturbance(d, stem):
         axs[3].legend(loc="best", fontsize=8)
     for ax, c, lab in zip(axs, "xyz", ("x east", "y north", "z up")):
         if _has(d, f"dist_{c}"):
-            ax.plot(t, d[f"dist_{c}"], lw=1.0, label="SMDO estimate")
+            # The CSV logs the observer's v_hat, which converges to -d with the
+            # e = r - p sign convention (src/control/smdo.rs); -v_hat is the
+            # disturbance estimate in the same sign as what was injected.
+            ax.plot(t, -d[f"dist_{c}"], lw=1.0, label="SMDO estimate d_hat = -v_hat")
         if _has(d, f"inj_a{c}"):
             ax.plot(t, d[f"inj_a{c}"], "--", lw=1.0, label="injected (shock force / m)")
         ax.set_ylabel(f"{lab} [m/s^2]")
