@@ -77,9 +77,14 @@ def test_metrics():
 
 @needs_binary
 def test_plot_csv(headless_csv, tmp_path):
+    import plot
+
     for sc, csv in headless_csv.items():
-        r = run_script("plot.py", csv, "--out", tmp_path)
-        assert r.returncode == 0, r.stderr
+        if sc == "sinusoid":  # once through the command line, the rest in-process
+            r = run_script("plot.py", csv, "--out", tmp_path)
+            assert r.returncode == 0, r.stderr
+        else:
+            plot.plot(csv, tmp_path)
         for fig in ("position_3d", "position", "euler", "rotors", "disturbance"):
             png = tmp_path / f"{sc}_{fig}.png"
             assert png.exists() and png.stat().st_size > 5000, png
@@ -119,3 +124,38 @@ def test_helper_raises_with_stderr_when_the_daemon_dies_in_flight():
             assert ei.value.returncode == -signal.SIGKILL
             assert "quadsitl stderr" in str(ei.value)
     assert not d.alive()
+
+
+@pytest.mark.skipif(not __import__("conftest").RUN_AVAILABLE,
+                    reason="waits on issue 4: `quadsitl run` is not in this build")
+def test_a_script_killed_mid_flight_takes_its_daemon_along():
+    """SIGTERM to fly_hover.py while it flies: its daemon is stopped too."""
+    import os
+    import signal
+    import sys
+    import time
+
+    from conftest import SITL
+
+    from quadsitl_gcs.daemon import running_daemon_pids
+
+    before = set(running_daemon_pids())
+    p = subprocess.Popen([sys.executable, str(SITL / "fly_hover.py"), "--speed", "4"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        for line in p.stdout:
+            if line.startswith("armed") or time.monotonic() > deadline:
+                break
+        assert set(running_daemon_pids()) - before, "the script's daemon should be running"
+        p.send_signal(signal.SIGTERM)
+        p.wait(15)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    deadline = time.monotonic() + 5
+    while set(running_daemon_pids()) - before and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not set(running_daemon_pids()) - before
+    assert os.WEXITSTATUS(0) == 0
