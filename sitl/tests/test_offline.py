@@ -130,7 +130,6 @@ def test_helper_raises_with_stderr_when_the_daemon_dies_in_flight():
                     reason="waits on issue 4: `quadsitl run` is not in this build")
 def test_a_script_killed_mid_flight_takes_its_daemon_along():
     """SIGTERM to fly_hover.py while it flies: its daemon is stopped too."""
-    import os
     import signal
     import sys
     import time
@@ -158,4 +157,3 @@ def test_a_script_killed_mid_flight_takes_its_daemon_along():
     while set(running_daemon_pids()) - before and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not set(running_daemon_pids()) - before
-    assert os.WEXITSTATUS(0) == 0
