@@ -16,6 +16,7 @@
 //! Frames: world ENU, body FLU, ZYX Euler angles, SI units (see [`msg`]).
 
 pub mod control;
+pub mod flight;
 pub mod math;
 pub mod msg;
 pub mod params;

@@ -177,4 +177,8 @@ pub static PARAMS: &[ParamDef] = &[
     i("COM_RC_IN_MODE", 4.0, 0.0, 4.0, "", "COM", "RC input mode (4: no RC, as in SITL; read by QGC)"),
     i("SYS_AUTOSTART", 4001.0, 0.0, 9999999.0, "", "SYS", "Airframe id (4001: generic quadcopter; read by QGC)"),
     i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAV", "MAVLink system id (1 + --instance unless set)"),
+    // ---- Flight stack, added with the daemon (issue 4) ----
+    f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", "Auto-disarm when armed on the ground without taking off; 0 disables"),
+    f("MPC_JERK_AUTO", 8.0, 0.5, 80.0, "m/s^3", "MPC", "Jerk limit of generated trajectories (smooth acceleration for the SMDO)"),
+    f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "MPC", "Maximum yaw rate of generated trajectories"),
 ];

@@ -1,0 +1,243 @@
+//! The flight stack around the closed loop: [`commander`] (arming, modes,
+//! failsafes), [`setpoint`] (smooth reference generator) and [`Vehicle`],
+//! which steps commander and [`Sim`] together on the simulation clock.
+//!
+//! Pure: no sockets, no wall clock. The daemon calls [`Vehicle::step`] at
+//! the physics rate and [`Vehicle::command`] / [`Vehicle::set_param`] when
+//! the link delivers something; the tests below do the same without sockets.
+
+pub mod commander;
+pub mod setpoint;
+
+use nalgebra::Vector3;
+
+pub use commander::{
+    Command, Commander, Denied, Event, FlightMode, Inputs, LandedState, SetpointSource, Severity,
+    SourceTarget,
+};
+
+use crate::control::ControllerKind;
+use crate::msg::QuadState;
+use crate::params::{ParamError, Params};
+use crate::sim::{SetupError, Sim};
+
+/// Parameters the flight stack reads; setting them never rebuilds the controller.
+const FLIGHT_STACK_MPC: &[&str] = &[
+    "MPC_XY_CRUISE",
+    "MPC_XY_VEL_MAX",
+    "MPC_Z_VEL_MAX_UP",
+    "MPC_Z_VEL_MAX_DN",
+    "MPC_ACC_HOR",
+    "MPC_ACC_VERT",
+    "MPC_LAND_SPEED",
+    "MPC_JERK_AUTO",
+    "MPC_YAWRAUTO_MAX",
+];
+
+/// True for parameters of the flight stack (not plant, not controller).
+pub fn is_flight_stack_param(name: &str) -> bool {
+    ["MIS_", "RTL_", "NAV_", "COM_", "SYS_", "MAV_"]
+        .iter()
+        .any(|g| name.starts_with(g))
+        || FLIGHT_STACK_MPC.contains(&name)
+}
+
+/// Why a parameter change was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetParamError {
+    #[error("{0}")]
+    Invalid(#[from] ParamError),
+    #[error("{0}")]
+    Refused(String),
+}
+
+/// Plant + controller + flight stack.
+pub struct Vehicle {
+    pub sim: Sim,
+    pub commander: Commander,
+    kind: ControllerKind,
+    /// Plant faults since start.
+    pub faults: u32,
+}
+
+impl Vehicle {
+    /// A disarmed vehicle standing at the local origin (home).
+    pub fn new(params: Params, kind: ControllerKind) -> Result<Self, SetupError> {
+        let commander = Commander::new(&params, Vector3::zeros());
+        let sim = Sim::new(params, kind, QuadState::default())?;
+        Ok(Self {
+            sim,
+            commander,
+            kind,
+            faults: 0,
+        })
+    }
+
+    /// Measured state (what telemetry reports).
+    pub fn measured(&self) -> &QuadState {
+        &self.sim.meas
+    }
+
+    /// True state of the plant.
+    pub fn truth(&self) -> &QuadState {
+        &self.sim.plant.state
+    }
+
+    /// Measured state, ground contact and sim time: the commander's inputs.
+    fn snapshot(&self) -> (QuadState, bool, f64) {
+        (self.sim.meas, self.sim.plant.on_ground, self.sim.time())
+    }
+
+    /// One physics step. A plant fault disarms, latches the reason for the
+    /// ground station and puts the vehicle back on the ground where it was,
+    /// so the daemon keeps running.
+    pub fn step(&mut self, link_ok: bool) {
+        let (state, on_ground, t) = self.snapshot();
+        let inp = Inputs {
+            t,
+            state: &state,
+            on_ground,
+            link_ok,
+        };
+        let r = self.commander.update(&inp, self.sim.dt);
+        let res = self.sim.step(r.as_ref());
+        let bad_output = !self.sim.out.rotor_cmd.iter().all(|w| w.is_finite());
+        let fault = match res {
+            Err(e) => Some(e.to_string()),
+            Ok(()) if bad_output => Some("controller output is not finite".to_string()),
+            Ok(()) => None,
+        };
+        if let Some(reason) = fault {
+            self.faults += 1;
+            self.commander.fault_stop(&reason);
+            self.reset_on_ground();
+        }
+    }
+
+    fn reset_on_ground(&mut self) {
+        let p = self.sim.plant.state.pos_enu;
+        let pos = if p.x.is_finite() && p.y.is_finite() {
+            Vector3::new(p.x, p.y, 0.0)
+        } else {
+            Vector3::zeros()
+        };
+        let initial = QuadState {
+            pos_enu: pos,
+            ..Default::default()
+        };
+        let steps = self.sim.steps;
+        // The same parameters built this controller before, so this succeeds;
+        // if it ever did not, keeping the old (grounded, disarmed) sim is safe.
+        if let Ok(mut sim) = Sim::new(self.sim.params.clone(), self.kind, initial) {
+            // Keep the clock running: telemetry timestamps must not jump back.
+            sim.steps = steps;
+            self.sim = sim;
+        }
+    }
+
+    /// Applies a command with the current state.
+    pub fn command(&mut self, cmd: Command, link_ok: bool) -> Result<(), Denied> {
+        let (state, on_ground, t) = self.snapshot();
+        let inp = Inputs {
+            t,
+            state: &state,
+            on_ground,
+            link_ok,
+        };
+        self.commander.handle(cmd, &inp)
+    }
+
+    /// Pre-arm check result now.
+    pub fn prearm(&self) -> Result<(), Denied> {
+        let (state, on_ground, t) = self.snapshot();
+        let inp = Inputs {
+            t,
+            state: &state,
+            on_ground,
+            link_ok: true,
+        };
+        self.commander.prearm(&inp)
+    }
+
+    /// Sets a parameter and applies it live. Flight-stack parameters reach the
+    /// commander; every other one goes through [`Sim::set_param`] (plant at
+    /// once, controller rebuilt or the change refused).
+    pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), SetParamError> {
+        if Params::def(name).is_none() {
+            return Err(ParamError::Unknown(name.to_string()).into());
+        }
+        if is_flight_stack_param(name) {
+            self.sim.params.set(name, value)?;
+            self.commander.apply_params(&self.sim.params);
+            return Ok(());
+        }
+        // Validate first so range errors come back typed.
+        let mut probe = self.sim.params.clone();
+        probe.set(name, value)?;
+        self.sim
+            .set_param(name, value)
+            .map_err(SetParamError::Refused)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fly(v: &mut Vehicle, secs: f64) {
+        for _ in 0..(secs / v.sim.dt) as usize {
+            v.step(true);
+        }
+    }
+
+    #[test]
+    fn closed_loop_takeoff_hold_land_on_the_real_plant() {
+        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        v.command(Command::Arm { force: false }, true).unwrap();
+        v.command(Command::Takeoff { alt_rel: Some(3.0) }, true)
+            .unwrap();
+        fly(&mut v, 8.0);
+        assert_eq!(v.commander.mode(), FlightMode::Hold);
+        assert!((v.truth().pos_enu.z - 3.0).abs() < 0.2, "{:?}", v.truth());
+        fly(&mut v, 3.0);
+        assert!((v.truth().pos_enu - Vector3::new(0.0, 0.0, 3.0)).norm() < 0.1);
+        v.command(Command::Land, true).unwrap();
+        fly(&mut v, 12.0);
+        assert!(v.sim.plant.on_ground);
+        assert!(!v.commander.armed());
+        assert_eq!(v.faults, 0);
+    }
+
+    #[test]
+    fn flight_stack_params_do_not_touch_the_controller() {
+        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        v.set_param("MIS_TAKEOFF_ALT", 4.0).unwrap();
+        assert_eq!(v.sim.params.get("MIS_TAKEOFF_ALT"), 4.0);
+        assert!(matches!(
+            v.set_param("MIS_TAKEOFF_ALT", -3.0),
+            Err(SetParamError::Invalid(_))
+        ));
+        assert!(matches!(
+            v.set_param("SIM_RATE_HZ", 500.0),
+            Err(SetParamError::Refused(_))
+        ));
+        assert!(v.set_param("NOPE", 1.0).is_err());
+    }
+
+    #[test]
+    fn a_plant_fault_disarms_and_resets_on_the_ground() {
+        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        v.command(Command::Arm { force: false }, true).unwrap();
+        v.command(Command::Takeoff { alt_rel: Some(5.0) }, true)
+            .unwrap();
+        fly(&mut v, 6.0);
+        // All four motors fail: the vehicle falls and crashes.
+        v.set_param("SIM_MOT_FAIL", 15.0).unwrap();
+        fly(&mut v, 4.0);
+        assert_eq!(v.faults, 1);
+        assert!(!v.commander.armed());
+        assert!(v.commander.fault().is_some());
+        assert!(v.sim.plant.on_ground);
+        assert!(v.prearm().is_err());
+    }
+}
