@@ -16,7 +16,9 @@
 //! Frames: world ENU, body FLU, ZYX Euler angles, SI units (see [`msg`]).
 
 pub mod control;
+pub mod daemon;
 pub mod flight;
+pub mod link;
 pub mod math;
 pub mod msg;
 pub mod params;

@@ -1,4 +1,5 @@
-//! The `quadsitl` command line (SPEC §3): `fly`, `bench`, `params`.
+//! The `quadsitl` command line (SPEC §3): `run` (the daemon, default),
+//! `fly`, `bench`, `params`.
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -6,6 +7,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
+use quadsitl::daemon::{self, Config};
+use quadsitl::link::LinkUrl;
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
 use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
@@ -16,13 +19,19 @@ use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
     version,
     about = "OS4 quadrotor SITL: SMDO + nonlinear H-infinity control, MAVLink v2 over UDP"
 )]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
-    cmd: Cmd,
+    cmd: Option<Cmd>,
+    /// `quadsitl [options]` is `quadsitl run [options]`.
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// The MAVLink daemon (default): QGC on UDP 14550, MAVSDK on 14540.
+    Run(RunArgs),
     /// Fly a scenario headless (no sockets, as fast as the CPU allows).
     Fly(FlyArgs),
     /// Measure the step cost and real-time factor of the full loop.
@@ -33,6 +42,137 @@ enum Cmd {
         #[arg(long)]
         markdown: bool,
     },
+}
+
+#[derive(clap::Args, Default)]
+struct RunArgs {
+    /// Sim-time / wall-time ratio, or 'max' to free-run.
+    #[arg(long, default_value = "1", value_name = "X|max")]
+    speed: String,
+    /// Instance N: system id 1+N, every local UDP port +N (as PX4 SITL).
+    #[arg(long, default_value_t = 0)]
+    instance: u16,
+    /// udpin:HOST:PORT or udpout:HOST:PORT (repeatable; replaces the defaults).
+    #[arg(long = "link", value_name = "URL")]
+    links: Vec<String>,
+    /// Firmware personality: px4 (QGC modes and actions) or generic.
+    #[arg(long, default_value = "px4")]
+    autopilot: String,
+    /// Home (local origin) as LAT,LON,ALT_AMSL.
+    #[arg(long, value_name = "LAT,LON,ALT", allow_hyphen_values = true)]
+    home: Option<String>,
+    /// Mission file to preload (QGC .plan or WPL 110).
+    #[arg(long, value_name = "FILE")]
+    mission: Option<std::path::PathBuf>,
+    /// Parameter override NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+    /// QGC .params file applied at start-up.
+    #[arg(long = "params", value_name = "FILE")]
+    params_file: Option<std::path::PathBuf>,
+    /// Directory for flight records.
+    #[arg(long, default_value = "logs", value_name = "DIR")]
+    log_dir: std::path::PathBuf,
+    /// Controller (default: smdo-hinf where built, else pid).
+    #[arg(long)]
+    controller: Option<String>,
+}
+
+/// The controller `run` uses when none is named: the paper's, once it exists.
+fn default_controller() -> ControllerKind {
+    "smdo-hinf".parse().unwrap_or(ControllerKind::ALL[0])
+}
+
+fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("--home '{s}': expected LAT,LON,ALT_AMSL (numbers)"))?;
+    match v[..] {
+        [lat, lon, alt]
+            if (-90.0..=90.0).contains(&lat)
+                && (-180.0..=180.0).contains(&lon)
+                && alt.is_finite() =>
+        {
+            Ok(quadsitl::link::Geo {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+            })
+        }
+        _ => Err(format!(
+            "--home '{s}': expected LAT (-90..90),LON (-180..180),ALT_AMSL"
+        )),
+    }
+}
+
+fn run_config(a: &RunArgs) -> Result<Config, String> {
+    let controller = match &a.controller {
+        Some(c) => c.parse().map_err(|e| format!("--controller: {e}"))?,
+        None => default_controller(),
+    };
+    let mut params = Params::default();
+    if let Some(f) = &a.params_file {
+        params.load_qgc_file(f)?;
+    }
+    for p in &a.params {
+        params
+            .set_assignment(p)
+            .map_err(|e| format!("--param {p}: {e}"))?;
+    }
+    let mut cfg = Config::new(params, controller);
+    cfg.speed = a.speed.parse().map_err(|e| format!("--speed {e}"))?;
+    cfg.instance = a.instance;
+    cfg.autopilot = a
+        .autopilot
+        .parse()
+        .map_err(|e| format!("--autopilot: {e}"))?;
+    if let Some(h) = &a.home {
+        cfg.home = parse_home(h)?;
+    }
+    cfg.links = a
+        .links
+        .iter()
+        .map(|l| l.parse::<LinkUrl>().map_err(|e| format!("--link: {e}")))
+        .collect::<Result<_, _>>()?;
+    Ok(cfg)
+}
+
+fn cmd_run(a: RunArgs) -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let cfg = match run_config(&a) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("quadsitl run: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(m) = &a.mission {
+        tracing::warn!(
+            "--mission {}: not loaded, the mission server is not part of this build yet",
+            m.display()
+        );
+    }
+    let _ = &a.log_dir;
+    match daemon::run(cfg) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e @ daemon::DaemonError::Bind { .. }) | Err(e @ daemon::DaemonError::Config(_)) => {
+            eprintln!("quadsitl run: {e}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("quadsitl run: {e}");
+            ExitCode::from(1)
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -207,9 +347,11 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Fly(a) => cmd_fly(a),
-        Cmd::Bench(a) => cmd_bench(a),
-        Cmd::Params { markdown } => {
+        None => cmd_run(cli.run),
+        Some(Cmd::Run(a)) => cmd_run(a),
+        Some(Cmd::Fly(a)) => cmd_fly(a),
+        Some(Cmd::Bench(a)) => cmd_bench(a),
+        Some(Cmd::Params { markdown }) => {
             if markdown {
                 print!("{}", Params::table_markdown());
             } else {

@@ -316,6 +316,11 @@ impl Commander {
         self.home
     }
 
+    /// Where the setpoint generator is heading (ENU, m): the Hold point.
+    pub fn target(&self) -> Vector3<f64> {
+        self.gen.target()
+    }
+
     /// The reference of the last step (`None` while the motors are off).
     pub fn last_reference(&self) -> Option<Reference> {
         self.last_ref

@@ -1,0 +1,540 @@
+//! `quadsitl run`: the daemon. One thread, one tokio current-thread runtime:
+//!
+//! - one receive task per UDP socket forwards datagrams to the main loop;
+//! - the main loop handles them at once (commands are ACKed within the same
+//!   wake-up), runs the physics steps that are due ([`clock::Pacer`]),
+//!   then the wall-clock work of the link (heartbeat, streams, events) and
+//!   peer expiry, and sends what the link produced.
+//!
+//! Everything that touches the vehicle runs on the main loop, so there is no
+//! locking in the hot path; a small [`Status`] snapshot is published for
+//! in-process observers (integration tests read the true altitude from it).
+//! Ctrl-C and SIGTERM stop the loop cleanly.
+
+pub mod clock;
+
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::MavSeverity;
+use tokio::net::UdpSocket;
+use tokio::sync::{mpsc, watch};
+
+pub use clock::Speed;
+
+use crate::control::ControllerKind;
+use crate::flight::{FlightMode, Vehicle};
+use crate::link::peers::{PeerTable, PEER_TIMEOUT};
+use crate::link::{
+    Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
+};
+use crate::msg::QuadState;
+use crate::params::Params;
+
+/// Everything `quadsitl run` is configured with.
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub speed: Speed,
+    pub instance: u16,
+    /// Links; empty = the PX4 SITL defaults for `instance`.
+    pub links: Vec<LinkUrl>,
+    pub autopilot: Autopilot,
+    pub home: Geo,
+    pub params: Params,
+    pub controller: ControllerKind,
+}
+
+impl Config {
+    pub fn new(params: Params, controller: ControllerKind) -> Self {
+        Self {
+            speed: Speed::Factor(1.0),
+            instance: 0,
+            links: Vec::new(),
+            autopilot: Autopilot::Px4,
+            home: DEFAULT_HOME,
+            params,
+            controller,
+        }
+    }
+}
+
+/// EPFL, where OS4 flew (SPEC §3).
+pub const DEFAULT_HOME: Geo = Geo {
+    lat_deg: 46.5191,
+    lon_deg: 6.5668,
+    alt_m: 400.0,
+};
+
+/// Why the daemon could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("link {url}: cannot bind {addr}: {err}{hint}")]
+    Bind {
+        url: String,
+        addr: SocketAddr,
+        err: std::io::Error,
+        hint: &'static str,
+    },
+    #[error("setting up the simulation: {0}")]
+    Setup(#[from] crate::sim::SetupError),
+    #[error("{0}")]
+    Config(String),
+    #[error("runtime: {0}")]
+    Runtime(std::io::Error),
+}
+
+/// A snapshot of the running daemon for in-process observers.
+#[derive(Debug, Clone, Default)]
+pub struct Status {
+    /// True plant state (ENU/FLU).
+    pub truth: QuadState,
+    pub armed: bool,
+    pub mode: Option<FlightMode>,
+    pub in_air: bool,
+    /// Sim time, s.
+    pub sim_time: f64,
+    pub overruns: u64,
+    pub faults: u32,
+    pub stats: LinkStats,
+    /// Peers per link (fixed remote included).
+    pub peers: Vec<usize>,
+}
+
+struct Endpoint {
+    url: LinkUrl,
+    socket: Arc<UdpSocket>,
+    peers: PeerTable,
+    seq: u8,
+}
+
+fn bind_all(links: &[LinkUrl]) -> Result<Vec<(LinkUrl, std::net::UdpSocket)>, DaemonError> {
+    links
+        .iter()
+        .map(|u| {
+            let addr = match u.mode {
+                LinkMode::UdpIn => u.addr,
+                LinkMode::UdpOut => u
+                    .local
+                    .unwrap_or_else(|| SocketAddr::from(([0, 0, 0, 0], 0))),
+            };
+            let sock = std::net::UdpSocket::bind(addr).map_err(|err| DaemonError::Bind {
+                url: u.to_string(),
+                addr,
+                hint: if err.kind() == std::io::ErrorKind::AddrInUse {
+                    " (another quadsitl running? use --instance N)"
+                } else {
+                    ""
+                },
+                err,
+            })?;
+            sock.set_nonblocking(true).map_err(DaemonError::Runtime)?;
+            Ok((*u, sock))
+        })
+        .collect()
+}
+
+/// The vehicle with its link, ready to run.
+struct State {
+    vehicle: Vehicle,
+    link: Link,
+    endpoints: Vec<Endpoint>,
+    pacer: clock::Pacer,
+    status: Arc<Mutex<Status>>,
+    overrun_reported: Option<Instant>,
+    overruns_at_report: u64,
+}
+
+fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
+    let mut params = cfg.params.clone();
+    let default_sysid = Params::def("MAV_SYS_ID").map(|d| d.default).unwrap_or(1.0);
+    let sysid = if params.get("MAV_SYS_ID") != default_sysid {
+        params.get("MAV_SYS_ID")
+    } else {
+        1.0 + cfg.instance as f64
+    };
+    params
+        .set("MAV_SYS_ID", sysid)
+        .map_err(|e| DaemonError::Config(format!("--instance {}: {e}", cfg.instance)))?;
+    let vehicle = Vehicle::new(params, cfg.controller)?;
+    Ok((vehicle, Identity::new(sysid as u8, cfg.autopilot)))
+}
+
+/// A daemon running on its own thread (for tests and embedding).
+pub struct DaemonHandle {
+    /// Local address of each link's socket, in `--link` order.
+    pub local_addrs: Vec<SocketAddr>,
+    status: Arc<Mutex<Status>>,
+    stop: watch::Sender<bool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl DaemonHandle {
+    pub fn status(&self) -> Status {
+        self.status.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+
+    /// Stops the daemon and waits for its thread.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        let _ = self.stop.send(true);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for DaemonHandle {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn effective_links(cfg: &Config) -> Vec<LinkUrl> {
+    if cfg.links.is_empty() {
+        crate::link::default_links(cfg.instance)
+    } else {
+        cfg.links.clone()
+    }
+}
+
+/// Starts the daemon on a new thread; returns once its sockets are bound.
+pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
+    let links = effective_links(&cfg);
+    let socks = bind_all(&links)?;
+    let local_addrs = socks
+        .iter()
+        .map(|(_, s)| s.local_addr().map_err(DaemonError::Runtime))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (vehicle, ident) = prepare(&cfg)?;
+    let status = Arc::new(Mutex::new(Status::default()));
+    let (stop_tx, mut stop_rx) = watch::channel(false);
+    let st = status.clone();
+    let speed = cfg.speed;
+    let home = cfg.home;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(DaemonError::Runtime)?;
+    let thread = std::thread::Builder::new()
+        .name("quadsitl-daemon".into())
+        .spawn(move || {
+            rt.block_on(async move {
+                let stop = async move {
+                    while !*stop_rx.borrow() {
+                        if stop_rx.changed().await.is_err() {
+                            break;
+                        }
+                    }
+                };
+                if let Err(e) = main_loop(vehicle, ident, home, speed, socks, st, stop).await {
+                    tracing::error!("daemon: {e}");
+                }
+            })
+        })
+        .map_err(DaemonError::Runtime)?;
+    Ok(DaemonHandle {
+        local_addrs,
+        status,
+        stop: stop_tx,
+        thread: Some(thread),
+    })
+}
+
+/// Runs the daemon in the calling thread until Ctrl-C or SIGTERM.
+pub fn run(cfg: Config) -> Result<(), DaemonError> {
+    let links = effective_links(&cfg);
+    let socks = bind_all(&links)?;
+    let (vehicle, ident) = prepare(&cfg)?;
+    for (u, s) in &socks {
+        tracing::info!(
+            "link {u} on local {}",
+            s.local_addr()
+                .map(|a| a.to_string())
+                .unwrap_or_else(|_| "?".into())
+        );
+    }
+    tracing::info!(
+        "sysid {} ({:?}), controller {}, speed {:?}",
+        ident.sysid,
+        ident.autopilot,
+        cfg.controller,
+        cfg.speed
+    );
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(DaemonError::Runtime)?;
+    let status = Arc::new(Mutex::new(Status::default()));
+    rt.block_on(async move {
+        let stop = shutdown_signal();
+        main_loop(vehicle, ident, cfg.home, cfg.speed, socks, status, stop).await
+    })?;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+    tracing::info!("shutdown requested");
+}
+
+/// Largest datagram accepted (MAVLink 2 frames are ≤ 280 bytes; several may
+/// share a datagram).
+const MAX_DATAGRAM: usize = 4096;
+
+type Datagram = (usize, SocketAddr, Vec<u8>);
+
+async fn main_loop(
+    vehicle: Vehicle,
+    ident: Identity,
+    home: Geo,
+    speed: Speed,
+    socks: Vec<(LinkUrl, std::net::UdpSocket)>,
+    status: Arc<Mutex<Status>>,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<(), DaemonError> {
+    let now = Instant::now();
+    let (tx, mut rx) = mpsc::channel::<Datagram>(512);
+    let mut endpoints = Vec::new();
+    for (k, (url, s)) in socks.into_iter().enumerate() {
+        let socket = Arc::new(UdpSocket::from_std(s).map_err(DaemonError::Runtime)?);
+        let fixed = (url.mode == LinkMode::UdpOut).then_some(url.addr);
+        endpoints.push(Endpoint {
+            url,
+            socket: socket.clone(),
+            peers: PeerTable::new(fixed),
+            seq: 0,
+        });
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut buf = vec![0u8; MAX_DATAGRAM];
+            loop {
+                match socket.recv_from(&mut buf).await {
+                    Ok((n, from)) => {
+                        if tx.send((k, from, buf[..n].to_vec())).await.is_err() {
+                            break;
+                        }
+                    }
+                    // ICMP errors from a udpout target that is not listening
+                    // yet (no QGC running): expected, keep going.
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::ConnectionRefused
+                                | std::io::ErrorKind::ConnectionReset
+                        ) => {}
+                    Err(e) => {
+                        tracing::warn!("link {url}: receive error: {e}");
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                    }
+                }
+            }
+        });
+    }
+    drop(tx);
+    let steps = vehicle.sim.steps;
+    let dt = vehicle.sim.dt;
+    let mut st = State {
+        link: Link::new(ident, home, now),
+        vehicle,
+        endpoints,
+        pacer: clock::Pacer::new(speed, dt, now, steps),
+        status,
+        overrun_reported: None,
+        overruns_at_report: 0,
+    };
+    tokio::pin!(stop);
+    let mut next_link = now;
+    let mut next_expire = now + Duration::from_secs(1);
+    loop {
+        let now = Instant::now();
+        let wake = st.pacer.next_wake(now).min(next_link);
+        tokio::select! {
+            biased;
+            _ = &mut stop => break,
+            d = rx.recv() => match d {
+                Some((k, from, bytes)) => st.datagram(k, from, &bytes),
+                None => break,
+            },
+            _ = tokio::time::sleep_until(wake.into()) => {}
+        }
+        // Drain whatever else arrived, so a burst is handled in one wake-up.
+        while let Ok((k, from, bytes)) = rx.try_recv() {
+            st.datagram(k, from, &bytes);
+        }
+        let now = Instant::now();
+        st.physics(now);
+        if now >= next_link {
+            next_link = st.link_tick(now);
+        }
+        if now >= next_expire {
+            st.expire(now);
+            next_expire = now + Duration::from_secs(1);
+        }
+        st.publish();
+        if st.pacer.speed() == Speed::Max {
+            // Let the receive tasks run between batches.
+            tokio::task::yield_now().await;
+        }
+    }
+    Ok(())
+}
+
+/// Overruns within this window count as persistent (→ STATUSTEXT).
+const OVERRUN_WINDOW: Duration = Duration::from_secs(10);
+
+impl State {
+    fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
+        let now = Instant::now();
+        if let Some(ep) = self.endpoints.get_mut(k) {
+            if ep.peers.heard(from, now) {
+                tracing::info!("link {}: new peer {from}", ep.url);
+            }
+        }
+        let mut out = Vec::new();
+        {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now,
+            };
+            self.link.handle_datagram(
+                &mut ctx,
+                PeerId {
+                    link: k,
+                    addr: from,
+                },
+                bytes,
+            );
+        }
+        self.flush(out);
+    }
+
+    fn physics(&mut self, now: Instant) {
+        let n = self.pacer.due(now, self.vehicle.sim.steps);
+        if n == 0 {
+            return;
+        }
+        let loss = self.vehicle.sim.params.get("COM_DL_LOSS_T");
+        let link_ok = self.link.gcs_link_ok(now, loss);
+        for _ in 0..n {
+            self.vehicle.step(link_ok);
+        }
+    }
+
+    fn link_tick(&mut self, now: Instant) -> Instant {
+        let mut out = Vec::new();
+        let next = {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now,
+            };
+            let next = self.link.tick(&mut ctx);
+            let o = self.pacer.overruns;
+            if o > self.overruns_at_report {
+                let recent = self
+                    .overrun_reported
+                    .is_some_and(|t| now.duration_since(t) < OVERRUN_WINDOW);
+                tracing::warn!("scheduling overruns: {o} in total");
+                if !recent && o - self.overruns_at_report >= 3 {
+                    let text = format!("Sim overrun: cannot keep up ({o} overruns)");
+                    self.link
+                        .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+                    self.overrun_reported = Some(now);
+                }
+                if !recent {
+                    self.overruns_at_report = o;
+                }
+            }
+            next
+        };
+        self.flush(out);
+        next
+    }
+
+    fn expire(&mut self, now: Instant) {
+        for ep in &mut self.endpoints {
+            for gone in ep.peers.expire(now, PEER_TIMEOUT) {
+                tracing::info!("link {}: peer {gone} silent, forgotten", ep.url);
+            }
+        }
+    }
+
+    fn flush(&mut self, out: Vec<Out>) {
+        for o in out {
+            match o.to {
+                Dest::All => {
+                    for ep in &mut self.endpoints {
+                        if ep.peers.is_empty() {
+                            continue;
+                        }
+                        let bytes = o.encode(&self.link.ident, ep.seq);
+                        ep.seq = ep.seq.wrapping_add(1);
+                        for addr in ep.peers.targets() {
+                            send(&ep.socket, &bytes, addr, &mut self.link.stats);
+                        }
+                    }
+                }
+                Dest::Peer(p) => {
+                    if let Some(ep) = self.endpoints.get_mut(p.link) {
+                        let bytes = o.encode(&self.link.ident, ep.seq);
+                        ep.seq = ep.seq.wrapping_add(1);
+                        send(&ep.socket, &bytes, p.addr, &mut self.link.stats);
+                    }
+                }
+            }
+        }
+    }
+
+    fn publish(&self) {
+        if let Ok(mut s) = self.status.lock() {
+            let c = &self.vehicle.commander;
+            *s = Status {
+                truth: *self.vehicle.truth(),
+                armed: c.armed(),
+                mode: Some(c.mode()),
+                in_air: c.in_air(),
+                sim_time: self.vehicle.sim.time(),
+                overruns: self.pacer.overruns,
+                faults: self.vehicle.faults,
+                stats: self.link.stats,
+                peers: self.endpoints.iter().map(|e| e.peers.len()).collect(),
+            };
+        }
+    }
+}
+
+fn send(sock: &UdpSocket, bytes: &[u8], addr: SocketAddr, stats: &mut LinkStats) {
+    if bytes.is_empty() {
+        return;
+    }
+    match sock.try_send_to(bytes, addr) {
+        Ok(_) => stats.sent += 1,
+        // A full socket buffer or an unreachable peer loses one message;
+        // telemetry is periodic and requests are retried by clients.
+        Err(_) => stats.send_errors += 1,
+    }
+}

@@ -1,0 +1,204 @@
+//! Framing: datagram → CRC-valid frames of the common dialect, and messages
+//! → MAVLink 2 bytes. rust-mavlink does the parsing and serialising; this
+//! module only counts what it drops (bytes outside valid frames, frames whose
+//! payload does not decode) and never panics on wire data.
+//!
+//! One case is rescued rather than dropped: a COMMAND_LONG/COMMAND_INT whose
+//! command id is not in the dialect fails to decode (the crate types `command`
+//! as an enum), yet MAVLink requires an ACK. [`decode`] reports such commands
+//! so the link can answer UNSUPPORTED, with [`encode_ack_raw`].
+
+use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
+use mavlink::error::{MessageReadError, ParserError};
+use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message};
+
+/// A command whose id the dialect does not know.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnknownCommand {
+    pub sysid: u8,
+    pub compid: u8,
+    pub command: u16,
+    pub target_system: u8,
+    pub target_component: u8,
+}
+
+/// What one datagram contained.
+#[derive(Debug, Default)]
+pub struct Decoded {
+    pub frames: Vec<(MavHeader, MavMessage)>,
+    pub unknown_commands: Vec<UnknownCommand>,
+    pub dropped_bytes: usize,
+    pub bad_frames: usize,
+}
+
+/// COMMAND_LONG and COMMAND_INT both carry `command` at payload offset 28,
+/// then target system and component (wire order sorts fields by size).
+const CMD_OFFSET: usize = 28;
+const COMMAND_INT_ID: u32 = 75;
+const COMMAND_LONG_ID: u32 = 76;
+
+/// Splits a datagram into frames (MAVLink 1 and 2 accepted).
+pub fn decode(bytes: &[u8]) -> Decoded {
+    let mut d = Decoded::default();
+    let mut reader = MavlinkReader::new(bytes);
+    let mut consumed = 0usize;
+    loop {
+        let raw = match reader.read_any_raw_message::<MavMessage>() {
+            Ok(r) => r,
+            Err(MessageReadError::Io(_)) => break,
+            Err(MessageReadError::Parse(_)) => {
+                d.bad_frames += 1;
+                continue;
+            }
+        };
+        let (version, len) = match &raw {
+            MAVLinkMessageRaw::V1(r) => (mavlink::MavlinkVersion::V1, r.raw_bytes().len()),
+            MAVLinkMessageRaw::V2(r) => (mavlink::MavlinkVersion::V2, r.raw_bytes().len()),
+        };
+        consumed += len;
+        let id = raw.message_id();
+        let header = MavHeader {
+            system_id: raw.system_id(),
+            component_id: raw.component_id(),
+            sequence: raw.sequence(),
+        };
+        match MavMessage::parse(version, id, raw.payload()) {
+            Ok(m) => d.frames.push((header, m)),
+            Err(ParserError::InvalidEnum { .. })
+                if id == COMMAND_LONG_ID || id == COMMAND_INT_ID =>
+            {
+                let mut p = [0u8; 32];
+                let src = raw.payload();
+                let n = src.len().min(p.len());
+                p[..n].copy_from_slice(&src[..n]);
+                match u8::try_from(header.system_id) {
+                    Ok(sysid) => d.unknown_commands.push(UnknownCommand {
+                        sysid,
+                        compid: header.component_id,
+                        command: u16::from_le_bytes([p[CMD_OFFSET], p[CMD_OFFSET + 1]]),
+                        target_system: p[CMD_OFFSET + 2],
+                        target_component: p[CMD_OFFSET + 3],
+                    }),
+                    Err(_) => d.bad_frames += 1,
+                }
+            }
+            Err(_) => d.bad_frames += 1,
+        }
+    }
+    d.dropped_bytes = bytes.len().saturating_sub(consumed);
+    d
+}
+
+/// Serialises `msg` as a MAVLink 2 frame.
+pub fn encode(header: MavHeader, msg: &MavMessage) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(64);
+    // Writing into a Vec cannot fail with an I/O error; the common dialect
+    // always encodes its own messages.
+    if mavlink::write_v2_msg(&mut buf, header, msg).is_err() {
+        buf.clear();
+    }
+    buf
+}
+
+/// A COMMAND_ACK for a command id the dialect has no enum value for.
+pub fn encode_ack_raw(header: MavHeader, command: u16, result: MavResult, to: (u8, u8)) -> Vec<u8> {
+    let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        // Placeholder with a non-zero id, so payload truncation keeps byte 0..2.
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system: to.0,
+        target_component: to.1,
+    });
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(header, &ack);
+    let hl = raw.header().len();
+    let plen = raw.payload_length() as usize;
+    let bytes = raw.as_mut_slice();
+    // Payload starts after STX and the header.
+    let po = 1 + hl;
+    bytes[po..po + 2].copy_from_slice(&command.to_le_bytes());
+    let crc = mavlink::calculate_crc(&bytes[1..po + plen], MavMessage::extra_crc(77));
+    bytes[po + plen..po + plen + 2].copy_from_slice(&crc.to_le_bytes());
+    bytes[..po + plen + 2].to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::{HEARTBEAT_DATA, PING_DATA};
+
+    fn hdr() -> MavHeader {
+        MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 7,
+        }
+    }
+
+    #[test]
+    fn two_frames_and_garbage() {
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        let ping = MavMessage::PING(PING_DATA::default());
+        let mut bytes = vec![1, 2, 3, 0xFD, 9];
+        bytes.extend(encode(hdr(), &hb));
+        bytes.extend([0xFE, 0xFE, 0x00]);
+        bytes.extend(encode(hdr(), &ping));
+        let d = decode(&bytes);
+        assert_eq!(d.frames.len(), 2);
+        assert_eq!(d.dropped_bytes, 8);
+        assert_eq!(d.frames[0].0.component_id, 190);
+    }
+
+    #[test]
+    fn corrupted_frame_is_dropped_not_fatal() {
+        let mut bytes = encode(hdr(), &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        let n = bytes.len();
+        bytes[n - 3] ^= 0x55;
+        let d = decode(&bytes);
+        assert!(d.frames.is_empty());
+        assert_eq!(d.dropped_bytes, n);
+        // Random bytes of every length never panic.
+        let mut x: u32 = 12345;
+        for len in 0..600 {
+            let v: Vec<u8> = (0..len)
+                .map(|_| {
+                    x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    (x >> 16) as u8
+                })
+                .collect();
+            let _ = decode(&v);
+        }
+    }
+
+    #[test]
+    fn unknown_command_is_reported_and_ackable() {
+        // A COMMAND_LONG for command 31337 (not in the dialect).
+        let mut raw = MAVLinkV2MessageRaw::new();
+        let cl = MavMessage::COMMAND_LONG(mavlink::dialects::common::COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            target_component: 1,
+            param1: 1.0,
+            ..Default::default()
+        });
+        raw.serialize_message(hdr(), &cl);
+        let hl = raw.header().len();
+        let plen = raw.payload_length() as usize;
+        let b = raw.as_mut_slice();
+        b[1 + hl + 28..1 + hl + 30].copy_from_slice(&31337u16.to_le_bytes());
+        let crc = mavlink::calculate_crc(&b[1..1 + hl + plen], MavMessage::extra_crc(76));
+        b[1 + hl + plen..1 + hl + plen + 2].copy_from_slice(&crc.to_le_bytes());
+        let bytes = b[..1 + hl + plen + 2].to_vec();
+        let d = decode(&bytes);
+        assert_eq!(d.unknown_commands.len(), 1);
+        assert_eq!(d.unknown_commands[0].command, 31337);
+        assert_eq!(d.unknown_commands[0].target_system, 1);
+        // The raw ACK decodes as a CRC-valid frame carrying the id.
+        let ack = encode_ack_raw(hdr(), 31337, MavResult::MAV_RESULT_UNSUPPORTED, (255, 190));
+        let back = decode(&ack);
+        assert_eq!(back.dropped_bytes, 0);
+        assert_eq!(back.frames.len() + back.bad_frames, 1);
+    }
+}

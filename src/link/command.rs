@@ -1,0 +1,285 @@
+//! COMMAND_LONG / COMMAND_INT: every command is answered at once with a
+//! COMMAND_ACK (same command id, addressed to the requester), then any
+//! message it asked for. NaN parameters mean "unset". Refusals are DENIED
+//! with a STATUSTEXT giving the reason; unimplemented commands UNSUPPORTED.
+//!
+//! Implemented: 400 arm/disarm (21196 = force), 22 takeoff (p7 AMSL with the
+//! PX4 personality, relative with `--autopilot generic`; NaN →
+//! `MIS_TAKEOFF_ALT`), 21 land, 20 RTL, 176 set mode (PX4 main/sub), 192
+//! reposition (frames 0/5 AMSL, 3/6 relative to home), 178 change speed,
+//! 300 mission start, 511 message interval, 512 request message, 520
+//! autopilot capabilities.
+
+use mavlink::dialects::common::{
+    MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity, COMMAND_ACK_DATA,
+    COMMAND_INT_DATA, COMMAND_LONG_DATA,
+};
+use nalgebra::Vector3;
+
+use super::frames::{yaw_ned_to_enu, Geo};
+use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
+use crate::flight::{Command, Denied, FlightMode};
+
+/// Magic number of param2 that forces arming/disarming (MAVLink spec).
+pub const FORCE_MAGIC: f32 = 21196.0;
+
+/// Parameters of a command, unified over COMMAND_LONG and COMMAND_INT.
+#[derive(Debug, Clone, Copy)]
+struct Args {
+    p1: f32,
+    p2: f32,
+    p3: f32,
+    p4: f32,
+    /// Latitude / longitude in degrees (`None` = unset).
+    lat: Option<f64>,
+    lon: Option<f64>,
+    /// param7 / z.
+    z: f32,
+    /// Frame of lat/lon/z (COMMAND_LONG: AMSL, as PX4 assumes).
+    frame: MavFrame,
+}
+
+fn set(v: f32) -> Option<f32> {
+    v.is_finite().then_some(v)
+}
+
+/// What a command produced.
+enum Reply {
+    Done(MavResult),
+    Denied(String),
+    /// Accepted, then these messages.
+    With(Vec<MavMessage>),
+}
+
+pub fn handle_command_long(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &COMMAND_LONG_DATA) {
+    let deg = |v: f32| set(v).map(|x| x as f64);
+    let a = Args {
+        p1: m.param1,
+        p2: m.param2,
+        p3: m.param3,
+        p4: m.param4,
+        lat: deg(m.param5),
+        lon: deg(m.param6),
+        z: m.param7,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+    };
+    let r = run(link, ctx, m.command, &a);
+    finish(link, ctx, s, m.command, r);
+}
+
+pub fn handle_command_int(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &COMMAND_INT_DATA) {
+    // INT32_MAX marks an unset coordinate; (0, 0) is treated the same, as
+    // PX4 does, since nobody flies to Null Island on purpose.
+    let unset = m.x == i32::MAX || m.y == i32::MAX || (m.x == 0 && m.y == 0);
+    let a = Args {
+        p1: m.param1,
+        p2: m.param2,
+        p3: m.param3,
+        p4: m.param4,
+        lat: (!unset).then_some(m.x as f64 * 1e-7),
+        lon: (!unset).then_some(m.y as f64 * 1e-7),
+        z: m.z,
+        frame: m.frame,
+    };
+    let r = run(link, ctx, m.command, &a);
+    finish(link, ctx, s, m.command, r);
+}
+
+fn ack_msg(s: &Sender, command: MavCmd, result: MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system: s.sysid,
+        target_component: s.compid,
+    })
+}
+
+fn finish(link: &mut Link, ctx: &mut Ctx, s: &Sender, cmd: MavCmd, r: Reply) {
+    match r {
+        Reply::Done(res) => ctx.reply(s, ack_msg(s, cmd, res)),
+        Reply::Denied(why) => {
+            tracing::info!("{cmd:?} denied: {why}");
+            ctx.reply(s, ack_msg(s, cmd, MavResult::MAV_RESULT_DENIED));
+            link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &why);
+        }
+        Reply::With(msgs) => {
+            ctx.reply(s, ack_msg(s, cmd, MavResult::MAV_RESULT_ACCEPTED));
+            for m in msgs {
+                ctx.reply(s, m);
+            }
+        }
+    }
+}
+
+/// UNSUPPORTED for a command id the dialect does not even know.
+pub fn ack_unknown(ctx: &mut Ctx, s: &Sender, command: u16) {
+    tracing::debug!("unknown command {command} from {}:{}", s.sysid, s.compid);
+    ctx.out.push(Out {
+        to: Dest::Peer(s.peer),
+        msg: OutMsg::UnknownCommandAck {
+            command,
+            target: (s.sysid, s.compid),
+        },
+    });
+}
+
+fn deny(r: Result<(), Denied>) -> Reply {
+    match r {
+        Ok(()) => Reply::Done(MavResult::MAV_RESULT_ACCEPTED),
+        Err(Denied(why)) => Reply::Denied(why),
+    }
+}
+
+fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
+    let v = &mut *ctx.vehicle;
+    match cmd {
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+            let force = a.p2 == FORCE_MAGIC;
+            if a.p1 == 1.0 {
+                deny(v.command(Command::Arm { force }, true))
+            } else if a.p1 == 0.0 {
+                deny(v.command(Command::Disarm { force }, true))
+            } else {
+                Reply::Denied(format!("arm/disarm denied: param1 {} is not 0 or 1", a.p1))
+            }
+        }
+        MavCmd::MAV_CMD_NAV_TAKEOFF => {
+            let alt_rel = set(a.z).map(|z| match link.ident.autopilot {
+                Autopilot::Px4 => z as f64 - home_amsl(link, ctx),
+                Autopilot::Generic => z as f64,
+            });
+            let v = &mut *ctx.vehicle;
+            match v.command(Command::Takeoff { alt_rel }, true) {
+                Err(Denied(why))
+                    if why.contains("out of range") && link.ident.autopilot == Autopilot::Px4 =>
+                {
+                    Reply::Denied(format!("{why} (param7 is AMSL)"))
+                }
+                r => deny(r),
+            }
+        }
+        MavCmd::MAV_CMD_NAV_LAND => deny(v.command(Command::Land, true)),
+        MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => deny(v.command(Command::ReturnToLaunch, true)),
+        MavCmd::MAV_CMD_MISSION_START => {
+            deny(v.command(Command::SetMode(FlightMode::Mission), true))
+        }
+        MavCmd::MAV_CMD_DO_SET_MODE => {
+            let base = a.p1 as u32;
+            if base & MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as u32 == 0 {
+                return Reply::Denied("mode denied: only PX4 custom modes are supported".into());
+            }
+            let (main, sub) = (a.p2 as u8, if a.p3.is_finite() { a.p3 as u8 } else { 0 });
+            match identity::mode_from_px4(main, sub) {
+                Some(m) => deny(v.command(Command::SetMode(m), true)),
+                None => Reply::Denied(format!("mode denied: mode {main}/{sub} not supported")),
+            }
+        }
+        MavCmd::MAV_CMD_DO_REPOSITION => reposition(link, ctx, a),
+        MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
+            let kind = a.p1;
+            if !(kind == 0.0 || kind == 1.0 || kind.is_nan()) {
+                return Reply::Done(MavResult::MAV_RESULT_UNSUPPORTED);
+            }
+            if a.p2 == -2.0 {
+                return Reply::Done(MavResult::MAV_RESULT_ACCEPTED);
+            }
+            let speed = set(a.p2).filter(|s| *s != -1.0).map(|s| s as f64);
+            deny(v.command(Command::SetSpeed(speed), true))
+        }
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+            let id = a.p1;
+            if !(id.is_finite() && id >= 0.0) {
+                return Reply::Denied("message interval denied: bad message id".into());
+            }
+            match link.streams.set_interval(id as u32, a.p2, ctx.now) {
+                Ok(()) => Reply::Done(MavResult::MAV_RESULT_ACCEPTED),
+                Err(e) => Reply::Denied(format!("message interval denied: {e}")),
+            }
+        }
+        MavCmd::MAV_CMD_REQUEST_MESSAGE => request_message(link, ctx, a),
+        MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+            Reply::With(vec![identity::autopilot_version(link)])
+        }
+        _ => Reply::Done(MavResult::MAV_RESULT_UNSUPPORTED),
+    }
+}
+
+/// Home altitude AMSL, m.
+fn home_amsl(link: &Link, ctx: &Ctx) -> f64 {
+    link.ltp.origin.alt_m + ctx.vehicle.commander.home().z
+}
+
+fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
+    if !(a.p1.is_finite() && a.p1 >= 0.0) {
+        return Reply::Done(MavResult::MAV_RESULT_DENIED);
+    }
+    let id = a.p1 as u32;
+    match id {
+        148 => Reply::With(vec![identity::autopilot_version(link)]),
+        435 => {
+            // param2: 0 = all modes, else the one 1-based index.
+            let idx = if a.p2.is_finite() { a.p2 as usize } else { 0 };
+            let msgs: Vec<_> = if idx == 0 {
+                (1..=FlightMode::ALL.len())
+                    .filter_map(identity::available_mode)
+                    .collect()
+            } else {
+                identity::available_mode(idx).into_iter().collect()
+            };
+            if msgs.is_empty() {
+                Reply::Done(MavResult::MAV_RESULT_DENIED)
+            } else {
+                Reply::With(msgs)
+            }
+        }
+        _ => match streams::build(link, ctx.vehicle, id) {
+            Some(m) => Reply::With(vec![m]),
+            // Answer at once: QGC stalls its connect sequence for 3 s per
+            // unanswered request (COMPONENT_METADATA and friends).
+            None => Reply::Done(MavResult::MAV_RESULT_UNSUPPORTED),
+        },
+    }
+}
+
+fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
+    let target = ctx.vehicle.commander.target();
+    let relative = matches!(
+        a.frame,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+    );
+    let absolute = matches!(
+        a.frame,
+        MavFrame::MAV_FRAME_GLOBAL | MavFrame::MAV_FRAME_GLOBAL_INT
+    );
+    if !(relative || absolute) {
+        return Reply::Done(MavResult::MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME);
+    }
+    let home_amsl = home_amsl(link, ctx);
+    let cur_geo = link.ltp.to_geo(&target);
+    let pos = match (a.lat, a.lon, set(a.z)) {
+        (None, None, None) => None,
+        (lat, lon, z) => {
+            let alt_amsl = match z {
+                Some(z) if relative => home_amsl + z as f64,
+                Some(z) => z as f64,
+                None => cur_geo.alt_m,
+            };
+            let g = Geo {
+                lat_deg: lat.unwrap_or(cur_geo.lat_deg),
+                lon_deg: lon.unwrap_or(cur_geo.lon_deg),
+                alt_m: alt_amsl,
+            };
+            let p: Vector3<f64> = link.ltp.to_enu(&g);
+            Some(p)
+        }
+    };
+    let yaw = set(a.p4).map(|y| yaw_ned_to_enu(y as f64));
+    let speed = set(a.p1).filter(|s| *s > 0.0).map(|s| s as f64);
+    let _ = (a.p2, a.p3);
+    deny(ctx.vehicle.command(Command::Goto { pos, yaw, speed }, true))
+}

@@ -1,0 +1,403 @@
+//! MAVLink v2 link: translates between UDP datagrams and the flight stack.
+//!
+//! The link only translates. [`Link`] holds the protocol state (identity,
+//! stream rates, counters) and turns each datagram into calls on
+//! [`Vehicle`](crate::flight::Vehicle) plus a list of [`Out`] messages; the
+//! daemon owns the sockets and sends them. Files per protocol, as PX4's
+//! mavlink module: [`receiver`] (one `handle_<message>` per message),
+//! [`command`], [`params`], [`streams`], [`identity`] (heartbeat, modes,
+//! version), [`mission`] (placeholder until the mission server lands),
+//! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
+//! table), [`frames`] (ENU/FLU ↔ NED/FRD, local tangent plane).
+//!
+//! Clocks: HEARTBEAT (1 Hz), stream schedules and peer expiry run on the
+//! wall clock (`Instant` passed in by the daemon); message contents and
+//! `time_boot_ms` come from the simulation clock.
+
+// The clients we serve still send messages common.xml marks superseded
+// (SET_MODE from QGC, PING from MAVSDK, REQUEST_AUTOPILOT_CAPABILITIES,
+// the *_INT frames): the link must speak them.
+#![allow(deprecated)]
+
+pub mod codec;
+pub mod command;
+pub mod frames;
+pub mod identity;
+pub mod mission;
+pub mod params;
+pub mod peers;
+pub mod receiver;
+pub mod streams;
+
+use std::net::SocketAddr;
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::{MavMessage, MavSeverity, STATUSTEXT_DATA};
+
+use crate::flight::{Severity, Vehicle};
+pub use frames::{Geo, Ltp};
+pub use identity::{Autopilot, Identity};
+
+/// Why a link could not be configured.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkError {
+    #[error("link '{0}': expected udpin:HOST:PORT or udpout:HOST:PORT")]
+    BadUrl(String),
+    #[error("link '{url}': bad address: {why}")]
+    BadAddress { url: String, why: String },
+}
+
+/// Direction of a UDP link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkMode {
+    /// Bind `addr`; talk to whoever sends.
+    UdpIn,
+    /// Send first to `addr` (from `local`, or an ephemeral port); also talk
+    /// to anyone else who sends to the local port.
+    UdpOut,
+}
+
+/// A `--link` URL.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkUrl {
+    pub mode: LinkMode,
+    pub addr: SocketAddr,
+    /// Local port to bind for `udpout` (PX4's 18570 / 14580); `None` = ephemeral.
+    pub local: Option<SocketAddr>,
+}
+
+impl FromStr for LinkUrl {
+    type Err = LinkError;
+    fn from_str(s: &str) -> Result<Self, LinkError> {
+        let (mode, rest) = if let Some(r) = s.strip_prefix("udpin:") {
+            (LinkMode::UdpIn, r)
+        } else if let Some(r) = s.strip_prefix("udpout:") {
+            (LinkMode::UdpOut, r)
+        } else {
+            return Err(LinkError::BadUrl(s.to_string()));
+        };
+        let rest = rest.trim_start_matches("//");
+        let addr: SocketAddr =
+            rest.parse()
+                .map_err(|e: std::net::AddrParseError| LinkError::BadAddress {
+                    url: s.to_string(),
+                    why: e.to_string(),
+                })?;
+        Ok(Self {
+            mode,
+            addr,
+            local: None,
+        })
+    }
+}
+
+impl std::fmt::Display for LinkUrl {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let m = match self.mode {
+            LinkMode::UdpIn => "udpin",
+            LinkMode::UdpOut => "udpout",
+        };
+        write!(f, "{m}:{}", self.addr)
+    }
+}
+
+/// PX4 SITL's default links for `--instance n`: GCS to 14550 from 18570+n,
+/// API/offboard to 14540+n from 14580+n.
+pub fn default_links(instance: u16) -> Vec<LinkUrl> {
+    let lo = |p: u16| SocketAddr::from(([127, 0, 0, 1], p));
+    let any = |p: u16| SocketAddr::from(([0, 0, 0, 0], p));
+    vec![
+        LinkUrl {
+            mode: LinkMode::UdpOut,
+            addr: lo(14550),
+            local: Some(any(18570 + instance)),
+        },
+        LinkUrl {
+            mode: LinkMode::UdpOut,
+            addr: lo(14540 + instance),
+            local: Some(any(14580 + instance)),
+        },
+    ]
+}
+
+/// A peer on one of the daemon's sockets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PeerId {
+    /// Index of the socket (link) the peer talks to.
+    pub link: usize,
+    pub addr: SocketAddr,
+}
+
+/// Where an outgoing message goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    /// Every known peer on every link.
+    All,
+    /// One peer, on the socket it talked to.
+    Peer(PeerId),
+}
+
+/// An outgoing message.
+#[derive(Debug, Clone)]
+pub struct Out {
+    pub to: Dest,
+    pub msg: OutMsg,
+}
+
+/// What goes out: a dialect message, or the one thing the typed API cannot
+/// express, an ACK for a command id outside the dialect.
+#[derive(Debug, Clone)]
+// Nearly every message is a `Mav`; boxing it would cost an allocation each.
+#[allow(clippy::large_enum_variant)]
+pub enum OutMsg {
+    Mav(MavMessage),
+    UnknownCommandAck { command: u16, target: (u8, u8) },
+}
+
+impl Out {
+    /// MAVLink 2 bytes of this message with our identity and `seq`.
+    pub fn encode(&self, ident: &Identity, seq: u8) -> Vec<u8> {
+        let h = mavlink::MavHeader {
+            system_id: ident.sysid as u32,
+            component_id: ident.compid,
+            sequence: seq,
+        };
+        match &self.msg {
+            OutMsg::Mav(m) => codec::encode(h, m),
+            OutMsg::UnknownCommandAck { command, target } => codec::encode_ack_raw(
+                h,
+                *command,
+                mavlink::dialects::common::MavResult::MAV_RESULT_UNSUPPORTED,
+                *target,
+            ),
+        }
+    }
+
+    /// The dialect message, if it is one.
+    pub fn mav(&self) -> Option<&MavMessage> {
+        match &self.msg {
+            OutMsg::Mav(m) => Some(m),
+            OutMsg::UnknownCommandAck { .. } => None,
+        }
+    }
+}
+
+/// Who sent the message being handled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sender {
+    pub peer: PeerId,
+    pub sysid: u8,
+    pub compid: u8,
+}
+
+/// Counters shown in SYS_STATUS and the log.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    pub datagrams: u64,
+    pub frames: u64,
+    /// Bytes that were not part of a CRC-valid frame of the dialect.
+    pub dropped_bytes: u64,
+    /// CRC-valid frames whose payload did not decode (bad enum values).
+    pub bad_frames: u64,
+    pub sent: u64,
+    pub send_errors: u64,
+}
+
+/// Per-call context of a handler.
+pub struct Ctx<'a> {
+    pub vehicle: &'a mut Vehicle,
+    pub out: &'a mut Vec<Out>,
+    /// Wall clock.
+    pub now: Instant,
+}
+
+impl Ctx<'_> {
+    pub fn send(&mut self, to: Dest, msg: MavMessage) {
+        self.out.push(Out {
+            to,
+            msg: OutMsg::Mav(msg),
+        });
+    }
+
+    pub fn reply(&mut self, s: &Sender, msg: MavMessage) {
+        self.send(Dest::Peer(s.peer), msg);
+    }
+}
+
+/// Protocol state of the daemon's MAVLink side.
+pub struct Link {
+    pub ident: Identity,
+    pub ltp: Ltp,
+    pub streams: streams::Streams,
+    pub mission: mission::MissionServer,
+    pub stats: LinkStats,
+    next_heartbeat: Instant,
+    last_gcs_heartbeat: Option<Instant>,
+    last_mode: Option<(u32, bool)>,
+    statustext_id: u16,
+    started: Instant,
+}
+
+/// Longest STATUSTEXT chunk, bytes.
+const STATUSTEXT_LEN: usize = 50;
+
+impl Link {
+    pub fn new(ident: Identity, home: Geo, now: Instant) -> Self {
+        Self {
+            ident,
+            ltp: Ltp::new(home),
+            streams: streams::Streams::new(now),
+            mission: mission::MissionServer::default(),
+            stats: LinkStats::default(),
+            next_heartbeat: now,
+            last_gcs_heartbeat: None,
+            last_mode: None,
+            statustext_id: 0,
+            started: now,
+        }
+    }
+
+    /// Decodes one datagram from `peer` and handles every frame in it.
+    pub fn handle_datagram(&mut self, ctx: &mut Ctx, peer: PeerId, bytes: &[u8]) {
+        self.stats.datagrams += 1;
+        let d = codec::decode(bytes);
+        self.stats.dropped_bytes += d.dropped_bytes as u64;
+        self.stats.bad_frames += d.bad_frames as u64;
+        for unk in d.unknown_commands {
+            if unk.target_system == 0 || unk.target_system == self.ident.sysid {
+                let s = Sender {
+                    peer,
+                    sysid: unk.sysid,
+                    compid: unk.compid,
+                };
+                command::ack_unknown(ctx, &s, unk.command);
+            }
+        }
+        for (hdr, msg) in d.frames {
+            self.stats.frames += 1;
+            let Ok(sysid) = u8::try_from(hdr.system_id) else {
+                continue;
+            };
+            let s = Sender {
+                peer,
+                sysid,
+                compid: hdr.component_id,
+            };
+            receiver::dispatch(self, ctx, &s, &msg);
+        }
+    }
+
+    /// Records a GCS heartbeat (for the link-loss failsafe).
+    pub fn gcs_heard(&mut self, now: Instant) {
+        self.last_gcs_heartbeat = Some(now);
+    }
+
+    /// False once a GCS that was heard has been silent for `COM_DL_LOSS_T`.
+    pub fn gcs_link_ok(&self, now: Instant, loss_s: f64) -> bool {
+        match self.last_gcs_heartbeat {
+            None => true,
+            Some(t) => now.duration_since(t) < Duration::from_secs_f64(loss_s),
+        }
+    }
+
+    /// Periodic work on the wall clock: heartbeat, streams, commander events
+    /// as STATUSTEXT, CURRENT_MODE on change. Returns the next instant at
+    /// which something is due.
+    pub fn tick(&mut self, ctx: &mut Ctx) -> Instant {
+        for e in ctx.vehicle.commander.take_events() {
+            let sev = match e.severity {
+                Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
+                Severity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+                Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+                Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+            };
+            tracing::info!("statustext: {}", e.text);
+            self.statustext(ctx, sev, &e.text);
+        }
+        if ctx.now >= self.next_heartbeat {
+            ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle));
+            // Keep the 1 Hz grid but never burst after a stall.
+            self.next_heartbeat += Duration::from_secs(1);
+            if self.next_heartbeat <= ctx.now {
+                self.next_heartbeat = ctx.now + Duration::from_secs(1);
+            }
+        }
+        let mode = (
+            identity::px4_custom_mode(ctx.vehicle.commander.mode()),
+            ctx.vehicle.commander.armed(),
+        );
+        if self.last_mode != Some(mode) {
+            if self.last_mode.is_some() {
+                // A mode or arming change: tell clients now, not at the next 1 Hz beat.
+                ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle));
+                ctx.send(Dest::All, identity::current_mode(ctx.vehicle));
+            }
+            self.last_mode = Some(mode);
+        }
+        let now = ctx.now;
+        for id in self.streams.due(now) {
+            if let Some(m) = streams::build(self, ctx.vehicle, id) {
+                ctx.send(Dest::All, m);
+            }
+        }
+        self.streams.next_due().min(self.next_heartbeat)
+    }
+
+    /// Sends a STATUSTEXT to everyone, chunked when longer than 50 bytes.
+    pub fn statustext(&mut self, ctx: &mut Ctx, severity: MavSeverity, text: &str) {
+        let bytes = text.as_bytes();
+        if bytes.len() <= STATUSTEXT_LEN {
+            ctx.send(
+                Dest::All,
+                MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                    severity,
+                    text: text.into(),
+                    id: 0,
+                    chunk_seq: 0,
+                }),
+            );
+            return;
+        }
+        self.statustext_id = self.statustext_id.wrapping_add(1).max(1);
+        for (k, chunk) in bytes.chunks(STATUSTEXT_LEN).enumerate() {
+            let mut buf = [0u8; STATUSTEXT_LEN];
+            buf[..chunk.len()].copy_from_slice(chunk);
+            ctx.send(
+                Dest::All,
+                MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                    severity,
+                    text: buf.into(),
+                    id: self.statustext_id,
+                    chunk_seq: k as u8,
+                }),
+            );
+        }
+    }
+
+    /// Wall time since the link started, ms (for TIMESYNC-free clients).
+    pub fn uptime_ms(&self, now: Instant) -> u64 {
+        now.duration_since(self.started).as_millis() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls_parse() {
+        let u: LinkUrl = "udpin:127.0.0.1:0".parse().unwrap();
+        assert_eq!(u.mode, LinkMode::UdpIn);
+        let u: LinkUrl = "udpout://10.0.0.2:14550".parse().unwrap();
+        assert_eq!(u.mode, LinkMode::UdpOut);
+        assert_eq!(u.addr.port(), 14550);
+        assert!("tcp:1.2.3.4:5".parse::<LinkUrl>().is_err());
+        assert!("udpin:nohost".parse::<LinkUrl>().is_err());
+        let d = default_links(2);
+        assert_eq!(d[0].addr.port(), 14550);
+        assert_eq!(d[0].local.unwrap().port(), 18572);
+        assert_eq!(d[1].addr.port(), 14542);
+        assert_eq!(d[1].local.unwrap().port(), 14582);
+    }
+}

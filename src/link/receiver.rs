@@ -1,0 +1,130 @@
+//! Incoming messages: one `handle_<message>` per message type. Messages
+//! addressed to another system, or to a component other than 0 (broadcast)
+//! or 1 (the autopilot), are ignored, as are our own echoes.
+
+use mavlink::dialects::common::{
+    MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType, COMMAND_ACK_DATA,
+    HEARTBEAT_DATA, PING_DATA, SET_MODE_DATA, TIMESYNC_DATA,
+};
+use mavlink::Message;
+
+use super::{command, identity, mission, params, Ctx, Link, Sender};
+use crate::flight::{Command, Denied};
+
+/// True when `m` is meant for us.
+fn for_us(link: &Link, m: &MavMessage) -> bool {
+    let sys_ok = m
+        .target_system_id()
+        .is_none_or(|t| t == 0 || t == link.ident.sysid);
+    let comp_ok = m
+        .target_component_id()
+        .is_none_or(|t| t == 0 || t == link.ident.compid);
+    sys_ok && comp_ok
+}
+
+pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
+    if s.sysid == link.ident.sysid && s.compid == link.ident.compid {
+        return;
+    }
+    if !for_us(link, m) {
+        return;
+    }
+    match m {
+        MavMessage::HEARTBEAT(d) => handle_heartbeat(link, ctx, s, d),
+        MavMessage::COMMAND_LONG(d) => command::handle_command_long(link, ctx, s, d),
+        MavMessage::COMMAND_INT(d) => command::handle_command_int(link, ctx, s, d),
+        MavMessage::SET_MODE(d) => handle_set_mode(link, ctx, s, d),
+        MavMessage::PARAM_REQUEST_LIST(d) => params::handle_param_request_list(link, ctx, s, d),
+        MavMessage::PARAM_REQUEST_READ(d) => params::handle_param_request_read(link, ctx, s, d),
+        MavMessage::PARAM_SET(d) => params::handle_param_set(link, ctx, s, d),
+        MavMessage::MISSION_REQUEST_LIST(d) => {
+            mission::handle_mission_request_list(link, ctx, s, d)
+        }
+        MavMessage::MISSION_COUNT(d) => mission::handle_mission_count(link, ctx, s, d),
+        MavMessage::MISSION_CLEAR_ALL(d) => mission::handle_mission_clear_all(link, ctx, s, d),
+        MavMessage::PING(d) => handle_ping(link, ctx, s, d),
+        MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
+        _ => {}
+    }
+}
+
+pub fn handle_heartbeat(link: &mut Link, ctx: &mut Ctx, _s: &Sender, m: &HEARTBEAT_DATA) {
+    // Ground stations (QGC, MAVSDK, pymavlink's default) heartbeat as GCS;
+    // only they count for the link-loss failsafe.
+    if m.mavtype == MavType::MAV_TYPE_GCS {
+        link.gcs_heard(ctx.now);
+    }
+}
+
+pub fn handle_set_mode(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &SET_MODE_DATA) {
+    let result = if !m
+        .base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    {
+        Err(Denied(
+            "mode denied: only PX4 custom modes are supported".into(),
+        ))
+    } else {
+        match identity::mode_from_custom(m.custom_mode) {
+            Some(mode) => ctx.vehicle.command(Command::SetMode(mode), true),
+            None => Err(Denied(format!(
+                "mode denied: custom mode {:#x} not supported",
+                m.custom_mode
+            ))),
+        }
+    };
+    // PX4 turns SET_MODE into DO_SET_MODE and acknowledges that; clients
+    // that do not expect an ACK ignore it, and the next HEARTBEAT shows the mode.
+    let res = match &result {
+        Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+        Err(_) => MavResult::MAV_RESULT_DENIED,
+    };
+    ctx.reply(
+        s,
+        MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            result: res,
+            progress: 0,
+            result_param2: 0,
+            target_system: s.sysid,
+            target_component: s.compid,
+        }),
+    );
+    if let Err(Denied(why)) = result {
+        link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &why);
+    }
+}
+
+pub fn handle_ping(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PING_DATA) {
+    // A request has target 0/0; anything else is a reply to someone.
+    if m.target_system != 0 || m.target_component != 0 {
+        return;
+    }
+    let _ = link;
+    ctx.reply(
+        s,
+        MavMessage::PING(PING_DATA {
+            time_usec: m.time_usec,
+            seq: m.seq,
+            target_system: s.sysid,
+            target_component: s.compid,
+        }),
+    );
+}
+
+pub fn handle_timesync(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &TIMESYNC_DATA) {
+    // tc1 = 0 marks a request; answer with our clock in ns.
+    if m.tc1 != 0 {
+        return;
+    }
+    let now_ns = (link.uptime_ms(ctx.now) as i64).saturating_mul(1_000_000);
+    ctx.reply(
+        s,
+        MavMessage::TIMESYNC(TIMESYNC_DATA {
+            tc1: now_ns,
+            ts1: m.ts1,
+            target_system: s.sysid,
+            target_component: s.compid,
+        }),
+    );
+}

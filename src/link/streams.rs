@@ -1,0 +1,460 @@
+//! Telemetry streams: which messages go out, how often, and how each one is
+//! built from the vehicle. Schedules run on the wall clock, so a client sees
+//! PX4-like rates at any `--speed`; contents are the latest simulation state
+//! (measured state, as an autopilot's estimator would report it).
+//!
+//! Default rates (Hz; PX4 NORMAL profile, position and attitude raised as PX4
+//! SITL does): SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 20,
+//! ATTITUDE_QUATERNION 10, LOCAL_POSITION_NED 10, GLOBAL_POSITION_INT 10,
+//! GPS_RAW_INT 5, VFR_HUD 4, HOME_POSITION 0.5 (QGC never asks for it),
+//! BATTERY_STATUS 0.5, ACTUATOR_OUTPUT_STATUS 10 (rotor speeds in rad/s),
+//! SERVO_OUTPUT_RAW off, POSITION_TARGET_LOCAL_NED 10, MISSION_CURRENT 1,
+//! CURRENT_MODE 0.5, DEBUG_VECT "DIST_EST" 10 (the SMDO disturbance
+//! estimate). SET_MESSAGE_INTERVAL changes any of them (0 µs = default,
+//! −1 = off); REQUEST_MESSAGE sends any of them once.
+
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::*;
+
+use super::frames::{
+    enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned, Geo,
+};
+use super::{identity, Link};
+use crate::flight::{LandedState, Vehicle};
+
+/// Message ids of the streamable messages with their default rates, Hz.
+pub const DEFAULT_RATES: &[(u32, f64)] = &[
+    (1, 1.0),    // SYS_STATUS
+    (245, 1.0),  // EXTENDED_SYS_STATE
+    (30, 20.0),  // ATTITUDE
+    (31, 10.0),  // ATTITUDE_QUATERNION
+    (32, 10.0),  // LOCAL_POSITION_NED
+    (33, 10.0),  // GLOBAL_POSITION_INT
+    (24, 5.0),   // GPS_RAW_INT
+    (74, 4.0),   // VFR_HUD
+    (242, 0.5),  // HOME_POSITION
+    (147, 0.5),  // BATTERY_STATUS
+    (375, 10.0), // ACTUATOR_OUTPUT_STATUS
+    (36, 0.0),   // SERVO_OUTPUT_RAW
+    (85, 10.0),  // POSITION_TARGET_LOCAL_NED
+    (42, 1.0),   // MISSION_CURRENT
+    (436, 0.5),  // CURRENT_MODE
+    (250, 10.0), // DEBUG_VECT DIST_EST
+];
+
+/// Name of the DEBUG_VECT carrying the SMDO disturbance estimate (NED, m/s²).
+pub const DIST_EST_NAME: &str = "DIST_EST";
+
+/// Fastest accepted stream interval (a 1 kHz stream would only flood the link).
+const MIN_INTERVAL: Duration = Duration::from_millis(5);
+
+#[derive(Debug, Clone, Copy)]
+struct Stream {
+    id: u32,
+    default: Option<Duration>,
+    interval: Option<Duration>,
+    next: Instant,
+}
+
+/// Why an interval request was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IntervalError {
+    #[error("message {0} is not streamed")]
+    NotStreamable(u32),
+    #[error("interval {0} us is invalid")]
+    Invalid(f32),
+}
+
+fn period(hz: f64) -> Option<Duration> {
+    (hz > 0.0).then(|| Duration::from_secs_f64(1.0 / hz))
+}
+
+/// The stream table (one for all peers).
+#[derive(Debug, Clone)]
+pub struct Streams {
+    list: Vec<Stream>,
+}
+
+impl Streams {
+    pub fn new(now: Instant) -> Self {
+        Self {
+            list: DEFAULT_RATES
+                .iter()
+                .map(|(id, hz)| Stream {
+                    id: *id,
+                    default: period(*hz),
+                    interval: period(*hz),
+                    next: now,
+                })
+                .collect(),
+        }
+    }
+
+    pub fn is_streamable(id: u32) -> bool {
+        DEFAULT_RATES.iter().any(|(i, _)| *i == id)
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL semantics: µs > 0, 0 = default, −1 = off.
+    pub fn set_interval(&mut self, id: u32, us: f32, now: Instant) -> Result<(), IntervalError> {
+        let s = self
+            .list
+            .iter_mut()
+            .find(|s| s.id == id)
+            .ok_or(IntervalError::NotStreamable(id))?;
+        s.interval = if us == 0.0 {
+            s.default
+        } else if us == -1.0 {
+            None
+        } else if us.is_finite() && us > 0.0 {
+            Some(Duration::from_secs_f64(us as f64 * 1e-6).max(MIN_INTERVAL))
+        } else {
+            return Err(IntervalError::Invalid(us));
+        };
+        s.next = now;
+        Ok(())
+    }
+
+    /// Current interval of `id` (`None` = off or unknown).
+    pub fn interval(&self, id: u32) -> Option<Duration> {
+        self.list
+            .iter()
+            .find(|s| s.id == id)
+            .and_then(|s| s.interval)
+    }
+
+    /// Ids due at `now`; their next send time moves on by one interval
+    /// (re-based when late, so a stall never causes a burst).
+    pub fn due(&mut self, now: Instant) -> Vec<u32> {
+        let mut ids = Vec::new();
+        for s in self.list.iter_mut() {
+            let Some(iv) = s.interval else { continue };
+            if now >= s.next {
+                ids.push(s.id);
+                s.next += iv;
+                if s.next <= now {
+                    s.next = now + iv;
+                }
+            }
+        }
+        ids
+    }
+
+    /// Earliest next send time of any active stream.
+    pub fn next_due(&self) -> Instant {
+        self.list
+            .iter()
+            .filter(|s| s.interval.is_some())
+            .map(|s| s.next)
+            .min()
+            .unwrap_or_else(|| Instant::now() + Duration::from_secs(1))
+    }
+}
+
+fn time_boot_ms(v: &Vehicle) -> u32 {
+    (v.sim.time_us() / 1000) as u32
+}
+
+/// Sensors every SYS_STATUS reports as present, enabled and healthy.
+fn sensors() -> MavSysStatusSensor {
+    MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        | MavSysStatusSensor::MAV_SYS_STATUS_AHRS
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY
+}
+
+/// Nominal pack voltage reported (4S LiPo, full), mV; the battery is not simulated.
+const BATTERY_MV: u16 = 16_800;
+
+/// Geodetic position and height above home of the measured state.
+fn global(link: &Link, v: &Vehicle) -> (Geo, f64) {
+    let m = v.measured();
+    let g = link.ltp.to_geo(&m.pos_enu);
+    (g, m.pos_enu.z - v.commander.home().z)
+}
+
+fn deg_e7(d: f64) -> i32 {
+    (d * 1e7).round() as i32
+}
+
+fn cdeg_heading(yaw_ned: f64) -> u16 {
+    let d = yaw_ned.to_degrees().rem_euclid(360.0);
+    ((d * 100.0).round() as u32 % 36_000) as u16
+}
+
+fn cm_s(v: f64) -> i16 {
+    (v * 100.0).round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
+}
+
+/// Builds message `id` from the vehicle now; `None` if it is not buildable
+/// (or, for POSITION_TARGET_LOCAL_NED, while there is no setpoint).
+pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
+    let m = v.measured();
+    let t_ms = time_boot_ms(v);
+    Some(match id {
+        0 => identity::heartbeat(link, v),
+        1 => {
+            let mut health = sensors();
+            let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+            if v.commander.armed() || v.prearm().is_ok() {
+                health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+            }
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_present: present,
+                onboard_control_sensors_enabled: present,
+                onboard_control_sensors_health: health,
+                load: 0,
+                voltage_battery: BATTERY_MV,
+                current_battery: -1,
+                drop_rate_comm: 0,
+                errors_comm: link.stats.bad_frames.min(u16::MAX as u64) as u16,
+                errors_count1: link.stats.dropped_bytes.min(u16::MAX as u64) as u16,
+                errors_count2: 0,
+                errors_count3: 0,
+                errors_count4: 0,
+                battery_remaining: 100,
+                onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+            })
+        }
+        245 => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: match v.commander.landed_state() {
+                LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+                LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
+            },
+        }),
+        30 => {
+            let e = euler_enu_to_ned(&m.euler);
+            let w = rates_flu_to_frd(&m.omega_flu);
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: t_ms,
+                roll: e.x as f32,
+                pitch: e.y as f32,
+                yaw: e.z as f32,
+                rollspeed: w.x as f32,
+                pitchspeed: w.y as f32,
+                yawspeed: w.z as f32,
+            })
+        }
+        31 => {
+            let q = quat_ned_frd(&m.euler);
+            let w = rates_flu_to_frd(&m.omega_flu);
+            MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+                time_boot_ms: t_ms,
+                q1: q[0] as f32,
+                q2: q[1] as f32,
+                q3: q[2] as f32,
+                q4: q[3] as f32,
+                rollspeed: w.x as f32,
+                pitchspeed: w.y as f32,
+                yawspeed: w.z as f32,
+                repr_offset_q: [0.0; 4],
+            })
+        }
+        32 => {
+            let p = enu_to_ned(&m.pos_enu);
+            let vel = enu_to_ned(&m.vel_enu);
+            MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms: t_ms,
+                x: p.x as f32,
+                y: p.y as f32,
+                z: p.z as f32,
+                vx: vel.x as f32,
+                vy: vel.y as f32,
+                vz: vel.z as f32,
+            })
+        }
+        33 => {
+            let (g, rel) = global(link, v);
+            let vel = enu_to_ned(&m.vel_enu);
+            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: t_ms,
+                lat: deg_e7(g.lat_deg),
+                lon: deg_e7(g.lon_deg),
+                alt: (g.alt_m * 1000.0).round() as i32,
+                relative_alt: (rel * 1000.0).round() as i32,
+                vx: cm_s(vel.x),
+                vy: cm_s(vel.y),
+                vz: cm_s(vel.z),
+                hdg: cdeg_heading(yaw_enu_to_ned(m.euler.z)),
+            })
+        }
+        24 => {
+            let (g, _) = global(link, v);
+            let vel = enu_to_ned(&m.vel_enu);
+            let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
+            MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                time_usec: v.sim.time_us(),
+                lat: deg_e7(g.lat_deg),
+                lon: deg_e7(g.lon_deg),
+                alt: (g.alt_m * 1000.0).round() as i32,
+                eph: 80,
+                epv: 120,
+                vel: (gs * 100.0).round().min(65_534.0) as u16,
+                cog: if gs > 0.2 {
+                    cdeg_heading(vel.y.atan2(vel.x))
+                } else {
+                    u16::MAX
+                },
+                fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                satellites_visible: 14,
+                alt_ellipsoid: (g.alt_m * 1000.0).round() as i32,
+                h_acc: 500,
+                v_acc: 800,
+                vel_acc: 200,
+                hdg_acc: 0,
+                yaw: 0,
+            })
+        }
+        74 => {
+            let (g, _) = global(link, v);
+            let vel = enu_to_ned(&m.vel_enu);
+            // Throttle as the collective thrust's share of the rotors' maximum.
+            let max = 4.0 * v.sim.plant.params.kt * v.sim.plant.params.rotor_max.powi(2);
+            MavMessage::VFR_HUD(VFR_HUD_DATA {
+                airspeed: (vel.x * vel.x + vel.y * vel.y).sqrt() as f32,
+                groundspeed: (vel.x * vel.x + vel.y * vel.y).sqrt() as f32,
+                alt: g.alt_m as f32,
+                climb: (-vel.z) as f32,
+                heading: (cdeg_heading(yaw_enu_to_ned(m.euler.z)) / 100) as i16,
+                throttle: (v.sim.out.wrench_sp.thrust / max * 100.0).clamp(0.0, 100.0) as u16,
+            })
+        }
+        242 => {
+            let h = v.commander.home();
+            let g = link.ltp.to_geo(&h);
+            let n = enu_to_ned(&h);
+            MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude: deg_e7(g.lat_deg),
+                longitude: deg_e7(g.lon_deg),
+                altitude: (g.alt_m * 1000.0).round() as i32,
+                x: n.x as f32,
+                y: n.y as f32,
+                z: n.z as f32,
+                q: [1.0, 0.0, 0.0, 0.0],
+                approach_x: 0.0,
+                approach_y: 0.0,
+                approach_z: 0.0,
+                time_usec: v.sim.time_us(),
+            })
+        }
+        147 => {
+            let mut cells = [u16::MAX; 10];
+            cells[0] = BATTERY_MV;
+            MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+                current_consumed: -1,
+                energy_consumed: -1,
+                temperature: i16::MAX,
+                voltages: cells,
+                current_battery: -1,
+                id: 0,
+                battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+                mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+                battery_remaining: 100,
+                time_remaining: 0,
+                charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+                voltages_ext: [0; 4],
+                mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
+                fault_bitmask: MavBatteryFault::empty(),
+            })
+        }
+        375 => {
+            let mut act = [0.0f32; 32];
+            for (k, w) in v.sim.plant.rotor_applied.iter().enumerate() {
+                act[k] = *w as f32;
+            }
+            MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
+                time_usec: v.sim.time_us(),
+                active: 4,
+                actuator: act,
+            })
+        }
+        36 => {
+            let max = v.sim.plant.params.rotor_max;
+            let pwm = |k: usize| {
+                let w = v.sim.plant.rotor_applied[k];
+                (1000.0 + 1000.0 * (w / max).clamp(0.0, 1.0)).round() as u16
+            };
+            MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                time_usec: v.sim.time_us() as u32,
+                servo1_raw: pwm(0),
+                servo2_raw: pwm(1),
+                servo3_raw: pwm(2),
+                servo4_raw: pwm(3),
+                ..Default::default()
+            })
+        }
+        85 => {
+            let r = v.commander.last_reference()?;
+            let p = enu_to_ned(&r.pos_enu);
+            let vel = enu_to_ned(&r.vel_enu);
+            let a = enu_to_ned(&r.acc_enu);
+            MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
+                time_boot_ms: t_ms,
+                x: p.x as f32,
+                y: p.y as f32,
+                z: p.z as f32,
+                vx: vel.x as f32,
+                vy: vel.y as f32,
+                vz: vel.z as f32,
+                afx: a.x as f32,
+                afy: a.y as f32,
+                afz: a.z as f32,
+                yaw: yaw_enu_to_ned(r.yaw) as f32,
+                yaw_rate: (-r.yaw_rate) as f32,
+                type_mask: PositionTargetTypemask::empty(),
+                coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            })
+        }
+        42 => link.mission.mission_current(),
+        436 => identity::current_mode(v),
+        250 => {
+            let d = enu_to_ned(&v.sim.out.dist_est);
+            MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
+                time_usec: v.sim.time_us(),
+                x: d.x as f32,
+                y: d.y as f32,
+                z: d.z as f32,
+                name: DIST_EST_NAME.into(),
+            })
+        }
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intervals_follow_mavlink_semantics() {
+        let t0 = Instant::now();
+        let mut s = Streams::new(t0);
+        assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
+        s.set_interval(30, 1_000_000.0, t0).unwrap();
+        assert_eq!(s.interval(30), Some(Duration::from_secs(1)));
+        s.set_interval(30, -1.0, t0).unwrap();
+        assert_eq!(s.interval(30), None);
+        s.set_interval(30, 0.0, t0).unwrap();
+        assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
+        assert!(s.set_interval(9999, 0.0, t0).is_err());
+        assert!(s.set_interval(30, -7.0, t0).is_err());
+        // Due once, then not again until the interval passed.
+        assert!(s.due(t0).contains(&30));
+        assert!(!s.due(t0 + Duration::from_millis(10)).contains(&30));
+        assert!(s.due(t0 + Duration::from_millis(51)).contains(&30));
+    }
+}
