@@ -38,55 +38,89 @@ const COMMAND_INT_ID: u32 = 75;
 const COMMAND_LONG_ID: u32 = 76;
 
 /// Splits a datagram into frames (MAVLink 1 and 2 accepted).
+///
+/// The crate's reader is built for streams: a bogus marker near the end of
+/// the data whose length field points past it makes it wait for bytes that
+/// will never come. A datagram is complete, so on end of data the scan
+/// restarts one byte past the first marker after the last good frame.
 pub fn decode(bytes: &[u8]) -> Decoded {
     let mut d = Decoded::default();
-    let mut reader = MavlinkReader::new(bytes);
     let mut consumed = 0usize;
-    loop {
-        let raw = match reader.read_any_raw_message::<MavMessage>() {
-            Ok(r) => r,
-            Err(MessageReadError::Io(_)) => break,
-            Err(MessageReadError::Parse(_)) => {
-                d.bad_frames += 1;
-                continue;
-            }
-        };
-        let (version, len) = match &raw {
-            MAVLinkMessageRaw::V1(r) => (mavlink::MavlinkVersion::V1, r.raw_bytes().len()),
-            MAVLinkMessageRaw::V2(r) => (mavlink::MavlinkVersion::V2, r.raw_bytes().len()),
-        };
-        consumed += len;
-        let id = raw.message_id();
-        let header = MavHeader {
-            system_id: raw.system_id(),
-            component_id: raw.component_id(),
-            sequence: raw.sequence(),
-        };
-        match MavMessage::parse(version, id, raw.payload()) {
-            Ok(m) => d.frames.push((header, m)),
-            Err(ParserError::InvalidEnum { .. })
-                if id == COMMAND_LONG_ID || id == COMMAND_INT_ID =>
-            {
-                let mut p = [0u8; 32];
-                let src = raw.payload();
-                let n = src.len().min(p.len());
-                p[..n].copy_from_slice(&src[..n]);
-                match u8::try_from(header.system_id) {
-                    Ok(sysid) => d.unknown_commands.push(UnknownCommand {
-                        sysid,
-                        compid: header.component_id,
-                        command: u16::from_le_bytes([p[CMD_OFFSET], p[CMD_OFFSET + 1]]),
-                        target_system: p[CMD_OFFSET + 2],
-                        target_component: p[CMD_OFFSET + 3],
-                    }),
-                    Err(_) => d.bad_frames += 1,
+    // Absolute offset where the current reader started, and the end of the
+    // last frame found.
+    let mut start = 0usize;
+    while start < bytes.len() {
+        let mut last_end = start;
+        let mut reader = MavlinkReader::new(&bytes[start..]);
+        loop {
+            let raw = match reader.read_any_raw_message::<MavMessage>() {
+                Ok(r) => r,
+                Err(MessageReadError::Io(_)) => break,
+                Err(MessageReadError::Parse(_)) => {
+                    d.bad_frames += 1;
+                    continue;
                 }
+            };
+            let frame = match &raw {
+                MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
+                MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
+            };
+            consumed += frame.len();
+            if let Some(pos) = find(&bytes[last_end..], frame) {
+                last_end += pos + frame.len();
             }
-            Err(_) => d.bad_frames += 1,
+            take_frame(&mut d, &raw);
+        }
+        match bytes[last_end..]
+            .iter()
+            .position(|b| *b == 0xFD || *b == 0xFE)
+        {
+            Some(p) => start = last_end + p + 1,
+            None => break,
         }
     }
     d.dropped_bytes = bytes.len().saturating_sub(consumed);
     d
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    if needle.is_empty() || needle.len() > hay.len() {
+        return None;
+    }
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+fn take_frame(d: &mut Decoded, raw: &MAVLinkMessageRaw) {
+    let version = match raw {
+        MAVLinkMessageRaw::V1(_) => mavlink::MavlinkVersion::V1,
+        MAVLinkMessageRaw::V2(_) => mavlink::MavlinkVersion::V2,
+    };
+    let id = raw.message_id();
+    let header = MavHeader {
+        system_id: raw.system_id(),
+        component_id: raw.component_id(),
+        sequence: raw.sequence(),
+    };
+    match MavMessage::parse(version, id, raw.payload()) {
+        Ok(m) => d.frames.push((header, m)),
+        Err(ParserError::InvalidEnum { .. }) if id == COMMAND_LONG_ID || id == COMMAND_INT_ID => {
+            let mut p = [0u8; 32];
+            let src = raw.payload();
+            let n = src.len().min(p.len());
+            p[..n].copy_from_slice(&src[..n]);
+            match u8::try_from(header.system_id) {
+                Ok(sysid) => d.unknown_commands.push(UnknownCommand {
+                    sysid,
+                    compid: header.component_id,
+                    command: u16::from_le_bytes([p[CMD_OFFSET], p[CMD_OFFSET + 1]]),
+                    target_system: p[CMD_OFFSET + 2],
+                    target_component: p[CMD_OFFSET + 3],
+                }),
+                Err(_) => d.bad_frames += 1,
+            }
+        }
+        Err(_) => d.bad_frames += 1,
+    }
 }
 
 /// Serialises `msg` as a MAVLink 2 frame.
