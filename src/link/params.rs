@@ -153,8 +153,7 @@ pub fn handle_param_set(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PARAM_SE
             if let Some(v) = value_msg(&ctx.vehicle.sim.params, index) {
                 ctx.reply(s, v);
             }
-            let text = format!("param refused: {why}");
-            link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+            link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &why);
         }
     }
 }

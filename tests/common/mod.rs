@@ -1,0 +1,208 @@
+//! A minimal MAVLink ground station over loopback UDP for the link tests:
+//! the daemon runs in-process on an ephemeral `udpin` port; the client is a
+//! plain std socket using rust-mavlink for framing (not the daemon's codec).
+
+#![allow(dead_code, deprecated)]
+
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::*;
+use mavlink::{MavHeader, MavlinkReader};
+
+use quadsitl::control::ControllerKind;
+use quadsitl::daemon::{self, Config, DaemonHandle, Speed};
+use quadsitl::params::Params;
+
+/// Starts a daemon at `speed` on `udpin:127.0.0.1:0`.
+pub fn start(speed: f64) -> (DaemonHandle, SocketAddr) {
+    start_with(speed, Params::default())
+}
+
+pub fn start_with(speed: f64, params: Params) -> (DaemonHandle, SocketAddr) {
+    let mut cfg = Config::new(params, ControllerKind::ALL[0]);
+    cfg.speed = Speed::Factor(speed);
+    cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
+    let h = daemon::spawn(cfg).expect("daemon starts");
+    let addr = h.local_addrs[0];
+    (h, addr)
+}
+
+pub struct Client {
+    pub sock: UdpSocket,
+    pub daemon: SocketAddr,
+    pub sysid: u8,
+    pub compid: u8,
+    seq: u8,
+    last_hb: Option<Instant>,
+    /// Everything received, in order (for tests that look back).
+    pub log: Vec<(Instant, MavHeader, MavMessage)>,
+}
+
+impl Client {
+    pub fn new(daemon: SocketAddr) -> Self {
+        Self::with_ids(daemon, 255, 190)
+    }
+
+    pub fn with_ids(daemon: SocketAddr, sysid: u8, compid: u8) -> Self {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(20)))
+            .unwrap();
+        let mut c = Self {
+            sock,
+            daemon,
+            sysid,
+            compid,
+            seq: 0,
+            last_hb: None,
+            log: Vec::new(),
+        };
+        c.heartbeat();
+        c
+    }
+
+    pub fn send(&mut self, msg: &MavMessage) {
+        let mut buf = Vec::new();
+        let h = MavHeader {
+            system_id: self.sysid as u32,
+            component_id: self.compid,
+            sequence: self.seq,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        mavlink::write_v2_msg(&mut buf, h, msg).unwrap();
+        self.sock.send_to(&buf, self.daemon).unwrap();
+    }
+
+    pub fn send_raw(&mut self, bytes: &[u8]) {
+        self.sock.send_to(bytes, self.daemon).unwrap();
+    }
+
+    pub fn heartbeat(&mut self) {
+        self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }));
+        self.last_hb = Some(Instant::now());
+    }
+
+    /// Receives for up to `timeout`, heartbeating at 1 Hz as a GCS does.
+    pub fn pump(&mut self, timeout: Duration) -> Vec<MavMessage> {
+        let end = Instant::now() + timeout;
+        let mut got = Vec::new();
+        let mut buf = [0u8; 4096];
+        while Instant::now() < end {
+            if self
+                .last_hb
+                .is_none_or(|t| t.elapsed() > Duration::from_secs(1))
+            {
+                self.heartbeat();
+            }
+            match self.sock.recv_from(&mut buf) {
+                Ok((n, _)) => {
+                    let mut r = MavlinkReader::new(&buf[..n]);
+                    while let Ok((h, m)) = r.read_any_message::<MavMessage>() {
+                        self.log.push((Instant::now(), h, m.clone()));
+                        got.push(m);
+                    }
+                }
+                Err(_) => continue,
+            }
+        }
+        got
+    }
+
+    /// Waits for the first message matching `f`.
+    pub fn wait<T>(
+        &mut self,
+        timeout: Duration,
+        mut f: impl FnMut(&MavMessage) -> Option<T>,
+    ) -> Option<T> {
+        let end = Instant::now() + timeout;
+        let mut buf = [0u8; 4096];
+        while Instant::now() < end {
+            if self
+                .last_hb
+                .is_none_or(|t| t.elapsed() > Duration::from_secs(1))
+            {
+                self.heartbeat();
+            }
+            if let Ok((n, _)) = self.sock.recv_from(&mut buf) {
+                let mut r = MavlinkReader::new(&buf[..n]);
+                while let Ok((h, m)) = r.read_any_message::<MavMessage>() {
+                    self.log.push((Instant::now(), h, m.clone()));
+                    if let Some(t) = f(&m) {
+                        return Some(t);
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    pub fn command_long(&mut self, cmd: MavCmd, p: [f32; 7]) -> COMMAND_ACK_DATA {
+        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command: cmd,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        }));
+        self.wait(Duration::from_secs(2), |m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.clone()),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("no COMMAND_ACK for {cmd:?}"))
+    }
+
+    pub fn heartbeat_of_vehicle(&mut self) -> HEARTBEAT_DATA {
+        self.wait(Duration::from_secs(3), |m| match m {
+            MavMessage::HEARTBEAT(h) => Some(h.clone()),
+            _ => None,
+        })
+        .expect("vehicle heartbeat")
+    }
+
+    /// Texts of STATUSTEXTs received so far, chunks (same non-zero id) joined.
+    pub fn texts(&self) -> Vec<String> {
+        let mut out: Vec<(u16, String)> = Vec::new();
+        for (_, _, m) in &self.log {
+            if let MavMessage::STATUSTEXT(s) = m {
+                let t = s.text.to_str().unwrap_or("").to_string();
+                match out.last_mut() {
+                    Some((id, acc)) if s.id != 0 && *id == s.id => acc.push_str(&t),
+                    _ => out.push((s.id, t)),
+                }
+            }
+        }
+        out.into_iter().map(|(_, t)| t).collect()
+    }
+}
+
+pub const NAN: f32 = f32::NAN;
+
+/// Polls `f` on the daemon status until it holds or `timeout` passes.
+pub fn wait_status(
+    h: &DaemonHandle,
+    c: &mut Client,
+    timeout: Duration,
+    f: impl Fn(&daemon::Status) -> bool,
+) -> bool {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if f(&h.status()) {
+            return true;
+        }
+        c.pump(Duration::from_millis(50));
+    }
+    false
+}

@@ -1,0 +1,152 @@
+//! Flights over loopback UDP at `--speed 10`, checked against the vehicle's
+//! true state (read from the in-process daemon, not from telemetry).
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use mavlink::dialects::common::*;
+use nalgebra::Vector3;
+
+#[test]
+fn arm_takeoff_hold_land_disarm_true_altitude() {
+    let (h, addr) = start(10.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    // Arm (pymavlink sends compid 0 targets; accept those too).
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let hb = c
+        .wait(Duration::from_secs(2), |m| match m {
+            MavMessage::HEARTBEAT(h)
+                if h.base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED) =>
+            {
+                Some(h.clone())
+            }
+            _ => None,
+        })
+        .expect("armed heartbeat");
+    assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
+    // Takeoff with NaN altitude → MIS_TAKEOFF_ALT (2.5 m).
+    let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| {
+        s.mode == Some(quadsitl::flight::FlightMode::Hold) && s.in_air
+    }));
+    let z = h.status().truth.pos_enu.z;
+    assert!((z - 2.5).abs() < 0.2, "true altitude after takeoff {z}");
+    // Hold for 10 s of sim time: the vehicle stays put.
+    c.pump(Duration::from_millis(1000));
+    let s = h.status();
+    assert!(
+        (s.truth.pos_enu - Vector3::new(0.0, 0.0, 2.5)).norm() < 0.1,
+        "{:?}",
+        s.truth.pos_enu
+    );
+    // Telemetry agrees with the truth (NED, relative altitude in mm).
+    let rel = c
+        .wait(Duration::from_secs(2), |m| match m {
+            MavMessage::GLOBAL_POSITION_INT(g) => Some(g.relative_alt),
+            _ => None,
+        })
+        .unwrap();
+    assert!((rel as f64 / 1000.0 - 2.5).abs() < 0.15, "{rel}");
+    let ext = c.wait(Duration::from_secs(2), |m| match m {
+        MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
+        _ => None,
+    });
+    assert_eq!(ext, Some(MavLandedState::MAV_LANDED_STATE_IN_AIR));
+    // Disarm in the air is refused.
+    let a = c.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
+    // Land: touches down and disarms by itself (COM_DISARM_LAND = 2 s).
+    let a = c.command_long(MavCmd::MAV_CMD_NAV_LAND, [NAN; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| !s.armed));
+    let s = h.status();
+    assert!(
+        s.truth.pos_enu.z.abs() < 1e-6,
+        "on the ground: {:?}",
+        s.truth.pos_enu
+    );
+    assert_eq!(s.faults, 0);
+    assert!(
+        c.texts().iter().any(|t| t == "Landed, disarmed"),
+        "{:?}",
+        c.texts()
+    );
+}
+
+#[test]
+fn goto_and_return_to_launch_with_command_int() {
+    let (h, addr) = start(10.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    // QGC style: takeoff to an AMSL altitude (home is 400 m).
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [-1.0, 0.0, 0.0, NAN, NAN, NAN, 404.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| {
+        s.mode == Some(quadsitl::flight::FlightMode::Hold) && s.in_air
+    }));
+    assert!((h.status().truth.pos_enu.z - 4.0).abs() < 0.2);
+    // Goto 10 m north, 5 m east at 6 m relative, as MAVSDK's goto_location
+    // sends it (COMMAND_INT, degE7).
+    let home = quadsitl::link::Ltp::new(quadsitl::daemon::DEFAULT_HOME);
+    let g = home.to_geo(&Vector3::new(5.0, 10.0, 6.0));
+    c.send(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: -1.0,
+        param2: 1.0,
+        param3: 0.0,
+        param4: NAN,
+        x: (g.lat_deg * 1e7).round() as i32,
+        y: (g.lon_deg * 1e7).round() as i32,
+        z: 6.0,
+        command: MavCmd::MAV_CMD_DO_REPOSITION,
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        current: 0,
+        autocontinue: 0,
+    }));
+    let ack = c.wait(Duration::from_secs(2), |m| match m {
+        MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_DO_REPOSITION => Some(a.result),
+        _ => None,
+    });
+    assert_eq!(ack, Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(
+        wait_status(&h, &mut c, Duration::from_secs(5), |s| {
+            (s.truth.pos_enu - Vector3::new(5.0, 10.0, 6.0)).norm() < 0.15
+        }),
+        "reached {:?}",
+        h.status().truth.pos_enu
+    );
+    // RTL via DO_SET_MODE (129, 4, 5) as MAVSDK's return_to_launch().
+    let a = c.command_long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [129.0, 4.0, 5.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let mut max_z: f64 = 0.0;
+    let landed = wait_status(&h, &mut c, Duration::from_secs(8), |s| !s.armed);
+    for (_, _, m) in &c.log {
+        if let MavMessage::GLOBAL_POSITION_INT(g) = m {
+            max_z = max_z.max(g.relative_alt as f64 / 1000.0);
+        }
+    }
+    assert!(landed, "RTL landed and disarmed");
+    assert!(max_z > 9.8, "climbed to RTL_RETURN_ALT: {max_z}");
+    let p = h.status().truth.pos_enu;
+    assert!(p.xy().norm() < 0.35 && p.z.abs() < 1e-6, "at home: {p:?}");
+}
