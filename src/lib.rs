@@ -17,6 +17,7 @@
 
 pub mod control;
 pub mod math;
+pub mod mission;
 pub mod msg;
 pub mod params;
 pub mod plant;
