@@ -259,6 +259,11 @@ impl Trajectory {
         self.is_moving() || !self.queue.is_empty()
     }
 
+    /// Manoeuvres waiting behind the current one.
+    pub fn queued(&self) -> usize {
+        self.queue.len()
+    }
+
     /// True while the current manoeuvre (position or yaw) is not finished.
     pub fn is_moving(&self) -> bool {
         !matches!(self.motion, Motion::Rest) || self.yaw_move.is_some()
@@ -501,7 +506,7 @@ impl Trajectory {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn limits() -> Limits {
