@@ -671,6 +671,146 @@ fn validate_one(it: &MissionItem, lf: &LocalFrame, n: usize) -> Result<Action, M
     }
 }
 
+/// A mission as stored in a file: its home and its raw items (seq 0 is the
+/// first mission item; home is not an item, as PX4 and QGC's PX4 plugin
+/// number them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissionFile {
+    pub home: Geodetic,
+    pub items: Vec<MissionItem>,
+}
+
+/// Why a mission file could not be used. Every variant names the file;
+/// field errors name the item and the field.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FileError {
+    /// The file could not be read or written.
+    Io { file: String, msg: String },
+    /// Not JSON / not a WPL text at this line and column.
+    Syntax {
+        file: String,
+        line: usize,
+        column: usize,
+        msg: String,
+    },
+    /// A field is missing or has the wrong type or value.
+    Field {
+        file: String,
+        /// Where, e.g. `mission.items[3]` or `line 5`.
+        location: String,
+        /// Item index in the file, when the problem is in an item.
+        item: Option<usize>,
+        field: String,
+        msg: String,
+    },
+    /// The items parse but the mission is not flyable.
+    Mission { file: String, error: MissionError },
+    /// The extension says neither `.plan` nor WPL.
+    UnknownType { file: String },
+}
+
+impl fmt::Display for FileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            FileError::Io { file, msg } => write!(f, "{file}: {msg}"),
+            FileError::Syntax {
+                file,
+                line,
+                column,
+                msg,
+            } => write!(f, "{file}: line {line}, column {column}: {msg}"),
+            FileError::Field {
+                file,
+                location,
+                field,
+                msg,
+                ..
+            } => write!(f, "{file}: {location}: field '{field}': {msg}"),
+            FileError::Mission { file, error } => write!(f, "{file}: {error}"),
+            FileError::UnknownType { file } => write!(
+                f,
+                "{file}: unknown mission file type (expected .plan, or .waypoints/.txt in QGC WPL 110)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for FileError {}
+
+/// Mission file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileFormat {
+    /// QGroundControl `.plan` JSON.
+    Plan,
+    /// `QGC WPL 110` text (`.waypoints`, `.txt`, `.mission`).
+    Wpl,
+}
+
+impl FileFormat {
+    /// The format a path's extension names, if any.
+    pub fn of(path: &std::path::Path) -> Option<Self> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref()
+        {
+            Some("plan") => Some(Self::Plan),
+            Some("waypoints") | Some("txt") | Some("mission") => Some(Self::Wpl),
+            _ => None,
+        }
+    }
+}
+
+impl MissionFile {
+    /// Parses `text` in `format`; `origin` names the file in errors.
+    pub fn parse(text: &str, format: FileFormat, origin: &str) -> Result<Self, FileError> {
+        match format {
+            FileFormat::Plan => plan::parse(text, origin),
+            FileFormat::Wpl => wpl::parse(text, origin),
+        }
+    }
+
+    /// Reads a `.plan` or WPL file, chosen by extension.
+    pub fn load(path: &std::path::Path) -> Result<Self, FileError> {
+        let file = path.display().to_string();
+        let format =
+            FileFormat::of(path).ok_or_else(|| FileError::UnknownType { file: file.clone() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::Io {
+            file: file.clone(),
+            msg: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text, format, &file)
+    }
+
+    /// The file's text in `format`.
+    pub fn to_text(&self, format: FileFormat) -> String {
+        match format {
+            FileFormat::Plan => plan::to_string(self),
+            FileFormat::Wpl => wpl::to_string(self),
+        }
+    }
+
+    /// Writes the file in the format its extension names.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), FileError> {
+        let file = path.display().to_string();
+        let format =
+            FileFormat::of(path).ok_or_else(|| FileError::UnknownType { file: file.clone() })?;
+        std::fs::write(path, self.to_text(format)).map_err(|e| FileError::Io {
+            file,
+            msg: format!("cannot write: {e}"),
+        })
+    }
+
+    /// Validates the items against the file's home; `origin` names the file.
+    pub fn validate(&self, origin: &str) -> Result<Mission, FileError> {
+        validate(&self.items, self.home).map_err(|error| FileError::Mission {
+            file: origin.to_string(),
+            error,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
