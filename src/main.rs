@@ -6,9 +6,10 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
+use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
+use quadsitl::sim::flight::{fly, fly_mission, FlyError, FlyOptions};
 
 #[derive(Parser)]
 #[command(
@@ -37,7 +38,7 @@ enum Cmd {
 
 #[derive(clap::Args)]
 struct FlyArgs {
-    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet) or a scenario file.
+    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet), a scenario file (.toml), or a mission file (.plan, .waypoints).
     scenario: String,
     /// Controller.
     #[arg(long, default_value = "pid")]
@@ -57,6 +58,9 @@ struct FlyArgs {
     /// Write every N-th physics step to the CSV.
     #[arg(long, default_value_t = 10, value_name = "N")]
     csv_every: u64,
+    /// Missions: sim-time limit, s (not complete by then = failed).
+    #[arg(long, default_value_t = quadsitl::sim::flight::MISSION_TIME_LIMIT_S, value_name = "S")]
+    time_limit: f64,
 }
 
 #[derive(clap::Args)]
@@ -97,14 +101,32 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         Ok(c) => c,
         Err(e) => return bad(format!("--controller: {e}")),
     };
-    let sc = match Scenario::load(&a.scenario) {
-        Ok(s) => s,
-        Err(e) => return bad(e),
-    };
     let overrides = match parse_overrides(&a.params) {
         Ok(o) => o,
         Err(e) => return bad(e),
     };
+    // A mission file by extension (a built-in scenario name never has one).
+    let path = std::path::Path::new(&a.scenario);
+    let mission = match FileFormat::of(path) {
+        Some(_) => match MissionFile::load(path).and_then(|f| f.validate(&a.scenario)) {
+            Ok(m) => Some(m),
+            Err(e) => return bad(e.to_string()),
+        },
+        None => None,
+    };
+    let sc = match &mission {
+        Some(_) => None,
+        None => match Scenario::load(&a.scenario) {
+            Ok(s) => Some(s),
+            Err(e) => return bad(e),
+        },
+    };
+    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
+        return bad(format!(
+            "--time-limit: expected a positive number of seconds, found {}",
+            a.time_limit
+        ));
+    }
     let opt = FlyOptions {
         controller,
         overrides,
@@ -118,7 +140,17 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         },
         None => None,
     };
-    let result = fly(&sc, &opt, file.as_mut().map(|f| f as &mut dyn Write));
+    let csv = file.as_mut().map(|f| f as &mut dyn Write);
+    let result = match (&sc, &mission) {
+        (Some(sc), _) => fly(sc, &opt, csv),
+        (None, Some(m)) => {
+            let name = path
+                .file_name()
+                .map_or(a.scenario.clone(), |n| n.to_string_lossy().into_owned());
+            fly_mission(&name, m, &opt, a.time_limit, csv, None)
+        }
+        (None, None) => unreachable!("one of them loaded"),
+    };
     if let Some(mut f) = file {
         if let Err(e) = f.flush() {
             return bad(format!("--csv: {e}"));

@@ -23,7 +23,9 @@ use serde::Serialize;
 use super::{SetupError, Sim};
 use crate::control::ControllerKind;
 use crate::math::{tilt, wrap_pi};
-use crate::msg::Reference;
+use crate::mission::executor::{Executor, MissionEvent};
+use crate::mission::Mission;
+use crate::msg::{QuadState, Reference};
 use crate::params::Params;
 use crate::scenario::Scenario;
 
@@ -58,6 +60,13 @@ pub struct FlightReport {
     pub failure: Option<String>,
     /// Sim time of the failure, s.
     pub failure_t: Option<f64>,
+    /// Missions only: RMS and maximum distance of the true position from
+    /// the circle being flown (NAV_LOITER_TURNS), from its entry point on,
+    /// m. Absent for scenarios and for missions without a circle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_rms_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_max_m: Option<f64>,
 }
 
 /// Options of one headless flight.
@@ -161,7 +170,7 @@ pub fn fly(
     }
 
     let steps = (sc.duration_s / sim.dt).round() as u64;
-    let mut m = Metrics::new(sc, &sim);
+    let mut m = Metrics::for_scenario(sc, &sim);
     let wall = std::time::Instant::now();
     let mut failure = None;
     for _ in 0..steps {
@@ -191,8 +200,127 @@ pub fn fly(
         }
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    Ok(m.report(sc, &sim, wall_s, failure))
+    Ok(m.report(&sc.name, &sim, wall_s, failure))
 }
+
+/// Default sim-time limit of a headless mission flight, s.
+pub const MISSION_TIME_LIMIT_S: f64 = 900.0;
+
+/// Builds the parameter set of a mission flight: defaults, then `--seed`
+/// and `--param`.
+pub fn mission_params(opt: &FlyOptions) -> Result<Params, String> {
+    let mut p = Params::default();
+    if let Some(seed) = opt.seed {
+        p.set("SIM_SEED", seed as f64)
+            .map_err(|e| format!("--seed: {e}"))?;
+    }
+    for (n, v) in &opt.overrides {
+        p.set(n, *v).map_err(|e| format!("--param {n}: {e}"))?;
+    }
+    Ok(p)
+}
+
+/// Called after every physics step of a mission flight with the loop, the
+/// executor and the reference that was flown during the step.
+pub type MissionObserver<'a> = &'a mut dyn FnMut(&Sim, &Executor, &Reference);
+
+/// Flies a validated mission headless (`quadsitl fly FILE.plan`): armed at
+/// t = 0 on the ground at home (the local origin), the executor stepped at
+/// the physics rate on the *measured* state (what an autopilot sees), until
+/// the mission is complete (and the vehicle disarmed if it landed) or
+/// `time_limit_s` passes, which counts as a failure. Errors are measured
+/// against the executor's reference on the true state after 10 s, with the
+/// reference's altitude floored at the ground (a landing aims below it).
+pub fn fly_mission(
+    name: &str,
+    mission: &Mission,
+    opt: &FlyOptions,
+    time_limit_s: f64,
+    mut csv: Option<&mut dyn Write>,
+    mut observer: Option<MissionObserver>,
+) -> Result<FlightReport, FlyError> {
+    let params = mission_params(opt).map_err(FlyError::Input)?;
+    let mut ex = Executor::new(mission.clone(), &params);
+    let mut sim =
+        Sim::new(params, opt.controller, QuadState::default()).map_err(FlyError::Setup)?;
+    if let Some(w) = csv.as_deref_mut() {
+        writeln!(w, "{CSV_HEADER}").map_err(|e| FlyError::Io(e.to_string()))?;
+    }
+    let mut m = Metrics::new(MISSION_TRANSIENT_S, None, time_limit_s, &sim);
+    let (mut c_sum2, mut c_n, mut c_max) = (0.0, 0u64, 0.0f64);
+    let steps = (time_limit_s / sim.dt).round() as u64;
+    let wall = std::time::Instant::now();
+    let mut failure = None;
+    let mut done = false;
+    for _ in 0..steps {
+        let t = sim.time();
+        let out = ex.step(t, sim.dt, &sim.meas);
+        let disarm = out.events.contains(&MissionEvent::DisarmRequested);
+        // Complete: stop (disarmed if it landed, else where it holds). A
+        // landing mid-mission re-arms at once for the next item, as a GCS
+        // would.
+        done = ex.is_complete();
+        let r = out.reference;
+        let control_tick = sim.is_control_tick();
+        let armed = !(done && disarm);
+        if let Err(e) = sim.step(armed.then_some(&r)) {
+            failure = Some((e.to_string(), sim.time()));
+            break;
+        }
+        if !sim.out.rotor_cmd.iter().all(|w| w.is_finite()) {
+            failure = Some(("controller output is not finite".to_string(), t));
+            break;
+        }
+        if control_tick {
+            m.control_tick(sim.out.saturated);
+        }
+        let mut r_metric = r;
+        r_metric.pos_enu.z = r_metric.pos_enu.z.max(0.0);
+        if let Err(reason) = m.sample(&sim, &r_metric) {
+            failure = Some((reason, sim.time()));
+            break;
+        }
+        if let Some((_, c)) = ex.circle() {
+            let p = sim.plant.state.pos_enu;
+            let radial = (p.xy() - c.centre.xy()).norm() - c.radius;
+            let e = (radial * radial + (p.z - c.centre.z).powi(2)).sqrt();
+            c_sum2 += e * e;
+            c_n += 1;
+            c_max = c_max.max(e);
+        }
+        if let Some(obs) = observer.as_deref_mut() {
+            obs(&sim, &ex, &r);
+        }
+        if let Some(w) = csv.as_deref_mut() {
+            if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
+                write_csv_row(w, &sim, &r).map_err(|e| FlyError::Io(e.to_string()))?;
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    if failure.is_none() && !done {
+        failure = Some((
+            format!(
+                "mission not complete after {time_limit_s} s (item {} of {})",
+                ex.current_seq(),
+                ex.total()
+            ),
+            sim.time(),
+        ));
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    let mut report = m.report(name, &sim, wall_s, failure);
+    if c_n > 0 {
+        report.circle_rms_m = Some((c_sum2 / c_n as f64).sqrt());
+        report.circle_max_m = Some(c_max);
+    }
+    Ok(report)
+}
+
+/// Errors of a mission flight count after this time (the takeoff), s.
+pub const MISSION_TRANSIENT_S: f64 = 10.0;
 
 /// Why a flight could not even start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -226,19 +354,24 @@ struct Metrics {
 }
 
 impl Metrics {
-    fn new(sc: &Scenario, sim: &Sim) -> Self {
+    fn for_scenario(sc: &Scenario, sim: &Sim) -> Self {
         let p0 = sim.plant.state;
         let step = sc.is_step_scenario().then(|| {
             let r = sc.reference.at(0.0);
             (r.pos_enu - p0.pos_enu, wrap_pi(r.yaw - p0.euler.z))
         });
+        Self::new(sc.transient_s, step, sc.duration_s, sim)
+    }
+
+    /// `step`: the set-point step (position, yaw) for settling metrics;
+    /// `duration`: the flight length (a shock after it is not reported).
+    fn new(transient: f64, step: Option<(Vector3<f64>, f64)>, duration: f64, sim: &Sim) -> Self {
         let d = &sim.plant.disturbance;
         let has_shock = d.shove_force.norm() > 0.0 || d.shove_torque.norm() > 0.0;
         Self {
-            transient: sc.transient_s,
+            transient,
             step,
-            shock_t: (d.shove_t >= 0.0 && has_shock && d.shove_t < sc.duration_s)
-                .then_some(d.shove_t),
+            shock_t: (d.shove_t >= 0.0 && has_shock && d.shove_t < duration).then_some(d.shove_t),
             sum_e2: 0.0,
             sum_yaw2: 0.0,
             n: 0,
@@ -308,7 +441,7 @@ impl Metrics {
 
     fn report(
         &self,
-        sc: &Scenario,
+        name: &str,
         sim: &Sim,
         wall_s: f64,
         failure: Option<(String, f64)>,
@@ -324,7 +457,7 @@ impl Metrics {
         let ok = failure.is_none();
         let shock_seen = self.shock_t.filter(|ts| sim_s > *ts);
         FlightReport {
-            scenario: sc.name.clone(),
+            scenario: name.to_string(),
             controller: sim.kind.to_string(),
             sim_s,
             wall_s,
@@ -359,6 +492,8 @@ impl Metrics {
             ok,
             failure_t: failure.as_ref().map(|f| f.1),
             failure: failure.map(|f| f.0),
+            circle_rms_m: None,
+            circle_max_m: None,
         }
     }
 }
@@ -408,6 +543,13 @@ impl FlightReport {
                 "  shock: peak {}, back within 5 cm after {}\n",
                 f(self.shock_peak_m, "m", 1.0),
                 f(self.recovery_s, "s", 1.0)
+            );
+        }
+        if self.circle_max_m.is_some() {
+            s += &format!(
+                "  circle (from entry): distance from the circle rms {}, max {}\n",
+                f(self.circle_rms_m, "mm", 1e3),
+                f(self.circle_max_m, "mm", 1e3)
             );
         }
         s += &format!(

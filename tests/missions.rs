@@ -1,0 +1,203 @@
+//! Shipped missions flown headless with the same executor as the daemon:
+//! each completes, the paper's circle is tracked within 10 cm, and the
+//! `.plan` and `.waypoints` copies of a mission are the same mission.
+//!
+//! The controller is a parameter of every helper (`pid` here; the default
+//! may become `smdo-hinf`), so the same checks run for any `ControllerKind`.
+
+use std::path::{Path, PathBuf};
+
+use quadsitl::control::ControllerKind;
+use quadsitl::mission::executor::Executor;
+use quadsitl::mission::{Action, Mission, MissionFile};
+use quadsitl::msg::Reference;
+use quadsitl::sim::flight::{
+    fly_mission, FlightReport, FlyOptions, MissionObserver, MISSION_TIME_LIMIT_S,
+};
+use quadsitl::sim::Sim;
+
+const MISSIONS: [&str; 3] = ["circle", "hover", "survey"];
+
+fn path(name: &str, ext: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("missions")
+        .join(format!("{name}.{ext}"))
+}
+
+fn load(name: &str, ext: &str) -> (MissionFile, Mission) {
+    let p = path(name, ext);
+    let f = MissionFile::load(&p).unwrap_or_else(|e| panic!("{e}"));
+    let m = f
+        .validate(&p.display().to_string())
+        .unwrap_or_else(|e| panic!("{e}"));
+    (f, m)
+}
+
+fn fly(name: &str, ext: &str, kind: ControllerKind, obs: Option<MissionObserver>) -> FlightReport {
+    let (_, m) = load(name, ext);
+    let opt = FlyOptions {
+        controller: kind,
+        ..Default::default()
+    };
+    fly_mission(
+        &format!("{name}.{ext}"),
+        &m,
+        &opt,
+        MISSION_TIME_LIMIT_S,
+        None,
+        obs,
+    )
+    .unwrap()
+}
+
+fn every_mission_completes(kind: ControllerKind) {
+    for name in MISSIONS {
+        let r = fly(name, "plan", kind, None);
+        assert!(r.ok, "{name}: {:?} at {:?}", r.failure, r.failure_t);
+        assert!(r.sim_s < MISSION_TIME_LIMIT_S);
+        // Tracking is sane everywhere (the survey's 4 m/s legs lag most).
+        assert!(r.pos_max_m.unwrap() < 1.0, "{name}: {}", r.summary());
+    }
+}
+
+#[test]
+fn every_shipped_mission_flies_to_completion_with_pid() {
+    every_mission_completes(ControllerKind::Pid);
+}
+
+fn circle_track(kind: ControllerKind) -> (f64, f64, usize) {
+    let mut worst: f64 = 0.0;
+    let mut n = 0usize;
+    let mut max_speed: f64 = 0.0;
+    let mut obs = |sim: &Sim, ex: &Executor, r: &Reference| {
+        if let Some((_, c)) = ex.circle() {
+            let p = sim.plant.state.pos_enu;
+            let radial = (p.xy() - c.centre.xy()).norm() - c.radius;
+            let e = (radial * radial + (p.z - c.centre.z).powi(2)).sqrt();
+            assert!((c.radius - 4.0).abs() < 1e-9 && (c.centre.z - 5.0).abs() < 1e-3);
+            worst = worst.max(e);
+            max_speed = max_speed.max(r.vel_enu.norm());
+            n += 1;
+        }
+    };
+    let r = fly("circle", "plan", kind, Some(&mut obs));
+    assert!(r.ok, "{:?}", r.failure);
+    assert!((max_speed - 0.4).abs() < 1e-6, "mission speed {max_speed}");
+    assert_eq!(r.circle_max_m, Some(worst));
+    (worst, r.circle_rms_m.unwrap(), n)
+}
+
+#[test]
+fn circle_mission_stays_within_10_cm_of_the_4_m_circle() {
+    let (worst, rms, n) = circle_track(ControllerKind::Pid);
+    // One turn at 0.4 m/s is 63 s of cruise plus the ramps, at 1 kHz.
+    assert!(n > 60_000, "{n} samples on the circle");
+    assert!(
+        worst < 0.10,
+        "max distance from the circle {worst:.3} m (rms {rms:.4})"
+    );
+}
+
+#[test]
+fn plan_and_waypoints_are_the_same_mission() {
+    for name in MISSIONS {
+        let (pf, pm) = load(name, "plan");
+        let (wf, wm) = load(name, "waypoints");
+        assert_eq!(pf.home, wf.home, "{name}");
+        // NaN != NaN, so compare the printed form.
+        assert_eq!(
+            format!("{:?}", pf.items),
+            format!("{:?}", wf.items),
+            "{name}"
+        );
+        assert_eq!(format!("{pm:?}"), format!("{wm:?}"), "{name}");
+    }
+}
+
+#[test]
+fn shipped_files_round_trip_through_both_writers() {
+    use quadsitl::mission::FileFormat;
+    for name in MISSIONS {
+        let (f, _) = load(name, "plan");
+        for fmt in [FileFormat::Plan, FileFormat::Wpl] {
+            let back = MissionFile::parse(&f.to_text(fmt), fmt, "written").unwrap();
+            assert_eq!(format!("{f:?}"), format!("{back:?}"), "{name} {fmt:?}");
+        }
+    }
+}
+
+#[test]
+fn shipped_missions_are_what_the_readme_says() {
+    // The circle: takeoff, speed 0.4 m/s, one counter-clockwise 4 m turn
+    // around home at 5 m, RTL.
+    let (_, m) = load("circle", "plan");
+    assert!(
+        matches!(m.steps[0].action, Action::Takeoff { alt_m: Some(a), .. } if (a - 5.0).abs() < 1e-3)
+    );
+    assert!(
+        matches!(m.steps[1].action, Action::ChangeSpeed { speed_m_s, .. } if (speed_m_s - 0.4).abs() < 1e-6)
+    );
+    let Action::LoiterTurns {
+        centre,
+        radius_m,
+        clockwise,
+        turns,
+    } = m.steps[2].action
+    else {
+        panic!("{:?}", m.steps[2])
+    };
+    assert!(centre.xy.unwrap().norm() < 1e-6 && (centre.z - 5.0).abs() < 1e-3);
+    assert_eq!((radius_m, clockwise, turns), (4.0, false, 1.0));
+    assert_eq!(m.steps[3].action, Action::ReturnToLaunch);
+
+    // The hover point: (0, 1, 2) m ENU with yaw π/4, held 20 s, then land.
+    let (_, m) = load("hover", "plan");
+    let Action::Waypoint {
+        pos, hold_s, yaw, ..
+    } = m.steps[1].action
+    else {
+        panic!()
+    };
+    assert!(
+        (pos - nalgebra::Vector3::new(0.0, 1.0, 2.0)).norm() < 0.01,
+        "{pos}"
+    );
+    assert_eq!(hold_s, 20.0);
+    assert!((yaw.unwrap() - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+    assert!(matches!(m.steps[2].action, Action::Land { .. }));
+
+    // The survey: four corners and a speed change.
+    let (_, m) = load("survey", "plan");
+    let corners = m
+        .steps
+        .iter()
+        .filter(|s| matches!(s.action, Action::Waypoint { .. }))
+        .count();
+    assert_eq!(corners, 4);
+    assert!(m
+        .steps
+        .iter()
+        .any(|s| matches!(s.action, Action::ChangeSpeed { .. })));
+}
+
+#[test]
+fn hover_mission_holds_the_paper_set_point() {
+    // While holding at the waypoint the vehicle sits at (0, 1, 2) with
+    // heading π/4, as in the paper's hover test.
+    let mut samples = Vec::new();
+    let mut obs = |sim: &Sim, ex: &Executor, _: &Reference| {
+        if ex.current_seq() == 1 && sim.time() > 15.0 && sim.time() < 25.0 {
+            samples.push((sim.plant.state.pos_enu, sim.plant.state.euler.z));
+        }
+    };
+    let r = fly("hover", "waypoints", ControllerKind::Pid, Some(&mut obs));
+    assert!(r.ok);
+    assert!(!samples.is_empty());
+    for (p, yaw) in samples {
+        assert!(
+            (p - nalgebra::Vector3::new(0.0, 1.0005, 2.0)).norm() < 0.02,
+            "{p}"
+        );
+        assert!((yaw - std::f64::consts::FRAC_PI_4).abs() < 0.01);
+    }
+}
