@@ -43,6 +43,11 @@ pub const LAND_DETECT_ALT_M: f64 = 0.15;
 pub const LAND_DETECT_VZ: f64 = 0.25;
 /// … for this long, s.
 pub const LAND_DETECT_S: f64 = 1.0;
+/// The circle of a LOITER_TURNS starts when the vehicle is this close to
+/// the entry point, m …
+pub const CIRCLE_ENTRY_TOL_M: f64 = 0.02;
+/// … or after waiting this long there, s.
+pub const CIRCLE_ENTRY_WAIT_S: f64 = 5.0;
 /// The descent aims this far under the ground so that touchdown happens at
 /// the landing speed, not at the end of a slow-down, m.
 pub const LAND_UNDERSHOOT_M: f64 = 0.5;
@@ -132,7 +137,14 @@ enum Phase {
     },
     /// Holding after reaching (infinite for LOITER_UNLIM).
     Hold { left_s: f64 },
-    /// Flying a circle (LOITER_TURNS) or its approach.
+    /// Flying to the entry point of a circle; the circle starts once the
+    /// vehicle has settled there.
+    CircleEntry {
+        entry: Vector3<f64>,
+        orbit: OrbitSpec,
+        waited_s: f64,
+    },
+    /// Flying a circle (LOITER_TURNS).
     Circling,
     /// Descending to land; `still_s` counts the time on the ground.
     Landing { still_s: f64 },
@@ -186,8 +198,9 @@ impl Executor {
         &self.mission
     }
 
-    /// Sequence number of the current item (MISSION_CURRENT.seq); the item
-    /// count once complete, as PX4 reports it.
+    /// Sequence number of the current item (MISSION_CURRENT.seq); once
+    /// complete, the item count (one past the last item; `state()` says
+    /// COMPLETE as well).
     pub fn current_seq(&self) -> u16 {
         if self.phase == Phase::Done {
             self.mission.len() as u16
@@ -336,6 +349,33 @@ impl Executor {
                     self.finish_item();
                 } else {
                     self.phase = Phase::Hold { left_s: left };
+                }
+                false
+            }
+            Phase::CircleEntry {
+                entry,
+                orbit,
+                waited_s,
+            } => {
+                if self.traj().is_busy() {
+                    return false;
+                }
+                // Start the circle from a settled vehicle: a lag left over
+                // from the approach would otherwise carry into the circle.
+                let settled = (state.pos_enu - entry).norm() <= CIRCLE_ENTRY_TOL_M;
+                if settled || waited_s >= CIRCLE_ENTRY_WAIT_S {
+                    let limits = self.limits;
+                    self.traj().push(Cmd::Orbit {
+                        spec: orbit,
+                        limits,
+                    });
+                    self.phase = Phase::Circling;
+                } else {
+                    self.phase = Phase::CircleEntry {
+                        entry,
+                        orbit,
+                        waited_s: waited_s + dt,
+                    };
                 }
                 false
             }
@@ -516,18 +556,29 @@ impl Executor {
                 turns,
             } => {
                 let centre = self.resolve(&centre);
-                self.traj().push(Cmd::Orbit {
-                    spec: OrbitSpec {
-                        centre,
-                        radius: radius_m,
-                        speed: lim.v_xy,
-                        clockwise,
-                        total_angle: Some(TAU * turns),
-                        yaw: OrbitYaw::HoldInitial,
-                    },
+                let orbit = OrbitSpec {
+                    centre,
+                    radius: radius_m,
+                    speed: lim.v_xy,
+                    clockwise,
+                    total_angle: Some(TAU * turns),
+                    yaw: OrbitYaw::HoldInitial,
+                };
+                // The nearest point of the circle (ahead of the heading when
+                // at the centre), at the circle's altitude.
+                let here_ref = self.here();
+                let a = Circle::angle_of(&centre, &here_ref.pos_enu, here_ref.yaw);
+                let entry = centre + Vector3::new(radius_m * a.cos(), radius_m * a.sin(), 0.0);
+                self.traj().push(Cmd::Goto {
+                    pos: entry,
+                    yaw: YawCmd::Keep,
                     limits: lim,
                 });
-                self.phase = Phase::Circling;
+                self.phase = Phase::CircleEntry {
+                    entry,
+                    orbit,
+                    waited_s: 0.0,
+                };
             }
             Action::ChangeSpeed { kind, speed_m_s } => {
                 if speed_m_s > 0.0 {
