@@ -121,6 +121,9 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
             Err(e) => return bad(e),
         },
     };
+    let name = path
+        .file_name()
+        .map_or(a.scenario.clone(), |n| n.to_string_lossy().into_owned());
     if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
         return bad(format!(
             "--time-limit: expected a positive number of seconds, found {}",
@@ -141,15 +144,10 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         None => None,
     };
     let csv = file.as_mut().map(|f| f as &mut dyn Write);
-    let result = match (&sc, &mission) {
-        (Some(sc), _) => fly(sc, &opt, csv),
-        (None, Some(m)) => {
-            let name = path
-                .file_name()
-                .map_or(a.scenario.clone(), |n| n.to_string_lossy().into_owned());
-            fly_mission(&name, m, &opt, a.time_limit, csv, None)
-        }
-        (None, None) => unreachable!("one of them loaded"),
+    let result = match (&mission, &sc) {
+        (Some(m), _) => fly_mission(&name, m, &opt, a.time_limit, csv, None),
+        (None, Some(sc)) => fly(sc, &opt, csv),
+        (None, None) => return bad(format!("{}: nothing to fly", a.scenario)),
     };
     if let Some(mut f) = file {
         if let Err(e) = f.flush() {

@@ -51,8 +51,25 @@ fn fly(name: &str, ext: &str, kind: ControllerKind, obs: Option<MissionObserver>
 }
 
 fn every_mission_completes(kind: ControllerKind) {
+    let p = quadsitl::params::Params::default();
+    // The vector bounds of the component limits (horizontal and vertical
+    // limits can act at once), per physics step.
+    let v_max = p.get("MPC_XY_VEL_MAX").hypot(p.get("MPC_Z_VEL_MAX_UP"));
+    let a_max = p.get("MPC_ACC_HOR").hypot(p.get("MPC_ACC_VERT"));
     for name in MISSIONS {
-        let r = fly(name, "plan", kind, None);
+        let mut prev: Option<Reference> = None;
+        let mut worst = (0.0f64, 0.0f64);
+        let mut obs = |sim: &Sim, _: &Executor, r: &Reference| {
+            if let Some(q) = prev {
+                worst.0 = worst.0.max((r.pos_enu - q.pos_enu).norm() / sim.dt);
+                worst.1 = worst.1.max((r.vel_enu - q.vel_enu).norm() / sim.dt);
+            }
+            prev = Some(*r);
+        };
+        let r = fly(name, "plan", kind, Some(&mut obs));
+        // The reference the controller flew never jumped.
+        assert!(worst.0 <= v_max * 1.01, "{name}: speed {}", worst.0);
+        assert!(worst.1 <= a_max * 1.01, "{name}: acceleration {}", worst.1);
         assert!(r.ok, "{name}: {:?} at {:?}", r.failure, r.failure_t);
         assert!(r.sim_s < MISSION_TIME_LIMIT_S);
         // Tracking is sane everywhere (the survey's 4 m/s legs lag most).
@@ -200,4 +217,43 @@ fn hover_mission_holds_the_paper_set_point() {
         );
         assert!((yaw - std::f64::consts::FRAC_PI_4).abs() < 0.01);
     }
+}
+
+#[test]
+fn cli_flies_a_mission_file_and_refuses_bad_ones() {
+    let exe = env!("CARGO_BIN_EXE_quadsitl");
+    let out = std::process::Command::new(exe)
+        .args(["fly", "--json", "--controller", "pid"])
+        .arg(path("hover", "waypoints"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["scenario"], "hover.waypoints");
+    assert_eq!(v["ok"], true);
+    assert!(v["pos_rms_m"].as_f64().unwrap() < 0.05);
+
+    let dir = std::env::temp_dir().join(format!("quadsitl-missions-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.plan");
+    let text = std::fs::read_to_string(path("circle", "plan"))
+        .unwrap()
+        .replacen("\"frame\": 3", "\"frame\": \"three\"", 1);
+    std::fs::write(&bad, text).unwrap();
+    let out = std::process::Command::new(exe)
+        .arg("fly")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.plan") && err.contains("mission.items[0]") && err.contains("'frame'"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

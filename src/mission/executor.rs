@@ -15,9 +15,12 @@
 //! - NAV_LOITER_UNLIM / NAV_LOITER_TIME: hover at the point (the radius of
 //!   a fixed-wing loiter does not apply), forever / p1 s.
 //! - NAV_LOITER_TURNS: a circle of radius |p3| (p3 > 0 clockwise seen from
-//!   above), p1 turns, entered tangentially from the nearest point of the
-//!   circle and ramped up to the mission speed ([`super::circle`]), left at
-//!   rest where it started.
+//!   above), p1 turns. The vehicle flies to the nearest point of the circle
+//!   (ahead of its heading when at the centre), waits until it has settled
+//!   there ([`CIRCLE_ENTRY_TOL_M`], at most [`CIRCLE_ENTRY_WAIT_S`]), then
+//!   leaves tangentially with the angular rate ramped up to the mission
+//!   speed ([`super::circle`]) and stops where it entered. p2 (heading
+//!   required) and p4 (exit track) concern fixed wings and are ignored.
 //! - DO_CHANGE_SPEED: p1 type (0/1 horizontal, 2 climb, 3 descent), p2 m/s.
 //! - DO_JUMP: to item p1, p2 times (−1 forever).
 //! - Any other non-NAV command: skipped with a STATUSTEXT.

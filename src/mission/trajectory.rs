@@ -672,4 +672,45 @@ pub(crate) mod tests {
         assert!(on.len() > 60_000, "{}", on.len());
         assert!(refs.iter().any(|r| r.pos_enu.y > 3.99));
     }
+
+    #[test]
+    fn open_orbit_runs_until_stopped_then_ramps_down() {
+        // Given a DO_ORBIT-style open orbit facing the centre, when stopped
+        // after 30 s, then it slows to rest on the circle, smoothly.
+        let mut tr = Trajectory::new(Vector3::new(0.0, -3.0, 5.0), 0.0);
+        tr.push(Cmd::Orbit {
+            spec: OrbitSpec {
+                centre: Vector3::new(0.0, 0.0, 5.0),
+                radius: 4.0,
+                speed: 1.0,
+                clockwise: true,
+                total_angle: None,
+                yaw: OrbitYaw::FaceCentre,
+            },
+            limits: limits(),
+        });
+        let l = limits();
+        let mut prev = tr.reference();
+        let mut t = 0.0;
+        let mut stopped = false;
+        while tr.is_busy() && t < 300.0 {
+            if let Some((tc, _)) = tr.circle_time() {
+                if tc > 30.0 && !stopped {
+                    tr.stop_orbit();
+                    stopped = true;
+                }
+            }
+            let r = tr.step(1e-3);
+            check_step(&prev, &r, &l, 1e-3, 1.0, t);
+            if tr.on_circle() {
+                // Nose to the centre.
+                let to_c = -r.pos_enu.xy();
+                assert!(wrap_pi(r.yaw - to_c.y.atan2(to_c.x)).abs() < 1e-6);
+            }
+            prev = r;
+            t += 1e-3;
+        }
+        assert!(stopped && !tr.is_busy());
+        assert!((prev.pos_enu.xy().norm() - 4.0).abs() < 1e-9 && prev.vel_enu.norm() < 1e-12);
+    }
 }

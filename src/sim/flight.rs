@@ -1,6 +1,8 @@
-//! Headless flight of a scenario (`quadsitl fly`): lockstep, no sockets, as
-//! fast as the CPU allows, with the metrics of SPEC §3 measured against the
-//! reference on the *true* state.
+//! Headless flight of a scenario or a mission (`quadsitl fly`): lockstep,
+//! no sockets, as fast as the CPU allows, with the metrics of SPEC §3
+//! measured against the reference on the *true* state. A scenario's
+//! reference is analytic ([`fly`]); a mission's comes from the mission
+//! executor stepped on the measured state ([`fly_mission`]).
 //!
 //! Metrics (after the scenario's transient window unless stated):
 //! - `pos_rms_m`, `pos_max_m`: 3-D position error RMS and maximum;
