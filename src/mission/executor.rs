@@ -605,12 +605,20 @@ impl Executor {
             }
             Action::Jump { target_seq, repeat } => {
                 let left = self.jumps[self.index].unwrap_or(repeat);
-                let target = self
-                    .mission
-                    .steps
-                    .iter()
-                    .position(|s| s.seq == target_seq)
-                    .expect("validated");
+                let Some(target) = self.mission.steps.iter().position(|s| s.seq == target_seq)
+                else {
+                    // Not possible after `validate`; a hand-built mission
+                    // gets a message rather than a panic in the loop.
+                    self.status(
+                        severity::WARNING,
+                        format!(
+                            "Mission: item {}: jump target {target_seq} does not exist, skipped",
+                            step.seq
+                        ),
+                    );
+                    self.advance();
+                    return;
+                };
                 if left < 0 {
                     self.jump_to(target);
                 } else if left > 0 {

@@ -471,6 +471,28 @@ pub fn validate(items: &[MissionItem], home: Geodetic) -> Result<Mission, Missio
             action,
         });
     }
+    // An endless backward jump must enclose something that moves the
+    // vehicle, or the executor would spin through DO items forever.
+    for (j, st) in steps.iter().enumerate() {
+        if let Action::Jump {
+            target_seq,
+            repeat: -1,
+        } = st.action
+        {
+            let t = target_seq as usize;
+            let moves = t > j
+                || steps[t..j]
+                    .iter()
+                    .any(|s| items[s.seq as usize].command <= cmd::NAV_LAST);
+            if !moves {
+                return Err(invalid(
+                    st.seq,
+                    1,
+                    "an endless jump loop without a NAV item in it",
+                ));
+            }
+        }
+    }
     Ok(Mission { home, steps })
 }
 
@@ -940,6 +962,15 @@ mod tests {
                 },
                 MissionResult::InvalidSequence,
             ),
+            (
+                {
+                    let mut j = MissionItem::new(1, frame::MISSION, cmd::DO_JUMP);
+                    j.param1 = 1.0;
+                    j.param2 = -1.0;
+                    j
+                },
+                MissionResult::InvalidParam1,
+            ),
         ];
         for (bad, want) in cases {
             let e = validate(&[good, bad], home()).unwrap_err();
@@ -950,6 +981,26 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    #[test]
+    fn endless_jump_loops_need_a_nav_item() {
+        let good = wp(0, frame::GLOBAL_RELATIVE_ALT, 46.5191, 6.5668, 5.0);
+        let mut speed = MissionItem::new(1, frame::MISSION, cmd::DO_CHANGE_SPEED);
+        speed.param1 = 1.0;
+        speed.param2 = 2.0;
+        let mut jump = MissionItem::new(2, frame::MISSION, cmd::DO_JUMP);
+        jump.param1 = 1.0;
+        jump.param2 = -1.0;
+        let e = validate(&[good, speed, jump], home()).unwrap_err();
+        assert_eq!(
+            (e.seq(), e.result()),
+            (2, MissionResult::InvalidParam1),
+            "{e}"
+        );
+        // Around the waypoint it is a legitimate endless patrol.
+        jump.param1 = 0.0;
+        assert!(validate(&[good, speed, jump], home()).is_ok());
     }
 
     #[test]
