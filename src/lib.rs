@@ -20,6 +20,7 @@ pub mod daemon;
 pub mod flight;
 pub mod link;
 pub mod math;
+pub mod mission;
 pub mod msg;
 pub mod params;
 pub mod plant;
