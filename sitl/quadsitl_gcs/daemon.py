@@ -64,10 +64,10 @@ def _udp_free(port: int) -> bool:
 
 
 def free_instance(lo: int = 1, hi: int = 9) -> int:
-    """An instance N whose default ports (14540/14550/14580/18570 + N) are all
+    """An instance N whose own default ports (14540/14580/18570 + N) are all
     free. PX4 caps the API port at 14549, so N <= 9."""
     for n in range(lo, hi + 1):
-        if all(_udp_free(p + n) for p in (14540, 14550, 14580, 18570)):
+        if all(_udp_free(p + n) for p in (14540, 14580, 18570)):
             return n
     raise RuntimeError("no free quadsitl instance in 1..9 (ports 145x0+N busy)")
 
@@ -107,7 +107,9 @@ class Daemon:
             while self.api_port == self.gcs_port:
                 self.api_port = free_udp_port()
         else:
-            self.gcs_port = 14550 + instance
+            # As PX4 SITL: the GCS link always sends to 14550 (from 18570+N),
+            # the API link to 14540+N (from 14580+N).
+            self.gcs_port = 14550
             self.api_port = 14540 + instance
 
     # --- client URLs ---------------------------------------------------------
@@ -154,13 +156,14 @@ class Daemon:
             raise FileNotFoundError(f"{self.binary}: not built (run `cargo build --release`)")
         self._stderr_file = tempfile.TemporaryFile(mode="w+b")
         self._stdout_file = tempfile.TemporaryFile(mode="w+b")
-        # Bind the GCS port before the daemon starts, so its very first
-        # HEARTBEAT (sent at once, to an address nobody may be listening on
-        # yet) is not lost and start-up takes one heartbeat, not two.
+        # Bind a port the daemon sends to before it starts, so its very
+        # first HEARTBEAT (sent at once, to an address nobody may be listening
+        # on yet) is not lost. The API port: with --instance it is the one
+        # that is this daemon's own (14550 is shared by every instance).
         listener = None
-        if _udp_free(self.gcs_port):
+        if _udp_free(self.api_port):
             listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            listener.bind(("0.0.0.0", self.gcs_port))
+            listener.bind(("0.0.0.0", self.api_port))
             listener.settimeout(0.2)
         self.proc = subprocess.Popen(
             self.command(),
@@ -189,9 +192,12 @@ class Daemon:
         deadline = time.monotonic() + self.startup_timeout
         while time.monotonic() < deadline:
             self.check()
-            if sock is None:  # port held by someone else: just watch the process
-                time.sleep(0.2)
-                continue
+            if sock is None:
+                # Port held by someone else (a client already waiting):
+                # give the daemon a moment and trust the process being up.
+                time.sleep(1.0)
+                self.check()
+                return
             try:
                 data = sock.recv(4096)
             except socket.timeout:
@@ -201,7 +207,7 @@ class Daemon:
                     return
         self.check()
         raise DaemonDied(
-            f"quadsitl sent no HEARTBEAT to 127.0.0.1:{self.gcs_port} within {self.startup_timeout:.0f} s",
+            f"quadsitl sent no HEARTBEAT to 127.0.0.1:{self.api_port} within {self.startup_timeout:.0f} s",
             None, self.stderr())
 
     def alive(self) -> bool:
@@ -253,6 +259,8 @@ class Daemon:
                     pass
                 p.wait(5)
         _RUNNING.discard(self)
+        if self._own_log_dir and self.log_dir.is_dir() and not any(self.log_dir.iterdir()):
+            self.log_dir.rmdir()  # a temporary records dir the flight left empty
         return p.returncode
 
     def records(self, pattern: str = "*") -> list[Path]:

@@ -100,12 +100,17 @@ class Vehicle:
     """A pymavlink connection to the daemon with a background reader."""
 
     def __init__(self, url: str, *, sysid: int | None = None, source_system: int = 250,
-                 speed_hint: float = 1.0, heartbeat: bool = True, daemon=None):
+                 speed_hint: float = 1.0, heartbeat: bool = True, daemon=None, tlog=None):
         self.url = url
         self.daemon = daemon  # a Daemon, checked while waiting: fail fast with its stderr
         self.m = mavutil.mavlink_connection(url, source_system=source_system,
                                             source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER,
                                             autoreconnect=True, robust_parsing=True)
+        # The ground side's own telemetry log (what QGC and MAVProxy write):
+        # every message received from the vehicle, prefixed with a big-endian
+        # u64 wall-clock timestamp in µs (the .tlog format). Written here,
+        # because pymavlink's setup_logfile() is not honoured by UDP links.
+        self._tlog = open(tlog, "wb") if tlog else None
         self.target_system = sysid
         self.clock = SimClock(speed_hint)
         self.samples: list[Sample] = []
@@ -152,6 +157,8 @@ class Vehicle:
             if msg.get_srcSystem() != self.target_system:
                 continue
             now = time.monotonic()
+            if self._tlog is not None:
+                self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + msg.get_msgbuf())
             self.counts[t] = self.counts.get(t, 0) + 1
             if t == "LOCAL_POSITION_NED":
                 tb = msg.time_boot_ms / 1e3
@@ -186,6 +193,9 @@ class Vehicle:
         self._reader.join(1.0)
         if self._hb:
             self._hb.join(1.5)
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
         with contextlib.suppress(OSError):
             self.m.close()
 
@@ -322,6 +332,10 @@ class Vehicle:
                 return ack.result
         self._check_daemon()
         raise CommandError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+
+    def set_rate(self, msg_id: int, hz: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for this link (wall-clock Hz)."""
+        self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
 
     def set_mode(self, name: str) -> None:
         """PX4 mode by name through DO_SET_MODE, confirmed by the heartbeat."""

@@ -12,6 +12,7 @@ Command line:
                      first guess of the sim clock's rate when connecting)
     --json FILE      write the tracking result as JSON
     --log-dir DIR    where a started daemon writes its records
+    --tlog FILE      write the measuring link's telemetry as a .tlog
     --qgc            a started daemon also sends to 127.0.0.1:14550, so
                      QGroundControl shows the flight
 """
@@ -32,6 +33,14 @@ DEFAULT_PYMAVLINK = "udpout:127.0.0.1:18570"
 DEFAULT_MAVSDK = "udpin://0.0.0.0:14540"
 
 
+# Message id -> wall-clock Hz requested on the measuring link.
+TELEMETRY_RATES = {
+    32: 50.0,   # LOCAL_POSITION_NED: the samples the error is computed from
+    30: 50.0,   # ATTITUDE
+    85: 25.0,   # POSITION_TARGET_LOCAL_NED: the daemon's reference
+}
+
+
 def parser(description: str, *, mavsdk: bool) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--connect", metavar="URL",
@@ -44,6 +53,7 @@ def parser(description: str, *, mavsdk: bool) -> argparse.ArgumentParser:
     ap.add_argument("--json", metavar="FILE", help="write the tracking result as JSON")
     ap.add_argument("--log-dir", metavar="DIR", help="records directory of a started daemon")
     ap.add_argument("--controller", help="controller of a started daemon (smdo-hinf|pid)")
+    ap.add_argument("--tlog", metavar="FILE", help="write the received telemetry as a .tlog (ground side)")
     ap.add_argument("--qgc", action="store_true", help="a started daemon also streams to QGC on 127.0.0.1:14550")
     ap.add_argument("--timeout", type=float, default=300.0, help="give up after this many wall seconds")
     return ap
@@ -72,15 +82,20 @@ def session(args, *, mavsdk: bool, params: dict | None = None):
             daemon.start()
             url = daemon.api_mavsdk if mavsdk else daemon.gcs_pymavlink
             tel_url = daemon.gcs_pymavlink
-        vehicle = Vehicle(tel_url, speed_hint=args.speed, daemon=daemon)
+        vehicle = Vehicle(tel_url, speed_hint=args.speed, daemon=daemon, tlog=args.tlog)
         vehicle.wait_heartbeat(20)
+        # The daemon streams position at 10 Hz wall by default; at --speed 4
+        # that is one sample per 0.4 s of flight. Ask for what the error
+        # measurement and the figures need (SET_MESSAGE_INTERVAL, wall Hz).
+        for msg_id in TELEMETRY_RATES:
+            vehicle.set_rate(msg_id, TELEMETRY_RATES[msg_id])
         yield daemon, url, vehicle
     finally:
         if vehicle is not None:
             vehicle.close()
         if daemon is not None:
             daemon.stop()
-            if daemon.log_dir:
+            if daemon.log_dir.is_dir():
                 print(f"records: {daemon.log_dir}", file=sys.stderr)
 
 

@@ -9,7 +9,8 @@ LOCAL_POSITION_NED; every other stream is interpolated onto it. Messages:
 - ATTITUDE_TARGET             -> att_ref_roll, att_ref_pitch, att_ref_yaw
 - ACTUATOR_OUTPUT_STATUS      -> w1..w4 (rotor speeds, rad/s)
 - SERVO_OUTPUT_RAW            -> w1..w4 when there is no ACTUATOR_OUTPUT_STATUS
-- DEBUG_VECT "SMDO*"          -> dist_x, dist_y, dist_z (NED on the wire)
+- DEBUG_VECT "DIST_EST"       -> dist_x, dist_y, dist_z (the SMDO's v_hat,
+                                 NED on the wire, as the CSV's dist_*)
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ def read(path: Path) -> dict:
             cols["servo"].append((m.time_usec / 1e6, *w))
         elif t == "DEBUG_VECT":
             name = m.name if isinstance(m.name, str) else m.name.decode(errors="ignore")
-            if name.upper().startswith("SMDO"):
+            if name.rstrip("\0") == "DIST_EST":
                 cols["dbg"].append((m.time_usec / 1e6, m.x, m.y, m.z))
     if not cols["lp"]:
         raise ValueError(f"{path}: no LOCAL_POSITION_NED in the log")

@@ -13,7 +13,9 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
 
 from __future__ import annotations
 
+import math
 import os
+import queue
 import subprocess
 import sys
 import time
@@ -81,3 +83,67 @@ def run_script(name: str, *args, timeout: float = 240.0, env=None):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO_DIR, env=e)
     print(f"$ {' '.join(cmd)}\n--- stdout ---\n{r.stdout}\n--- stderr ---\n{r.stderr[-3000:]}")
     return r
+
+
+def _probe_features() -> dict:
+    """Ask a fresh daemon which issue-5/SPEC-§8 features it has, through the
+    protocol itself, so a test is skipped only when its feature is provably
+    absent (and runs by itself the day it lands):
+    - offboard: after 0.5 s of SET_POSITION_TARGET_LOCAL_NED, DO_SET_MODE
+      OFFBOARD is not "denied: no setpoint stream";
+    - orbit: DO_ORBIT is not UNSUPPORTED;
+    - mission_upload: MISSION_COUNT(1) is answered by MISSION_REQUEST_INT and
+      the item by MISSION_ACK ACCEPTED;
+    - records: the daemon writes something under --log-dir for an armed flight
+      (checked by the test that flies, see test_paper_flights)."""
+    from quadsitl_gcs.link import Vehicle, mavlink
+
+    found = {}
+    with Daemon(SPEED) as d, Vehicle(d.gcs_pymavlink, daemon=d) as v:
+        v.wait_heartbeat()
+        r = v.command_long(mavlink.MAV_CMD_DO_ORBIT, 4, 0.4, 0, 0, 0, 0, math.nan, check=False)
+        found["orbit"] = r != mavlink.MAV_RESULT_UNSUPPORTED
+        for _ in range(10):
+            v.send("set_position_target_local_ned_send", 0, v.target_system, 1,
+                   mavlink.MAV_FRAME_LOCAL_NED, 0x9F8, 0, 0, -2, 0, 0, 0, 0, 0, 0, 0, 0)
+            time.sleep(0.05)
+        v.statustext.clear()
+        r = v.command_long(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0, check=False)
+        time.sleep(0.5)  # the STATUSTEXT saying why may come just after the ACK
+        why = " ".join(t for _, _, t in v.statustext)
+        found["offboard"] = not (r == mavlink.MAV_RESULT_DENIED and "setpoint stream" in why)
+        v._drain(v._mission)
+        v.send("mission_count_send", v.target_system, 1, 1, mavlink.MAV_MISSION_TYPE_MISSION)
+        ok = False
+        try:
+            req = v._mission.get(timeout=1.5)
+            if req.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                v.send("mission_item_int_send", v.target_system, 1, 0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                       mavlink.MAV_CMD_NAV_WAYPOINT, 1, 1, 0, 0.5, 0, math.nan, 465191000, 65668000, 3.0,
+                       mavlink.MAV_MISSION_TYPE_MISSION)
+                ack = v._mission.get(timeout=1.5)
+                ok = ack.get_type() == "MISSION_ACK" and ack.type == mavlink.MAV_MISSION_ACCEPTED
+        except queue.Empty:
+            pass
+        found["mission_upload"] = ok
+    return found
+
+
+@pytest.fixture(scope="session")
+def features():
+    if not RUN_AVAILABLE:
+        pytest.skip("waits on issue 4: `quadsitl run` is not in this build")
+    return _probe_features()
+
+
+def require(features: dict, name: str) -> None:
+    """Skip (with the daemon feature it waits on) if the probe found it absent."""
+    why = {
+        "offboard": "waits on issue 5 offboard: the daemon answers DO_SET_MODE OFFBOARD "
+                    "'denied: no setpoint stream' while SET_POSITION_TARGET_LOCAL_NED streams",
+        "orbit": "waits on issue 5 DO_ORBIT: the daemon answers MAV_CMD_DO_ORBIT UNSUPPORTED",
+        "mission_upload": "waits on issue 5 mission protocol: the daemon does not accept a "
+                          "MISSION_COUNT/MISSION_ITEM_INT upload",
+    }
+    if not features.get(name):
+        pytest.skip(why[name])

@@ -46,7 +46,8 @@ def test_pymavlink_heartbeat_arm_takeoff_modes_land(daemon):
         assert hb.type == mavlink.MAV_TYPE_QUADROTOR
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        assert m.target_system == d.sysid and m.target_component == 1
+        # pymavlink keeps target_component 0 (broadcast), the daemon must accept it.
+        assert m.target_system == d.sysid and hb.get_srcComponent() == 1
         assert m.mode_mapping() is not None and "MISSION" in m.mode_mapping()
         _gcs_heartbeat(m)
 
@@ -204,7 +205,16 @@ async def test_mavsdk_takeoff_land(daemon):
         await act.arm()
         await act.takeoff()
         await _wait_alt(tel, 2.5, timeout=60 / SPEED + 15)
-        assert await tel.in_air()
+        # in_air comes from EXTENDED_SYS_STATE, streamed at 1 Hz wall: allow 3 s.
+        await _wait_in_air(tel, True)
         await act.land()
         await _wait_armed(tel, False, timeout=60 / SPEED + 15)
-        assert not await tel.in_air()
+        await _wait_in_air(tel, False)
+
+
+async def _wait_in_air(tel, want: bool, timeout=3.0):
+    deadline = time.monotonic() + timeout
+    async for a in tel.subscribe_in_air():
+        if a == want:
+            return
+        assert time.monotonic() < deadline, f"in_air still {a}"

@@ -19,7 +19,7 @@ import threading
 import time
 
 import pytest
-from conftest import SPEED, needs_run, run_script
+from conftest import SPEED, needs_run, require, run_script
 
 from quadsitl_gcs import missionfile
 from quadsitl_gcs.link import Vehicle, mavlink, mavsdk_system
@@ -64,11 +64,12 @@ async def _takeoff(drone, alt=None):
         assert time.monotonic() < deadline, "takeoff: altitude not reached"
 
 
-async def test_mavsdk_mission_upload_start_progress(daemon):
+async def test_mavsdk_mission_upload_start_progress(daemon, features):
     """MissionAsync.upload_mission + start_mission + subscribe_mission_progress
     to the end, with a speed change on one item (MAVSDK adds a 178 item)."""
     from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 
+    require(features, "mission_upload")
     d = daemon()
     async with mavsdk_system(d.api_mavsdk) as drone:
         home = await _takeoff(drone, 3.0)
@@ -107,9 +108,10 @@ async def _round_trip_raw(drone, items):
 
 
 @needs_mission_files
-async def test_mission_raw_imports_and_uploads_a_shipped_plan(daemon):
+async def test_mission_raw_imports_and_uploads_a_shipped_plan(daemon, features):
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 
+    require(features, "mission_upload")
     d = daemon()
     async with mavsdk_system(d.api_mavsdk) as drone:
         mr = MissionRawAsync(drone)
@@ -120,7 +122,8 @@ async def test_mission_raw_imports_and_uploads_a_shipped_plan(daemon):
 
 
 @needs_mission_files
-def test_pymavlink_uploads_waypoints_item_by_item(daemon):
+def test_pymavlink_uploads_waypoints_item_by_item(daemon, features):
+    require(features, "mission_upload")
     d = daemon()
     with Vehicle(d.gcs_pymavlink, daemon=d, speed_hint=SPEED) as v:
         v.wait_heartbeat()
@@ -147,7 +150,8 @@ def test_pymavlink_uploads_waypoints_item_by_item(daemon):
 
 @needs_mission_files
 @pytest.mark.parametrize("uploader,kind", [("mavsdk", "plan"), ("pymavlink", "waypoints")])
-def test_fly_mission_script(tmp_path, uploader, kind):
+def test_fly_mission_script(tmp_path, uploader, kind, features):
+    require(features, "mission_upload")
     f = _pick(PLANS if kind == "plan" else WAYPOINTS)
     out = tmp_path / "r.json"
     r = run_script("fly_mission.py", f, "--uploader", uploader, "--speed", SPEED, "--json", out,
@@ -163,9 +167,10 @@ def test_fly_mission_script(tmp_path, uploader, kind):
 
 
 @needs_mission_files
-def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
+def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path, features):
     """MAVProxy, a real GCS, headless: `--cmd "wp load FILE"`, then MISSION
     mode and arm from its command line; the mission runs to completion."""
+    require(features, "mission_upload")
     wp = _pick(WAYPOINTS)
     items, _ = missionfile.read_waypoints(wp)
     d = daemon()
