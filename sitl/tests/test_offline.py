@@ -157,3 +157,22 @@ def test_a_script_killed_mid_flight_takes_its_daemon_along():
     while set(running_daemon_pids()) - before and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not set(running_daemon_pids()) - before
+
+
+@pytest.mark.parametrize("plan", sorted(__import__("quadsitl_gcs.paths", fromlist=["x"]).MISSIONS_DIR.glob("*.plan")),
+                         ids=lambda p: p.stem)
+def test_plan_and_waypoints_readers_agree(plan):
+    """Our readers (used for pymavlink uploads and .waypoints through MAVSDK)
+    turn each shipped mission's two formats into the same items."""
+    from quadsitl_gcs import missionfile
+
+    a, ha = missionfile.read(plan)
+    b, hb = missionfile.read(plan.with_suffix(".waypoints"))
+    assert ha == pytest.approx(hb)
+    assert len(a) == len(b) > 0
+    for x, y in zip(a, b):
+        assert (x.seq, x.frame, x.command, x.current) == (y.seq, y.frame, y.command, y.current)
+        assert x.wire_xy() == y.wire_xy()
+        for u, v in zip((x.p1, x.p2, x.p3, x.p4, x.z), (y.p1, y.p2, y.p3, y.p4, y.z)):
+            unset_u, unset_v = (u is None or math.isnan(u)), (v is None or math.isnan(v))
+            assert unset_u == unset_v and (unset_u or u == pytest.approx(v))
