@@ -24,7 +24,6 @@ from __future__ import annotations
 import asyncio
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -56,28 +55,10 @@ def circle_tracking(v, sc, t_start, t_end, method, transient):
     )
 
 
-async def goto_entry(drone, v, sc, home, log):
-    """Goto (DO_REPOSITION) to r(0) = (4, 0, 5) ENU with the paper's yaw."""
-    from mavsdk.asyncio.plugins.action import ActionAsync
-
-    p = np.array(sc.pos_enu(0.0))
-    lat, lon, alt = trajectory.ned_to_global(p[1], p[0], -p[2], home)
-    yaw_ned = math.degrees(float(trajectory.yaw_enu_to_ned(float(sc.yaw_enu(0.0)))))
-    await ActionAsync(drone).goto_location(lat, lon, alt, yaw_ned)
-    log(f"goto circle entry {tuple(p)} ENU")
-    deadline = time.monotonic() + 120
-    while np.linalg.norm(v.position_enu() - p) > 0.1:
-        v._check_daemon()
-        if time.monotonic() > deadline:
-            raise TimeoutError("goto entry point: not reached")
-        await asyncio.sleep(0.1)
-    v.wait_sim(2.0)
-
-
 async def fly_orbit(drone, v, sc, home, args, log):
     from mavsdk.asyncio.plugins.action import ActionAsync, OrbitYawBehavior
 
-    await goto_entry(drone, v, sc, home, log)
+    await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home, log=log)
     t0 = v.sim_time()
     await ActionAsync(drone).do_orbit(SIGNED_RADIUS, SPEED, OrbitYawBehavior.HOLD_INITIAL_HEADING,
                                       home[0], home[1], home[2] + float(sc.pos_enu(0.0)[2]))
@@ -146,6 +127,7 @@ async def fly(url, v, sc, args, log=print):
         home = v.home()
         await actions.takeoff(drone, v, float(sc.pos_enu(0.0)[2]), timeout=args.timeout, log=log)
         if args.method == "offboard":
+            await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home, log=log)
             t0 = await offboard.stream(drone, v, sc, args.duration, log=log)
             result = offboard.tracking(v, sc, t0, args.duration, "fly_circle")
             result.extra["method"] = "offboard"
@@ -173,4 +155,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(session.run(main))

@@ -36,7 +36,10 @@ async def fly(url, v, sc, args):
                 await offboard.set_param(param, k, sc.params[k])
                 print(f"{k} = {sc.params[k]:g}", flush=True)
         z0 = float(sc.pos_enu(0.0)[2])
+        home = v.home()
         await actions.takeoff(drone, v, z0, timeout=args.timeout)
+        # Onto r(0) with the daemon's smooth goto, then offboard takes over.
+        await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home)
         t0 = await offboard.stream(drone, v, sc, args.duration, shock=sc.shock if not args.no_shock else None)
         result = offboard.tracking(v, sc, t0, args.duration, "fly_sinusoid",
                                    shock_t=sc.shock["SIM_SHOVE_T"] if sc.shock and not args.no_shock else None)
@@ -60,4 +63,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(session.run(main))

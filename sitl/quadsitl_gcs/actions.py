@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import asyncio
+import math
 import time
+
+import numpy as np
+
+from . import trajectory
 
 
 async def wait_armable(drone, timeout: float = 20.0) -> None:
@@ -52,3 +57,24 @@ async def land(drone, v, timeout: float = 60.0, log=print) -> None:
             raise TimeoutError("land: still armed")
         await asyncio.sleep(0.2)
     log("landed and disarmed")
+
+
+async def goto_enu(drone, v, p_enu, yaw_enu: float, home, tol: float = 0.1, timeout: float = 120.0,
+                   log=print) -> None:
+    """Action.goto_location (DO_REPOSITION, the daemon's smooth trajectory)
+    to a local ENU point, then 2 s of sim time to settle: how the scripts
+    bring the vehicle onto r(0) before a trajectory starts."""
+    from mavsdk.asyncio.plugins.action import ActionAsync
+
+    p = np.asarray(p_enu, dtype=float)
+    lat, lon, alt = trajectory.ned_to_global(p[1], p[0], -p[2], home)
+    yaw_ned = math.degrees(float(trajectory.yaw_enu_to_ned(yaw_enu)))
+    await ActionAsync(drone).goto_location(lat, lon, alt, yaw_ned)
+    log(f"goto {tuple(round(float(c), 3) for c in p)} ENU, yaw {math.degrees(yaw_enu):.1f} deg")
+    deadline = time.monotonic() + timeout
+    while np.linalg.norm(v.position_enu() - p) > tol:
+        v._check_daemon()
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"goto {tuple(p)}: not reached")
+        await asyncio.sleep(0.1)
+    await asyncio.to_thread(v.wait_sim, 2.0)

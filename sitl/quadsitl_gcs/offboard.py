@@ -29,10 +29,13 @@ APPROACH_TOL_M = 0.05
 LEAD_S = 1.0  # sim time between scheduling t0 and reaching it (shock set-up)
 
 
-def _sp(sc, t):
+def _sp(sc, t, hold=False):
+    """MAVSDK setpoint of r(t); hold: r(0)'s position and yaw at rest."""
     from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
 
     p, v, a, yaw = sc.setpoint_ned(t)
+    if hold:
+        v, a = v * 0.0, a * 0.0
     yd = math.degrees(float(yaw))
     return (PositionNedYaw(float(p[0]), float(p[1]), float(p[2]), yd),
             VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), yd),
@@ -58,7 +61,7 @@ async def stream(drone, v, sc, duration: float, *, shock: dict | None = None,
 
     off = OffboardAsync(drone)
     param = ParamAsync(drone)
-    await off.set_position_velocity_acceleration_ned(*_sp(sc, 0.0))
+    await off.set_position_velocity_acceleration_ned(*_sp(sc, 0.0, hold=True))
     await off.start()
     log("offboard started; approaching r(0)")
 
@@ -78,7 +81,7 @@ async def stream(drone, v, sc, duration: float, *, shock: dict | None = None,
         if now - start > approach_timeout:
             log(f"approach: still {err:.3f} m off r(0) after {approach_timeout:.0f} s, starting anyway")
             break
-        await off.set_position_velocity_acceleration_ned(*_sp(sc, 0.0))
+        await off.set_position_velocity_acceleration_ned(*_sp(sc, 0.0, hold=True))
         await asyncio.sleep(1 / STREAM_HZ)
 
     t0 = v.sim_time() + LEAD_S
@@ -95,7 +98,7 @@ async def stream(drone, v, sc, duration: float, *, shock: dict | None = None,
         t = v.sim_time() - t0
         if t >= duration:
             break
-        await off.set_position_velocity_acceleration_ned(*_sp(sc, max(t, 0.0)))
+        await off.set_position_velocity_acceleration_ned(*_sp(sc, max(t, 0.0), hold=t < 0))
         if t - last_print >= 10.0:
             last_print = t
             e = float(np.linalg.norm(v.position_enu() - sc.pos_enu(max(t, 0.0))))

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
+from pathlib import Path
 
 from .daemon import Daemon, install_sigterm_handler
 from .link import Vehicle
@@ -104,3 +105,22 @@ def finish(result, args) -> int:
     if args.json:
         result.write(args.json)
     return 0
+
+
+def run(main, argv=None) -> int:
+    """Run a script's main(); a refused command, a timeout or a dead daemon
+    ends it with one line saying what failed (exit 1), not a traceback."""
+    from mavsdk.exceptions import MavsdkError
+
+    from .daemon import DaemonDied
+    from .link import CommandError
+
+    name = Path(sys.argv[0]).name
+    try:
+        return main(argv)
+    except (MavsdkError, CommandError, TimeoutError, DaemonDied, RuntimeError) as e:
+        print(f"{name}: flight failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 130
