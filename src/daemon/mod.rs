@@ -371,6 +371,16 @@ async fn main_loop(
     loop {
         let now = Instant::now();
         let wake = st.pacer.next_wake(now).min(next_link);
+        let free_run = st.pacer.speed() == Speed::Max;
+        let idle = async {
+            if free_run {
+                // No timer (1 ms granularity would cap the speed): just let
+                // the receive tasks run, then go on with the next batch.
+                tokio::task::yield_now().await
+            } else {
+                tokio::time::sleep_until(wake.into()).await
+            }
+        };
         tokio::select! {
             biased;
             _ = &mut stop => break,
@@ -378,7 +388,7 @@ async fn main_loop(
                 Some((k, from, bytes)) => st.datagram(k, from, &bytes),
                 None => break,
             },
-            _ = tokio::time::sleep_until(wake.into()) => {}
+            _ = idle => {}
         }
         // Drain whatever else arrived, so a burst is handled in one wake-up.
         while let Ok((k, from, bytes)) = rx.try_recv() {
@@ -394,10 +404,6 @@ async fn main_loop(
             next_expire = now + Duration::from_secs(1);
         }
         st.publish();
-        if st.pacer.speed() == Speed::Max {
-            // Let the receive tasks run between batches.
-            tokio::task::yield_now().await;
-        }
     }
     Ok(())
 }
