@@ -124,6 +124,7 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
     let mut cfg = Config::new(params, controller);
     cfg.speed = a.speed.parse().map_err(|e| format!("--speed {e}"))?;
     cfg.instance = a.instance;
+    cfg.log_dir = Some(a.log_dir.clone());
     cfg.autopilot = a
         .autopilot
         .parse()
@@ -161,7 +162,6 @@ fn cmd_run(a: RunArgs) -> ExitCode {
             m.display()
         );
     }
-    let _ = &a.log_dir;
     match daemon::run(cfg) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e @ daemon::DaemonError::Bind { .. }) | Err(e @ daemon::DaemonError::Config(_)) => {

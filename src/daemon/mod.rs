@@ -12,6 +12,7 @@
 //! Ctrl-C and SIGTERM stop the loop cleanly.
 
 pub mod clock;
+pub mod records;
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -43,6 +44,8 @@ pub struct Config {
     pub home: Geo,
     pub params: Params,
     pub controller: ControllerKind,
+    /// Where flight records go (`None`: no records).
+    pub log_dir: Option<std::path::PathBuf>,
 }
 
 impl Config {
@@ -55,6 +58,7 @@ impl Config {
             home: DEFAULT_HOME,
             params,
             controller,
+            log_dir: None,
         }
     }
 }
@@ -136,6 +140,7 @@ fn bind_all(links: &[LinkUrl]) -> Result<Vec<(LinkUrl, std::net::UdpSocket)>, Da
 
 /// The vehicle with its link, ready to run.
 struct State {
+    records: Option<records::Records>,
     vehicle: Vehicle,
     link: Link,
     endpoints: Vec<Endpoint>,
@@ -215,6 +220,7 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     let st = status.clone();
     let speed = cfg.speed;
     let home = cfg.home;
+    let log_dir = cfg.log_dir.clone();
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -230,7 +236,9 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
                         }
                     }
                 };
-                if let Err(e) = main_loop(vehicle, ident, home, speed, socks, st, stop).await {
+                if let Err(e) =
+                    main_loop(vehicle, ident, home, speed, log_dir, socks, st, stop).await
+                {
                     tracing::error!("daemon: {e}");
                 }
             })
@@ -271,7 +279,17 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
     let status = Arc::new(Mutex::new(Status::default()));
     rt.block_on(async move {
         let stop = shutdown_signal();
-        main_loop(vehicle, ident, cfg.home, cfg.speed, socks, status, stop).await
+        main_loop(
+            vehicle,
+            ident,
+            cfg.home,
+            cfg.speed,
+            cfg.log_dir.clone(),
+            socks,
+            status,
+            stop,
+        )
+        .await
     })?;
     tracing::info!("stopped");
     Ok(())
@@ -306,11 +324,13 @@ const MAX_DATAGRAM: usize = 4096;
 
 type Datagram = (usize, SocketAddr, Vec<u8>);
 
+#[allow(clippy::too_many_arguments)]
 async fn main_loop(
     vehicle: Vehicle,
     ident: Identity,
     home: Geo,
     speed: Speed,
+    log_dir: Option<std::path::PathBuf>,
     socks: Vec<(LinkUrl, std::net::UdpSocket)>,
     status: Arc<Mutex<Status>>,
     stop: impl std::future::Future<Output = ()>,
@@ -356,7 +376,9 @@ async fn main_loop(
     drop(tx);
     let steps = vehicle.sim.steps;
     let dt = vehicle.sim.dt;
+    let records = log_dir.map(|d| records::Records::new(&d, ident.sysid));
     let mut st = State {
+        records,
         link: Link::new(ident, home, now),
         vehicle,
         endpoints,
@@ -405,6 +427,9 @@ async fn main_loop(
         }
         st.publish();
     }
+    if let Some(r) = &mut st.records {
+        r.stop();
+    }
     Ok(())
 }
 
@@ -447,6 +472,14 @@ impl State {
         let link_ok = self.link.gcs_link_ok(now, loss);
         for _ in 0..n {
             self.vehicle.step(link_ok);
+            if let Some(r) = &mut self.records {
+                if r.recording() {
+                    r.step(&self.vehicle);
+                }
+            }
+        }
+        if let Some(r) = &mut self.records {
+            r.follow(self.vehicle.commander.armed());
         }
     }
 
@@ -493,12 +526,17 @@ impl State {
         for o in out {
             match o.to {
                 Dest::All => {
+                    let mut recorded = false;
                     for ep in &mut self.endpoints {
                         if ep.peers.is_empty() {
                             continue;
                         }
                         let bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);
+                        if let (false, Some(r)) = (recorded, &mut self.records) {
+                            r.frame(&bytes);
+                            recorded = true;
+                        }
                         for addr in ep.peers.targets() {
                             send(&ep.socket, &bytes, addr, &mut self.link.stats);
                         }
@@ -508,6 +546,9 @@ impl State {
                     if let Some(ep) = self.endpoints.get_mut(p.link) {
                         let bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);
+                        if let Some(r) = &mut self.records {
+                            r.frame(&bytes);
+                        }
                         send(&ep.socket, &bytes, p.addr, &mut self.link.stats);
                     }
                 }

@@ -259,9 +259,11 @@ impl Link {
     }
 
     /// Decodes one datagram from `peer` and handles every frame in it.
-    pub fn handle_datagram(&mut self, ctx: &mut Ctx, peer: PeerId, bytes: &[u8]) {
+    /// Returns true when the datagram held nothing but valid frames.
+    pub fn handle_datagram(&mut self, ctx: &mut Ctx, peer: PeerId, bytes: &[u8]) -> bool {
         self.stats.datagrams += 1;
         let d = codec::decode(bytes);
+        let clean = d.dropped_bytes == 0 && d.bad_frames == 0;
         self.stats.dropped_bytes += d.dropped_bytes as u64;
         self.stats.bad_frames += d.bad_frames as u64;
         for unk in d.unknown_commands {
@@ -286,6 +288,7 @@ impl Link {
             };
             receiver::dispatch(self, ctx, &s, &msg);
         }
+        clean
     }
 
     /// Records a GCS heartbeat (for the link-loss failsafe).

@@ -1,0 +1,184 @@
+//! Flight records (SPEC §8): from arming to disarming, the daemon writes
+//! under `--log-dir`
+//!
+//! - `<UTC time>-<sysid>.tlog`: every MAVLink frame sent (once, not per
+//!   peer) and received, each preceded by a big-endian u64 wall-clock time
+//!   in µs since the Unix epoch (the format of QGC, MAVProxy and pymavlink's
+//!   `mavlogdump.py`);
+//! - `<UTC time>-<sysid>.csv`: true state, measured state, reference,
+//!   controller output, disturbance estimate and rotor speeds at 50 Hz of sim
+//!   time, with the columns of `quadsitl fly --csv`.
+//!
+//! A records directory that cannot be written is reported once and the
+//! daemon flies on without records.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use crate::flight::Vehicle;
+use crate::msg::Reference;
+use crate::sim::flight::{write_csv_row, CSV_HEADER};
+
+/// CSV rows every this many physics steps (50 Hz at 1 kHz).
+const CSV_EVERY: u64 = 20;
+
+struct Open {
+    tlog: BufWriter<File>,
+    csv: BufWriter<File>,
+    stem: PathBuf,
+}
+
+/// Records of the current flight, if one is being recorded.
+pub struct Records {
+    dir: PathBuf,
+    sysid: u8,
+    open: Option<Open>,
+    broken: bool,
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC for a Unix time in seconds.
+pub fn utc_stamp(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    // Civil date from days since 1970-01-01 (proleptic Gregorian).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+fn now_us() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_micros() as u64)
+        .unwrap_or(0)
+}
+
+impl Records {
+    pub fn new(dir: &Path, sysid: u8) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            sysid,
+            open: None,
+            broken: false,
+        }
+    }
+
+    pub fn recording(&self) -> bool {
+        self.open.is_some()
+    }
+
+    fn start(&mut self) {
+        if self.broken {
+            return;
+        }
+        let stem = self.dir.join(format!(
+            "{}-{}",
+            utc_stamp(now_us() / 1_000_000),
+            self.sysid
+        ));
+        let res = std::fs::create_dir_all(&self.dir).and_then(|_| {
+            let tlog = BufWriter::new(File::create(stem.with_extension("tlog"))?);
+            let mut csv = BufWriter::new(File::create(stem.with_extension("csv"))?);
+            writeln!(csv, "{CSV_HEADER}")?;
+            Ok((tlog, csv))
+        });
+        match res {
+            Ok((tlog, csv)) => {
+                tracing::info!("recording to {}.{{tlog,csv}}", stem.display());
+                self.open = Some(Open { tlog, csv, stem });
+            }
+            Err(e) => {
+                tracing::warn!(
+                    "--log-dir {}: cannot write flight records: {e}",
+                    self.dir.display()
+                );
+                self.broken = true;
+            }
+        }
+    }
+
+    /// Closes the current records (disarm, shutdown).
+    pub fn stop(&mut self) {
+        if let Some(mut o) = self.open.take() {
+            let ok = o.tlog.flush().and_then(|_| o.csv.flush());
+            match ok {
+                Ok(()) => tracing::info!("records closed: {}", o.stem.display()),
+                Err(e) => tracing::warn!("closing {}: {e}", o.stem.display()),
+            }
+        }
+    }
+
+    /// Opens or closes records as the vehicle arms and disarms.
+    pub fn follow(&mut self, armed: bool) {
+        match (armed, self.open.is_some()) {
+            (true, false) => self.start(),
+            (false, true) => self.stop(),
+            _ => {}
+        }
+    }
+
+    /// Appends one frame to the tlog.
+    pub fn frame(&mut self, bytes: &[u8]) {
+        if let Some(o) = &mut self.open {
+            let r = o
+                .tlog
+                .write_all(&now_us().to_be_bytes())
+                .and_then(|_| o.tlog.write_all(bytes));
+            if let Err(e) = r {
+                tracing::warn!("tlog: {e}; recording stopped");
+                self.open = None;
+                self.broken = true;
+            }
+        }
+    }
+
+    /// Appends a CSV row after a physics step, every [`CSV_EVERY`] steps.
+    pub fn step(&mut self, v: &Vehicle) {
+        if !v.sim.steps.is_multiple_of(CSV_EVERY) {
+            return;
+        }
+        if let Some(o) = &mut self.open {
+            let r = v
+                .commander
+                .last_reference()
+                .unwrap_or_else(|| Reference::hold(v.truth().pos_enu, v.truth().euler.z));
+            if let Err(e) = write_csv_row(&mut o.csv, &v.sim, &r) {
+                tracing::warn!("csv: {e}; recording stopped");
+                self.open = None;
+                self.broken = true;
+            }
+        }
+    }
+}
+
+impl Drop for Records {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_stamps() {
+        assert_eq!(utc_stamp(0), "19700101-000000");
+        assert_eq!(utc_stamp(951_782_400), "20000229-000000");
+        assert_eq!(utc_stamp(1_797_157_445), "20261213-102405");
+    }
+}
