@@ -10,7 +10,8 @@ Input:
   read with pymavlink: LOCAL_POSITION_NED, POSITION_TARGET_LOCAL_NED,
   ATTITUDE, ACTUATOR_OUTPUT_STATUS (or SERVO_OUTPUT_RAW) and DEBUG_VECT.
 
-Output (PNG, in --out, default next to the input), `<stem>_<figure>.png`:
+Output (PNG, in --out, default next to the input), `<stem>_<figure>.png`
+(`<stem>-tlog_<figure>.png` from a tlog):
 - `position_3d`  3-D path vs reference           (paper Figs. 4, 7, 10)
 - `position`     x, y, z vs reference and the 3-D error
 - `euler`        roll, pitch, yaw vs their references   (Figs. 5, 8)
@@ -187,7 +188,8 @@ def plot(path: Path, out: Path | None = None, dpi: int = 90) -> list[Path]:
     d = load(path)
     out = Path(out) if out else path.parent
     out.mkdir(parents=True, exist_ok=True)
-    stem = path.stem
+    # A flight's .csv and .tlog share a stem: keep their figures apart.
+    stem = path.stem + ("-tlog" if path.suffix.lower() != ".csv" else "")
     written = []
     for name, (fn, need) in FIGURES.items():
         if not _has(d, *need):

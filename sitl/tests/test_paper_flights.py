@@ -79,7 +79,7 @@ def check_tlog(path, tmp_path):
     import plot
 
     pngs = plot.plot(path, tmp_path)
-    want = {f"{path.stem}_{n}.png" for n in ("position_3d", "position", "euler", "rotors", "disturbance")}
+    want = {f"{path.stem}-tlog_{n}.png" for n in ("position_3d", "position", "euler", "rotors", "disturbance")}
     assert want <= {p.name for p in pngs}, pngs
 
 
