@@ -150,3 +150,75 @@ fn goto_and_return_to_launch_with_command_int() {
     let p = h.status().truth.pos_enu;
     assert!(p.xy().norm() < 0.35 && p.z.abs() < 1e-6, "at home: {p:?}");
 }
+
+fn take_off(h: &quadsitl::daemon::DaemonHandle, c: &mut Client) {
+    c.heartbeat_of_vehicle();
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(h, c, Duration::from_secs(5), |s| {
+        s.mode == Some(quadsitl::flight::FlightMode::Hold) && s.in_air
+    }));
+}
+
+#[test]
+fn gcs_link_loss_lands_the_vehicle() {
+    let mut p = quadsitl::params::Params::default();
+    p.set("NAV_DLL_ACT", 3.0).unwrap();
+    p.set("COM_DL_LOSS_T", 1.0).unwrap();
+    let (h, addr) = start_with(5.0, p);
+    let mut c = Client::new(addr);
+    take_off(&h, &mut c);
+    // The GCS goes quiet (still listening): after 1 s of wall time, Land.
+    c.silent = true;
+    assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| {
+        s.mode == Some(quadsitl::flight::FlightMode::Land)
+    }));
+    let hb = c.heartbeat_of_vehicle();
+    assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(6), |s| !s.in_air));
+    c.pump(Duration::from_millis(300));
+    assert!(
+        c.texts().iter().any(|t| t.contains("GCS link lost")),
+        "{:?}",
+        c.texts()
+    );
+}
+
+#[test]
+fn a_plant_fault_disarms_reports_and_the_daemon_stays_up() {
+    let (h, addr) = start(5.0);
+    let mut c = Client::new(addr);
+    take_off(&h, &mut c);
+    // Every motor fails: the vehicle falls 2.5 m and hits the ground.
+    c.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: f32::from_bits(15),
+        target_system: 1,
+        target_component: 1,
+        param_id: "SIM_MOT_FAIL".into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_INT32,
+    }));
+    assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| s
+        .faults
+        == 1));
+    let s = h.status();
+    assert!(!s.armed);
+    let hb = c.heartbeat_of_vehicle();
+    assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
+    c.pump(Duration::from_millis(300));
+    let texts = c.texts();
+    assert!(
+        texts.iter().any(|t| t.starts_with("Fault: crashed")),
+        "{texts:?}"
+    );
+    // Still serving: arming is refused with the reason.
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
+}

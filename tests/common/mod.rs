@@ -35,6 +35,8 @@ pub struct Client {
     pub compid: u8,
     seq: u8,
     last_hb: Option<Instant>,
+    /// Stop heartbeating (to provoke the link-loss failsafe).
+    pub silent: bool,
     /// Everything received, in order (for tests that look back).
     pub log: Vec<(Instant, MavHeader, MavMessage)>,
 }
@@ -55,6 +57,7 @@ impl Client {
             compid,
             seq: 0,
             last_hb: None,
+            silent: false,
             log: Vec::new(),
         };
         c.heartbeat();
@@ -78,6 +81,9 @@ impl Client {
     }
 
     pub fn heartbeat(&mut self) {
+        if self.silent {
+            return;
+        }
         self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
             mavtype: MavType::MAV_TYPE_GCS,
