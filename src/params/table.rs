@@ -169,6 +169,8 @@ pub static PARAMS: &[ParamDef] = &[
     f("MPC_ACC_HOR", 2.0, 0.1, 15.0, "m/s^2", "MPC", "Horizontal acceleration limit of generated trajectories"),
     f("MPC_ACC_VERT", 2.0, 0.1, 15.0, "m/s^2", "MPC", "Vertical acceleration limit of generated trajectories"),
     f("MPC_LAND_SPEED", 0.5, 0.1, 3.0, "m/s", "MPC", "Descent speed in Land"),
+    f("MPC_JERK_AUTO", 4.0, 0.5, 80.0, "m/s^3", "MPC", "Jerk limit of generated trajectories (missions, goto, orbit entry)"),
+    f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "MPC", "Maximum yaw rate of generated trajectories"),
     f("RTL_RETURN_ALT", 10.0, 0.5, 200.0, "m", "RTL", "RTL climbs to this altitude above home before returning"),
     f("NAV_ACC_RAD", 0.3, 0.05, 50.0, "m", "NAV", "Default waypoint acceptance radius"),
     i("NAV_DLL_ACT", 0.0, 0.0, 3.0, "", "NAV", "GCS link loss action: 0 none, 1 hold, 2 RTL, 3 land"),
@@ -179,6 +181,4 @@ pub static PARAMS: &[ParamDef] = &[
     i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAV", "MAVLink system id (1 + --instance unless set)"),
     // ---- Flight stack, added with the daemon (issue 4) ----
     f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", "Auto-disarm when armed on the ground without taking off; 0 disables"),
-    f("MPC_JERK_AUTO", 8.0, 0.5, 80.0, "m/s^3", "MPC", "Jerk limit of generated trajectories (smooth acceleration for the SMDO)"),
-    f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "MPC", "Maximum yaw rate of generated trajectories"),
 ];
