@@ -136,12 +136,23 @@ pub enum SourceTarget {
     Rtl,
     /// Done or no valid setpoint: the commander holds position.
     Hold,
+    /// The source has put the vehicle on the ground: motors off, then
+    /// auto-disarm after `COM_DISARM_LAND`.
+    Landed,
 }
 
 /// A source of targets for Mission or Offboard, polled every physics step.
+///
+/// The mission server keeps its executor here and reaches it again through
+/// [`Commander::mission_source_mut`] and [`SetpointSource::as_any_mut`]
+/// (progress for MISSION_CURRENT, set-current, pause), so the commander
+/// needs to know nothing about missions.
 pub trait SetpointSource: Send {
-    /// The target at sim time `t` (s) given the measured state.
-    fn target(&mut self, t: f64, state: &QuadState) -> SourceTarget;
+    /// The target at sim time `t` after a step of `dt` (s), given the
+    /// measured state.
+    fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget;
+    /// For downcasting to the concrete source.
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
 }
 
 /// Per-step inputs of the commander.
@@ -382,6 +393,16 @@ impl Commander {
 
     pub fn has_offboard_source(&self) -> bool {
         self.offboard.is_some()
+    }
+
+    /// The plugged-in mission executor, if any.
+    pub fn mission_source_mut(&mut self) -> Option<&mut (dyn SetpointSource + 'static)> {
+        self.mission.as_deref_mut()
+    }
+
+    /// The plugged-in offboard stream, if any.
+    pub fn offboard_source_mut(&mut self) -> Option<&mut (dyn SetpointSource + 'static)> {
+        self.offboard.as_deref_mut()
     }
 
     /// Why arming would be refused now (`Ok` = armable; SYS_STATUS PREARM_CHECK).
@@ -750,7 +771,7 @@ impl Commander {
                     self.offboard.as_mut()
                 };
                 let target = match src {
-                    Some(s) => s.target(inp.t, inp.state),
+                    Some(s) => s.target(inp.t, dt, inp.state),
                     None => SourceTarget::Hold,
                 };
                 match target {
@@ -784,6 +805,14 @@ impl Commander {
                     SourceTarget::Hold => {
                         self.enter(FlightMode::Hold);
                         Some(self.gen.step(dt))
+                    }
+                    SourceTarget::Landed => {
+                        self.in_air = false;
+                        self.ground_since = inp.t;
+                        self.event(Severity::Info, "Landed");
+                        self.mode = FlightMode::Hold;
+                        self.apply_limits();
+                        None
                     }
                 }
             }
@@ -992,7 +1021,10 @@ mod tests {
 
     struct Fixed(Vector3<f64>);
     impl SetpointSource for Fixed {
-        fn target(&mut self, _t: f64, _s: &QuadState) -> SourceTarget {
+        fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+            self
+        }
+        fn target(&mut self, _t: f64, _dt: f64, _s: &QuadState) -> SourceTarget {
             SourceTarget::Position {
                 pos: self.0,
                 yaw: None,
@@ -1013,5 +1045,50 @@ mod tests {
         assert!((w.s.pos_enu - Vector3::new(3.0, 0.0, 4.0)).norm() < 0.05);
         w.c.set_offboard_source(None);
         assert_eq!(w.c.mode(), FlightMode::Hold);
+    }
+
+    /// A mission stand-in: climbs to 2 m, comes back down, reports Landed.
+    struct UpDown {
+        steps: u32,
+    }
+    impl SetpointSource for UpDown {
+        fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+            self
+        }
+        fn target(&mut self, _t: f64, _dt: f64, s: &QuadState) -> SourceTarget {
+            self.steps += 1;
+            match self.steps {
+                0..=5000 => SourceTarget::Position {
+                    pos: Vector3::new(0.0, 0.0, 2.0),
+                    yaw: None,
+                    speed: None,
+                },
+                _ if s.pos_enu.z > 0.0 => SourceTarget::Position {
+                    pos: Vector3::new(0.0, 0.0, -1.0),
+                    yaw: None,
+                    speed: None,
+                },
+                _ => SourceTarget::Landed,
+            }
+        }
+    }
+
+    #[test]
+    fn mission_source_flies_lands_and_is_reachable_for_the_server() {
+        let mut w = World::new();
+        w.c.set_mission_source(Some(Box::new(UpDown { steps: 0 })));
+        // QGC's Start Mission: mode first, then arm.
+        w.cmd(Command::SetMode(FlightMode::Mission)).unwrap();
+        w.cmd(Command::Arm { force: false }).unwrap();
+        w.run(4.0);
+        assert!(w.s.pos_enu.z > 1.5, "{}", w.s.pos_enu.z);
+        let steps =
+            w.c.mission_source_mut()
+                .and_then(|s| s.as_any_mut().downcast_mut::<UpDown>())
+                .map(|u| u.steps);
+        assert_eq!(steps, Some(4000));
+        w.run(10.0);
+        assert!(!w.c.in_air());
+        assert!(!w.c.armed(), "auto-disarmed after the mission landed");
     }
 }
