@@ -280,6 +280,5 @@ fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     };
     let yaw = set(a.p4).map(|y| yaw_ned_to_enu(y as f64));
     let speed = set(a.p1).filter(|s| *s > 0.0).map(|s| s as f64);
-    let _ = (a.p2, a.p3);
     deny(ctx.vehicle.command(Command::Goto { pos, yaw, speed }, true))
 }

@@ -378,7 +378,7 @@ impl Link {
         }
     }
 
-    /// Wall time since the link started, ms (for TIMESYNC-free clients).
+    /// Wall time since the link started, ms (our TIMESYNC clock).
     pub fn uptime_ms(&self, now: Instant) -> u64 {
         now.duration_since(self.started).as_millis() as u64
     }

@@ -4,7 +4,7 @@
 
 use mavlink::dialects::common::{
     MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType, COMMAND_ACK_DATA,
-    HEARTBEAT_DATA, PING_DATA, SET_MODE_DATA, TIMESYNC_DATA,
+    FILE_TRANSFER_PROTOCOL_DATA, HEARTBEAT_DATA, PING_DATA, SET_MODE_DATA, TIMESYNC_DATA,
 };
 use mavlink::Message;
 
@@ -44,6 +44,7 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
         MavMessage::MISSION_CLEAR_ALL(d) => mission::handle_mission_clear_all(link, ctx, s, d),
         MavMessage::PING(d) => handle_ping(link, ctx, s, d),
         MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
+        MavMessage::FILE_TRANSFER_PROTOCOL(d) => handle_file_transfer_protocol(link, ctx, s, d),
         _ => {}
     }
 }
@@ -95,12 +96,11 @@ pub fn handle_set_mode(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &SET_MODE_
     }
 }
 
-pub fn handle_ping(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PING_DATA) {
+pub fn handle_ping(_link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PING_DATA) {
     // A request has target 0/0; anything else is a reply to someone.
     if m.target_system != 0 || m.target_component != 0 {
         return;
     }
-    let _ = link;
     ctx.reply(
         s,
         MavMessage::PING(PING_DATA {
@@ -125,6 +125,43 @@ pub fn handle_timesync(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &TIMESYNC_
             ts1: m.ts1,
             target_system: s.sysid,
             target_component: s.compid,
+        }),
+    );
+}
+
+/// MAVLink FTP opcode of a negative acknowledgement, and the error code
+/// "file not found" (mavlink.io FTP protocol).
+const FTP_NAK: u8 = 129;
+const FTP_ERR_FILE_NOT_FOUND: u8 = 10;
+
+/// There is no file system: every FTP request gets a NAK at once, so that
+/// MAVProxy falls back to the parameter protocol without waiting for its
+/// FTP timeout. (FTP is not in AUTOPILOT_VERSION, so QGC never asks.)
+pub fn handle_file_transfer_protocol(
+    _link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    m: &FILE_TRANSFER_PROTOCOL_DATA,
+) {
+    let req = &m.payload;
+    if req[3] >= 128 {
+        return; // an ACK/NAK from someone else's server
+    }
+    let mut p = [0u8; 251];
+    let seq = u16::from_le_bytes([req[0], req[1]]).wrapping_add(1);
+    p[0..2].copy_from_slice(&seq.to_le_bytes());
+    p[2] = req[2]; // session
+    p[3] = FTP_NAK;
+    p[4] = 1; // size of data
+    p[5] = req[3]; // the opcode being answered
+    p[12] = FTP_ERR_FILE_NOT_FOUND;
+    ctx.reply(
+        s,
+        MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: s.sysid,
+            target_component: s.compid,
+            payload: p,
         }),
     );
 }

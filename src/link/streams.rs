@@ -203,7 +203,9 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
     Some(match id {
         0 => identity::heartbeat(link, v),
         1 => {
-            let mut health = sensors();
+            // No fence: report "not breached" (the health bit) without
+            // claiming one is present; MAVProxy announces a breach otherwise.
+            let mut health = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
             let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             if v.commander.armed() || v.prearm().is_ok() {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
