@@ -497,3 +497,47 @@ fn two_peers_are_served_at_once() {
     assert!(!a_got_ack, "ACK went to the requester only");
     assert_eq!(h.status().peers, vec![2]);
 }
+
+#[test]
+fn a_speed_the_cpu_cannot_reach_counts_overruns_and_still_serves() {
+    // Flying (a grounded, disarmed vehicle is cheap enough to keep up).
+    let mut p = quadsitl::params::Params::default();
+    p.set("COM_DISARM_PRFLT", 0.0).unwrap();
+    let (h, addr) = start_with(10_000.0, p);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let a = c.command_long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 2.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    // Commands are answered quickly (MAVSDK gives up after 0.5 s).
+    let t0 = Instant::now();
+    let a = c.command_long(
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(
+        t0.elapsed() < Duration::from_millis(300),
+        "{:?}",
+        t0.elapsed()
+    );
+    let msgs = c.pump(Duration::from_millis(2500));
+    let beats = msgs
+        .iter()
+        .filter(|m| matches!(m, MavMessage::HEARTBEAT(_)))
+        .count();
+    assert!(beats >= 2, "heartbeats keep their wall-clock rate: {beats}");
+    assert!(h.status().overruns > 0);
+    assert!(
+        c.texts().iter().any(|t| t.starts_with("Sim overrun")),
+        "{:?}",
+        c.texts()
+    );
+}

@@ -17,6 +17,9 @@ use std::time::{Duration, Instant};
 
 /// Wall time between batches in paced mode.
 pub const BATCH: Duration = Duration::from_millis(5);
+/// Wall time the loop may spend on physics per wake-up before it serves
+/// the sockets again.
+pub const STEP_BUDGET: Duration = Duration::from_millis(4);
 /// Lag beyond which the pacer gives up catching up (an overrun).
 pub const MAX_LAG: Duration = Duration::from_millis(100);
 /// Steps per batch with `--speed max` (0.2 s of sim time at 1 kHz).

@@ -148,6 +148,8 @@ struct State {
     status: Arc<Mutex<Status>>,
     overrun_reported: Option<Instant>,
     overruns_at_report: u64,
+    overruns_logged: u64,
+    overrun_logged_at: Option<Instant>,
 }
 
 fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
@@ -386,6 +388,8 @@ async fn main_loop(
         status,
         overrun_reported: None,
         overruns_at_report: 0,
+        overruns_logged: 0,
+        overrun_logged_at: None,
     };
     tokio::pin!(stop);
     let mut next_link = now;
@@ -433,8 +437,13 @@ async fn main_loop(
     Ok(())
 }
 
-/// Overruns within this window count as persistent (→ STATUSTEXT).
+/// Steps between two looks at the wall clock while catching up.
+const CHUNK_STEPS: u64 = 100;
+
+/// At most one overrun STATUSTEXT per window.
 const OVERRUN_WINDOW: Duration = Duration::from_secs(10);
+/// New overruns since the last report that make them "persistent".
+const OVERRUNS_PERSISTENT: u64 = 3;
 
 impl State {
     fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
@@ -470,12 +479,24 @@ impl State {
         }
         let loss = self.vehicle.sim.params.get("COM_DL_LOSS_T");
         let link_ok = self.link.gcs_link_ok(now, loss);
-        for _ in 0..n {
-            self.vehicle.step(link_ok);
-            if let Some(r) = &mut self.records {
-                if r.recording() {
-                    r.step(&self.vehicle);
+        // Never hold the loop for longer than the step budget: clients must
+        // be served even when the CPU cannot keep up with --speed (the lag
+        // then grows until the pacer counts an overrun and lets it go).
+        let deadline = now + clock::STEP_BUDGET;
+        let mut done = 0;
+        while done < n {
+            let chunk = (n - done).min(CHUNK_STEPS);
+            for _ in 0..chunk {
+                self.vehicle.step(link_ok);
+                if let Some(r) = &mut self.records {
+                    if r.recording() {
+                        r.step(&self.vehicle);
+                    }
                 }
+            }
+            done += chunk;
+            if Instant::now() >= deadline {
+                break;
             }
         }
         if let Some(r) = &mut self.records {
@@ -493,20 +514,25 @@ impl State {
             };
             let next = self.link.tick(&mut ctx);
             let o = self.pacer.overruns;
-            if o > self.overruns_at_report {
-                let recent = self
-                    .overrun_reported
-                    .is_some_and(|t| now.duration_since(t) < OVERRUN_WINDOW);
-                tracing::warn!("scheduling overruns: {o} in total");
-                if !recent && o - self.overruns_at_report >= 3 {
-                    let text = format!("Sim overrun: cannot keep up ({o} overruns)");
-                    self.link
-                        .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
-                    self.overrun_reported = Some(now);
-                }
-                if !recent {
-                    self.overruns_at_report = o;
-                }
+            let log_due = self
+                .overrun_logged_at
+                .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1));
+            if o > self.overruns_logged && log_due {
+                tracing::warn!("scheduling overrun: the loop fell behind --speed ({o} in total)");
+                self.overruns_logged = o;
+                self.overrun_logged_at = Some(now);
+            }
+            // Persistent: several since the last report, reported at most
+            // once per window.
+            let quiet = self
+                .overrun_reported
+                .is_none_or(|t| now.duration_since(t) >= OVERRUN_WINDOW);
+            if quiet && o >= self.overruns_at_report + OVERRUNS_PERSISTENT {
+                let text = format!("Sim overrun: cannot keep up ({o} overruns)");
+                self.link
+                    .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+                self.overrun_reported = Some(now);
+                self.overruns_at_report = o;
             }
             next
         };
