@@ -1091,4 +1091,35 @@ mod tests {
         assert!(!w.c.in_air());
         assert!(!w.c.armed(), "auto-disarmed after the mission landed");
     }
+
+    #[test]
+    fn position_mode_interrupts_a_goto_smoothly_then_hold_keeps_the_point() {
+        let mut w = World::new();
+        w.cmd(Command::Arm { force: false }).unwrap();
+        w.cmd(Command::Takeoff { alt_rel: Some(3.0) }).unwrap();
+        w.run(8.0);
+        w.cmd(Command::Goto {
+            pos: Some(Vector3::new(50.0, 0.0, 3.0)),
+            yaw: None,
+            speed: None,
+        })
+        .unwrap();
+        w.run(6.0);
+        let v_before = w.s.vel_enu;
+        assert!(v_before.x > 1.5, "cruising: {v_before}");
+        w.cmd(Command::SetMode(FlightMode::Position)).unwrap();
+        let x_switch = w.s.pos_enu.x;
+        w.run(0.001);
+        assert!((w.s.vel_enu - v_before).norm() < 0.01, "no velocity step");
+        w.run(8.0);
+        assert!(w.s.vel_enu.norm() < 0.01);
+        let stop = w.s.pos_enu;
+        // Braked within a few metres, well short of the goto target.
+        assert!(stop.x > x_switch && stop.x < x_switch + 4.0, "{stop}");
+        w.cmd(Command::SetMode(FlightMode::Hold)).unwrap();
+        w.run(5.0);
+        assert!((w.s.pos_enu - stop).norm() < 1e-3);
+        assert_eq!(w.c.mode(), FlightMode::Hold);
+        assert_eq!(w.c.landed_state(), LandedState::InAir);
+    }
 }
