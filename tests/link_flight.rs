@@ -222,3 +222,61 @@ fn a_plant_fault_disarms_reports_and_the_daemon_stays_up() {
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
 }
+
+#[test]
+fn a_flight_leaves_a_tlog_and_a_csv() {
+    let dir = std::env::temp_dir().join(format!("quadsitl-records-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut cfg = quadsitl::daemon::Config::new(
+        quadsitl::params::Params::default(),
+        quadsitl::control::ControllerKind::ALL[0],
+    );
+    cfg.speed = quadsitl::daemon::Speed::Factor(10.0);
+    cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
+    cfg.log_dir = Some(dir.clone());
+    let h = quadsitl::daemon::spawn(cfg).unwrap();
+    let mut c = Client::new(h.local_addrs[0]);
+    take_off(&h, &mut c);
+    c.command_long(MavCmd::MAV_CMD_NAV_LAND, [NAN; 7]);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| !s.armed));
+    c.pump(Duration::from_millis(100));
+    h.stop();
+    let files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let tlog = files
+        .iter()
+        .find(|p| p.extension().is_some_and(|e| e == "tlog"));
+    let csv = files
+        .iter()
+        .find(|p| p.extension().is_some_and(|e| e == "csv"));
+    let (tlog, csv) = (tlog.expect("tlog"), csv.expect("csv"));
+    // tlog: [u64 BE µs][MAVLink 2 frame] repeated, timestamps non-decreasing.
+    let b = std::fs::read(tlog).unwrap();
+    let (mut i, mut n, mut last) = (0usize, 0usize, 0u64);
+    while i + 8 < b.len() {
+        let ts = u64::from_be_bytes(b[i..i + 8].try_into().unwrap());
+        assert!(ts >= last);
+        last = ts;
+        let f = &b[i + 8..];
+        assert_eq!(f[0], 0xFD, "frame {n} at {i}");
+        let signed = f[2] & 1 != 0;
+        i += 8 + 12 + f[1] as usize + if signed { 13 } else { 0 };
+        n += 1;
+    }
+    assert_eq!(i, b.len());
+    assert!(n > 50, "{n} frames");
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().starts_with("t,x,y,z,"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let z_max = rows.iter().map(|r| r[3]).fold(0.0, f64::max);
+    assert!(
+        (z_max - 2.5).abs() < 0.2,
+        "csv true altitude peaks at {z_max}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
