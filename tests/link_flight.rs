@@ -150,3 +150,133 @@ fn goto_and_return_to_launch_with_command_int() {
     let p = h.status().truth.pos_enu;
     assert!(p.xy().norm() < 0.35 && p.z.abs() < 1e-6, "at home: {p:?}");
 }
+
+fn take_off(h: &quadsitl::daemon::DaemonHandle, c: &mut Client) {
+    c.heartbeat_of_vehicle();
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(h, c, Duration::from_secs(5), |s| {
+        s.mode == Some(quadsitl::flight::FlightMode::Hold) && s.in_air
+    }));
+}
+
+#[test]
+fn gcs_link_loss_lands_the_vehicle() {
+    let mut p = quadsitl::params::Params::default();
+    p.set("NAV_DLL_ACT", 3.0).unwrap();
+    p.set("COM_DL_LOSS_T", 1.0).unwrap();
+    let (h, addr) = start_with(5.0, p);
+    let mut c = Client::new(addr);
+    take_off(&h, &mut c);
+    // The GCS goes quiet (still listening): after 1 s of wall time, Land.
+    c.silent = true;
+    assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| {
+        s.mode == Some(quadsitl::flight::FlightMode::Land)
+    }));
+    let hb = c.heartbeat_of_vehicle();
+    assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(6), |s| !s.in_air));
+    c.pump(Duration::from_millis(300));
+    assert!(
+        c.texts().iter().any(|t| t.contains("GCS link lost")),
+        "{:?}",
+        c.texts()
+    );
+}
+
+#[test]
+fn a_plant_fault_disarms_reports_and_the_daemon_stays_up() {
+    let (h, addr) = start(5.0);
+    let mut c = Client::new(addr);
+    take_off(&h, &mut c);
+    // Every motor fails: the vehicle falls 2.5 m and hits the ground.
+    c.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: f32::from_bits(15),
+        target_system: 1,
+        target_component: 1,
+        param_id: "SIM_MOT_FAIL".into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_INT32,
+    }));
+    assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| s
+        .faults
+        == 1));
+    let s = h.status();
+    assert!(!s.armed);
+    let hb = c.heartbeat_of_vehicle();
+    assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
+    c.pump(Duration::from_millis(300));
+    let texts = c.texts();
+    assert!(
+        texts.iter().any(|t| t.starts_with("Fault: crashed")),
+        "{texts:?}"
+    );
+    // Still serving: arming is refused with the reason.
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
+}
+
+#[test]
+fn a_flight_leaves_a_tlog_and_a_csv() {
+    let dir = std::env::temp_dir().join(format!("quadsitl-records-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut cfg = quadsitl::daemon::Config::new(
+        quadsitl::params::Params::default(),
+        quadsitl::control::ControllerKind::ALL[0],
+    );
+    cfg.speed = quadsitl::daemon::Speed::Factor(10.0);
+    cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
+    cfg.log_dir = Some(dir.clone());
+    let h = quadsitl::daemon::spawn(cfg).unwrap();
+    let mut c = Client::new(h.local_addrs[0]);
+    take_off(&h, &mut c);
+    c.command_long(MavCmd::MAV_CMD_NAV_LAND, [NAN; 7]);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| !s.armed));
+    c.pump(Duration::from_millis(100));
+    h.stop();
+    let files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let tlog = files
+        .iter()
+        .find(|p| p.extension().is_some_and(|e| e == "tlog"));
+    let csv = files
+        .iter()
+        .find(|p| p.extension().is_some_and(|e| e == "csv"));
+    let (tlog, csv) = (tlog.expect("tlog"), csv.expect("csv"));
+    // tlog: [u64 BE µs][MAVLink 2 frame] repeated, timestamps non-decreasing.
+    let b = std::fs::read(tlog).unwrap();
+    let (mut i, mut n, mut last) = (0usize, 0usize, 0u64);
+    while i + 8 < b.len() {
+        let ts = u64::from_be_bytes(b[i..i + 8].try_into().unwrap());
+        assert!(ts >= last);
+        last = ts;
+        let f = &b[i + 8..];
+        assert_eq!(f[0], 0xFD, "frame {n} at {i}");
+        let signed = f[2] & 1 != 0;
+        i += 8 + 12 + f[1] as usize + if signed { 13 } else { 0 };
+        n += 1;
+    }
+    assert_eq!(i, b.len());
+    assert!(n > 50, "{n} frames");
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().starts_with("t,x,y,z,"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let z_max = rows.iter().map(|r| r[3]).fold(0.0, f64::max);
+    assert!(
+        (z_max - 2.5).abs() < 0.2,
+        "csv true altitude peaks at {z_max}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
