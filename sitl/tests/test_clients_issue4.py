@@ -218,3 +218,19 @@ async def _wait_in_air(tel, want: bool, timeout=3.0):
         if a == want:
             return
         assert time.monotonic() < deadline, f"in_air still {a}"
+
+
+def test_pymavlink_udpout_to_the_daemons_local_ports(daemon):
+    """How the README connects pymavlink while QGC holds 14550: send to the
+    daemon's own GCS socket (18570+N) or API socket (14580+N); the daemon
+    learns the peer from our heartbeat and answers on that socket."""
+    from quadsitl_gcs.daemon import free_instance
+    from quadsitl_gcs.link import Vehicle
+
+    n = free_instance()
+    d = daemon(instance=n)
+    for port in (18570 + n, 14580 + n):
+        with Vehicle(f"udpout:127.0.0.1:{port}", daemon=d) as v:
+            hb = v.wait_heartbeat(10)
+            assert v.target_system == 1 + n and hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
+            assert v.param_get("MIS_TAKEOFF_ALT")[0] == pytest.approx(2.5)
