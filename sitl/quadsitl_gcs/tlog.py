@@ -51,7 +51,9 @@ def messages(path: Path, types=None):
             if msg is None:
                 break
             t = msg.get_type()
-            if t == "BAD_DATA":
+            # The daemon logs what it received too: keep the autopilot's own
+            # messages (component 1), not the ground stations' (190, 230...).
+            if t == "BAD_DATA" or msg.get_srcComponent() != 1:
                 continue
             yield t, msg
     finally:
