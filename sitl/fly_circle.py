@@ -101,11 +101,7 @@ async def fly_mission(drone, v, sc, home, args, log):
             loiter_start["t"] = v.sim_time()
     v._listeners.append(on_msg)
     await mr.start_mission()
-    async for pr in mr.subscribe_mission_progress():
-        log(f"  mission progress {pr.current}/{pr.total}")
-        if pr.total and pr.current >= pr.total:
-            break
-        v._check_daemon()
+    await actions.follow_progress(mr, v, args.timeout, log)
     t1 = v.sim_time()
     if "t" not in loiter_start:
         raise RuntimeError("mission finished without MISSION_CURRENT reaching the LOITER_TURNS item")

@@ -76,11 +76,7 @@ async def fly_mavsdk(url, v, path, args, log):
         await start_flight(drone, v, first, log, args)
         t0 = v.sim_time()
         await mr.start_mission()
-        async for pr in mr.subscribe_mission_progress():
-            log(f"  mission progress {pr.current}/{pr.total}")
-            v._check_daemon()
-            if pr.total and pr.current >= pr.total:
-                break
+        await actions.follow_progress(mr, v, args.timeout, log)
         t1 = v.sim_time()
         await finish_flight(drone, v, last, args, log)
         return t0, t1

@@ -78,3 +78,19 @@ async def goto_enu(drone, v, p_enu, yaw_enu: float, home, tol: float = 0.1, time
             raise TimeoutError(f"goto {tuple(p)}: not reached")
         await asyncio.sleep(0.1)
     await asyncio.to_thread(v.wait_sim, 2.0)
+
+
+async def follow_progress(mission_plugin, v, timeout: float, log=print) -> None:
+    """subscribe_mission_progress until current == total, on a wall-clock
+    deadline (a mission that stalls must fail the script, not hang it)."""
+    async def follow():
+        async for pr in mission_plugin.subscribe_mission_progress():
+            log(f"  mission progress {pr.current}/{pr.total}")
+            v._check_daemon()
+            if pr.total and pr.current >= pr.total:
+                return
+
+    try:
+        await asyncio.wait_for(follow(), timeout)
+    except asyncio.TimeoutError:
+        raise TimeoutError(f"mission not finished after {timeout:.0f} s; last STATUSTEXT: {v.last_text()}") from None
