@@ -202,7 +202,8 @@ def plot(path: Path, out: Path | None = None, dpi: int = 90) -> list[Path]:
             continue
         fig = fn(d, stem)
         p = out / f"{stem}_{name}.png"
-        fig.savefig(p, dpi=dpi)
+        # Optimised PNG encoding keeps the committed figures small.
+        fig.savefig(p, dpi=dpi, pil_kwargs={"optimize": True})
         plt.close(fig)
         written.append(p)
     return written
