@@ -205,22 +205,44 @@ fn a_plant_fault_disarms_reports_and_the_daemon_stays_up() {
     assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| s
         .faults
         == 1));
-    let s = h.status();
-    assert!(!s.armed);
-    let hb = c.heartbeat_of_vehicle();
-    assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
+    assert!(!h.status().armed);
+    // Still serving; arming is refused with the reason while the fault is
+    // latched (10 s of sim time).
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
     c.pump(Duration::from_millis(300));
     let texts = c.texts();
     assert!(
         texts.iter().any(|t| t.starts_with("Fault: crashed")),
         "{texts:?}"
     );
-    // Still serving: arming is refused with the reason.
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("arming denied: crashed")),
+        "{texts:?}"
+    );
+    let critical = c.log.iter().any(|(_, _, m)| {
+        matches!(m, MavMessage::HEARTBEAT(h) if h.system_status == MavState::MAV_STATE_CRITICAL)
+    });
+    assert!(critical, "heartbeat reported CRITICAL");
+    // Once the latch expires the vehicle can fly again (motors repaired).
+    c.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: f32::from_bits(0),
+        target_system: 1,
+        target_component: 1,
+        param_id: "SIM_MOT_FAIL".into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_INT32,
+    }));
+    c.pump(Duration::from_millis(2500));
     let a = c.command_long(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
-    assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
 }
 
 #[test]

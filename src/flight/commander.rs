@@ -222,6 +222,10 @@ enum RtlPhase {
 const ARM_TILT_MAX: f64 = 0.35;
 /// Takeoff is complete within this height of the target, m.
 const TAKEOFF_TOL: f64 = 0.15;
+/// How long a plant fault stays latched (reported, arming refused), s of
+/// sim time: long enough for every client to see it, short enough that the
+/// simulation can be flown again without a restart.
+pub const FAULT_HOLD_S: f64 = 10.0;
 /// Largest takeoff height accepted, m.
 const TAKEOFF_MAX: f64 = 1000.0;
 
@@ -244,7 +248,8 @@ pub struct Commander {
     mission: Option<Box<dyn SetpointSource>>,
     offboard: Option<Box<dyn SetpointSource>>,
     link_lost: bool,
-    fault: Option<String>,
+    /// Latched fault and the sim time it happened.
+    fault: Option<(String, f64)>,
     last_ref: Option<Reference>,
     events: Vec<Event>,
 }
@@ -337,9 +342,9 @@ impl Commander {
         self.last_ref
     }
 
-    /// Latched fault (plant failure), cleared by the next successful arming.
+    /// Latched fault (plant failure): blocks arming for [`FAULT_HOLD_S`].
     pub fn fault(&self) -> Option<&str> {
-        self.fault.as_deref()
+        self.fault.as_ref().map(|(f, _)| f.as_str())
     }
 
     /// True while a failsafe has taken control.
@@ -407,7 +412,7 @@ impl Commander {
 
     /// Why arming would be refused now (`Ok` = armable; SYS_STATUS PREARM_CHECK).
     pub fn prearm(&self, inp: &Inputs) -> Result<(), Denied> {
-        if let Some(f) = &self.fault {
+        if let Some((f, _)) = &self.fault {
             return deny(format!("arming denied: {f}"));
         }
         if !inp.on_ground {
@@ -431,17 +436,18 @@ impl Commander {
         }
     }
 
-    /// Forced stop after a plant fault: motors off, fault latched.
-    pub fn fault_stop(&mut self, reason: &str) {
+    /// Forced stop after a plant fault at sim time `t`: motors off, fault
+    /// latched (reported, arming refused) for [`FAULT_HOLD_S`].
+    pub fn fault_stop(&mut self, reason: &str, t: f64) {
         self.armed = false;
         self.in_air = false;
         self.mode = FlightMode::Hold;
-        self.fault = Some(reason.to_string());
+        self.fault = Some((reason.to_string(), t));
         self.last_ref = None;
         self.event(Severity::Critical, format!("Fault: {reason}; disarmed"));
     }
 
-    /// Clears the latched fault once the vehicle has been reset.
+    /// Clears the latched fault.
     pub fn clear_fault(&mut self) {
         self.fault = None;
     }
@@ -657,6 +663,15 @@ impl Commander {
     /// One physics step of `dt` seconds: mode logic, failsafes, and the
     /// reference to fly (`None` = motors off).
     pub fn update(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
+        if let Some((_, t)) = &self.fault {
+            if !self.armed && inp.t - t >= FAULT_HOLD_S {
+                self.fault = None;
+                self.event(
+                    Severity::Notice,
+                    "Vehicle reset after the fault: ready to arm",
+                );
+            }
+        }
         self.link_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
@@ -984,10 +999,13 @@ mod tests {
         w.cmd(Command::Arm { force: true }).unwrap();
         assert!(w.c.armed());
         w.cmd(Command::Disarm { force: false }).unwrap();
-        // A latched fault blocks arming
-        w.c.fault_stop("crashed");
+        // A latched fault blocks arming, for FAULT_HOLD_S
+        w.c.fault_stop("crashed", w.t);
         let e = w.cmd(Command::Arm { force: false }).unwrap_err();
         assert!(e.0.contains("crashed"));
+        w.run(FAULT_HOLD_S + 0.01);
+        assert!(w.c.fault().is_none());
+        w.cmd(Command::Arm { force: false }).unwrap();
     }
 
     #[test]

@@ -109,7 +109,7 @@ impl Vehicle {
         };
         if let Some(reason) = fault {
             self.faults += 1;
-            self.commander.fault_stop(&reason);
+            self.commander.fault_stop(&reason, self.sim.time());
             self.reset_on_ground();
         }
     }
