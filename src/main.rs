@@ -7,8 +7,6 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
-use quadsitl::daemon::{self, Config};
-use quadsitl::link::LinkUrl;
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
 use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
@@ -107,7 +105,7 @@ fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
     }
 }
 
-fn run_config(a: &RunArgs) -> Result<Config, String> {
+fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     let controller = match &a.controller {
         Some(c) => c.parse().map_err(|e| format!("--controller: {e}"))?,
         None => default_controller(),
@@ -121,7 +119,7 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
             .set_assignment(p)
             .map_err(|e| format!("--param {p}: {e}"))?;
     }
-    let mut cfg = Config::new(params, controller);
+    let mut cfg = quadsitl::daemon::Config::new(params, controller);
     cfg.speed = a.speed.parse().map_err(|e| format!("--speed {e}"))?;
     cfg.instance = a.instance;
     cfg.log_dir = Some(a.log_dir.clone());
@@ -135,7 +133,10 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
     cfg.links = a
         .links
         .iter()
-        .map(|l| l.parse::<LinkUrl>().map_err(|e| format!("--link: {e}")))
+        .map(|l| {
+            l.parse::<quadsitl::link::LinkUrl>()
+                .map_err(|e| format!("--link: {e}"))
+        })
         .collect::<Result<_, _>>()?;
     Ok(cfg)
 }
@@ -162,9 +163,10 @@ fn cmd_run(a: RunArgs) -> ExitCode {
             m.display()
         );
     }
-    match daemon::run(cfg) {
+    match quadsitl::daemon::run(cfg) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e @ daemon::DaemonError::Bind { .. }) | Err(e @ daemon::DaemonError::Config(_)) => {
+        Err(e @ quadsitl::daemon::DaemonError::Bind { .. })
+        | Err(e @ quadsitl::daemon::DaemonError::Config(_)) => {
             eprintln!("quadsitl run: {e}");
             ExitCode::from(2)
         }
