@@ -52,6 +52,13 @@ impl Inversion {
 
     /// Inverts `u` (world ENU, m/s², without gravity) at measured yaw `yaw`.
     pub fn invert(&self, u: &Vector3<f64>, yaw: f64) -> ThrustAttitude {
+        let (sp, cp) = yaw.sin_cos();
+        self.invert_sc(u, sp, cp)
+    }
+
+    /// [`Inversion::invert`] with sin ψ and cos ψ already at hand (a caller
+    /// that needs them anyway saves the trigonometry).
+    pub fn invert_sc(&self, u: &Vector3<f64>, sp: f64, cp: f64) -> ThrustAttitude {
         let mut a = u + Vector3::new(0.0, 0.0, G);
         if !a.iter().all(|x| x.is_finite()) {
             a = Vector3::new(0.0, 0.0, G);
@@ -77,7 +84,6 @@ impl Inversion {
             limited = true;
         }
         let n = a.norm();
-        let (sp, cp) = yaw.sin_cos();
         ThrustAttitude {
             thrust: self.mass * n,
             roll: ((a.x * sp - a.y * cp) / n).clamp(-1.0, 1.0).asin(),

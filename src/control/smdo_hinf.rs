@@ -14,7 +14,7 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::smdo::Smdo;
 use super::{ControlError, ControlInput, Controller};
-use crate::math::{euler_rates, thrust_axis};
+use crate::math::EulerTrig;
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
 use crate::plant::{VehicleParams, G};
@@ -55,18 +55,20 @@ impl Controller for SmdoHinf {
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
         let (m, r) = (input.meas, input.reference);
+        // One sin/cos per measured angle serves the inversion, the Euler
+        // rates and the thrust axis.
+        let trig = EulerTrig::new(&m.euler);
         let u = self.smdo.control(m, r);
-        let ta = self.inv.invert(&u, m.euler.z);
+        let ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
-        let rates = euler_rates(&m.euler, &m.omega_flu);
+        let rates = trig.euler_rates(&m.omega_flu);
         let torque = self.att.update(&cmd, &m.euler, &rates);
         let wrench = Wrench {
             thrust: ta.thrust,
             torque_flu: torque,
         };
         let alloc = self.mixer.allocate(&wrench);
-        let u_applied =
-            thrust_axis(&m.euler) * (alloc.thrust / self.mass) - Vector3::new(0.0, 0.0, G);
+        let u_applied = trig.thrust_axis() * (alloc.thrust / self.mass) - Vector3::new(0.0, 0.0, G);
         self.smdo.observe(&u_applied);
         ControlOutput {
             rotor_cmd: alloc.rotors,

@@ -36,7 +36,7 @@ use crate::plant::VehicleParams;
 
 use raffo::RaffoAxis;
 use riccati::AreSolution;
-use taylor::{PolyLaw, Poly, TaylorSeries, NX};
+use taylor::{Poly, PolyLaw, TaylorSeries, NX};
 
 /// The matrices of the rotational H∞ problem (CONTROL.md §5.1, §5.3).
 #[derive(Debug, Clone)]
@@ -72,7 +72,7 @@ impl HinfProblem {
         let i = v.inertia;
         let k1 = [p.get("HINF_K1_RP"), p.get("HINF_K1_RP"), p.get("HINF_K1_Y")];
         let k2 = [p.get("HINF_K2_RP"), p.get("HINF_K2_RP"), p.get("HINF_K2_Y")];
-        if k1.iter().any(|k| *k == 0.0) {
+        if k1.contains(&0.0) {
             return Err(ControlError::Design(
                 "H-infinity: HINF_K1_* must be non-zero, else (C1, A) is not detectable \
                  (the integral state is unobserved in z1)"
@@ -91,11 +91,7 @@ impl HinfProblem {
         }
         let r = w * w;
         let g0 = &g2 * g2.transpose() * (1.0 / (gamma * gamma) - 1.0 / r);
-        let coriolis = [
-            (i.y - i.z) / i.x,
-            (i.z - i.x) / i.y,
-            (i.x - i.y) / i.z,
-        ];
+        let coriolis = [(i.y - i.z) / i.x, (i.z - i.x) / i.y, (i.x - i.y) / i.z];
         // Rate-error indices 2, 5, 8.
         let mut f2 = vec![Poly::default(); NX];
         f2[2] = Poly::bilinear(coriolis[0], 5, 8);
@@ -170,8 +166,24 @@ impl TaylorDesign {
 
 #[derive(Debug, Clone)]
 enum Law {
-    Taylor(PolyLaw),
+    Taylor(Box<PolyLaw>),
     ClosedForm([RaffoAxis; 3]),
+}
+
+/// wrap_pi for angles already within a few turns: two compares instead of
+/// an fmod in the 1 kHz path.
+#[inline]
+fn wrap_near(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a > PI && a <= 3.0 * PI {
+        a - TAU
+    } else if a <= -PI && a > -3.0 * PI {
+        a + TAU
+    } else if a.abs() <= PI {
+        a
+    } else {
+        wrap_pi(a)
+    }
 }
 
 /// The attitude controller (state of one flight).
@@ -190,7 +202,7 @@ pub struct HinfAttitude {
 impl HinfAttitude {
     pub fn new(p: &Params, v: &VehicleParams, dt: f64) -> Result<Self, ControlError> {
         let law = match p.get("HINF_METHOD") as i64 {
-            0 => Law::Taylor(TaylorDesign::new(p, v)?.law),
+            0 => Law::Taylor(Box::new(TaylorDesign::new(p, v)?.law)),
             _ => {
                 let axis = |s: &str| {
                     RaffoAxis::new(
@@ -249,9 +261,9 @@ impl HinfAttitude {
         // so a step across ±π turns the short way; keep the state bounded.
         let yf = self.cf[2].x;
         if yf.abs() > std::f64::consts::PI {
-            self.cf[2].x = wrap_pi(yf);
+            self.cf[2].x = wrap_near(yf);
         }
-        let yaw_in = self.cf[2].x + wrap_pi(cmd.z - self.cf[2].x);
+        let yaw_in = self.cf[2].x + wrap_near(cmd.z - self.cf[2].x);
         self.cf[0].update(cmd.x);
         self.cf[1].update(cmd.y);
         self.cf[2].update(yaw_in);
@@ -262,15 +274,13 @@ impl HinfAttitude {
         let mut rdd = Vector3::zeros();
         for k in 0..3 {
             let diff = euler[k] - self.cf[k].x;
-            e[k] = if k == 2 { wrap_pi(diff) } else { diff };
+            e[k] = if k == 2 { wrap_near(diff) } else { diff };
             ed[k] = euler_rate[k] - self.cf[k].xd;
             rd[k] = self.cf[k].xd;
             rdd[k] = self.cf[k].xdd;
         }
         let e_int = self.e_int + e * self.dt;
-        let x = [
-            e_int.x, e.x, ed.x, e_int.y, e.y, ed.y, e_int.z, e.z, ed.z,
-        ];
+        let x = [e_int.x, e.x, ed.x, e_int.y, e.y, ed.y, e_int.z, e.z, ed.z];
         let tau = match &self.law {
             Law::Taylor(law) => {
                 let u = law.eval(&x);

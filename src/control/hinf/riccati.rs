@@ -45,7 +45,12 @@ fn norm1(m: &DMatrix<f64>) -> f64 {
 }
 
 /// Relative residual of P in the ARE (see [`AreSolution::residual`]).
-pub fn are_residual(a: &DMatrix<f64>, g0: &DMatrix<f64>, q: &DMatrix<f64>, p: &DMatrix<f64>) -> f64 {
+pub fn are_residual(
+    a: &DMatrix<f64>,
+    g0: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    p: &DMatrix<f64>,
+) -> f64 {
     let atp = a.transpose() * p;
     let pa = p * a;
     let pgp = p * g0 * p;
@@ -109,10 +114,12 @@ pub fn solve_are(
         }
     }
     if !converged || !z.iter().all(|x| x.is_finite()) {
-        return Err("Riccati: the sign iteration did not converge: the Hamiltonian has \
+        return Err(
+            "Riccati: the sign iteration did not converge: the Hamiltonian has \
                     eigenvalues on or near the imaginary axis (no stabilising solution; \
                     raise gamma)"
-            .into());
+                .into(),
+        );
     }
 
     let w11 = z.view((0, 0), (n, n));
@@ -135,14 +142,15 @@ pub fn solve_are(
     let p = (&p + p.transpose()) * 0.5;
 
     let residual = are_residual(a, g0, q, &p);
-    if !(residual <= RESIDUAL_TOL) {
+    // Written so that a NaN residual is refused too.
+    if residual.is_nan() || residual > RESIDUAL_TOL {
         return Err(format!(
             "Riccati: relative residual {residual:.2e} exceeds {RESIDUAL_TOL:.0e}"
         ));
     }
     let a_cl = a + g0 * &p;
     let max_real_eig = max_real_eigenvalue(&a_cl);
-    if !(max_real_eig < 0.0) {
+    if max_real_eig.is_nan() || max_real_eig >= 0.0 {
         return Err(format!(
             "Riccati: A + G0 P is not Hurwitz (max Re eig = {max_real_eig:.3e}): \
              not the stabilising solution"

@@ -281,19 +281,36 @@ pub struct Term {
     pub coef: f64,
 }
 
+/// Padded length of the evaluation vector [x; 1; 0…] (a power of two, so
+/// masked indices need no bounds checks).
+const XE: usize = 16;
+
 /// u = −R⁻¹ g2ᵀ ∇V(x)ᵀ, flattened to sparse terms of degree ≤ 3.
+///
+/// Evaluation layout: the linear part as a dense 3 × NX matrix, the
+/// quadratic and cubic terms as one structure-of-arrays list per output,
+/// padded to a multiple of four and summed with four independent
+/// accumulators (the sum is latency-bound otherwise).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolyLaw {
+    /// Every term, for inspection and tests.
     pub terms: Vec<Term>,
+    lin: [[f64; NX]; 3],
+    coef: Vec<f64>,
+    idx: Vec<[u8; 4]>,
+    range: [(usize, usize); 3],
 }
 
 impl PolyLaw {
     /// Builds the law from V and the constant input matrix g2 (NX × 3),
     /// with the scalar control weight R = W².
     pub fn new(v: &Poly, g2: &DMatrix<f64>, r: f64) -> Result<Self, String> {
+        if g2.ncols() != 3 || g2.nrows() != NX {
+            return Err("Taylor: g2 must be NX x 3".into());
+        }
         let grad = v.grad();
         let mut terms = Vec::new();
-        for k in 0..g2.ncols() {
+        for k in 0..3 {
             let mut uk = Poly::default();
             for (i, gi) in grad.iter().enumerate() {
                 let b = g2[(i, k)];
@@ -313,6 +330,9 @@ impl PolyLaw {
                         n += 1;
                     }
                 }
+                if n == 0 {
+                    return Err("Taylor: control law has a constant term".into());
+                }
                 terms.push(Term {
                     out: k as u8,
                     idx,
@@ -320,24 +340,62 @@ impl PolyLaw {
                 });
             }
         }
-        Ok(Self { terms })
+        let mut lin = [[0.0; NX]; 3];
+        let mut coef = Vec::new();
+        let mut idx = Vec::new();
+        let mut range = [(0, 0); 3];
+        for (k, rk) in range.iter_mut().enumerate() {
+            let start = coef.len();
+            for t in terms.iter().filter(|t| t.out as usize == k) {
+                if t.idx[1] as usize == NX {
+                    lin[k][t.idx[0] as usize] += t.coef;
+                } else {
+                    coef.push(t.coef);
+                    idx.push([t.idx[0], t.idx[1], t.idx[2], 0]);
+                }
+            }
+            while (coef.len() - start) % 4 != 0 {
+                coef.push(0.0);
+                idx.push([NX as u8; 4]);
+            }
+            *rk = (start, coef.len());
+        }
+        Ok(Self {
+            terms,
+            lin,
+            coef,
+            idx,
+            range,
+        })
     }
 
     /// Evaluates the three outputs at `x` (no allocation).
     #[inline]
     pub fn eval(&self, x: &[f64; NX]) -> [f64; 3] {
-        let mut xe = [1.0; NX + 1];
+        let mut xe = [0.0; XE];
         xe[..NX].copy_from_slice(x);
-        // Four slots and masked indices let the compiler drop bounds checks.
-        let mut u = [0.0; 4];
-        for t in &self.terms {
-            let v = t.coef
-                * xe[t.idx[0] as usize % (NX + 1)]
-                * xe[t.idx[1] as usize % (NX + 1)]
-                * xe[t.idx[2] as usize % (NX + 1)];
-            u[t.out as usize & 3] += v;
+        xe[NX] = 1.0;
+        let m = XE - 1;
+        let mut u = [0.0; 3];
+        for (k, uk) in u.iter_mut().enumerate() {
+            let mut acc = [0.0; 4];
+            let (a, b) = self.range[k];
+            for (c4, i4) in self.coef[a..b]
+                .chunks_exact(4)
+                .zip(self.idx[a..b].chunks_exact(4))
+            {
+                for j in 0..4 {
+                    let ix = i4[j];
+                    acc[j] += c4[j]
+                        * xe[ix[0] as usize & m]
+                        * xe[ix[1] as usize & m]
+                        * xe[ix[2] as usize & m];
+                }
+            }
+            let lin: f64 = self.lin[k].iter().zip(x).map(|(g, xi)| g * xi).sum();
+            *uk = lin + (acc[0] + acc[1]) + (acc[2] + acc[3]);
         }
-        [u[0], u[1], u[2]]
+        u
     }
 }
 
@@ -349,7 +407,9 @@ mod tests {
     fn monomial_counts() {
         assert_eq!(monomials(3).len(), 165);
         assert_eq!(monomials(4).len(), 495);
-        assert!(monomials(4).iter().all(|e| e.iter().map(|k| *k as u32).sum::<u32>() == 4));
+        assert!(monomials(4)
+            .iter()
+            .all(|e| e.iter().map(|k| *k as u32).sum::<u32>() == 4));
     }
 
     #[test]

@@ -63,7 +63,10 @@ fn closed_loop_linearisation_is_hurwitz() {
     let mut re: Vec<f64> = eig.iter().map(|z| z.re).collect();
     re.sort_by(|a, b| a.partial_cmp(b).unwrap());
     // CONTROL.md §5.3: {−15 (×4), −4.99 (×2), −4.25 (×2), −3.23}.
-    assert!((re[0] + 15.0).abs() < 0.05 && (re[3] + 15.0).abs() < 0.05, "{re:?}");
+    assert!(
+        (re[0] + 15.0).abs() < 0.05 && (re[3] + 15.0).abs() < 0.05,
+        "{re:?}"
+    );
     assert!((re[8] + 3.23).abs() < 0.02, "{re:?}");
 }
 
@@ -73,7 +76,10 @@ fn taylor_terms_satisfy_the_homological_equations() {
     let d = design(4.0);
     let a_cl = &d.are.a_cl;
     let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-    for (v, rhs) in [(&d.series.v3, &d.series.rhs3), (&d.series.v4, &d.series.rhs4)] {
+    for (v, rhs) in [
+        (&d.series.v3, &d.series.rhs3),
+        (&d.series.v4, &d.series.rhs4),
+    ] {
         let grad = v.grad();
         let scale = rhs.terms.values().fold(0.0f64, |a, c| a.max(c.abs()));
         assert!(scale > 0.0, "the series has non-zero terms");
@@ -146,12 +152,12 @@ fn law_matches_the_gradient_of_v() {
     for _ in 0..10 {
         let x = random_x(&mut rng, 2.0);
         let u = d.law.eval(&x);
-        for k in 0..3 {
+        for (k, uk) in u.iter().enumerate() {
             let mut want = 0.0;
             for (i, g) in grad.iter().enumerate() {
                 want -= d.problem.g2[(i, k)] * g.eval(&x) / d.problem.r;
             }
-            assert!((u[k] - want).abs() < 1e-9 * want.abs().max(1.0));
+            assert!((uk - want).abs() < 1e-9 * want.abs().max(1.0));
         }
     }
 }
