@@ -23,6 +23,8 @@ pub struct Inversion {
     pub az_min: f64,
     /// Maximum collective thrust, N.
     pub thrust_max: f64,
+    /// tan(tilt_max), kept so the 1 kHz path does not recompute it.
+    tan_tilt_max: f64,
 }
 
 /// Thrust and attitude references.
@@ -42,9 +44,11 @@ pub struct ThrustAttitude {
 
 impl Inversion {
     pub fn new(p: &Params, mass: f64, thrust_max: f64) -> Self {
+        let tilt_max = p.get("CTL_TILT_MAX").to_radians();
         Self {
             mass,
-            tilt_max: p.get("CTL_TILT_MAX").to_radians(),
+            tilt_max,
+            tan_tilt_max: tilt_max.tan(),
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
         }
@@ -76,7 +80,7 @@ impl Inversion {
         // Vertical first (PX4's priority): the horizontal part gets what the
         // tilt limit and the thrust limit leave.
         let h = (a.x * a.x + a.y * a.y).sqrt();
-        let h_max = (a.z * self.tilt_max.tan()).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
+        let h_max = (a.z * self.tan_tilt_max).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
         if h > h_max {
             let k = h_max / h;
             a.x *= k;

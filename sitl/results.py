@@ -1,0 +1,120 @@
+#!/usr/bin/env python3
+"""Regenerates the results table of issue 3 (docs/results.md): every paper
+scenario flown headless by `quadsitl fly --json` with each controller
+variant, plus the 20-seed noisy-circle statistics and the loop cost.
+
+    cargo build --release
+    python3 sitl/results.py [--bin target/release/quadsitl] [--seeds 20] > docs/results.md
+
+Standard library only. Deterministic: every flight is seeded (SIM_SEED,
+default 1; --seed for the Monte-Carlo rows); only the wall-clock columns
+(rtf, bench) change from run to run.
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+
+VARIANTS = [
+    ("smdo-hinf (closed form, default)", "smdo-hinf", []),
+    ("smdo-hinf Taylor order 4", "smdo-hinf", ["HINF_METHOD=0", "HINF_ORDER=4"]),
+    ("smdo-hinf Taylor order 2", "smdo-hinf", ["HINF_METHOD=0", "HINF_ORDER=2"]),
+    ("pid (PX4-style)", "pid", []),
+    ("se3 (Lee / RotorPy)", "se3", []),
+]
+
+# (label, scenario, uncertainty %)
+CASES = [
+    ("hover", "hover", None),
+    ("sinusoid, no shock, +30 %", "sinusoid-noshock", 30),
+    ("sinusoid, no shock, −30 %", "sinusoid-noshock", -30),
+    ("sinusoid, literal 10 ms shock, +30 %", "sinusoid", 30),
+    ("sinusoid, literal 10 ms shock, −30 %", "sinusoid", -30),
+    ("sinusoid, l-scaled 20 ms shock, +30 %", "sinusoid-lscaled", 30),
+    ("sinusoid, l-scaled 20 ms shock, −30 %", "sinusoid-lscaled", -30),
+    ("circle, no noise, +20 %", "circle-quiet", 20),
+    ("circle, no noise, −20 %", "circle-quiet", -20),
+    ("circle, noise 0.001, +20 % (seed 1)", "circle", 20),
+    ("circle, noise 0.001, −20 % (seed 1)", "circle", -20),
+]
+
+
+def fly(binary, scenario, controller, params, seed=None):
+    cmd = [binary, "fly", scenario, "--controller", controller, "--json"]
+    for p in params:
+        cmd += ["--param", p]
+    if seed is not None:
+        cmd += ["--seed", str(seed)]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
+    if not line.startswith("{"):
+        sys.exit(f"{' '.join(cmd)}: no JSON ({out.stderr.strip()})")
+    return json.loads(line)
+
+
+def num(v, scale=1.0, fmt="{:.3g}"):
+    return "–" if v is None else fmt.format(v * scale)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bin", default="target/release/quadsitl")
+    ap.add_argument("--seeds", type=int, default=20)
+    a = ap.parse_args()
+
+    print("## Results (issue 3)\n")
+    print("Regenerate: `cargo build --release && python3 sitl/results.py > docs/results.md`.\n")
+    print("Errors: 3-D position error on the true state after the 10 s transient. "
+          "Settling: last time y or z is outside 2 % of its step (hover). "
+          "Shock: peak 3-D error after the shock at 20 s and time until it stays within 5 cm "
+          "(– = never). Tilt: true tilt over the whole flight. Sat.: control ticks in which the "
+          "allocator cut something. All controllers fly the same plant, allocator, limits, "
+          "rates (1 kHz) and noise.\n")
+    hdr = ("| scenario | controller | ok | RMS mm | max mm | settle s | yaw settle s | "
+           "overshoot mm | shock peak m | recovery s | max tilt ° | sat. % |")
+    print(hdr)
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for label, sc, pct in CASES:
+        for vname, ctl, params in VARIANTS:
+            ps = list(params) + ([f"SIM_UNC_PCT={pct}"] if pct is not None else [])
+            r = fly(a.bin, sc, ctl, ps)
+            fail = "" if r["ok"] else f" ({r['failure']} at {r['failure_t']:.2f} s)"
+            print(f"| {label} | {vname} | {'yes' if r['ok'] else 'NO' + fail} | "
+                  f"{num(r['pos_rms_m'], 1e3)} | {num(r['pos_max_m'], 1e3)} | "
+                  f"{num(r['settle_s'], fmt='{:.2f}')} | {num(r['yaw_settle_s'], fmt='{:.2f}')} | "
+                  f"{num(r['overshoot_m'], 1e3)} | {num(r['shock_peak_m'])} | "
+                  f"{num(r['recovery_s'], fmt='{:.2f}')} | {r['tilt_max_deg']:.1f} | "
+                  f"{r['saturated_frac'] * 100:.2f} |")
+
+    print(f"\n### Noisy circle over {a.seeds} seeds (noise variance 0.001 on all 12 states)\n")
+    print("| controller | uncertainty | flights ok | worst RMS mm | mean RMS mm | worst max mm |")
+    print("|---|---|---|---|---|---|")
+    for vname, ctl, params in VARIANTS:
+        for pct in (20, -20):
+            rs = [fly(a.bin, "circle", ctl, list(params) + [f"SIM_UNC_PCT={pct}"], seed=s)
+                  for s in range(1, a.seeds + 1)]
+            good = [r for r in rs if r["ok"]]
+            rms = [r["pos_rms_m"] for r in good]
+            mx = [r["pos_max_m"] for r in good]
+            print(f"| {vname} | {pct:+d} % | {len(good)}/{len(rs)} | "
+                  f"{num(max(rms) if rms else None, 1e3)} | "
+                  f"{num(sum(rms) / len(rms) if rms else None, 1e3)} | "
+                  f"{num(max(mx) if mx else None, 1e3)} |")
+
+    print("\n### Loop cost (`quadsitl bench`, circle with noise, best of 5; machine-dependent)\n")
+    print("```")
+    for vname, ctl, params in VARIANTS:
+        cmd = [a.bin, "bench", "--controller", ctl, "--repeat", "5"]
+        if params:
+            # bench takes no --param: fly --json reports rtf for the variants.
+            r = fly(a.bin, "circle", ctl, params)
+            print(f"{vname}: fly circle rtf {r['rtf']:.0f}x")
+            continue
+        out = subprocess.run(cmd, capture_output=True, text=True).stdout.strip()
+        print(f"{vname}:\n{out}")
+    print("```")
+
+
+if __name__ == "__main__":
+    main()
