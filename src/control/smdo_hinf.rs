@@ -31,6 +31,20 @@ pub struct SmdoHinf {
 
 impl SmdoHinf {
     pub fn new(p: &Params, dt: f64) -> Result<Self, ControlError> {
+        // CONTROL.md §3 rule 3: the equivalent-control filter needs Δt ≪ τ
+        // (at Δt/τ = 1 the prototype lost the −30 % sinusoid); about 5 Δt
+        // is the least that still works.
+        let tau = p.get("SMC_TAU");
+        if tau < 5.0 * dt - 1e-12 {
+            return Err(ControlError::Design(format!(
+                "SMDO: SMC_TAU = {tau} s is too short for the control period {dt} s \
+                 (CTL_RATE_HZ = {:.0}); it needs SMC_TAU >= 5/CTL_RATE_HZ = {:.4} s, \
+                 or CTL_RATE_HZ >= {:.0}",
+                1.0 / dt,
+                5.0 * dt,
+                5.0 / tau
+            )));
+        }
         let v = VehicleParams::nominal(p);
         let mixer = Mixer::new(&v);
         Ok(Self {
@@ -76,6 +90,53 @@ impl Controller for SmdoHinf {
             att_ref: cmd,
             dist_est: self.smdo.estimate(),
             saturated: alloc.saturated,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slow_observer_sampling_is_refused() {
+        // Given 100 Hz control with τ = 0.01 s (Δt/τ = 1, CONTROL.md §3 rule
+        // 3), the design is refused with the fix in the message; τ = 0.05 s works.
+        let mut p = Params::default();
+        let e = SmdoHinf::new(&p, 0.01).unwrap_err().to_string();
+        assert!(e.contains("SMC_TAU") && e.contains("CTL_RATE_HZ"), "{e}");
+        p.set("SMC_TAU", 0.05).unwrap();
+        assert!(SmdoHinf::new(&p, 0.01).is_ok());
+    }
+
+    #[test]
+    fn output_is_finite_for_wild_measurements() {
+        for method in [0.0, 1.0] {
+            wild(method);
+        }
+    }
+
+    fn wild(method: f64) {
+        let mut p = Params::default();
+        p.set("HINF_METHOD", method).unwrap();
+        let mut c = SmdoHinf::new(&p, 0.001).unwrap();
+        let r = Reference::hold(Vector3::new(0.0, 1.0, 2.0), 0.7);
+        let mut m = QuadState::default();
+        c.reset(&m, &r);
+        for k in 0..2000 {
+            let x = k as f64;
+            m.pos_enu = Vector3::new(1e3 * x.sin(), -50.0, 1e4);
+            m.vel_enu = Vector3::new(300.0, -1e3 * x.cos(), 80.0);
+            m.euler = Vector3::new(3.0 * x.sin(), 1.55 * x.cos(), 10.0 * x);
+            m.omega_flu = Vector3::new(150.0, -150.0, 90.0 * x.sin());
+            let out = c.update(&ControlInput {
+                t: x * 1e-3,
+                dt: 1e-3,
+                meas: &m,
+                reference: &r,
+            });
+            assert!(out.rotor_cmd.iter().all(|w| w.is_finite() && *w >= 0.0));
+            assert!(out.dist_est.iter().all(|d| d.is_finite()));
         }
     }
 }
