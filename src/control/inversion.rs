@@ -19,6 +19,8 @@ pub struct Inversion {
     pub mass: f64,
     /// Maximum tilt of the thrust vector, rad.
     pub tilt_max: f64,
+    /// tan(tilt_max), kept to spare a tan() per tick.
+    tan_tilt_max: f64,
     /// Minimum vertical acceleration incl. gravity, m/s².
     pub az_min: f64,
     /// Maximum collective thrust, N.
@@ -45,6 +47,7 @@ impl Inversion {
         Self {
             mass,
             tilt_max: p.get("CTL_TILT_MAX").to_radians(),
+            tan_tilt_max: p.get("CTL_TILT_MAX").to_radians().tan(),
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
         }
@@ -69,7 +72,7 @@ impl Inversion {
         // Vertical first (PX4's priority): the horizontal part gets what the
         // tilt limit and the thrust limit leave.
         let h = (a.x * a.x + a.y * a.y).sqrt();
-        let h_max = (a.z * self.tilt_max.tan()).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
+        let h_max = (a.z * self.tan_tilt_max).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
         if h > h_max {
             let k = h_max / h;
             a.x *= k;

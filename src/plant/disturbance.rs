@@ -28,7 +28,7 @@ pub struct Disturbance {
     /// Current wind incl. gust, world ENU, m/s.
     pub wind: Vector3<f64>,
     gust: Vector3<f64>,
-    rng: rand::rngs::StdRng,
+    rng: rand::rngs::SmallRng,
     /// Force applied in the last step, world ENU, N (for logs).
     pub last_force: Vector3<f64>,
     /// Torque applied in the last step, body FLU, N·m (for logs).
@@ -49,7 +49,7 @@ impl Disturbance {
             gust_sigma: 0.0,
             wind: Vector3::zeros(),
             gust: Vector3::zeros(),
-            rng: rand::rngs::StdRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x9057),
+            rng: rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x9057),
             last_force: Vector3::zeros(),
             last_torque: Vector3::zeros(),
         };

@@ -21,7 +21,6 @@ pub mod disturbance;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 
-use crate::math::{euler_rates, thrust_axis};
 use crate::msg::QuadState;
 use crate::params::Params;
 
@@ -85,7 +84,7 @@ impl VehicleParams {
             return nominal;
         }
         let mode = p.get("SIM_UNC_MODE") as i64;
-        let mut rng = rand::rngs::StdRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x5eed_0c4a);
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x5eed_0c4a);
         let mut factor = || {
             if mode == 1 {
                 1.0 + rng.random_range(-pct.abs()..=pct.abs())
@@ -171,6 +170,9 @@ pub struct Plant {
     pub rotor_applied: [f64; 4],
     /// True while the ground holds the vehicle.
     pub on_ground: bool,
+    /// (sin, cos) of the current Euler angles, kept with the state so each
+    /// step (and anyone reading the attitude) pays for the trigonometry once.
+    trig: [(f64, f64); 3],
 }
 
 impl Plant {
@@ -182,6 +184,7 @@ impl Plant {
             motor_fail: p.get("SIM_MOT_FAIL") as u32,
             rotor_applied: [0.0; 4],
             on_ground: false,
+            trig: euler_trig(&initial.euler),
         };
         plant.on_ground = plant.state.pos_enu.z <= 0.0;
         plant
@@ -194,11 +197,22 @@ impl Plant {
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
     }
 
-    fn deriv(&self, s: &QuadState, u: &StepInput) -> QuadState {
+    /// State derivative; `trig` holds (sin, cos) of the three Euler angles of `s`.
+    fn deriv(&self, s: &QuadState, trig: &[(f64, f64); 3], u: &StepInput) -> QuadState {
         let vp = &self.params;
-        let acc = thrust_axis(&s.euler) * (u.u1 / vp.mass) - Vector3::new(0.0, 0.0, G)
-            + (u.force - vp.drag.component_mul(&(s.vel_enu - u.wind))) / vp.mass;
+        let [(sf, cf), (st, ct), (sp, cp)] = *trig;
+        let axis = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
+        let inv_m = 1.0 / vp.mass;
+        let acc = axis * (u.u1 * inv_m) - Vector3::new(0.0, 0.0, G)
+            + (u.force - vp.drag.component_mul(&(s.vel_enu - u.wind))) * inv_m;
         let w = s.omega_flu;
+        let inv_ct = 1.0 / ct;
+        let tt = st * inv_ct;
+        let euler_dot = Vector3::new(
+            w.x + sf * tt * w.y + cf * tt * w.z,
+            cf * w.y - sf * w.z,
+            (sf * w.y + cf * w.z) * inv_ct,
+        );
         let j = vp.inertia;
         let jw = j.component_mul(&w);
         let gyro = vp.jr * w.cross(&Vector3::new(0.0, 0.0, u.omega_r));
@@ -206,7 +220,7 @@ impl Plant {
         QuadState {
             pos_enu: s.vel_enu,
             vel_enu: acc,
-            euler: euler_rates(&s.euler, &w),
+            euler: euler_dot,
             omega_flu: torque.component_div(&j),
         }
     }
@@ -240,18 +254,30 @@ impl Plant {
         };
 
         // Resting on the ground: stays there until thrust and disturbance lift it.
-        let lift = u1 * thrust_axis(&self.state.euler).z + force.z - self.params.mass * G;
-        if self.on_ground && lift <= 0.0 {
-            self.rest_on_ground();
-            return Ok(());
+        if self.on_ground {
+            let lift = u1 * self.cos_tilt() + force.z - self.params.mass * G;
+            if lift <= 0.0 {
+                self.rest_on_ground();
+                return Ok(());
+            }
         }
         self.on_ground = false;
 
+        // Trigonometry dominates an RK4 stage: take sin/cos of the Euler
+        // angles once per step and shift them to each stage's angles.
         let s0 = self.state;
-        let k1 = self.deriv(&s0, &input);
-        let k2 = self.deriv(&add(&s0, &k1, dt / 2.0), &input);
-        let k3 = self.deriv(&add(&s0, &k2, dt / 2.0), &input);
-        let k4 = self.deriv(&add(&s0, &k3, dt), &input);
+        let trig0 = self.trig;
+        let stage_trig = |k: &QuadState, h: f64| {
+            let mut t = trig0;
+            for (i, ti) in t.iter_mut().enumerate() {
+                *ti = sin_cos_shifted(*ti, s0.euler[i], k.euler[i] * h);
+            }
+            t
+        };
+        let k1 = self.deriv(&s0, &trig0, &input);
+        let k2 = self.deriv(&add(&s0, &k1, dt / 2.0), &stage_trig(&k1, dt / 2.0), &input);
+        let k3 = self.deriv(&add(&s0, &k2, dt / 2.0), &stage_trig(&k2, dt / 2.0), &input);
+        let k4 = self.deriv(&add(&s0, &k3, dt), &stage_trig(&k3, dt), &input);
         let mut s = s0;
         s.pos_enu += (k1.pos_enu + 2.0 * k2.pos_enu + 2.0 * k3.pos_enu + k4.pos_enu) * (dt / 6.0);
         s.vel_enu += (k1.vel_enu + 2.0 * k2.vel_enu + 2.0 * k3.vel_enu + k4.vel_enu) * (dt / 6.0);
@@ -261,6 +287,7 @@ impl Plant {
         // Yaw is an angle: keep it bounded so long flights do not lose precision.
         s.euler.z = crate::math::wrap_pi(s.euler.z);
         self.state = s;
+        self.trig = euler_trig(&s.euler);
         self.check()?;
 
         if self.state.pos_enu.z < 0.0 {
@@ -285,6 +312,19 @@ impl Plant {
         self.state.euler = Vector3::new(0.0, 0.0, yaw);
         self.state.omega_flu = Vector3::zeros();
         self.on_ground = true;
+        self.trig = euler_trig(&self.state.euler);
+    }
+
+    /// Replaces the state (teleport, tests); keeps the cached trigonometry true.
+    pub fn set_state(&mut self, s: QuadState) {
+        self.state = s;
+        self.trig = euler_trig(&s.euler);
+        self.on_ground = s.pos_enu.z <= 0.0;
+    }
+
+    /// cos(tilt) = cos φ cos θ of the current attitude (no trigonometry).
+    pub fn cos_tilt(&self) -> f64 {
+        self.trig[0].1 * self.trig[1].1
     }
 
     fn check(&self) -> Result<(), PlantFault> {
@@ -310,6 +350,31 @@ impl Plant {
         }
         Ok(())
     }
+}
+
+/// sin and cos of `a + d` from `(sin a, cos a)`. For |d| ≤ 0.05 rad (50 rad/s
+/// over a 1 ms step) the Taylor series of sin d and cos d below are exact to
+/// rounding (next terms d⁹/9! < 6e-18 and d¹⁰/10! < 3e-20); beyond, libm.
+#[inline]
+fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
+    if d.abs() > 0.05 {
+        return (a + d).sin_cos();
+    }
+    // Multiplications by reciprocals: divisions would cost more than libm.
+    const S3: f64 = 1.0 / 6.0;
+    const S5: f64 = 1.0 / 20.0;
+    const S7: f64 = 1.0 / 42.0;
+    const C4: f64 = 1.0 / 12.0;
+    const C6: f64 = 1.0 / 30.0;
+    const C8: f64 = 1.0 / 56.0;
+    let d2 = d * d;
+    let sd = d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7)));
+    let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8)));
+    (s * cd + c * sd, c * cd - s * sd)
+}
+
+fn euler_trig(e: &Vector3<f64>) -> [(f64, f64); 3] {
+    [e.x.sin_cos(), e.y.sin_cos(), e.z.sin_cos()]
 }
 
 fn add(s: &QuadState, d: &QuadState, h: f64) -> QuadState {
@@ -347,6 +412,18 @@ mod tests {
             r.inertia.x, r.inertia.y,
             "independent factors per parameter"
         );
+    }
+
+    #[test]
+    fn shifted_sin_cos_is_exact_to_rounding() {
+        for k in 0..200 {
+            let a = -3.0 + 0.03 * k as f64;
+            for d in [-0.05, -0.013, -1e-4, 0.0, 2e-6, 0.021, 0.05, 0.3] {
+                let (s, c) = sin_cos_shifted(a.sin_cos(), a, d);
+                assert!((s - (a + d).sin()).abs() < 4e-16, "sin {a} {d}");
+                assert!((c - (a + d).cos()).abs() < 4e-16, "cos {a} {d}");
+            }
+        }
     }
 
     #[test]

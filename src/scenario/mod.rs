@@ -34,6 +34,9 @@ pub struct AxisRef {
 impl AxisRef {
     /// Value and its first two time derivatives at `t`.
     pub fn eval(&self, t: f64) -> (f64, f64, f64) {
+        if self.is_constant() {
+            return (self.offset + self.amp * self.phase.cos(), 0.0, 0.0);
+        }
         let arg = self.omega * t + self.phase;
         let (s, c) = arg.sin_cos();
         (

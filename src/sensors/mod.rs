@@ -1,6 +1,7 @@
 //! Measurement model: the controller never sees the truth. Each of the 12
 //! states gets white Gaussian noise of variance `SIM_NOISE_VAR` per sample
-//! (CONTROL.md §6.3 reading (a)), from a generator seeded by `SIM_SEED`, so
+//! (CONTROL.md §6.3 reading (a)), from a generator seeded by `SIM_SEED`
+//! (xoshiro256++, rand's `SmallRng`: fast, and bit-stable on one platform), so
 //! the same seed gives the same flight bit for bit.
 
 use rand::SeedableRng;
@@ -14,14 +15,14 @@ use crate::params::Params;
 #[derive(Debug, Clone)]
 pub struct Sensors {
     sigma: f64,
-    rng: rand::rngs::StdRng,
+    rng: rand::rngs::SmallRng,
 }
 
 impl Sensors {
     pub fn new(p: &Params) -> Self {
         Self {
             sigma: p.get("SIM_NOISE_VAR").sqrt(),
-            rng: rand::rngs::StdRng::seed_from_u64(p.get("SIM_SEED") as u64),
+            rng: rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64),
         }
     }
 

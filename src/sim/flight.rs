@@ -22,7 +22,7 @@ use serde::Serialize;
 
 use super::{SetupError, Sim};
 use crate::control::ControllerKind;
-use crate::math::{tilt, wrap_pi};
+use crate::math::wrap_pi;
 use crate::msg::Reference;
 use crate::params::Params;
 use crate::scenario::Scenario;
@@ -164,9 +164,9 @@ pub fn fly(
     let mut m = Metrics::new(sc, &sim);
     let wall = std::time::Instant::now();
     let mut failure = None;
+    let mut r = sc.reference.at(sim.time());
     for _ in 0..steps {
         let t = sim.time();
-        let r = sc.reference.at(t);
         let control_tick = sim.is_control_tick();
         if let Err(e) = sim.step(Some(&r)) {
             failure = Some((e.to_string(), sim.time()));
@@ -179,6 +179,8 @@ pub fn fly(
         if control_tick {
             m.control_tick(sim.out.saturated);
         }
+        // Metrics compare the state after the step with the reference at
+        // that time, which is also the next step's input.
         let r_after = sc.reference.at(sim.time());
         if let Err(reason) = m.sample(&sim, &r_after) {
             failure = Some((reason, sim.time()));
@@ -189,6 +191,7 @@ pub fn fly(
                 write_csv_row(w, &sim, &r_after).map_err(|e| FlyError::Io(e.to_string()))?;
             }
         }
+        r = r_after;
     }
     let wall_s = wall.elapsed().as_secs_f64();
     Ok(m.report(sc, &sim, wall_s, failure))
@@ -220,7 +223,8 @@ struct Metrics {
     shock_peak: f64,
     shock_last_out: Option<f64>,
     rotor_max: f64,
-    tilt_max: f64,
+    /// Smallest cos(tilt) seen; acos only once at the end.
+    tilt_cos_min: f64,
     ticks: u64,
     sat_ticks: u64,
 }
@@ -249,7 +253,7 @@ impl Metrics {
             shock_peak: 0.0,
             shock_last_out: None,
             rotor_max: 0.0,
-            tilt_max: 0.0,
+            tilt_cos_min: 1.0,
             ticks: 0,
             sat_ticks: 0,
         }
@@ -274,7 +278,7 @@ impl Metrics {
             .rotor_cmd
             .iter()
             .fold(self.rotor_max, |a, b| a.max(*b));
-        self.tilt_max = self.tilt_max.max(tilt(&s.euler));
+        self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
         if t >= self.transient - 1e-9 {
             self.sum_e2 += en * en;
             self.sum_yaw2 += eyaw * eyaw;
@@ -355,7 +359,7 @@ impl Metrics {
             } else {
                 0.0
             },
-            tilt_max_deg: self.tilt_max.to_degrees(),
+            tilt_max_deg: self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees(),
             ok,
             failure_t: failure.as_ref().map(|f| f.1),
             failure: failure.map(|f| f.0),
