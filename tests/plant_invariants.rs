@@ -1,0 +1,185 @@
+//! Physical invariants of the OS4 plant (CONTROL.md §2), stepped directly
+//! with no controller: free fall, hover balance, torque response, energy
+//! conservation, ground contact and the RK4 order of convergence.
+
+use nalgebra::Vector3;
+use quadsitl::msg::QuadState;
+use quadsitl::params::Params;
+use quadsitl::plant::{Plant, VehicleParams, G};
+
+fn at_altitude(z: f64) -> QuadState {
+    QuadState {
+        pos_enu: Vector3::new(0.0, 0.0, z),
+        ..Default::default()
+    }
+}
+
+fn run(plant: &mut Plant, seconds: f64, dt: f64, rotors: [f64; 4]) {
+    let n = (seconds / dt).round() as u64;
+    for k in 0..n {
+        plant.step(k as f64 * dt, dt, &rotors).unwrap();
+    }
+}
+
+#[test]
+fn free_fall_accelerates_at_g() {
+    // Given an airborne vehicle with its motors off and no drag,
+    let mut plant = Plant::new(&Params::default(), at_altitude(100.0));
+    // when it falls for 2 s,
+    run(&mut plant, 2.0, 0.001, [0.0; 4]);
+    // then v = −g t and z = z0 − g t²/2 (RK4 is exact for constant acceleration).
+    let s = plant.state;
+    assert!((s.vel_enu.z + G * 2.0).abs() < 1e-9, "{}", s.vel_enu.z);
+    assert!(
+        (s.pos_enu.z - (100.0 - 0.5 * G * 4.0)).abs() < 1e-9,
+        "{}",
+        s.pos_enu.z
+    );
+    assert!(s.vel_enu.xy().norm() < 1e-12);
+}
+
+#[test]
+fn hover_rotor_speed_holds_position() {
+    // Given the hover speed √(mg/4b) on all rotors,
+    let p = Params::default();
+    let h = VehicleParams::nominal(&p).hover_rotor_speed();
+    assert!(
+        (h - 225.7).abs() < 0.1,
+        "CONTROL.md §1 gives 225.7 rad/s, got {h}"
+    );
+    let mut plant = Plant::new(&p, at_altitude(2.0));
+    // when held for 10 s with zero control change,
+    run(&mut plant, 10.0, 0.001, [h; 4]);
+    // then the vehicle stays within 1 mm.
+    let d = (plant.state.pos_enu - Vector3::new(0.0, 0.0, 2.0)).norm();
+    assert!(d < 1e-3, "drifted {d} m");
+}
+
+#[test]
+fn pure_roll_torque_gives_expected_angular_acceleration() {
+    // Given rotor 2 (+y) faster and rotor 4 slower with the same collective,
+    let p = Params::default();
+    let v = VehicleParams::nominal(&p);
+    let h = v.hover_rotor_speed();
+    let d2 = 2000.0; // Ω² offset, rad²/s²
+    let rotors = [h, (h * h + d2).sqrt(), h, (h * h - d2).sqrt()];
+    let (u1, tau) = v.wrench(&rotors);
+    assert!((u1 - v.mass * G).abs() < 1e-9 && tau.y.abs() < 1e-15 && tau.z.abs() < 1e-12);
+    let expected = v.arm * v.kt * 2.0 * d2 / v.inertia.x;
+    // when stepped once from rest,
+    let mut plant = Plant::new(&p, at_altitude(5.0));
+    let dt = 1e-4;
+    plant.step(0.0, dt, &rotors).unwrap();
+    // then ṗ = l b (Ω2² − Ω4²)/I_xx; the other axes move only through the
+    // rotor gyroscopic coupling J_r p Ω_r / I_yy, second order in dt.
+    let w = plant.state.omega_flu;
+    assert!(
+        (w.x / dt - expected).abs() < 1e-6 * expected,
+        "{} vs {}",
+        w.x / dt,
+        expected
+    );
+    let omega_r = -rotors[0] + rotors[1] - rotors[2] + rotors[3];
+    let gyro_y = v.jr * (w.x / 2.0) * omega_r / v.inertia.y * dt;
+    assert!(
+        (w.y - gyro_y).abs() < 1e-3 * gyro_y.abs() + 1e-15,
+        "{} vs {}",
+        w.y,
+        gyro_y
+    );
+    assert!(w.z.abs() < 1e-9 * w.x.abs(), "{}", w.z);
+}
+
+fn energy(plant: &Plant) -> f64 {
+    let s = &plant.state;
+    let v = &plant.params;
+    0.5 * v.mass * s.vel_enu.norm_squared()
+        + v.mass * G * s.pos_enu.z
+        + 0.5 * s.omega_flu.dot(&v.inertia.component_mul(&s.omega_flu))
+}
+
+#[test]
+fn energy_is_conserved_without_drag_and_input() {
+    // Given a tumbling, translating vehicle with no drag and no rotor input,
+    let mut plant = Plant::new(&Params::default(), at_altitude(500.0));
+    plant.state.vel_enu = Vector3::new(3.0, -2.0, 5.0);
+    plant.state.omega_flu = Vector3::new(0.3, -0.2, 2.0);
+    let e0 = energy(&plant);
+    // when it flies ballistically for 10 s,
+    run(&mut plant, 10.0, 0.001, [0.0; 4]);
+    // then kinetic + potential + rotational energy is conserved to RK4 accuracy.
+    let rel = ((energy(&plant) - e0) / e0).abs();
+    assert!(rel < 1e-9, "relative energy drift {rel}");
+}
+
+#[test]
+fn ground_holds_a_disarmed_vehicle() {
+    let mut plant = Plant::new(&Params::default(), QuadState::default());
+    run(&mut plant, 5.0, 0.001, [0.0; 4]);
+    assert_eq!(plant.state.pos_enu.z, 0.0);
+    assert_eq!(plant.state.vel_enu, Vector3::zeros());
+    assert!(plant.on_ground);
+    // Spinning just below hover speed still does not lift it.
+    let h = plant.params.hover_rotor_speed();
+    run(&mut plant, 1.0, 0.001, [0.99 * h; 4]);
+    assert_eq!(plant.state.pos_enu.z, 0.0);
+    // Above hover speed it takes off.
+    run(&mut plant, 1.0, 0.001, [1.05 * h; 4]);
+    assert!(plant.state.pos_enu.z > 0.05);
+}
+
+#[test]
+fn landing_gently_rests_without_bounce_or_nan() {
+    let mut plant = Plant::new(&Params::default(), at_altitude(0.2));
+    run(&mut plant, 2.0, 0.001, [150.0; 4]);
+    let s = plant.state;
+    assert_eq!(s.pos_enu.z, 0.0);
+    assert!(s.vel_enu.iter().all(|x| x.is_finite() && *x == 0.0));
+}
+
+#[test]
+fn hard_impact_is_a_crash() {
+    let mut plant = Plant::new(&Params::default(), at_altitude(20.0));
+    let n = 5000;
+    let mut err = None;
+    for k in 0..n {
+        if let Err(e) = plant.step(k as f64 * 0.001, 0.001, &[0.0; 4]) {
+            err = Some(e);
+            break;
+        }
+    }
+    assert!(
+        matches!(err, Some(quadsitl::plant::PlantFault::Crashed { .. })),
+        "{err:?}"
+    );
+}
+
+fn final_state(dt: f64) -> QuadState {
+    let mut plant = Plant::new(&Params::default(), at_altitude(50.0));
+    plant.state.omega_flu = Vector3::new(1.5, -1.0, 2.0);
+    plant.state.vel_enu = Vector3::new(1.0, 0.5, 0.0);
+    let h = plant.params.hover_rotor_speed();
+    let rotors = [h * 1.02, h * 0.97, h, h * 1.01];
+    run(&mut plant, 1.0, dt, rotors);
+    plant.state
+}
+
+fn distance(a: &QuadState, b: &QuadState) -> f64 {
+    (a.pos_enu - b.pos_enu).norm()
+        + (a.vel_enu - b.vel_enu).norm()
+        + (a.euler - b.euler).norm()
+        + (a.omega_flu - b.omega_flu).norm()
+}
+
+#[test]
+fn rk4_converges_at_fourth_order() {
+    // Halving dt must cut the global error about 2⁴ = 16 times.
+    let reference = final_state(0.01 / 64.0);
+    let e1 = distance(&final_state(0.01), &reference);
+    let e2 = distance(&final_state(0.005), &reference);
+    let ratio = e1 / e2;
+    assert!(
+        (12.0..20.0).contains(&ratio),
+        "error ratio {ratio} ({e1:e} / {e2:e})"
+    );
+}
