@@ -26,7 +26,7 @@ fn plant_step(c: &mut Criterion) {
     c.bench_function("plant_rk4_step", |b| {
         b.iter(|| {
             // Unbalanced rotors spin the vehicle up: restart every simulated second.
-            if k % 1000 == 0 {
+            if k.is_multiple_of(1000) {
                 plant.set_state(start);
             }
             plant
