@@ -94,6 +94,19 @@ impl Gains {
     }
 }
 
+/// Attitude whose body z is along `acc` and whose ZYX yaw is `yaw` (PX4's
+/// "body z to attitude"): the same rotation as Euler (φ_c, θ_c, ψ) from the
+/// inversion, built from the vector directly so it costs one sin/cos, not six.
+fn attitude_from_thrust_axis(acc: &Vector3<f64>, yaw: f64) -> UnitQuaternion<f64> {
+    let z = acc.normalize();
+    let (sp, cp) = yaw.sin_cos();
+    // Body x of a ZYX rotation is perpendicular to the yawed y axis (−sψ, cψ, 0).
+    let x = Vector3::new(-sp, cp, 0.0).cross(&z).normalize();
+    let y = z.cross(&x);
+    let m = nalgebra::Matrix3::from_columns(&[x, y, z]);
+    UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m))
+}
+
 /// The cascaded PID controller.
 #[derive(Debug, Clone)]
 pub struct PidController {
@@ -182,7 +195,7 @@ impl Controller for PidController {
 
         // Quaternion attitude P (PX4 AttitudeControl, without yaw weighting).
         let q = UnitQuaternion::from_euler_angles(m.euler.x, m.euler.y, m.euler.z);
-        let q_sp = UnitQuaternion::from_euler_angles(ta.roll, ta.pitch, r.yaw);
+        let q_sp = attitude_from_thrust_axis(&ta.acc, r.yaw);
         let qe = q.inverse() * q_sp;
         let sign = if qe.w >= 0.0 { 2.0 } else { -2.0 };
         let e = Vector3::new(qe.i, qe.j, qe.k) * sign;
@@ -223,6 +236,28 @@ impl Controller for PidController {
             att_ref: Vector3::new(ta.roll, ta.pitch, r.yaw),
             dist_est: Vector3::zeros(),
             saturated: alloc.saturated,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::inversion::Inversion;
+
+    #[test]
+    fn thrust_axis_attitude_equals_the_euler_setpoint() {
+        let p = Params::default();
+        let inv = Inversion::new(&p, 0.65, 13.0);
+        for (u, yaw) in [
+            (Vector3::new(1.5, -2.0, 0.7), 0.3),
+            (Vector3::new(-3.0, 1.0, -1.0), 2.9),
+            (Vector3::new(0.0, 0.0, 0.0), -1.2),
+        ] {
+            let ta = inv.invert(&u, yaw);
+            let a = attitude_from_thrust_axis(&ta.acc, yaw);
+            let b = UnitQuaternion::from_euler_angles(ta.roll, ta.pitch, yaw);
+            assert!(a.angle_to(&b) < 1e-9, "{u} {yaw}: {}", a.angle_to(&b));
         }
     }
 }
