@@ -20,6 +20,7 @@ pub mod math;
 pub mod msg;
 pub mod params;
 pub mod plant;
+pub mod plot;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;

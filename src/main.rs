@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use quadsitl::control::ControllerKind;
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
+use quadsitl::sim::flight::{fly, fly_recorded, plot_svg, FlyError, FlyOptions};
 
 #[derive(Parser)]
 #[command(
@@ -57,6 +57,9 @@ struct FlyArgs {
     /// Write every N-th physics step to the CSV.
     #[arg(long, default_value_t = 10, value_name = "N")]
     csv_every: u64,
+    /// Draw the paper's figures (position, attitude, rotors, disturbance) to this SVG file.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -118,7 +121,13 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         },
         None => None,
     };
-    let result = fly(&sc, &opt, file.as_mut().map(|f| f as &mut dyn Write));
+    let mut samples = Vec::new();
+    let result = fly_recorded(
+        &sc,
+        &opt,
+        file.as_mut().map(|f| f as &mut dyn Write),
+        a.plot.is_some().then_some(&mut samples),
+    );
     if let Some(mut f) = file {
         if let Err(e) = f.flush() {
             return bad(format!("--csv: {e}"));
@@ -129,14 +138,19 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         Err(FlyError::Io(e)) => return bad(format!("--csv: {e}")),
         Err(e) => return bad(e.to_string()),
     };
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string(&report).expect("report serialises")
-        );
-    } else {
-        println!("{}", report.summary());
+    if let Some(path) = &a.plot {
+        let title = format!("{} with {}", report.scenario, report.controller);
+        if let Err(e) = std::fs::write(path, plot_svg(&title, &samples)) {
+            return bad(format!("{}: cannot write: {e}", path.display()));
+        }
     }
+    let text = if a.json {
+        serde_json::to_string(&report).expect("report serialises")
+    } else {
+        report.summary()
+    };
+    // A closed pipe (`| head`) is the reader's choice, not an error worth a panic.
+    let _ = writeln!(std::io::stdout().lock(), "{text}");
     if report.ok {
         ExitCode::SUCCESS
     } else {

@@ -178,3 +178,42 @@ fn readme_parameter_table_is_fresh() {
         "README's parameter section is stale: regenerate it with `quadsitl params --markdown`"
     );
 }
+
+#[test]
+fn plot_writes_the_paper_figures_as_svg() {
+    let path = tmp("hover.svg");
+    let out = quadsitl()
+        .args(["fly", "hover", "--controller", "pid", "--plot"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let svg = std::fs::read_to_string(path).unwrap();
+    for title in [
+        "position x",
+        "position z",
+        "roll vs reference",
+        "yaw vs reference",
+        "rotor speeds",
+        "disturbance",
+    ] {
+        assert!(svg.contains(title), "no panel '{title}'");
+    }
+    assert!(svg.trim_end().ends_with("</svg>"));
+}
+
+#[test]
+fn csv_header_and_rows_have_the_same_width() {
+    let path = tmp("w.csv");
+    let out = quadsitl()
+        .args(["fly", "hover", "--controller", "pid", "--csv"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').count();
+    assert_eq!(header, quadsitl::sim::flight::CSV_COLUMNS);
+    assert!(lines.all(|l| l.split(',').count() == header));
+}

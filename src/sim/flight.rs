@@ -103,12 +103,18 @@ ref_x,ref_y,ref_z,ref_vx,ref_vy,ref_vz,ref_ax,ref_ay,ref_az,ref_yaw,\
 att_ref_roll,att_ref_pitch,att_ref_yaw,w1,w2,w3,w4,thrust_sp,tau_x_sp,tau_y_sp,tau_z_sp,\
 dist_x,dist_y,dist_z,inj_ax,inj_ay,inj_az,inj_mx,inj_my,inj_mz,saturated";
 
-/// Writes one CSV row of the current loop state.
-pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
+/// Number of columns of [`CSV_HEADER`] and of a [`loop_row`].
+pub const CSV_COLUMNS: usize = 56;
+
+/// One sample of the loop, in [`CSV_HEADER`] order.
+pub type Row = [f64; CSV_COLUMNS];
+
+/// The current loop state as one row of the time series.
+pub fn loop_row(sim: &Sim, r: &Reference) -> Row {
     let s = &sim.plant.state;
     let m = &sim.meas;
     let o = &sim.out;
-    let mut row: [f64; 58] = [0.0; 58];
+    let mut row: Row = [0.0; CSV_COLUMNS];
     let mut k = 0;
     let mut put = |v: f64| {
         row[k] = v;
@@ -137,8 +143,13 @@ pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Re
         .for_each(|x| put(*x));
     d.last_torque.iter().for_each(|x| put(*x));
     put(o.saturated as u8 as f64);
-    let n = k;
-    for (i, v) in row[..n].iter().enumerate() {
+    debug_assert_eq!(k, CSV_COLUMNS);
+    row
+}
+
+/// Writes one CSV row of the current loop state.
+pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
+    for (i, v) in loop_row(sim, r).iter().enumerate() {
         if i > 0 {
             w.write_all(b",")?;
         }
@@ -152,7 +163,17 @@ pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Re
 pub fn fly(
     sc: &Scenario,
     opt: &FlyOptions,
+    csv: Option<&mut dyn Write>,
+) -> Result<FlightReport, FlyError> {
+    fly_recorded(sc, opt, csv, None)
+}
+
+/// [`fly`], also keeping about 2,000 samples of the loop (at most 100 Hz) in `samples`, for plots.
+pub fn fly_recorded(
+    sc: &Scenario,
+    opt: &FlyOptions,
     mut csv: Option<&mut dyn Write>,
+    mut samples: Option<&mut Vec<Row>>,
 ) -> Result<FlightReport, FlyError> {
     let params = scenario_params(sc, opt).map_err(FlyError::Input)?;
     let mut sim = Sim::new(params, opt.controller, sc.initial.state()).map_err(FlyError::Setup)?;
@@ -164,6 +185,9 @@ pub fn fly(
     let mut m = Metrics::new(sc, &sim);
     let wall = std::time::Instant::now();
     let mut failure = None;
+    // About 2,000 samples per flight keep the SVG small and still show a
+    // 10 ms shock response (which lasts about a second).
+    let plot_every = (steps / 2000).max(((0.01 / sim.dt).round() as u64).max(1));
     let mut r = sc.reference.at(sim.time());
     for _ in 0..steps {
         let t = sim.time();
@@ -186,6 +210,11 @@ pub fn fly(
             failure = Some((reason, sim.time()));
             break;
         }
+        if let Some(v) = samples.as_deref_mut() {
+            if sim.steps.is_multiple_of(plot_every) {
+                v.push(loop_row(&sim, &r_after));
+            }
+        }
         if let Some(w) = csv.as_deref_mut() {
             if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
                 write_csv_row(w, &sim, &r_after).map_err(|e| FlyError::Io(e.to_string()))?;
@@ -206,6 +235,71 @@ pub enum FlyError {
     Setup(SetupError),
     #[error("writing the time series: {0}")]
     Io(String),
+}
+
+/// The paper's figures from the samples of [`fly_recorded`] as one SVG.
+pub fn plot_svg(title: &str, rows: &[Row]) -> String {
+    use crate::plot::{render, Panel, Series};
+    let col = |name: &str| {
+        CSV_HEADER
+            .split(',')
+            .position(|c| c == name)
+            .expect("column exists in CSV_HEADER")
+    };
+    let line = |name: &str, label: &str, color: &'static str, dashed: bool, scale: f64| {
+        let (t, c) = (col("t"), col(name));
+        Series {
+            label: label.to_string(),
+            color,
+            dashed,
+            points: rows.iter().map(|r| (r[t], r[c] * scale)).collect(),
+        }
+    };
+    let deg = 180.0 / std::f64::consts::PI;
+    let mut panels = Vec::new();
+    for (axis, euler, eref) in [
+        ("x", "roll", "att_ref_roll"),
+        ("y", "pitch", "att_ref_pitch"),
+        ("z", "yaw", "att_ref_yaw"),
+    ] {
+        panels.push(Panel {
+            title: format!("position {axis} (ENU) vs reference"),
+            ylabel: format!("{axis} (m)"),
+            series: vec![
+                line(axis, axis, "#1f77b4", false, 1.0),
+                line(&format!("ref_{axis}"), "reference", "#d62728", true, 1.0),
+            ],
+        });
+        panels.push(Panel {
+            title: format!("{euler} vs reference"),
+            ylabel: format!("{euler} (deg)"),
+            series: vec![
+                line(euler, euler, "#1f77b4", false, deg),
+                line(eref, "reference", "#d62728", true, deg),
+            ],
+        });
+    }
+    panels.push(Panel {
+        title: "rotor speeds".into(),
+        ylabel: "rotor speed (rad/s)".into(),
+        series: vec![
+            line("w1", "rotor 1", "#1f77b4", false, 1.0),
+            line("w2", "rotor 2", "#ff7f0e", false, 1.0),
+            line("w3", "rotor 3", "#2ca02c", false, 1.0),
+            line("w4", "rotor 4", "#9467bd", false, 1.0),
+        ],
+    });
+    panels.push(Panel {
+        title: "disturbance estimate (SMDO) vs injected".into(),
+        ylabel: "acceleration (m/s²)".into(),
+        series: vec![
+            line("dist_x", "est x", "#1f77b4", false, 1.0),
+            line("dist_y", "est y", "#ff7f0e", false, 1.0),
+            line("dist_z", "est z", "#2ca02c", false, 1.0),
+            line("inj_az", "injected z", "#d62728", true, 1.0),
+        ],
+    });
+    render(title, &panels, 2)
 }
 
 /// Running metrics of a flight.
