@@ -19,12 +19,12 @@ pub struct Inversion {
     pub mass: f64,
     /// Maximum tilt of the thrust vector, rad.
     pub tilt_max: f64,
+    /// tan(tilt_max), kept to spare a tan() per tick.
+    tan_tilt_max: f64,
     /// Minimum vertical acceleration incl. gravity, m/s².
     pub az_min: f64,
     /// Maximum collective thrust, N.
     pub thrust_max: f64,
-    /// tan(tilt_max), kept so the 1 kHz path does not recompute it.
-    tan_tilt_max: f64,
 }
 
 /// Thrust and attitude references.
@@ -44,11 +44,10 @@ pub struct ThrustAttitude {
 
 impl Inversion {
     pub fn new(p: &Params, mass: f64, thrust_max: f64) -> Self {
-        let tilt_max = p.get("CTL_TILT_MAX").to_radians();
         Self {
             mass,
-            tilt_max,
-            tan_tilt_max: tilt_max.tan(),
+            tilt_max: p.get("CTL_TILT_MAX").to_radians(),
+            tan_tilt_max: p.get("CTL_TILT_MAX").to_radians().tan(),
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
         }
