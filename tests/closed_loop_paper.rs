@@ -128,6 +128,32 @@ fn literal_shock_is_survived_and_recovered_within_3_s() {
 }
 
 #[test]
+fn taylor_variants_also_recover_from_the_literal_shock() {
+    // Not an issue target (it binds the default), but the Taylor-series
+    // laws of order 2 and 4 meet it too with the integrator anti-windup.
+    for order in [2.0, 4.0] {
+        for pct in [30.0, -30.0] {
+            let r = run(
+                "sinusoid",
+                SMDO,
+                &[
+                    ("HINF_METHOD", 0.0),
+                    ("HINF_ORDER", order),
+                    ("SIM_UNC_PCT", pct),
+                ],
+            );
+            ok(&r);
+            let peak = r.shock_peak_m.unwrap();
+            let rec = r.recovery_s.expect("recovers within the flight");
+            assert!(
+                peak <= 3.0 && rec <= 3.0,
+                "order {order}, {pct:+} %: {peak} m, {rec} s"
+            );
+        }
+    }
+}
+
+#[test]
 fn l_scaled_shock_peak_within_5_cm() {
     for pct in [30.0, -30.0] {
         let r = run("sinusoid-lscaled", SMDO, &[("SIM_UNC_PCT", pct)]);

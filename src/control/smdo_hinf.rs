@@ -26,7 +26,10 @@ pub struct SmdoHinf {
     att: HinfAttitude,
     inv: Inversion,
     mixer: Mixer,
-    mass: f64,
+    /// Nominal vehicle (mass; mixer matrix to see what torque was delivered).
+    vp: VehicleParams,
+    /// `HINF_AW`: clamp the attitude integrators under saturation.
+    anti_windup: bool,
 }
 
 impl SmdoHinf {
@@ -52,7 +55,8 @@ impl SmdoHinf {
             att: HinfAttitude::new(p, &v, dt)?,
             inv: Inversion::new(p, v.mass, mixer.thrust_max()),
             mixer,
-            mass: v.mass,
+            vp: v,
+            anti_windup: p.get("HINF_AW") != 0.0,
         })
     }
 }
@@ -82,7 +86,12 @@ impl Controller for SmdoHinf {
             torque_flu: torque,
         };
         let alloc = self.mixer.allocate(&wrench);
-        let u_applied = trig.thrust_axis() * (alloc.thrust / self.mass) - Vector3::new(0.0, 0.0, G);
+        if alloc.saturated && self.anti_windup {
+            let (_, delivered) = self.vp.wrench(&alloc.rotors);
+            self.att.anti_windup(&torque, &delivered);
+        }
+        let u_applied =
+            trig.thrust_axis() * (alloc.thrust / self.vp.mass) - Vector3::new(0.0, 0.0, G);
         self.smdo.observe(&u_applied);
         ControlOutput {
             rotor_cmd: alloc.rotors,

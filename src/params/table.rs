@@ -136,6 +136,7 @@ pub static PARAMS: &[ParamDef] = &[
     f("HINF_K2_RP", 0.4, 0.0, 100.0, "", "HINF", "Roll/pitch weight k2 on de"),
     f("HINF_K1_Y", 0.2, 0.0, 100.0, "", "HINF", "Yaw weight k1"),
     f("HINF_K2_Y", 0.06, 0.0, 100.0, "", "HINF", "Yaw weight k2"),
+    i("HINF_AW", 1.0, 0.0, 1.0, "", "HINF", "Anti-windup of the attitude integrators: 1 clamp when the allocator cuts the torque; 0 off (as in the paper)"),
     f("HINF_CF_W1_RP", 1.0, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w1 on the rate error"),
     f("HINF_CF_W2_RP", 9.8, 0.0, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w2 on the angle error"),
     f("HINF_CF_W3_RP", 50.0, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w3 on the integral error"),

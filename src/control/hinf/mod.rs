@@ -194,6 +194,8 @@ pub struct HinfAttitude {
     coriolis: [f64; 3],
     cf: [CommandFilter; 3],
     e_int: Vector3<f64>,
+    /// ∫e before the last update (restored per axis by anti-windup).
+    e_int_prev: Vector3<f64>,
     dt: f64,
     /// Last error state x (for logs and tests).
     pub x: [f64; NX],
@@ -231,6 +233,7 @@ impl HinfAttitude {
                 CommandFilter::new(w_y, dt),
             ],
             e_int: Vector3::zeros(),
+            e_int_prev: Vector3::zeros(),
             dt,
             x: [0.0; NX],
         })
@@ -242,6 +245,7 @@ impl HinfAttitude {
             self.cf[k].reset(euler[k]);
         }
         self.e_int = Vector3::zeros();
+        self.e_int_prev = Vector3::zeros();
         self.x = [0.0; NX];
     }
 
@@ -299,12 +303,34 @@ impl HinfAttitude {
             ),
         };
         if tau.iter().all(|t| t.is_finite()) {
+            self.e_int_prev = self.e_int;
             self.e_int = e_int;
             self.x = x;
             tau
         } else {
             // Never hand NaN to the mixer; hold the integrators.
             Vector3::zeros()
+        }
+    }
+}
+
+impl HinfAttitude {
+    /// Conditional integration (clamping anti-windup): on an axis whose
+    /// torque the allocator could not deliver, this tick's ∫e increment is
+    /// undone when it pushes the demand further beyond what was delivered
+    /// (both laws have a negative gain on ∫e, so the increment e·dt moves
+    /// the torque by −sign(e)); an increment that unwinds is kept. The design
+    /// assumes an unsaturated actuator; without this, ∫e winds up during the
+    /// shock's tumble (seconds at the 0.16 N·m yaw limit) and the wrapped
+    /// yaw error then drives a sustained spin.
+    pub fn anti_windup(&mut self, requested: &Vector3<f64>, delivered: &Vector3<f64>) {
+        for k in 0..3 {
+            let excess = requested[k] - delivered[k];
+            let tol = 1e-9 * requested[k].abs().max(1e-3);
+            let increment = self.e_int[k] - self.e_int_prev[k];
+            if excess.abs() > tol && excess * increment < 0.0 {
+                self.e_int[k] = self.e_int_prev[k];
+            }
         }
     }
 }

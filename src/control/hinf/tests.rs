@@ -200,3 +200,24 @@ fn attitude_loop_settles_on_the_design_model() {
         assert!((eta - cmd).norm() < 1e-3, "method {method}: {eta:?}");
     }
 }
+
+#[test]
+fn anti_windup_undoes_only_the_winding_increment() {
+    // Given a positive roll error (∫e grows, torque demand falls), when the
+    // allocator delivered more torque than asked (demand beyond the lower
+    // limit), the increment is undone; when it delivered less than asked
+    // (the increment unwinds), it is kept; unsaturated axes always integrate.
+    let p = Params::default();
+    let v = VehicleParams::nominal(&p);
+    let mut c = HinfAttitude::new(&p, &v, 0.001).unwrap();
+    c.reset(&Vector3::zeros());
+    let eta = Vector3::new(0.1, 0.1, 0.0);
+    let tau = c.update(&Vector3::zeros(), &eta, &Vector3::zeros());
+    let before = c.e_int;
+    assert!(before.x > 0.0 && before.y > 0.0);
+    let delivered = Vector3::new(tau.x + 0.1, tau.y - 0.1, tau.z);
+    c.anti_windup(&tau, &delivered);
+    assert_eq!(c.e_int.x, 0.0, "winding increment undone");
+    assert_eq!(c.e_int.y, before.y, "unwinding increment kept");
+    assert_eq!(c.e_int.z, before.z);
+}
