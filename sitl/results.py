@@ -75,10 +75,12 @@ def main():
            "overshoot mm | shock peak m | recovery s | max tilt ° | sat. % |")
     print(hdr)
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    table = {}
     for label, sc, pct in CASES:
         for vname, ctl, params in VARIANTS:
             ps = list(params) + ([f"SIM_UNC_PCT={pct}"] if pct is not None else [])
             r = fly(a.bin, sc, ctl, ps)
+            table[(label, vname)] = r
             fail = "" if r["ok"] else f" ({r['failure']} at {r['failure_t']:.2f} s)"
             print(f"| {label} | {vname} | {'yes' if r['ok'] else 'NO' + fail} | "
                   f"{num(r['pos_rms_m'], 1e3)} | {num(r['pos_max_m'], 1e3)} | "
@@ -86,6 +88,46 @@ def main():
                   f"{num(r['overshoot_m'], 1e3)} | {num(r['shock_peak_m'])} | "
                   f"{num(r['recovery_s'], fmt='{:.2f}')} | {r['tilt_max_deg']:.1f} | "
                   f"{r['saturated_frac'] * 100:.2f} |")
+
+    print("\n### smdo-hinf (default) against the baselines on the disturbed scenarios\n")
+    print("Ratio baseline / smdo-hinf (> 1: smdo-hinf better; ∞: the baseline never recovered "
+          "or failed).\n")
+    print("| scenario | RMS: pid / ours | RMS: se3 / ours | shock peak: pid / ours | "
+          "shock peak: se3 / ours |")
+    print("|---|---|---|---|---|")
+    ours_name = VARIANTS[0][0]
+
+    def ratio(b, o, key):
+        if b is None or o is None or b[key] is None or o[key] is None:
+            return "–"
+        if not b["ok"]:
+            return "∞ (failed)"
+        return f"{b[key] / o[key]:.1f}×" if o[key] > 0 else "∞"
+
+    for label, sc, pct in CASES:
+        if sc == "hover":
+            continue
+        o = table[(label, ours_name)]
+        p = table[(label, VARIANTS[3][0])]
+        e = table[(label, VARIANTS[4][0])]
+        print(f"| {label} | {ratio(p, o, 'pos_rms_m')} | {ratio(e, o, 'pos_rms_m')} | "
+              f"{ratio(p, o, 'shock_peak_m')} | {ratio(e, o, 'shock_peak_m')} |")
+
+    print("\n### Without the attitude anti-windup (`--param HINF_AW=0`, the paper's law as written)\n")
+    print("| scenario | controller | ok | RMS mm | shock peak m | recovery s | max tilt ° | "
+          "yaw RMS rad |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, sc, pct in CASES:
+        if sc not in ("sinusoid", "circle"):
+            continue
+        for vname, ctl, params in VARIANTS[:3]:
+            for aw in ("1", "0"):
+                r = fly(a.bin, sc, ctl, list(params) + [f"SIM_UNC_PCT={pct}", f"HINF_AW={aw}"])
+                fail = "" if r["ok"] else f" ({r['failure']} at {r['failure_t']:.2f} s)"
+                print(f"| {label} | {vname}, HINF_AW={aw} | {'yes' if r['ok'] else 'NO' + fail} | "
+                      f"{num(r['pos_rms_m'], 1e3)} | {num(r['shock_peak_m'])} | "
+                      f"{num(r['recovery_s'], fmt='{:.2f}')} | {r['tilt_max_deg']:.1f} | "
+                      f"{num(r['yaw_rms_rad'])} |")
 
     print(f"\n### Noisy circle over {a.seeds} seeds (noise variance 0.001 on all 12 states)\n")
     print("| controller | uncertainty | flights ok | worst RMS mm | mean RMS mm | worst max mm |")
