@@ -4,8 +4,10 @@
 //! command filter + nonlinear H∞ attitude control ([`super::hinf`]) →
 //! shared PX4-style mixer ([`super::mixer`]); then the observer is fed the
 //! acceleration the *allocated* thrust gives along the *measured* attitude
-//! (CONTROL.md §3 rule 1). Everything runs at the control rate
-//! (`CTL_RATE_HZ`, 1 kHz by default).
+//! (CONTROL.md §3 rule 1), and the attitude integrators are clamped on the
+//! axes whose torque was cut (`HINF_AW`). Everything runs at the control
+//! rate (`CTL_RATE_HZ`, 1 kHz by default; the SMDO refuses fewer than five
+//! ticks per `SMC_TAU`).
 
 use nalgebra::Vector3;
 

@@ -19,8 +19,13 @@
 //!    2/3/4) or the closed-form Lagrangian law of [`raffo`] (`HINF_METHOD` = 1,
 //!    which includes its own J η̈_f term).
 //!
+//! 5. Anti-windup (`HINF_AW`, not in the paper): [`HinfAttitude::anti_windup`]
+//!    undoes an ∫e increment that winds further on an axis whose torque the
+//!    allocator cut (the design assumes an unsaturated actuator).
+//!
 //! The design (Riccati, series, law) is computed at construction from the
-//! nominal vehicle and the `HINF_*` parameters; the tick allocates nothing.
+//! nominal vehicle and the `HINF_*` parameters (≈ 12 ms for order 4); the
+//! tick allocates nothing. Angles rad, rates rad/s, torques N·m.
 
 pub mod raffo;
 pub mod riccati;

@@ -1,5 +1,5 @@
 //! Closed-form nonlinear H∞ law for Lagrangian systems (CONTROL.md §5.4,
-//! after Raffo, Ortega & Rubio 2010, the paper's reference [5]), the
+//! after Raffo, Ortega & Rubio 2010, the paper's reference \[5\]), the
 //! alternative to the Taylor series (`HINF_METHOD = 1`).
 //!
 //! Per axis, with q̃ = η − η_f, z = [ω1 q̃̇; ω2 q̃; ω3 ∫q̃; ω_u u] and the
