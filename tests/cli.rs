@@ -173,9 +173,15 @@ fn readme_parameter_table_is_fresh() {
         + start;
     let out = quadsitl().args(["params", "--markdown"]).output().unwrap();
     let fresh = String::from_utf8(out.stdout).unwrap();
+    if std::env::var_os("UPDATE_README").is_some() && readme[start..stop] != fresh {
+        let updated = format!("{}{}{}", &readme[..start], fresh, &readme[stop..]);
+        std::fs::write(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"), updated).unwrap();
+        return;
+    }
     assert!(
         readme[start..stop] == fresh,
-        "README's parameter section is stale: regenerate it with `quadsitl params --markdown`"
+        "README's parameter section is stale: regenerate it with \
+         `UPDATE_README=1 cargo test --release --test cli readme`"
     );
 }
 
