@@ -97,6 +97,12 @@ impl Default for FlyOptions {
 pub fn scenario_params(sc: &Scenario, opt: &FlyOptions) -> Result<Params, String> {
     let mut p = Params::default();
     sc.apply_params(&mut p)?;
+    apply_options(&mut p, opt)?;
+    Ok(p)
+}
+
+/// Applies `--seed` and then every `--param` of `opt` over `p`.
+fn apply_options(p: &mut Params, opt: &FlyOptions) -> Result<(), String> {
     if let Some(seed) = opt.seed {
         p.set("SIM_SEED", seed as f64)
             .map_err(|e| format!("--seed: {e}"))?;
@@ -104,7 +110,7 @@ pub fn scenario_params(sc: &Scenario, opt: &FlyOptions) -> Result<Params, String
     for (n, v) in &opt.overrides {
         p.set(n, *v).map_err(|e| format!("--param {n}: {e}"))?;
     }
-    Ok(p)
+    Ok(())
 }
 
 /// CSV header of the time series.
@@ -244,13 +250,7 @@ pub const MISSION_TIME_LIMIT_S: f64 = 900.0;
 /// and `--param`.
 pub fn mission_params(opt: &FlyOptions) -> Result<Params, String> {
     let mut p = Params::default();
-    if let Some(seed) = opt.seed {
-        p.set("SIM_SEED", seed as f64)
-            .map_err(|e| format!("--seed: {e}"))?;
-    }
-    for (n, v) in &opt.overrides {
-        p.set(n, *v).map_err(|e| format!("--param {n}: {e}"))?;
-    }
+    apply_options(&mut p, opt)?;
     Ok(p)
 }
 
