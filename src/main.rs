@@ -6,9 +6,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
+use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, fly_recorded, plot_svg, FlyError, FlyOptions};
+use quadsitl::sim::flight::{
+    fly, fly_mission, fly_recorded, loop_row, plot_svg, FlyError, FlyOptions,
+};
 
 #[derive(Parser)]
 #[command(
@@ -37,7 +40,7 @@ enum Cmd {
 
 #[derive(clap::Args)]
 struct FlyArgs {
-    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet) or a scenario file.
+    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet), a scenario file (.toml), or a mission file (.plan, .waypoints).
     scenario: String,
     /// Controller.
     #[arg(long, default_value = "smdo-hinf")]
@@ -60,6 +63,9 @@ struct FlyArgs {
     /// Draw the paper's figures (position, attitude, rotors, disturbance) to this SVG file.
     #[arg(long, value_name = "FILE")]
     plot: Option<std::path::PathBuf>,
+    /// Missions: sim-time limit, s (not complete by then = failed).
+    #[arg(long, default_value_t = quadsitl::sim::flight::MISSION_TIME_LIMIT_S, value_name = "S")]
+    time_limit: f64,
 }
 
 #[derive(clap::Args)]
@@ -100,14 +106,35 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         Ok(c) => c,
         Err(e) => return bad(format!("--controller: {e}")),
     };
-    let sc = match Scenario::load(&a.scenario) {
-        Ok(s) => s,
-        Err(e) => return bad(e),
-    };
     let overrides = match parse_overrides(&a.params) {
         Ok(o) => o,
         Err(e) => return bad(e),
     };
+    // A mission file by extension (a built-in scenario name never has one).
+    let path = std::path::Path::new(&a.scenario);
+    let mission = match FileFormat::of(path) {
+        Some(_) => match MissionFile::load(path).and_then(|f| f.validate(&a.scenario)) {
+            Ok(m) => Some(m),
+            Err(e) => return bad(e.to_string()),
+        },
+        None => None,
+    };
+    let sc = match &mission {
+        Some(_) => None,
+        None => match Scenario::load(&a.scenario) {
+            Ok(s) => Some(s),
+            Err(e) => return bad(e),
+        },
+    };
+    let name = path
+        .file_name()
+        .map_or(a.scenario.clone(), |n| n.to_string_lossy().into_owned());
+    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
+        return bad(format!(
+            "--time-limit: expected a positive number of seconds, found {}",
+            a.time_limit
+        ));
+    }
     let opt = FlyOptions {
         controller,
         overrides,
@@ -121,13 +148,24 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         },
         None => None,
     };
+    let csv = file.as_mut().map(|f| f as &mut dyn Write);
     let mut samples = Vec::new();
-    let result = fly_recorded(
-        &sc,
-        &opt,
-        file.as_mut().map(|f| f as &mut dyn Write),
-        a.plot.is_some().then_some(&mut samples),
-    );
+    let want_plot = a.plot.is_some();
+    let result = match (&mission, &sc) {
+        (Some(m), _) => {
+            // Sample the mission flight at 100 Hz for the plot.
+            let mut record = |sim: &quadsitl::sim::Sim,
+                              _: &quadsitl::mission::executor::Executor,
+                              r: &quadsitl::msg::Reference| {
+                if want_plot && sim.steps.is_multiple_of(10) {
+                    samples.push(loop_row(sim, r));
+                }
+            };
+            fly_mission(&name, m, &opt, a.time_limit, csv, Some(&mut record))
+        }
+        (None, Some(sc)) => fly_recorded(sc, &opt, csv, want_plot.then_some(&mut samples)),
+        (None, None) => return bad(format!("{}: nothing to fly", a.scenario)),
+    };
     if let Some(mut f) = file {
         if let Err(e) = f.flush() {
             return bad(format!("--csv: {e}"));
