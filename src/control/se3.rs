@@ -114,3 +114,54 @@ impl Controller for Se3Controller {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::G;
+
+    #[test]
+    fn hover_at_the_reference_needs_weight_and_no_torque() {
+        // Given the vehicle level and at rest on its reference, the geometric
+        // law asks for m̂ g and zero torque (e_R = e_Ω = 0).
+        let p = Params::default();
+        let mut c = Se3Controller::new(&p, 0.001);
+        let r = Reference::hold(nalgebra::Vector3::new(1.0, 2.0, 3.0), 0.4);
+        let m = QuadState {
+            pos_enu: r.pos_enu,
+            euler: Vector3::new(0.0, 0.0, 0.4),
+            ..Default::default()
+        };
+        c.reset(&m, &r);
+        let out = c.update(&ControlInput {
+            t: 0.0,
+            dt: 0.001,
+            meas: &m,
+            reference: &r,
+        });
+        assert!((out.wrench_sp.thrust - 0.65 * G).abs() < 1e-9);
+        assert!(out.wrench_sp.torque_flu.norm() < 1e-12);
+        assert!((out.att_ref - m.euler).norm() < 1e-12);
+    }
+
+    #[test]
+    fn rolled_vehicle_gets_a_restoring_torque() {
+        // Rolled +0.2 rad (left side up) with a level reference: τ_x < 0.
+        let p = Params::default();
+        let mut c = Se3Controller::new(&p, 0.001);
+        let r = Reference::hold(Vector3::new(0.0, 0.0, 3.0), 0.0);
+        let m = QuadState {
+            pos_enu: r.pos_enu,
+            euler: Vector3::new(0.2, 0.0, 0.0),
+            ..Default::default()
+        };
+        let out = c.update(&ControlInput {
+            t: 0.0,
+            dt: 0.001,
+            meas: &m,
+            reference: &r,
+        });
+        let tau = out.wrench_sp.torque_flu;
+        assert!(tau.x < 0.0 && tau.y.abs() < 1e-12, "{tau:?}");
+    }
+}
