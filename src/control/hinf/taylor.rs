@@ -284,6 +284,8 @@ pub struct Term {
 /// Padded length of the evaluation vector [x; 1; 0…] (a power of two, so
 /// masked indices need no bounds checks).
 const XE: usize = 16;
+/// Room for the distinct products x_i x_j (45 for NX = 9; a power of two).
+const PAIRS: usize = 64;
 
 /// u = −R⁻¹ g2ᵀ ∇V(x)ᵀ, flattened to sparse terms of degree ≤ 3.
 ///
@@ -296,8 +298,12 @@ pub struct PolyLaw {
     /// Every term, for inspection and tests.
     pub terms: Vec<Term>,
     lin: [[f64; NX]; 3],
+    /// Distinct products x_i x_j (i ≤ j < NX) the terms use.
+    pairs: Vec<[u8; 2]>,
     coef: Vec<f64>,
-    idx: Vec<[u8; 4]>,
+    /// Per term: (index into `pairs`, index into [x; 1]); the term is
+    /// coef · (x_i x_j) · x_l, with l = NX for the quadratic ones.
+    idx: Vec<[u8; 2]>,
     range: [(usize, usize); 3],
 }
 
@@ -343,6 +349,7 @@ impl PolyLaw {
         let mut lin = [[0.0; NX]; 3];
         let mut coef = Vec::new();
         let mut idx = Vec::new();
+        let mut pairs: Vec<[u8; 2]> = Vec::new();
         let mut range = [(0, 0); 3];
         for (k, rk) in range.iter_mut().enumerate() {
             let start = coef.len();
@@ -350,19 +357,31 @@ impl PolyLaw {
                 if t.idx[1] as usize == NX {
                     lin[k][t.idx[0] as usize] += t.coef;
                 } else {
+                    let pair = [t.idx[0], t.idx[1]];
+                    let p = match pairs.iter().position(|q| *q == pair) {
+                        Some(p) => p,
+                        None => {
+                            pairs.push(pair);
+                            pairs.len() - 1
+                        }
+                    };
                     coef.push(t.coef);
-                    idx.push([t.idx[0], t.idx[1], t.idx[2], 0]);
+                    idx.push([p as u8, t.idx[2]]);
                 }
             }
             while (coef.len() - start) % 4 != 0 {
                 coef.push(0.0);
-                idx.push([NX as u8; 4]);
+                idx.push([0, NX as u8]);
             }
             *rk = (start, coef.len());
+        }
+        if pairs.len() > PAIRS {
+            return Err("Taylor: more distinct products than the evaluator holds".into());
         }
         Ok(Self {
             terms,
             lin,
+            pairs,
             coef,
             idx,
             range,
@@ -376,6 +395,11 @@ impl PolyLaw {
         xe[..NX].copy_from_slice(x);
         xe[NX] = 1.0;
         let m = XE - 1;
+        // Each product x_i x_j is shared by several terms and outputs.
+        let mut q = [0.0; PAIRS];
+        for (qk, p) in q.iter_mut().zip(&self.pairs) {
+            *qk = xe[p[0] as usize & m] * xe[p[1] as usize & m];
+        }
         let mut u = [0.0; 3];
         for (k, uk) in u.iter_mut().enumerate() {
             let mut acc = [0.0; 4];
@@ -386,10 +410,7 @@ impl PolyLaw {
             {
                 for j in 0..4 {
                     let ix = i4[j];
-                    acc[j] += c4[j]
-                        * xe[ix[0] as usize & m]
-                        * xe[ix[1] as usize & m]
-                        * xe[ix[2] as usize & m];
+                    acc[j] += c4[j] * q[ix[0] as usize & (PAIRS - 1)] * xe[ix[1] as usize & m];
                 }
             }
             let lin: f64 = self.lin[k].iter().zip(x).map(|(g, xi)| g * xi).sum();
