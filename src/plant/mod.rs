@@ -368,8 +368,16 @@ fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
     const C6: f64 = 1.0 / 30.0;
     const C8: f64 = 1.0 / 56.0;
     let d2 = d * d;
-    let sd = d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7)));
-    let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8)));
+    // Below 1 mrad per half step (2 rad/s, most of any flight) two terms
+    // fewer are still exact to rounding: d⁵/5! < 1e-17, d⁶/6! < 2e-21.
+    let (sd, cd) = if d2 < 1e-6 {
+        (d * (1.0 - d2 * S3), 1.0 - d2 * 0.5 * (1.0 - d2 * C4))
+    } else {
+        (
+            d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7))),
+            1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8))),
+        )
+    };
     (s * cd + c * sd, c * cd - s * sd)
 }
 
@@ -418,7 +426,7 @@ mod tests {
     fn shifted_sin_cos_is_exact_to_rounding() {
         for k in 0..200 {
             let a = -3.0 + 0.03 * k as f64;
-            for d in [-0.05, -0.013, -1e-4, 0.0, 2e-6, 0.021, 0.05, 0.3] {
+            for d in [-0.05, -0.013, -1e-3, -1e-4, 0.0, 2e-6, 9.9e-4, 0.021, 0.05, 0.3] {
                 let (s, c) = sin_cos_shifted(a.sin_cos(), a, d);
                 assert!((s - (a + d).sin()).abs() < 4e-16, "sin {a} {d}");
                 assert!((c - (a + d).cos()).abs() < 4e-16, "cos {a} {d}");
