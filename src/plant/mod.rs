@@ -426,7 +426,9 @@ mod tests {
     fn shifted_sin_cos_is_exact_to_rounding() {
         for k in 0..200 {
             let a = -3.0 + 0.03 * k as f64;
-            for d in [-0.05, -0.013, -1e-3, -1e-4, 0.0, 2e-6, 9.9e-4, 0.021, 0.05, 0.3] {
+            for d in [
+                -0.05, -0.013, -1e-3, -1e-4, 0.0, 2e-6, 9.9e-4, 0.021, 0.05, 0.3,
+            ] {
                 let (s, c) = sin_cos_shifted(a.sin_cos(), a, d);
                 assert!((s - (a + d).sin()).abs() < 4e-16, "sin {a} {d}");
                 assert!((c - (a + d).cos()).abs() < 4e-16, "cos {a} {d}");
