@@ -7,9 +7,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
+use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, FlyError, FlyOptions};
+use quadsitl::sim::flight::{
+    fly, fly_mission, fly_recorded, loop_row, plot_svg, FlyError, FlyOptions,
+};
 
 #[derive(Parser)]
 #[command(
@@ -179,10 +182,10 @@ fn cmd_run(a: RunArgs) -> ExitCode {
 
 #[derive(clap::Args)]
 struct FlyArgs {
-    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet) or a scenario file.
+    /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet), a scenario file (.toml), or a mission file (.plan, .waypoints).
     scenario: String,
     /// Controller.
-    #[arg(long, default_value = "pid")]
+    #[arg(long, default_value = "smdo-hinf")]
     controller: String,
     /// Seed of every random stream (overrides SIM_SEED).
     #[arg(long)]
@@ -199,12 +202,18 @@ struct FlyArgs {
     /// Write every N-th physics step to the CSV.
     #[arg(long, default_value_t = 10, value_name = "N")]
     csv_every: u64,
+    /// Draw the paper's figures (position, attitude, rotors, disturbance) to this SVG file.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<std::path::PathBuf>,
+    /// Missions: sim-time limit, s (not complete by then = failed).
+    #[arg(long, default_value_t = quadsitl::sim::flight::MISSION_TIME_LIMIT_S, value_name = "S")]
+    time_limit: f64,
 }
 
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Controller.
-    #[arg(long, default_value = "pid")]
+    #[arg(long, default_value = "smdo-hinf")]
     controller: String,
     /// Scenario to fly.
     #[arg(long, default_value = "circle")]
@@ -239,14 +248,35 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         Ok(c) => c,
         Err(e) => return bad(format!("--controller: {e}")),
     };
-    let sc = match Scenario::load(&a.scenario) {
-        Ok(s) => s,
-        Err(e) => return bad(e),
-    };
     let overrides = match parse_overrides(&a.params) {
         Ok(o) => o,
         Err(e) => return bad(e),
     };
+    // A mission file by extension (a built-in scenario name never has one).
+    let path = std::path::Path::new(&a.scenario);
+    let mission = match FileFormat::of(path) {
+        Some(_) => match MissionFile::load(path).and_then(|f| f.validate(&a.scenario)) {
+            Ok(m) => Some(m),
+            Err(e) => return bad(e.to_string()),
+        },
+        None => None,
+    };
+    let sc = match &mission {
+        Some(_) => None,
+        None => match Scenario::load(&a.scenario) {
+            Ok(s) => Some(s),
+            Err(e) => return bad(e),
+        },
+    };
+    let name = path
+        .file_name()
+        .map_or(a.scenario.clone(), |n| n.to_string_lossy().into_owned());
+    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
+        return bad(format!(
+            "--time-limit: expected a positive number of seconds, found {}",
+            a.time_limit
+        ));
+    }
     let opt = FlyOptions {
         controller,
         overrides,
@@ -260,7 +290,24 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         },
         None => None,
     };
-    let result = fly(&sc, &opt, file.as_mut().map(|f| f as &mut dyn Write));
+    let csv = file.as_mut().map(|f| f as &mut dyn Write);
+    let mut samples = Vec::new();
+    let want_plot = a.plot.is_some();
+    let result = match (&mission, &sc) {
+        (Some(m), _) => {
+            // Sample the mission flight at 100 Hz for the plot.
+            let mut record = |sim: &quadsitl::sim::Sim,
+                              _: &quadsitl::mission::executor::Executor,
+                              r: &quadsitl::msg::Reference| {
+                if want_plot && sim.steps.is_multiple_of(10) {
+                    samples.push(loop_row(sim, r));
+                }
+            };
+            fly_mission(&name, m, &opt, a.time_limit, csv, Some(&mut record))
+        }
+        (None, Some(sc)) => fly_recorded(sc, &opt, csv, want_plot.then_some(&mut samples)),
+        (None, None) => return bad(format!("{}: nothing to fly", a.scenario)),
+    };
     if let Some(mut f) = file {
         if let Err(e) = f.flush() {
             return bad(format!("--csv: {e}"));
@@ -271,14 +318,19 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         Err(FlyError::Io(e)) => return bad(format!("--csv: {e}")),
         Err(e) => return bad(e.to_string()),
     };
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string(&report).expect("report serialises")
-        );
-    } else {
-        println!("{}", report.summary());
+    if let Some(path) = &a.plot {
+        let title = format!("{} with {}", report.scenario, report.controller);
+        if let Err(e) = std::fs::write(path, plot_svg(&title, &samples)) {
+            return bad(format!("{}: cannot write: {e}", path.display()));
+        }
     }
+    let text = if a.json {
+        serde_json::to_string(&report).expect("report serialises")
+    } else {
+        report.summary()
+    };
+    // A closed pipe (`| head`) is the reader's choice, not an error worth a panic.
+    let _ = writeln!(std::io::stdout().lock(), "{text}");
     if report.ok {
         ExitCode::SUCCESS
     } else {

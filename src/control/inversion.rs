@@ -19,6 +19,8 @@ pub struct Inversion {
     pub mass: f64,
     /// Maximum tilt of the thrust vector, rad.
     pub tilt_max: f64,
+    /// tan(tilt_max), kept to spare a tan() per tick.
+    tan_tilt_max: f64,
     /// Minimum vertical acceleration incl. gravity, m/s².
     pub az_min: f64,
     /// Maximum collective thrust, N.
@@ -45,6 +47,7 @@ impl Inversion {
         Self {
             mass,
             tilt_max: p.get("CTL_TILT_MAX").to_radians(),
+            tan_tilt_max: p.get("CTL_TILT_MAX").to_radians().tan(),
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
         }
@@ -52,6 +55,13 @@ impl Inversion {
 
     /// Inverts `u` (world ENU, m/s², without gravity) at measured yaw `yaw`.
     pub fn invert(&self, u: &Vector3<f64>, yaw: f64) -> ThrustAttitude {
+        let (sp, cp) = yaw.sin_cos();
+        self.invert_sc(u, sp, cp)
+    }
+
+    /// [`Inversion::invert`] with sin ψ and cos ψ already at hand (a caller
+    /// that needs them anyway saves the trigonometry).
+    pub fn invert_sc(&self, u: &Vector3<f64>, sp: f64, cp: f64) -> ThrustAttitude {
         let mut a = u + Vector3::new(0.0, 0.0, G);
         if !a.iter().all(|x| x.is_finite()) {
             a = Vector3::new(0.0, 0.0, G);
@@ -69,7 +79,7 @@ impl Inversion {
         // Vertical first (PX4's priority): the horizontal part gets what the
         // tilt limit and the thrust limit leave.
         let h = (a.x * a.x + a.y * a.y).sqrt();
-        let h_max = (a.z * self.tilt_max.tan()).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
+        let h_max = (a.z * self.tan_tilt_max).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
         if h > h_max {
             let k = h_max / h;
             a.x *= k;
@@ -77,7 +87,6 @@ impl Inversion {
             limited = true;
         }
         let n = a.norm();
-        let (sp, cp) = yaw.sin_cos();
         ThrustAttitude {
             thrust: self.mass * n,
             roll: ((a.x * sp - a.y * cp) / n).clamp(-1.0, 1.0).asin(),

@@ -1,6 +1,8 @@
-//! Headless flight of a scenario (`quadsitl fly`): lockstep, no sockets, as
-//! fast as the CPU allows, with the metrics of SPEC §3 measured against the
-//! reference on the *true* state.
+//! Headless flight of a scenario or a mission (`quadsitl fly`): lockstep,
+//! no sockets, as fast as the CPU allows, with the metrics of SPEC §3
+//! measured against the reference on the *true* state. A scenario's
+//! reference is analytic ([`fly`]); a mission's comes from the mission
+//! executor stepped on the measured state ([`fly_mission`]).
 //!
 //! Metrics (after the scenario's transient window unless stated):
 //! - `pos_rms_m`, `pos_max_m`: 3-D position error RMS and maximum;
@@ -22,8 +24,10 @@ use serde::Serialize;
 
 use super::{SetupError, Sim};
 use crate::control::ControllerKind;
-use crate::math::{tilt, wrap_pi};
-use crate::msg::Reference;
+use crate::math::wrap_pi;
+use crate::mission::executor::{Executor, MissionEvent};
+use crate::mission::Mission;
+use crate::msg::{QuadState, Reference};
 use crate::params::Params;
 use crate::scenario::Scenario;
 
@@ -58,6 +62,13 @@ pub struct FlightReport {
     pub failure: Option<String>,
     /// Sim time of the failure, s.
     pub failure_t: Option<f64>,
+    /// Missions only: RMS and maximum distance of the true position from
+    /// the circle being flown (NAV_LOITER_TURNS), from its entry point on,
+    /// m. Absent for scenarios and for missions without a circle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_rms_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_max_m: Option<f64>,
 }
 
 /// Options of one headless flight.
@@ -86,6 +97,12 @@ impl Default for FlyOptions {
 pub fn scenario_params(sc: &Scenario, opt: &FlyOptions) -> Result<Params, String> {
     let mut p = Params::default();
     sc.apply_params(&mut p)?;
+    apply_options(&mut p, opt)?;
+    Ok(p)
+}
+
+/// Applies `--seed` and then every `--param` of `opt` over `p`.
+fn apply_options(p: &mut Params, opt: &FlyOptions) -> Result<(), String> {
     if let Some(seed) = opt.seed {
         p.set("SIM_SEED", seed as f64)
             .map_err(|e| format!("--seed: {e}"))?;
@@ -93,7 +110,7 @@ pub fn scenario_params(sc: &Scenario, opt: &FlyOptions) -> Result<Params, String
     for (n, v) in &opt.overrides {
         p.set(n, *v).map_err(|e| format!("--param {n}: {e}"))?;
     }
-    Ok(p)
+    Ok(())
 }
 
 /// CSV header of the time series.
@@ -103,12 +120,18 @@ ref_x,ref_y,ref_z,ref_vx,ref_vy,ref_vz,ref_ax,ref_ay,ref_az,ref_yaw,\
 att_ref_roll,att_ref_pitch,att_ref_yaw,w1,w2,w3,w4,thrust_sp,tau_x_sp,tau_y_sp,tau_z_sp,\
 dist_x,dist_y,dist_z,inj_ax,inj_ay,inj_az,inj_mx,inj_my,inj_mz,saturated";
 
-/// Writes one CSV row of the current loop state.
-pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
+/// Number of columns of [`CSV_HEADER`] and of a [`loop_row`].
+pub const CSV_COLUMNS: usize = 56;
+
+/// One sample of the loop, in [`CSV_HEADER`] order.
+pub type Row = [f64; CSV_COLUMNS];
+
+/// The current loop state as one row of the time series.
+pub fn loop_row(sim: &Sim, r: &Reference) -> Row {
     let s = &sim.plant.state;
     let m = &sim.meas;
     let o = &sim.out;
-    let mut row: [f64; 58] = [0.0; 58];
+    let mut row: Row = [0.0; CSV_COLUMNS];
     let mut k = 0;
     let mut put = |v: f64| {
         row[k] = v;
@@ -137,8 +160,13 @@ pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Re
         .for_each(|x| put(*x));
     d.last_torque.iter().for_each(|x| put(*x));
     put(o.saturated as u8 as f64);
-    let n = k;
-    for (i, v) in row[..n].iter().enumerate() {
+    debug_assert_eq!(k, CSV_COLUMNS);
+    row
+}
+
+/// Writes one CSV row of the current loop state.
+pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
+    for (i, v) in loop_row(sim, r).iter().enumerate() {
         if i > 0 {
             w.write_all(b",")?;
         }
@@ -152,7 +180,17 @@ pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Re
 pub fn fly(
     sc: &Scenario,
     opt: &FlyOptions,
+    csv: Option<&mut dyn Write>,
+) -> Result<FlightReport, FlyError> {
+    fly_recorded(sc, opt, csv, None)
+}
+
+/// [`fly`], also keeping about 2,000 samples of the loop (at most 100 Hz) in `samples`, for plots.
+pub fn fly_recorded(
+    sc: &Scenario,
+    opt: &FlyOptions,
     mut csv: Option<&mut dyn Write>,
+    mut samples: Option<&mut Vec<Row>>,
 ) -> Result<FlightReport, FlyError> {
     let params = scenario_params(sc, opt).map_err(FlyError::Input)?;
     let mut sim = Sim::new(params, opt.controller, sc.initial.state()).map_err(FlyError::Setup)?;
@@ -161,12 +199,15 @@ pub fn fly(
     }
 
     let steps = (sc.duration_s / sim.dt).round() as u64;
-    let mut m = Metrics::new(sc, &sim);
+    let mut m = Metrics::for_scenario(sc, &sim);
     let wall = std::time::Instant::now();
     let mut failure = None;
+    // About 2,000 samples per flight keep the SVG small and still show a
+    // 10 ms shock response (which lasts about a second).
+    let plot_every = (steps / 2000).max(((0.01 / sim.dt).round() as u64).max(1));
+    let mut r = sc.reference.at(sim.time());
     for _ in 0..steps {
         let t = sim.time();
-        let r = sc.reference.at(t);
         let control_tick = sim.is_control_tick();
         if let Err(e) = sim.step(Some(&r)) {
             failure = Some((e.to_string(), sim.time()));
@@ -179,20 +220,141 @@ pub fn fly(
         if control_tick {
             m.control_tick(sim.out.saturated);
         }
+        // Metrics compare the state after the step with the reference at
+        // that time, which is also the next step's input.
         let r_after = sc.reference.at(sim.time());
         if let Err(reason) = m.sample(&sim, &r_after) {
             failure = Some((reason, sim.time()));
             break;
+        }
+        if let Some(v) = samples.as_deref_mut() {
+            if sim.steps.is_multiple_of(plot_every) {
+                v.push(loop_row(&sim, &r_after));
+            }
         }
         if let Some(w) = csv.as_deref_mut() {
             if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
                 write_csv_row(w, &sim, &r_after).map_err(|e| FlyError::Io(e.to_string()))?;
             }
         }
+        r = r_after;
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    Ok(m.report(sc, &sim, wall_s, failure))
+    Ok(m.report(&sc.name, &sim, wall_s, failure))
 }
+
+/// Default sim-time limit of a headless mission flight, s.
+pub const MISSION_TIME_LIMIT_S: f64 = 900.0;
+
+/// Builds the parameter set of a mission flight: defaults, then `--seed`
+/// and `--param`.
+pub fn mission_params(opt: &FlyOptions) -> Result<Params, String> {
+    let mut p = Params::default();
+    apply_options(&mut p, opt)?;
+    Ok(p)
+}
+
+/// Called after every physics step of a mission flight with the loop, the
+/// executor and the reference that was flown during the step.
+pub type MissionObserver<'a> = &'a mut dyn FnMut(&Sim, &Executor, &Reference);
+
+/// Flies a validated mission headless (`quadsitl fly FILE.plan`): armed at
+/// t = 0 on the ground at home (the local origin), the executor stepped at
+/// the physics rate on the *measured* state (what an autopilot sees), until
+/// the mission is complete (and the vehicle disarmed if it landed) or
+/// `time_limit_s` passes, which counts as a failure. Errors are measured
+/// against the executor's reference on the true state after 10 s, with the
+/// reference's altitude floored at the ground (a landing aims below it).
+pub fn fly_mission(
+    name: &str,
+    mission: &Mission,
+    opt: &FlyOptions,
+    time_limit_s: f64,
+    mut csv: Option<&mut dyn Write>,
+    mut observer: Option<MissionObserver>,
+) -> Result<FlightReport, FlyError> {
+    let params = mission_params(opt).map_err(FlyError::Input)?;
+    let mut ex = Executor::new(mission.clone(), &params);
+    let mut sim =
+        Sim::new(params, opt.controller, QuadState::default()).map_err(FlyError::Setup)?;
+    if let Some(w) = csv.as_deref_mut() {
+        writeln!(w, "{CSV_HEADER}").map_err(|e| FlyError::Io(e.to_string()))?;
+    }
+    let mut m = Metrics::new(MISSION_TRANSIENT_S, None, time_limit_s, &sim);
+    let (mut c_sum2, mut c_n, mut c_max) = (0.0, 0u64, 0.0f64);
+    let steps = (time_limit_s / sim.dt).round() as u64;
+    let wall = std::time::Instant::now();
+    let mut failure = None;
+    let mut done = false;
+    for _ in 0..steps {
+        let t = sim.time();
+        let out = ex.step(t, sim.dt, &sim.meas);
+        let disarm = out.events.contains(&MissionEvent::DisarmRequested);
+        // Complete: stop (disarmed if it landed, else where it holds). A
+        // landing mid-mission re-arms at once for the next item, as a GCS
+        // would.
+        done = ex.is_complete();
+        let r = out.reference;
+        let control_tick = sim.is_control_tick();
+        let armed = !(done && disarm);
+        if let Err(e) = sim.step(armed.then_some(&r)) {
+            failure = Some((e.to_string(), sim.time()));
+            break;
+        }
+        if !sim.out.rotor_cmd.iter().all(|w| w.is_finite()) {
+            failure = Some(("controller output is not finite".to_string(), t));
+            break;
+        }
+        if control_tick {
+            m.control_tick(sim.out.saturated);
+        }
+        let mut r_metric = r;
+        r_metric.pos_enu.z = r_metric.pos_enu.z.max(0.0);
+        if let Err(reason) = m.sample(&sim, &r_metric) {
+            failure = Some((reason, sim.time()));
+            break;
+        }
+        if let Some((_, c)) = ex.circle() {
+            let p = sim.plant.state.pos_enu;
+            let radial = (p.xy() - c.centre.xy()).norm() - c.radius;
+            let e = (radial * radial + (p.z - c.centre.z).powi(2)).sqrt();
+            c_sum2 += e * e;
+            c_n += 1;
+            c_max = c_max.max(e);
+        }
+        if let Some(obs) = observer.as_deref_mut() {
+            obs(&sim, &ex, &r);
+        }
+        if let Some(w) = csv.as_deref_mut() {
+            if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
+                write_csv_row(w, &sim, &r).map_err(|e| FlyError::Io(e.to_string()))?;
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    if failure.is_none() && !done {
+        failure = Some((
+            format!(
+                "mission not complete after {time_limit_s} s (item {} of {})",
+                ex.current_seq(),
+                ex.total()
+            ),
+            sim.time(),
+        ));
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    let mut report = m.report(name, &sim, wall_s, failure);
+    if c_n > 0 {
+        report.circle_rms_m = Some((c_sum2 / c_n as f64).sqrt());
+        report.circle_max_m = Some(c_max);
+    }
+    Ok(report)
+}
+
+/// Errors of a mission flight count after this time (the takeoff), s.
+pub const MISSION_TRANSIENT_S: f64 = 10.0;
 
 /// Why a flight could not even start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -203,6 +365,71 @@ pub enum FlyError {
     Setup(SetupError),
     #[error("writing the time series: {0}")]
     Io(String),
+}
+
+/// The paper's figures from the samples of [`fly_recorded`] as one SVG.
+pub fn plot_svg(title: &str, rows: &[Row]) -> String {
+    use crate::plot::{render, Panel, Series};
+    let col = |name: &str| {
+        CSV_HEADER
+            .split(',')
+            .position(|c| c == name)
+            .expect("column exists in CSV_HEADER")
+    };
+    let line = |name: &str, label: &str, color: &'static str, dashed: bool, scale: f64| {
+        let (t, c) = (col("t"), col(name));
+        Series {
+            label: label.to_string(),
+            color,
+            dashed,
+            points: rows.iter().map(|r| (r[t], r[c] * scale)).collect(),
+        }
+    };
+    let deg = 180.0 / std::f64::consts::PI;
+    let mut panels = Vec::new();
+    for (axis, euler, eref) in [
+        ("x", "roll", "att_ref_roll"),
+        ("y", "pitch", "att_ref_pitch"),
+        ("z", "yaw", "att_ref_yaw"),
+    ] {
+        panels.push(Panel {
+            title: format!("position {axis} (ENU) vs reference"),
+            ylabel: format!("{axis} (m)"),
+            series: vec![
+                line(axis, axis, "#1f77b4", false, 1.0),
+                line(&format!("ref_{axis}"), "reference", "#d62728", true, 1.0),
+            ],
+        });
+        panels.push(Panel {
+            title: format!("{euler} vs reference"),
+            ylabel: format!("{euler} (deg)"),
+            series: vec![
+                line(euler, euler, "#1f77b4", false, deg),
+                line(eref, "reference", "#d62728", true, deg),
+            ],
+        });
+    }
+    panels.push(Panel {
+        title: "rotor speeds".into(),
+        ylabel: "rotor speed (rad/s)".into(),
+        series: vec![
+            line("w1", "rotor 1", "#1f77b4", false, 1.0),
+            line("w2", "rotor 2", "#ff7f0e", false, 1.0),
+            line("w3", "rotor 3", "#2ca02c", false, 1.0),
+            line("w4", "rotor 4", "#9467bd", false, 1.0),
+        ],
+    });
+    panels.push(Panel {
+        title: "disturbance estimate (SMDO) vs injected".into(),
+        ylabel: "acceleration (m/s²)".into(),
+        series: vec![
+            line("dist_x", "est x", "#1f77b4", false, 1.0),
+            line("dist_y", "est y", "#ff7f0e", false, 1.0),
+            line("dist_z", "est z", "#2ca02c", false, 1.0),
+            line("inj_az", "injected z", "#d62728", true, 1.0),
+        ],
+    });
+    render(title, &panels, 2)
 }
 
 /// Running metrics of a flight.
@@ -220,25 +447,31 @@ struct Metrics {
     shock_peak: f64,
     shock_last_out: Option<f64>,
     rotor_max: f64,
-    tilt_max: f64,
+    /// Smallest cos(tilt) seen; acos only once at the end.
+    tilt_cos_min: f64,
     ticks: u64,
     sat_ticks: u64,
 }
 
 impl Metrics {
-    fn new(sc: &Scenario, sim: &Sim) -> Self {
+    fn for_scenario(sc: &Scenario, sim: &Sim) -> Self {
         let p0 = sim.plant.state;
         let step = sc.is_step_scenario().then(|| {
             let r = sc.reference.at(0.0);
             (r.pos_enu - p0.pos_enu, wrap_pi(r.yaw - p0.euler.z))
         });
+        Self::new(sc.transient_s, step, sc.duration_s, sim)
+    }
+
+    /// `step`: the set-point step (position, yaw) for settling metrics;
+    /// `duration`: the flight length (a shock after it is not reported).
+    fn new(transient: f64, step: Option<(Vector3<f64>, f64)>, duration: f64, sim: &Sim) -> Self {
         let d = &sim.plant.disturbance;
         let has_shock = d.shove_force.norm() > 0.0 || d.shove_torque.norm() > 0.0;
         Self {
-            transient: sc.transient_s,
+            transient,
             step,
-            shock_t: (d.shove_t >= 0.0 && has_shock && d.shove_t < sc.duration_s)
-                .then_some(d.shove_t),
+            shock_t: (d.shove_t >= 0.0 && has_shock && d.shove_t < duration).then_some(d.shove_t),
             sum_e2: 0.0,
             sum_yaw2: 0.0,
             n: 0,
@@ -249,7 +482,7 @@ impl Metrics {
             shock_peak: 0.0,
             shock_last_out: None,
             rotor_max: 0.0,
-            tilt_max: 0.0,
+            tilt_cos_min: 1.0,
             ticks: 0,
             sat_ticks: 0,
         }
@@ -274,7 +507,7 @@ impl Metrics {
             .rotor_cmd
             .iter()
             .fold(self.rotor_max, |a, b| a.max(*b));
-        self.tilt_max = self.tilt_max.max(tilt(&s.euler));
+        self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
         if t >= self.transient - 1e-9 {
             self.sum_e2 += en * en;
             self.sum_yaw2 += eyaw * eyaw;
@@ -308,7 +541,7 @@ impl Metrics {
 
     fn report(
         &self,
-        sc: &Scenario,
+        name: &str,
         sim: &Sim,
         wall_s: f64,
         failure: Option<(String, f64)>,
@@ -324,7 +557,7 @@ impl Metrics {
         let ok = failure.is_none();
         let shock_seen = self.shock_t.filter(|ts| sim_s > *ts);
         FlightReport {
-            scenario: sc.name.clone(),
+            scenario: name.to_string(),
             controller: sim.kind.to_string(),
             sim_s,
             wall_s,
@@ -355,10 +588,12 @@ impl Metrics {
             } else {
                 0.0
             },
-            tilt_max_deg: self.tilt_max.to_degrees(),
+            tilt_max_deg: self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees(),
             ok,
             failure_t: failure.as_ref().map(|f| f.1),
             failure: failure.map(|f| f.0),
+            circle_rms_m: None,
+            circle_max_m: None,
         }
     }
 }
@@ -408,6 +643,13 @@ impl FlightReport {
                 "  shock: peak {}, back within 5 cm after {}\n",
                 f(self.shock_peak_m, "m", 1.0),
                 f(self.recovery_s, "s", 1.0)
+            );
+        }
+        if self.circle_max_m.is_some() {
+            s += &format!(
+                "  circle (from entry): distance from the circle rms {}, max {}\n",
+                f(self.circle_rms_m, "mm", 1e3),
+                f(self.circle_max_m, "mm", 1e3)
             );
         }
         s += &format!(

@@ -1,0 +1,153 @@
+//! The paper's hierarchical controller (`--controller smdo-hinf`, the
+//! default): SMDO translation control ([`super::smdo`]) → thrust/attitude
+//! inversion ([`super::inversion`], measured ψ, tilt and thrust limits) →
+//! command filter + nonlinear H∞ attitude control ([`super::hinf`]) →
+//! shared PX4-style mixer ([`super::mixer`]); then the observer is fed the
+//! acceleration the *allocated* thrust gives along the *measured* attitude
+//! (CONTROL.md §3 rule 1), and the attitude integrators are clamped on the
+//! axes whose torque was cut (`HINF_AW`). Everything runs at the control
+//! rate (`CTL_RATE_HZ`, 1 kHz by default; the SMDO refuses fewer than five
+//! ticks per `SMC_TAU`).
+
+use nalgebra::Vector3;
+
+use super::hinf::HinfAttitude;
+use super::inversion::Inversion;
+use super::mixer::Mixer;
+use super::smdo::Smdo;
+use super::{ControlError, ControlInput, Controller};
+use crate::math::EulerTrig;
+use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
+use crate::params::Params;
+use crate::plant::{VehicleParams, G};
+
+/// SMDO + nonlinear H∞.
+#[derive(Debug, Clone)]
+pub struct SmdoHinf {
+    smdo: Smdo,
+    att: HinfAttitude,
+    inv: Inversion,
+    mixer: Mixer,
+    /// Nominal vehicle (mass; mixer matrix to see what torque was delivered).
+    vp: VehicleParams,
+    /// `HINF_AW`: clamp the attitude integrators under saturation.
+    anti_windup: bool,
+}
+
+impl SmdoHinf {
+    pub fn new(p: &Params, dt: f64) -> Result<Self, ControlError> {
+        // CONTROL.md §3 rule 3: the equivalent-control filter needs Δt ≪ τ
+        // (at Δt/τ = 1 the prototype lost the −30 % sinusoid); about 5 Δt
+        // is the least that still works.
+        let tau = p.get("SMC_TAU");
+        if tau < 5.0 * dt - 1e-12 {
+            return Err(ControlError::Design(format!(
+                "SMDO: SMC_TAU = {tau} s is too short for the control period {dt} s \
+                 (CTL_RATE_HZ = {:.0}); it needs SMC_TAU >= 5/CTL_RATE_HZ = {:.4} s, \
+                 or CTL_RATE_HZ >= {:.0}",
+                1.0 / dt,
+                5.0 * dt,
+                5.0 / tau
+            )));
+        }
+        let v = VehicleParams::nominal(p);
+        let mixer = Mixer::new(&v);
+        Ok(Self {
+            smdo: Smdo::new(p, &v, dt),
+            att: HinfAttitude::new(p, &v, dt)?,
+            inv: Inversion::new(p, v.mass, mixer.thrust_max()),
+            mixer,
+            vp: v,
+            anti_windup: p.get("HINF_AW") != 0.0,
+        })
+    }
+}
+
+impl Controller for SmdoHinf {
+    fn name(&self) -> &'static str {
+        "smdo-hinf"
+    }
+
+    fn reset(&mut self, meas: &QuadState, reference: &Reference) {
+        self.smdo.reset(meas, reference);
+        self.att.reset(&meas.euler);
+    }
+
+    fn update(&mut self, input: &ControlInput) -> ControlOutput {
+        let (m, r) = (input.meas, input.reference);
+        // One sin/cos per measured angle serves the inversion, the Euler
+        // rates and the thrust axis.
+        let trig = EulerTrig::new(&m.euler);
+        let u = self.smdo.control(m, r);
+        let ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
+        let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
+        let rates = trig.euler_rates(&m.omega_flu);
+        let torque = self.att.update(&cmd, &m.euler, &rates);
+        let wrench = Wrench {
+            thrust: ta.thrust,
+            torque_flu: torque,
+        };
+        let alloc = self.mixer.allocate(&wrench);
+        if alloc.saturated && self.anti_windup {
+            let (_, delivered) = self.vp.wrench(&alloc.rotors);
+            self.att.anti_windup(&torque, &delivered);
+        }
+        let u_applied =
+            trig.thrust_axis() * (alloc.thrust / self.vp.mass) - Vector3::new(0.0, 0.0, G);
+        self.smdo.observe(&u_applied);
+        ControlOutput {
+            rotor_cmd: alloc.rotors,
+            wrench_sp: wrench,
+            att_ref: cmd,
+            dist_est: self.smdo.estimate(),
+            saturated: alloc.saturated,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slow_observer_sampling_is_refused() {
+        // Given 100 Hz control with τ = 0.01 s (Δt/τ = 1, CONTROL.md §3 rule
+        // 3), the design is refused with the fix in the message; τ = 0.05 s works.
+        let mut p = Params::default();
+        let e = SmdoHinf::new(&p, 0.01).unwrap_err().to_string();
+        assert!(e.contains("SMC_TAU") && e.contains("CTL_RATE_HZ"), "{e}");
+        p.set("SMC_TAU", 0.05).unwrap();
+        assert!(SmdoHinf::new(&p, 0.01).is_ok());
+    }
+
+    #[test]
+    fn output_is_finite_for_wild_measurements() {
+        for method in [0.0, 1.0] {
+            wild(method);
+        }
+    }
+
+    fn wild(method: f64) {
+        let mut p = Params::default();
+        p.set("HINF_METHOD", method).unwrap();
+        let mut c = SmdoHinf::new(&p, 0.001).unwrap();
+        let r = Reference::hold(Vector3::new(0.0, 1.0, 2.0), 0.7);
+        let mut m = QuadState::default();
+        c.reset(&m, &r);
+        for k in 0..2000 {
+            let x = k as f64;
+            m.pos_enu = Vector3::new(1e3 * x.sin(), -50.0, 1e4);
+            m.vel_enu = Vector3::new(300.0, -1e3 * x.cos(), 80.0);
+            m.euler = Vector3::new(3.0 * x.sin(), 1.55 * x.cos(), 10.0 * x);
+            m.omega_flu = Vector3::new(150.0, -150.0, 90.0 * x.sin());
+            let out = c.update(&ControlInput {
+                t: x * 1e-3,
+                dt: 1e-3,
+                meas: &m,
+                reference: &r,
+            });
+            assert!(out.rotor_cmd.iter().all(|w| w.is_finite() && *w >= 0.0));
+            assert!(out.dist_est.iter().all(|d| d.is_finite()));
+        }
+    }
+}
