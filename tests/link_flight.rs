@@ -44,7 +44,7 @@ fn arm_takeoff_hold_land_disarm_true_altitude() {
     c.pump(Duration::from_millis(1000));
     let s = h.status();
     assert!(
-        (s.truth.pos_enu - Vector3::new(0.0, 0.0, 2.5)).norm() < 0.1,
+        (s.truth.pos_enu - Vector3::new(0.0, 0.0, 2.5)).norm() < 0.03,
         "{:?}",
         s.truth.pos_enu
     );
@@ -55,7 +55,7 @@ fn arm_takeoff_hold_land_disarm_true_altitude() {
             _ => None,
         })
         .unwrap();
-    assert!((rel as f64 / 1000.0 - 2.5).abs() < 0.15, "{rel}");
+    assert!((rel as f64 / 1000.0 - 2.5).abs() < 0.03, "{rel}");
     let ext = c.wait(Duration::from_secs(2), |m| match m {
         MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
         _ => None,

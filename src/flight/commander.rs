@@ -745,6 +745,9 @@ impl Commander {
                 {
                     self.event(Severity::Info, "Takeoff complete");
                     self.enter(FlightMode::Hold);
+                    // Hold at the takeoff altitude itself, not at the point
+                    // where the reference was declared close enough.
+                    self.gen.set_target(self.takeoff_target);
                 }
                 Some(r)
             }
