@@ -75,6 +75,8 @@ fn arm_takeoff_hold_land_disarm_true_altitude() {
         s.truth.pos_enu
     );
     assert_eq!(s.faults, 0);
+    // Events go out at the next link tick.
+    c.pump(Duration::from_millis(300));
     assert!(
         c.texts().iter().any(|t| t == "Landed, disarmed"),
         "{:?}",
