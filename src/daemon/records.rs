@@ -146,7 +146,7 @@ impl Records {
         }
     }
 
-    /// Appends a CSV row after a physics step, every [`CSV_EVERY`] steps.
+    /// Appends a CSV row after a physics step, every `CSV_EVERY` steps (50 Hz).
     pub fn step(&mut self, v: &Vehicle) {
         if !v.sim.steps.is_multiple_of(CSV_EVERY) {
             return;

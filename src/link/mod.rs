@@ -2,7 +2,7 @@
 //!
 //! The link only translates. [`Link`] holds the protocol state (identity,
 //! stream rates, counters) and turns each datagram into calls on
-//! [`Vehicle`](crate::flight::Vehicle) plus a list of [`Out`] messages; the
+//! [`crate::flight::Vehicle`] plus a list of [`Out`] messages; the
 //! daemon owns the sockets and sends them. Files per protocol, as PX4's
 //! mavlink module: [`receiver`] (one `handle_<message>` per message),
 //! [`command`], [`params`], [`streams`], [`identity`] (heartbeat, modes,

@@ -3,7 +3,7 @@
 //! - PARAM_REQUEST_LIST: every parameter to the requester, `param_index` =
 //!   table position, `param_count` = table length.
 //! - PARAM_REQUEST_READ: by index (≥ 0) or by name (index −1).
-//! - PARAM_SET: applied live ([`Vehicle::set_param`]) and echoed to everyone
+//! - PARAM_SET: applied live ([`crate::flight::Vehicle::set_param`]) and echoed to everyone
 //!   with the declared type and a bit-identical value.
 //!
 //! Encoding is bytewise (AUTOPILOT_VERSION says PARAM_ENCODE_BYTEWISE):
