@@ -226,6 +226,9 @@ const TAKEOFF_TOL: f64 = 0.15;
 /// sim time: long enough for every client to see it, short enough that the
 /// simulation can be flown again without a restart.
 pub const FAULT_HOLD_S: f64 = 10.0;
+/// Farthest goto target accepted, m from home (a typo in a coordinate
+/// should not send the vehicle across the country).
+const GOTO_MAX_M: f64 = 10_000.0;
 /// Largest takeoff height accepted, m.
 const TAKEOFF_MAX: f64 = 1000.0;
 
@@ -483,6 +486,9 @@ impl Commander {
                     }
                     if p.z < self.home.z - 1.0 {
                         return deny("goto denied: target below home");
+                    }
+                    if (p - self.home).norm() > GOTO_MAX_M {
+                        return deny("goto denied: target more than 10 km from home");
                     }
                 }
                 if let Some(s) = speed {
@@ -989,6 +995,20 @@ mod tests {
             .0
             .contains("setpoint"));
         assert!(w.cmd(Command::SetMode(FlightMode::Mission)).is_err());
+        // Goto far away or underground is refused even when flying.
+        let mut f = World::new();
+        f.cmd(Command::Arm { force: false }).unwrap();
+        f.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
+        f.run(5.0);
+        for p in [Vector3::new(2e4, 0.0, 2.0), Vector3::new(0.0, 0.0, -5.0)] {
+            assert!(f
+                .cmd(Command::Goto {
+                    pos: Some(p),
+                    yaw: None,
+                    speed: None
+                })
+                .is_err());
+        }
         assert!(w
             .cmd(Command::Goto {
                 pos: None,

@@ -259,6 +259,11 @@ fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     if !(relative || absolute) {
         return Reply::Done(MavResult::MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME);
     }
+    if a.lat.is_some_and(|l| !(-90.0..=90.0).contains(&l))
+        || a.lon.is_some_and(|l| !(-180.0..=180.0).contains(&l))
+    {
+        return Reply::Denied("goto denied: latitude/longitude out of range".into());
+    }
     let home_amsl = home_amsl(link, ctx);
     let cur_geo = link.ltp.to_geo(&target);
     let pos = match (a.lat, a.lon, set(a.z)) {

@@ -46,6 +46,9 @@ pub const DEFAULT_RATES: &[(u32, f64)] = &[
 /// Name of the DEBUG_VECT carrying the SMDO disturbance estimate (NED, m/s²).
 pub const DIST_EST_NAME: &str = "DIST_EST";
 
+/// Slowest accepted stream interval, µs (one hour; anything longer is "off").
+const MAX_INTERVAL_US: f32 = 3.6e9;
+
 /// Fastest accepted stream interval (a 1 kHz stream would only flood the link).
 const MIN_INTERVAL: Duration = Duration::from_millis(5);
 
@@ -106,7 +109,7 @@ impl Streams {
             s.default
         } else if us == -1.0 {
             None
-        } else if us.is_finite() && us > 0.0 {
+        } else if us.is_finite() && us > 0.0 && us <= MAX_INTERVAL_US {
             Some(Duration::from_secs_f64(us as f64 * 1e-6).max(MIN_INTERVAL))
         } else {
             return Err(IntervalError::Invalid(us));
@@ -454,6 +457,10 @@ mod tests {
         assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
         assert!(s.set_interval(9999, 0.0, t0).is_err());
         assert!(s.set_interval(30, -7.0, t0).is_err());
+        assert!(
+            s.set_interval(30, 3.0e38, t0).is_err(),
+            "no Duration overflow"
+        );
         // Due once, then not again until the interval passed.
         assert!(s.due(t0).contains(&30));
         assert!(!s.due(t0 + Duration::from_millis(10)).contains(&30));
