@@ -68,6 +68,27 @@ fn mutated_valid(msg: &MavMessage, rng: &mut Rng) -> Vec<u8> {
     b[..1 + hl + plen + 2].to_vec()
 }
 
+/// A COMMAND_LONG for `cmd` with random bits in its seven float params (the
+/// command id and target stay), CRC-valid: exercises the NaN/inf/huge-value
+/// paths of the command handlers.
+fn command_random_params(cmd: MavCmd, rng: &mut Rng) -> Vec<u8> {
+    let f = |rng: &mut Rng| f32::from_bits(rng.next() as u32);
+    let m = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: f(rng),
+        param2: f(rng),
+        param3: f(rng),
+        param4: f(rng),
+        param5: f(rng),
+        param6: f(rng),
+        param7: f(rng),
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    });
+    frame(&m)
+}
+
 #[test]
 fn garbage_while_hovering_changes_nothing() {
     let (h, addr) = start(5.0);
@@ -118,7 +139,7 @@ fn garbage_while_hovering_changes_nothing() {
     let mut telemetry = 0usize;
     while t0.elapsed() < Duration::from_secs(3) {
         for _ in 0..20 {
-            let pkt: Vec<u8> = match rng.below(5) {
+            let pkt: Vec<u8> = match rng.below(6) {
                 0 => (0..rng.below(600)).map(|_| rng.next() as u8).collect(),
                 1 => {
                     // Markers with random lengths, the resynchronisation worst case.
@@ -144,6 +165,15 @@ fn garbage_while_hovering_changes_nothing() {
                 3 => {
                     let m = &harmless[rng.below(harmless.len())];
                     mutated_valid(m, &mut rng)
+                }
+                4 => {
+                    let cmds = [
+                        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                        MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                        MavCmd::MAV_CMD_NAV_TAKEOFF,
+                    ];
+                    command_random_params(cmds[rng.below(cmds.len())], &mut rng)
                 }
                 _ => {
                     // Valid frames glued to garbage in one datagram.
