@@ -24,6 +24,7 @@ pub mod mission;
 pub mod msg;
 pub mod params;
 pub mod plant;
+pub mod plot;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;

@@ -7,12 +7,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
-use quadsitl::daemon::{self, Config};
-use quadsitl::link::LinkUrl;
 use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, fly_mission, FlyError, FlyOptions};
+use quadsitl::sim::flight::{
+    fly, fly_mission, fly_recorded, loop_row, plot_svg, FlyError, FlyOptions,
+};
 
 #[derive(Parser)]
 #[command(
@@ -108,7 +108,7 @@ fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
     }
 }
 
-fn run_config(a: &RunArgs) -> Result<Config, String> {
+fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     let controller = match &a.controller {
         Some(c) => c.parse().map_err(|e| format!("--controller: {e}"))?,
         None => default_controller(),
@@ -122,7 +122,7 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
             .set_assignment(p)
             .map_err(|e| format!("--param {p}: {e}"))?;
     }
-    let mut cfg = Config::new(params, controller);
+    let mut cfg = quadsitl::daemon::Config::new(params, controller);
     cfg.speed = a.speed.parse().map_err(|e| format!("--speed {e}"))?;
     cfg.instance = a.instance;
     cfg.log_dir = Some(a.log_dir.clone());
@@ -136,7 +136,10 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
     cfg.links = a
         .links
         .iter()
-        .map(|l| l.parse::<LinkUrl>().map_err(|e| format!("--link: {e}")))
+        .map(|l| {
+            l.parse::<quadsitl::link::LinkUrl>()
+                .map_err(|e| format!("--link: {e}"))
+        })
         .collect::<Result<_, _>>()?;
     Ok(cfg)
 }
@@ -163,9 +166,10 @@ fn cmd_run(a: RunArgs) -> ExitCode {
             m.display()
         );
     }
-    match daemon::run(cfg) {
+    match quadsitl::daemon::run(cfg) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e @ daemon::DaemonError::Bind { .. }) | Err(e @ daemon::DaemonError::Config(_)) => {
+        Err(e @ quadsitl::daemon::DaemonError::Bind { .. })
+        | Err(e @ quadsitl::daemon::DaemonError::Config(_)) => {
             eprintln!("quadsitl run: {e}");
             ExitCode::from(2)
         }
@@ -198,6 +202,9 @@ struct FlyArgs {
     /// Write every N-th physics step to the CSV.
     #[arg(long, default_value_t = 10, value_name = "N")]
     csv_every: u64,
+    /// Draw the paper's figures (position, attitude, rotors, disturbance) to this SVG file.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<std::path::PathBuf>,
     /// Missions: sim-time limit, s (not complete by then = failed).
     #[arg(long, default_value_t = quadsitl::sim::flight::MISSION_TIME_LIMIT_S, value_name = "S")]
     time_limit: f64,
@@ -284,9 +291,21 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         None => None,
     };
     let csv = file.as_mut().map(|f| f as &mut dyn Write);
+    let mut samples = Vec::new();
+    let want_plot = a.plot.is_some();
     let result = match (&mission, &sc) {
-        (Some(m), _) => fly_mission(&name, m, &opt, a.time_limit, csv, None),
-        (None, Some(sc)) => fly(sc, &opt, csv),
+        (Some(m), _) => {
+            // Sample the mission flight at 100 Hz for the plot.
+            let mut record = |sim: &quadsitl::sim::Sim,
+                              _: &quadsitl::mission::executor::Executor,
+                              r: &quadsitl::msg::Reference| {
+                if want_plot && sim.steps.is_multiple_of(10) {
+                    samples.push(loop_row(sim, r));
+                }
+            };
+            fly_mission(&name, m, &opt, a.time_limit, csv, Some(&mut record))
+        }
+        (None, Some(sc)) => fly_recorded(sc, &opt, csv, want_plot.then_some(&mut samples)),
         (None, None) => return bad(format!("{}: nothing to fly", a.scenario)),
     };
     if let Some(mut f) = file {
@@ -299,14 +318,19 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         Err(FlyError::Io(e)) => return bad(format!("--csv: {e}")),
         Err(e) => return bad(e.to_string()),
     };
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string(&report).expect("report serialises")
-        );
-    } else {
-        println!("{}", report.summary());
+    if let Some(path) = &a.plot {
+        let title = format!("{} with {}", report.scenario, report.controller);
+        if let Err(e) = std::fs::write(path, plot_svg(&title, &samples)) {
+            return bad(format!("{}: cannot write: {e}", path.display()));
+        }
     }
+    let text = if a.json {
+        serde_json::to_string(&report).expect("report serialises")
+    } else {
+        report.summary()
+    };
+    // A closed pipe (`| head`) is the reader's choice, not an error worth a panic.
+    let _ = writeln!(std::io::stdout().lock(), "{text}");
     if report.ok {
         ExitCode::SUCCESS
     } else {

@@ -4,8 +4,10 @@
 //! command filter + nonlinear H∞ attitude control ([`super::hinf`]) →
 //! shared PX4-style mixer ([`super::mixer`]); then the observer is fed the
 //! acceleration the *allocated* thrust gives along the *measured* attitude
-//! (CONTROL.md §3 rule 1). Everything runs at the control rate
-//! (`CTL_RATE_HZ`, 1 kHz by default).
+//! (CONTROL.md §3 rule 1), and the attitude integrators are clamped on the
+//! axes whose torque was cut (`HINF_AW`). Everything runs at the control
+//! rate (`CTL_RATE_HZ`, 1 kHz by default; the SMDO refuses fewer than five
+//! ticks per `SMC_TAU`).
 
 use nalgebra::Vector3;
 
@@ -14,7 +16,7 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::smdo::Smdo;
 use super::{ControlError, ControlInput, Controller};
-use crate::math::{euler_rates, thrust_axis};
+use crate::math::EulerTrig;
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
 use crate::plant::{VehicleParams, G};
@@ -26,11 +28,28 @@ pub struct SmdoHinf {
     att: HinfAttitude,
     inv: Inversion,
     mixer: Mixer,
-    mass: f64,
+    /// Nominal vehicle (mass; mixer matrix to see what torque was delivered).
+    vp: VehicleParams,
+    /// `HINF_AW`: clamp the attitude integrators under saturation.
+    anti_windup: bool,
 }
 
 impl SmdoHinf {
     pub fn new(p: &Params, dt: f64) -> Result<Self, ControlError> {
+        // CONTROL.md §3 rule 3: the equivalent-control filter needs Δt ≪ τ
+        // (at Δt/τ = 1 the prototype lost the −30 % sinusoid); about 5 Δt
+        // is the least that still works.
+        let tau = p.get("SMC_TAU");
+        if tau < 5.0 * dt - 1e-12 {
+            return Err(ControlError::Design(format!(
+                "SMDO: SMC_TAU = {tau} s is too short for the control period {dt} s \
+                 (CTL_RATE_HZ = {:.0}); it needs SMC_TAU >= 5/CTL_RATE_HZ = {:.4} s, \
+                 or CTL_RATE_HZ >= {:.0}",
+                1.0 / dt,
+                5.0 * dt,
+                5.0 / tau
+            )));
+        }
         let v = VehicleParams::nominal(p);
         let mixer = Mixer::new(&v);
         Ok(Self {
@@ -38,7 +57,8 @@ impl SmdoHinf {
             att: HinfAttitude::new(p, &v, dt)?,
             inv: Inversion::new(p, v.mass, mixer.thrust_max()),
             mixer,
-            mass: v.mass,
+            vp: v,
+            anti_windup: p.get("HINF_AW") != 0.0,
         })
     }
 }
@@ -55,18 +75,25 @@ impl Controller for SmdoHinf {
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
         let (m, r) = (input.meas, input.reference);
+        // One sin/cos per measured angle serves the inversion, the Euler
+        // rates and the thrust axis.
+        let trig = EulerTrig::new(&m.euler);
         let u = self.smdo.control(m, r);
-        let ta = self.inv.invert(&u, m.euler.z);
+        let ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
-        let rates = euler_rates(&m.euler, &m.omega_flu);
+        let rates = trig.euler_rates(&m.omega_flu);
         let torque = self.att.update(&cmd, &m.euler, &rates);
         let wrench = Wrench {
             thrust: ta.thrust,
             torque_flu: torque,
         };
         let alloc = self.mixer.allocate(&wrench);
+        if alloc.saturated && self.anti_windup {
+            let (_, delivered) = self.vp.wrench(&alloc.rotors);
+            self.att.anti_windup(&torque, &delivered);
+        }
         let u_applied =
-            thrust_axis(&m.euler) * (alloc.thrust / self.mass) - Vector3::new(0.0, 0.0, G);
+            trig.thrust_axis() * (alloc.thrust / self.vp.mass) - Vector3::new(0.0, 0.0, G);
         self.smdo.observe(&u_applied);
         ControlOutput {
             rotor_cmd: alloc.rotors,
@@ -74,6 +101,53 @@ impl Controller for SmdoHinf {
             att_ref: cmd,
             dist_est: self.smdo.estimate(),
             saturated: alloc.saturated,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slow_observer_sampling_is_refused() {
+        // Given 100 Hz control with τ = 0.01 s (Δt/τ = 1, CONTROL.md §3 rule
+        // 3), the design is refused with the fix in the message; τ = 0.05 s works.
+        let mut p = Params::default();
+        let e = SmdoHinf::new(&p, 0.01).unwrap_err().to_string();
+        assert!(e.contains("SMC_TAU") && e.contains("CTL_RATE_HZ"), "{e}");
+        p.set("SMC_TAU", 0.05).unwrap();
+        assert!(SmdoHinf::new(&p, 0.01).is_ok());
+    }
+
+    #[test]
+    fn output_is_finite_for_wild_measurements() {
+        for method in [0.0, 1.0] {
+            wild(method);
+        }
+    }
+
+    fn wild(method: f64) {
+        let mut p = Params::default();
+        p.set("HINF_METHOD", method).unwrap();
+        let mut c = SmdoHinf::new(&p, 0.001).unwrap();
+        let r = Reference::hold(Vector3::new(0.0, 1.0, 2.0), 0.7);
+        let mut m = QuadState::default();
+        c.reset(&m, &r);
+        for k in 0..2000 {
+            let x = k as f64;
+            m.pos_enu = Vector3::new(1e3 * x.sin(), -50.0, 1e4);
+            m.vel_enu = Vector3::new(300.0, -1e3 * x.cos(), 80.0);
+            m.euler = Vector3::new(3.0 * x.sin(), 1.55 * x.cos(), 10.0 * x);
+            m.omega_flu = Vector3::new(150.0, -150.0, 90.0 * x.sin());
+            let out = c.update(&ControlInput {
+                t: x * 1e-3,
+                dt: 1e-3,
+                meas: &m,
+                reference: &r,
+            });
+            assert!(out.rotor_cmd.iter().all(|w| w.is_finite() && *w >= 0.0));
+            assert!(out.dist_est.iter().all(|d| d.is_finite()));
         }
     }
 }

@@ -222,6 +222,13 @@ enum RtlPhase {
 const ARM_TILT_MAX: f64 = 0.35;
 /// Takeoff is complete within this height of the target, m.
 const TAKEOFF_TOL: f64 = 0.15;
+/// How long a plant fault stays latched (reported, arming refused), s of
+/// sim time: long enough for every client to see it, short enough that the
+/// simulation can be flown again without a restart.
+pub const FAULT_HOLD_S: f64 = 10.0;
+/// Farthest goto target accepted, m from home (a typo in a coordinate
+/// should not send the vehicle across the country).
+const GOTO_MAX_M: f64 = 10_000.0;
 /// Largest takeoff height accepted, m.
 const TAKEOFF_MAX: f64 = 1000.0;
 
@@ -244,7 +251,8 @@ pub struct Commander {
     mission: Option<Box<dyn SetpointSource>>,
     offboard: Option<Box<dyn SetpointSource>>,
     link_lost: bool,
-    fault: Option<String>,
+    /// Latched fault and the sim time it happened.
+    fault: Option<(String, f64)>,
     last_ref: Option<Reference>,
     events: Vec<Event>,
 }
@@ -337,9 +345,9 @@ impl Commander {
         self.last_ref
     }
 
-    /// Latched fault (plant failure), cleared by the next successful arming.
+    /// Latched fault (plant failure): blocks arming for [`FAULT_HOLD_S`].
     pub fn fault(&self) -> Option<&str> {
-        self.fault.as_deref()
+        self.fault.as_ref().map(|(f, _)| f.as_str())
     }
 
     /// True while a failsafe has taken control.
@@ -407,7 +415,7 @@ impl Commander {
 
     /// Why arming would be refused now (`Ok` = armable; SYS_STATUS PREARM_CHECK).
     pub fn prearm(&self, inp: &Inputs) -> Result<(), Denied> {
-        if let Some(f) = &self.fault {
+        if let Some((f, _)) = &self.fault {
             return deny(format!("arming denied: {f}"));
         }
         if !inp.on_ground {
@@ -431,17 +439,18 @@ impl Commander {
         }
     }
 
-    /// Forced stop after a plant fault: motors off, fault latched.
-    pub fn fault_stop(&mut self, reason: &str) {
+    /// Forced stop after a plant fault at sim time `t`: motors off, fault
+    /// latched (reported, arming refused) for [`FAULT_HOLD_S`].
+    pub fn fault_stop(&mut self, reason: &str, t: f64) {
         self.armed = false;
         self.in_air = false;
         self.mode = FlightMode::Hold;
-        self.fault = Some(reason.to_string());
+        self.fault = Some((reason.to_string(), t));
         self.last_ref = None;
         self.event(Severity::Critical, format!("Fault: {reason}; disarmed"));
     }
 
-    /// Clears the latched fault once the vehicle has been reset.
+    /// Clears the latched fault.
     pub fn clear_fault(&mut self) {
         self.fault = None;
     }
@@ -477,6 +486,9 @@ impl Commander {
                     }
                     if p.z < self.home.z - 1.0 {
                         return deny("goto denied: target below home");
+                    }
+                    if (p - self.home).norm() > GOTO_MAX_M {
+                        return deny("goto denied: target more than 10 km from home");
                     }
                 }
                 if let Some(s) = speed {
@@ -657,6 +669,15 @@ impl Commander {
     /// One physics step of `dt` seconds: mode logic, failsafes, and the
     /// reference to fly (`None` = motors off).
     pub fn update(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
+        if let Some((_, t)) = &self.fault {
+            if !self.armed && inp.t - t >= FAULT_HOLD_S {
+                self.fault = None;
+                self.event(
+                    Severity::Notice,
+                    "Vehicle reset after the fault: ready to arm",
+                );
+            }
+        }
         self.link_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
@@ -730,6 +751,9 @@ impl Commander {
                 {
                     self.event(Severity::Info, "Takeoff complete");
                     self.enter(FlightMode::Hold);
+                    // Hold at the takeoff altitude itself, not at the point
+                    // where the reference was declared close enough.
+                    self.gen.set_target(self.takeoff_target);
                 }
                 Some(r)
             }
@@ -971,6 +995,20 @@ mod tests {
             .0
             .contains("setpoint"));
         assert!(w.cmd(Command::SetMode(FlightMode::Mission)).is_err());
+        // Goto far away or underground is refused even when flying.
+        let mut f = World::new();
+        f.cmd(Command::Arm { force: false }).unwrap();
+        f.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
+        f.run(5.0);
+        for p in [Vector3::new(2e4, 0.0, 2.0), Vector3::new(0.0, 0.0, -5.0)] {
+            assert!(f
+                .cmd(Command::Goto {
+                    pos: Some(p),
+                    yaw: None,
+                    speed: None
+                })
+                .is_err());
+        }
         assert!(w
             .cmd(Command::Goto {
                 pos: None,
@@ -984,10 +1022,13 @@ mod tests {
         w.cmd(Command::Arm { force: true }).unwrap();
         assert!(w.c.armed());
         w.cmd(Command::Disarm { force: false }).unwrap();
-        // A latched fault blocks arming
-        w.c.fault_stop("crashed");
+        // A latched fault blocks arming, for FAULT_HOLD_S
+        w.c.fault_stop("crashed", w.t);
         let e = w.cmd(Command::Arm { force: false }).unwrap_err();
         assert!(e.0.contains("crashed"));
+        w.run(FAULT_HOLD_S + 0.01);
+        assert!(w.c.fault().is_none());
+        w.cmd(Command::Arm { force: false }).unwrap();
     }
 
     #[test]

@@ -128,7 +128,7 @@ pub static PARAMS: &[ParamDef] = &[
     f("SMC_L_Z", 8.0, 0.0, 100.0, "m/s^2", "SMC", "Disturbance bound L, vertical axis"),
     f("SMC_TAU", 0.01, 0.0005, 1.0, "s", "SMC", "Time constant of the equivalent-control filter 1/(tau s + 1)^2"),
     // ---- HINF: nonlinear H-infinity attitude controller (paper §3.3-3.4; CONTROL.md §5) ----
-    i("HINF_METHOD", 0.0, 0.0, 1.0, "", "HINF", "0: Taylor series of the HJI solution; 1: closed-form Lagrangian law (Raffo)"),
+    i("HINF_METHOD", 1.0, 0.0, 1.0, "", "HINF", "0: Taylor series of the HJI solution; 1: closed-form Lagrangian law (Raffo; default: recovers faster from the shock)"),
     i("HINF_ORDER", 4.0, 2.0, 4.0, "", "HINF", "Taylor series order of V(x): 2 (Riccati only), 3 or 4"),
     f("HINF_GAMMA", 0.2, 0.001, 100.0, "", "HINF", "Attenuation level gamma (must exceed HINF_W)"),
     f("HINF_W", 0.1, 0.001, 100.0, "", "HINF", "Control weight W (z2 = W u, R = W^2)"),
@@ -136,6 +136,7 @@ pub static PARAMS: &[ParamDef] = &[
     f("HINF_K2_RP", 0.4, 0.0, 100.0, "", "HINF", "Roll/pitch weight k2 on de"),
     f("HINF_K1_Y", 0.2, 0.0, 100.0, "", "HINF", "Yaw weight k1"),
     f("HINF_K2_Y", 0.06, 0.0, 100.0, "", "HINF", "Yaw weight k2"),
+    i("HINF_AW", 1.0, 0.0, 1.0, "", "HINF", "Anti-windup of the attitude integrators: 1 clamp when the allocator cuts the torque; 0 off (as in the paper)"),
     f("HINF_CF_W1_RP", 1.0, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w1 on the rate error"),
     f("HINF_CF_W2_RP", 9.8, 0.0, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w2 on the angle error"),
     f("HINF_CF_W3_RP", 50.0, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w3 on the integral error"),

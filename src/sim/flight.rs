@@ -97,6 +97,12 @@ impl Default for FlyOptions {
 pub fn scenario_params(sc: &Scenario, opt: &FlyOptions) -> Result<Params, String> {
     let mut p = Params::default();
     sc.apply_params(&mut p)?;
+    apply_options(&mut p, opt)?;
+    Ok(p)
+}
+
+/// Applies `--seed` and then every `--param` of `opt` over `p`.
+fn apply_options(p: &mut Params, opt: &FlyOptions) -> Result<(), String> {
     if let Some(seed) = opt.seed {
         p.set("SIM_SEED", seed as f64)
             .map_err(|e| format!("--seed: {e}"))?;
@@ -104,7 +110,7 @@ pub fn scenario_params(sc: &Scenario, opt: &FlyOptions) -> Result<Params, String
     for (n, v) in &opt.overrides {
         p.set(n, *v).map_err(|e| format!("--param {n}: {e}"))?;
     }
-    Ok(p)
+    Ok(())
 }
 
 /// CSV header of the time series.
@@ -114,12 +120,18 @@ ref_x,ref_y,ref_z,ref_vx,ref_vy,ref_vz,ref_ax,ref_ay,ref_az,ref_yaw,\
 att_ref_roll,att_ref_pitch,att_ref_yaw,w1,w2,w3,w4,thrust_sp,tau_x_sp,tau_y_sp,tau_z_sp,\
 dist_x,dist_y,dist_z,inj_ax,inj_ay,inj_az,inj_mx,inj_my,inj_mz,saturated";
 
-/// Writes one CSV row of the current loop state.
-pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
+/// Number of columns of [`CSV_HEADER`] and of a [`loop_row`].
+pub const CSV_COLUMNS: usize = 56;
+
+/// One sample of the loop, in [`CSV_HEADER`] order.
+pub type Row = [f64; CSV_COLUMNS];
+
+/// The current loop state as one row of the time series.
+pub fn loop_row(sim: &Sim, r: &Reference) -> Row {
     let s = &sim.plant.state;
     let m = &sim.meas;
     let o = &sim.out;
-    let mut row: [f64; 58] = [0.0; 58];
+    let mut row: Row = [0.0; CSV_COLUMNS];
     let mut k = 0;
     let mut put = |v: f64| {
         row[k] = v;
@@ -148,8 +160,13 @@ pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Re
         .for_each(|x| put(*x));
     d.last_torque.iter().for_each(|x| put(*x));
     put(o.saturated as u8 as f64);
-    let n = k;
-    for (i, v) in row[..n].iter().enumerate() {
+    debug_assert_eq!(k, CSV_COLUMNS);
+    row
+}
+
+/// Writes one CSV row of the current loop state.
+pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
+    for (i, v) in loop_row(sim, r).iter().enumerate() {
         if i > 0 {
             w.write_all(b",")?;
         }
@@ -163,7 +180,17 @@ pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Re
 pub fn fly(
     sc: &Scenario,
     opt: &FlyOptions,
+    csv: Option<&mut dyn Write>,
+) -> Result<FlightReport, FlyError> {
+    fly_recorded(sc, opt, csv, None)
+}
+
+/// [`fly`], also keeping about 2,000 samples of the loop (at most 100 Hz) in `samples`, for plots.
+pub fn fly_recorded(
+    sc: &Scenario,
+    opt: &FlyOptions,
     mut csv: Option<&mut dyn Write>,
+    mut samples: Option<&mut Vec<Row>>,
 ) -> Result<FlightReport, FlyError> {
     let params = scenario_params(sc, opt).map_err(FlyError::Input)?;
     let mut sim = Sim::new(params, opt.controller, sc.initial.state()).map_err(FlyError::Setup)?;
@@ -175,8 +202,9 @@ pub fn fly(
     let mut m = Metrics::for_scenario(sc, &sim);
     let wall = std::time::Instant::now();
     let mut failure = None;
-    // The reference after one step is the next step's reference (same
-    // time), so it is evaluated once per step.
+    // About 2,000 samples per flight keep the SVG small and still show a
+    // 10 ms shock response (which lasts about a second).
+    let plot_every = (steps / 2000).max(((0.01 / sim.dt).round() as u64).max(1));
     let mut r = sc.reference.at(sim.time());
     for _ in 0..steps {
         let t = sim.time();
@@ -192,10 +220,17 @@ pub fn fly(
         if control_tick {
             m.control_tick(sim.out.saturated);
         }
+        // Metrics compare the state after the step with the reference at
+        // that time, which is also the next step's input.
         let r_after = sc.reference.at(sim.time());
         if let Err(reason) = m.sample(&sim, &r_after) {
             failure = Some((reason, sim.time()));
             break;
+        }
+        if let Some(v) = samples.as_deref_mut() {
+            if sim.steps.is_multiple_of(plot_every) {
+                v.push(loop_row(&sim, &r_after));
+            }
         }
         if let Some(w) = csv.as_deref_mut() {
             if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
@@ -215,13 +250,7 @@ pub const MISSION_TIME_LIMIT_S: f64 = 900.0;
 /// and `--param`.
 pub fn mission_params(opt: &FlyOptions) -> Result<Params, String> {
     let mut p = Params::default();
-    if let Some(seed) = opt.seed {
-        p.set("SIM_SEED", seed as f64)
-            .map_err(|e| format!("--seed: {e}"))?;
-    }
-    for (n, v) in &opt.overrides {
-        p.set(n, *v).map_err(|e| format!("--param {n}: {e}"))?;
-    }
+    apply_options(&mut p, opt)?;
     Ok(p)
 }
 
@@ -338,6 +367,71 @@ pub enum FlyError {
     Io(String),
 }
 
+/// The paper's figures from the samples of [`fly_recorded`] as one SVG.
+pub fn plot_svg(title: &str, rows: &[Row]) -> String {
+    use crate::plot::{render, Panel, Series};
+    let col = |name: &str| {
+        CSV_HEADER
+            .split(',')
+            .position(|c| c == name)
+            .expect("column exists in CSV_HEADER")
+    };
+    let line = |name: &str, label: &str, color: &'static str, dashed: bool, scale: f64| {
+        let (t, c) = (col("t"), col(name));
+        Series {
+            label: label.to_string(),
+            color,
+            dashed,
+            points: rows.iter().map(|r| (r[t], r[c] * scale)).collect(),
+        }
+    };
+    let deg = 180.0 / std::f64::consts::PI;
+    let mut panels = Vec::new();
+    for (axis, euler, eref) in [
+        ("x", "roll", "att_ref_roll"),
+        ("y", "pitch", "att_ref_pitch"),
+        ("z", "yaw", "att_ref_yaw"),
+    ] {
+        panels.push(Panel {
+            title: format!("position {axis} (ENU) vs reference"),
+            ylabel: format!("{axis} (m)"),
+            series: vec![
+                line(axis, axis, "#1f77b4", false, 1.0),
+                line(&format!("ref_{axis}"), "reference", "#d62728", true, 1.0),
+            ],
+        });
+        panels.push(Panel {
+            title: format!("{euler} vs reference"),
+            ylabel: format!("{euler} (deg)"),
+            series: vec![
+                line(euler, euler, "#1f77b4", false, deg),
+                line(eref, "reference", "#d62728", true, deg),
+            ],
+        });
+    }
+    panels.push(Panel {
+        title: "rotor speeds".into(),
+        ylabel: "rotor speed (rad/s)".into(),
+        series: vec![
+            line("w1", "rotor 1", "#1f77b4", false, 1.0),
+            line("w2", "rotor 2", "#ff7f0e", false, 1.0),
+            line("w3", "rotor 3", "#2ca02c", false, 1.0),
+            line("w4", "rotor 4", "#9467bd", false, 1.0),
+        ],
+    });
+    panels.push(Panel {
+        title: "disturbance estimate (SMDO) vs injected".into(),
+        ylabel: "acceleration (m/s²)".into(),
+        series: vec![
+            line("dist_x", "est x", "#1f77b4", false, 1.0),
+            line("dist_y", "est y", "#ff7f0e", false, 1.0),
+            line("dist_z", "est z", "#2ca02c", false, 1.0),
+            line("inj_az", "injected z", "#d62728", true, 1.0),
+        ],
+    });
+    render(title, &panels, 2)
+}
+
 /// Running metrics of a flight.
 struct Metrics {
     transient: f64,
@@ -353,9 +447,8 @@ struct Metrics {
     shock_peak: f64,
     shock_last_out: Option<f64>,
     rotor_max: f64,
-    /// Smallest cos(tilt) = cos φ cos θ seen; acos is monotone, so the
-    /// largest tilt is taken once at the end instead of every step.
-    cos_tilt_min: f64,
+    /// Smallest cos(tilt) seen; acos only once at the end.
+    tilt_cos_min: f64,
     ticks: u64,
     sat_ticks: u64,
 }
@@ -389,7 +482,7 @@ impl Metrics {
             shock_peak: 0.0,
             shock_last_out: None,
             rotor_max: 0.0,
-            cos_tilt_min: 1.0,
+            tilt_cos_min: 1.0,
             ticks: 0,
             sat_ticks: 0,
         }
@@ -414,8 +507,7 @@ impl Metrics {
             .rotor_cmd
             .iter()
             .fold(self.rotor_max, |a, b| a.max(*b));
-        let ct = (s.euler.x.cos() * s.euler.y.cos()).clamp(-1.0, 1.0);
-        self.cos_tilt_min = self.cos_tilt_min.min(ct);
+        self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
         if t >= self.transient - 1e-9 {
             self.sum_e2 += en * en;
             self.sum_yaw2 += eyaw * eyaw;
@@ -496,7 +588,7 @@ impl Metrics {
             } else {
                 0.0
             },
-            tilt_max_deg: self.cos_tilt_min.acos().to_degrees(),
+            tilt_max_deg: self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees(),
             ok,
             failure_t: failure.as_ref().map(|f| f.1),
             failure: failure.map(|f| f.0),

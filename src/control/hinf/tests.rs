@@ -63,7 +63,10 @@ fn closed_loop_linearisation_is_hurwitz() {
     let mut re: Vec<f64> = eig.iter().map(|z| z.re).collect();
     re.sort_by(|a, b| a.partial_cmp(b).unwrap());
     // CONTROL.md §5.3: {−15 (×4), −4.99 (×2), −4.25 (×2), −3.23}.
-    assert!((re[0] + 15.0).abs() < 0.05 && (re[3] + 15.0).abs() < 0.05, "{re:?}");
+    assert!(
+        (re[0] + 15.0).abs() < 0.05 && (re[3] + 15.0).abs() < 0.05,
+        "{re:?}"
+    );
     assert!((re[8] + 3.23).abs() < 0.02, "{re:?}");
 }
 
@@ -73,7 +76,10 @@ fn taylor_terms_satisfy_the_homological_equations() {
     let d = design(4.0);
     let a_cl = &d.are.a_cl;
     let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-    for (v, rhs) in [(&d.series.v3, &d.series.rhs3), (&d.series.v4, &d.series.rhs4)] {
+    for (v, rhs) in [
+        (&d.series.v3, &d.series.rhs3),
+        (&d.series.v4, &d.series.rhs4),
+    ] {
         let grad = v.grad();
         let scale = rhs.terms.values().fold(0.0f64, |a, c| a.max(c.abs()));
         assert!(scale > 0.0, "the series has non-zero terms");
@@ -146,12 +152,12 @@ fn law_matches_the_gradient_of_v() {
     for _ in 0..10 {
         let x = random_x(&mut rng, 2.0);
         let u = d.law.eval(&x);
-        for k in 0..3 {
+        for (k, uk) in u.iter().enumerate() {
             let mut want = 0.0;
             for (i, g) in grad.iter().enumerate() {
                 want -= d.problem.g2[(i, k)] * g.eval(&x) / d.problem.r;
             }
-            assert!((u[k] - want).abs() < 1e-9 * want.abs().max(1.0));
+            assert!((uk - want).abs() < 1e-9 * want.abs().max(1.0));
         }
     }
 }
@@ -193,4 +199,25 @@ fn attitude_loop_settles_on_the_design_model() {
         }
         assert!((eta - cmd).norm() < 1e-3, "method {method}: {eta:?}");
     }
+}
+
+#[test]
+fn anti_windup_undoes_only_the_winding_increment() {
+    // Given a positive roll error (∫e grows, torque demand falls), when the
+    // allocator delivered more torque than asked (demand beyond the lower
+    // limit), the increment is undone; when it delivered less than asked
+    // (the increment unwinds), it is kept; unsaturated axes always integrate.
+    let p = Params::default();
+    let v = VehicleParams::nominal(&p);
+    let mut c = HinfAttitude::new(&p, &v, 0.001).unwrap();
+    c.reset(&Vector3::zeros());
+    let eta = Vector3::new(0.1, 0.1, 0.0);
+    let tau = c.update(&Vector3::zeros(), &eta, &Vector3::zeros());
+    let before = c.e_int;
+    assert!(before.x > 0.0 && before.y > 0.0);
+    let delivered = Vector3::new(tau.x + 0.1, tau.y - 0.1, tau.z);
+    c.anti_windup(&tau, &delivered);
+    assert_eq!(c.e_int.x, 0.0, "winding increment undone");
+    assert_eq!(c.e_int.y, before.y, "unwinding increment kept");
+    assert_eq!(c.e_int.z, before.z);
 }
