@@ -21,6 +21,8 @@ pub struct Inversion {
     pub tilt_max: f64,
     /// tan(tilt_max), kept to spare a tan() per tick.
     tan_tilt_max: f64,
+    /// Largest acceleration the thrust limit allows, thrust_max / mass, m/s².
+    a_max: f64,
     /// Minimum vertical acceleration incl. gravity, m/s².
     pub az_min: f64,
     /// Maximum collective thrust, N.
@@ -50,6 +52,7 @@ impl Inversion {
             tan_tilt_max: p.get("CTL_TILT_MAX").to_radians().tan(),
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
+            a_max: thrust_max * p.get("CTL_THR_MAX") / mass,
         }
     }
 
@@ -67,7 +70,7 @@ impl Inversion {
             a = Vector3::new(0.0, 0.0, G);
         }
         let mut limited = false;
-        let a_max = self.thrust_max / self.mass;
+        let a_max = self.a_max;
         if a.z < self.az_min {
             a.z = self.az_min;
             limited = true;
@@ -77,11 +80,13 @@ impl Inversion {
             limited = true;
         }
         // Vertical first (PX4's priority): the horizontal part gets what the
-        // tilt limit and the thrust limit leave.
-        let h = (a.x * a.x + a.y * a.y).sqrt();
-        let h_max = (a.z * self.tan_tilt_max).min((a_max * a_max - a.z * a.z).max(0.0).sqrt());
-        if h > h_max {
-            let k = h_max / h;
+        // tilt limit and the thrust limit leave. Compared squared, so the
+        // square roots are only taken when the limit bites.
+        let h2 = a.x * a.x + a.y * a.y;
+        let tilt_h = a.z * self.tan_tilt_max;
+        let h_max2 = (tilt_h * tilt_h).min((a_max * a_max - a.z * a.z).max(0.0));
+        if h2 > h_max2 {
+            let k = (h_max2 / h2).sqrt();
             a.x *= k;
             a.y *= k;
             limited = true;

@@ -16,11 +16,14 @@ use crate::plant::VehicleParams;
 /// Allocator built from the nominal vehicle.
 #[derive(Debug, Clone, Copy)]
 pub struct Mixer {
-    kt: f64,
-    kd: f64,
-    arm: f64,
     /// Per-rotor thrust limit b Ω_max², N.
     t_max: f64,
+    /// 1/(2l), 1/m: per-rotor thrust increment per N·m of roll/pitch torque.
+    inv_2arm: f64,
+    /// b/(4d): per-rotor thrust increment per N·m of yaw torque.
+    yaw_gain: f64,
+    /// 1/b, s²/N.
+    inv_kt: f64,
 }
 
 /// Result of one allocation.
@@ -37,10 +40,10 @@ pub struct Allocation {
 impl Mixer {
     pub fn new(v: &VehicleParams) -> Self {
         Self {
-            kt: v.kt,
-            kd: v.kd,
-            arm: v.arm,
             t_max: v.kt * v.rotor_max * v.rotor_max,
+            inv_2arm: 1.0 / (2.0 * v.arm),
+            yaw_gain: v.kt / (4.0 * v.kd),
+            inv_kt: 1.0 / v.kt,
         }
     }
 
@@ -57,14 +60,16 @@ impl Mixer {
         let tq = w.torque_flu.map(|x| if x.is_finite() { x } else { 0.0 });
 
         // Per-rotor thrust increments (N): rotor 1 +x, 2 +y, 3 −x, 4 −y.
-        let rx = tq.x / (2.0 * self.arm);
-        let ry = tq.y / (2.0 * self.arm);
+        let rx = tq.x * self.inv_2arm;
+        let ry = tq.y * self.inv_2arm;
         let rp = [-ry, rx, ry, -rx];
         let a = rx.abs().max(ry.abs());
 
-        // Largest k ≤ 1 and c ≤ c_cmd with 0 ≤ c + k·rp_i ≤ t_max.
+        // Largest k ≤ 1 and c ≤ c_cmd with 0 ≤ c + k·rp_i ≤ t_max. The
+        // divisions only run when the demand does not fit as it is (rare):
+        // they are the allocator's cost.
         let mut k: f64 = 1.0;
-        if a > 0.0 {
+        if a > c_cmd || 2.0 * a > self.t_max {
             k = k.min(c_cmd / a).min(self.t_max / (2.0 * a));
         }
         if k < 1.0 {
@@ -80,14 +85,17 @@ impl Mixer {
         }
 
         // Yaw: rotors 2, 4 add drag torque +d Ω², rotors 1, 3 subtract.
-        let yz = tq.z * self.kt / (4.0 * self.kd);
+        let yz = tq.z * self.yaw_gain;
         let y = [-yz, yz, -yz, yz];
+        let fits = (0..4).all(|i| t[i] + y[i] >= 0.0 && t[i] + y[i] <= self.t_max);
         let mut ky: f64 = 1.0;
-        for i in 0..4 {
-            if y[i] > 0.0 {
-                ky = ky.min((self.t_max - t[i]) / y[i]);
-            } else if y[i] < 0.0 {
-                ky = ky.min(t[i] / -y[i]);
+        if !fits {
+            for i in 0..4 {
+                if y[i] > 0.0 {
+                    ky = ky.min((self.t_max - t[i]) / y[i]);
+                } else if y[i] < 0.0 {
+                    ky = ky.min(t[i] / -y[i]);
+                }
             }
         }
         let ky = ky.max(0.0);
@@ -99,7 +107,7 @@ impl Mixer {
         for i in 0..4 {
             let ti = (t[i] + ky * y[i]).clamp(0.0, self.t_max);
             thrust += ti;
-            rotors[i] = (ti / self.kt).sqrt();
+            rotors[i] = (ti * self.inv_kt).sqrt();
         }
         Allocation {
             rotors,

@@ -161,6 +161,8 @@ pub const CRASH_TILT: f64 = 1.047;
 /// The simulated vehicle: true state, true parameters, disturbances.
 #[derive(Debug, Clone)]
 pub struct Plant {
+    /// True parameters; change them through [`Plant::apply_params`], which keeps
+    /// the derived inverse inertia in step.
     pub params: VehicleParams,
     pub state: QuadState,
     pub disturbance: Disturbance,
@@ -173,6 +175,9 @@ pub struct Plant {
     /// (sin, cos) of the current Euler angles, kept with the state so each
     /// step (and anyone reading the attitude) pays for the trigonometry once.
     trig: [(f64, f64); 3],
+    /// 1/I per axis of `params.inertia`: a division per axis per RK4 stage
+    /// costs more than the rest of the rotational dynamics.
+    inertia_inv: Vector3<f64>,
 }
 
 impl Plant {
@@ -185,7 +190,9 @@ impl Plant {
             rotor_applied: [0.0; 4],
             on_ground: false,
             trig: euler_trig(&initial.euler),
+            inertia_inv: Vector3::zeros(),
         };
+        plant.inertia_inv = plant.params.inertia.map(|i| 1.0 / i);
         plant.on_ground = plant.state.pos_enu.z <= 0.0;
         plant
     }
@@ -193,6 +200,7 @@ impl Plant {
     /// Re-reads every `SIM_*` parameter that may change in flight.
     pub fn apply_params(&mut self, p: &Params) {
         self.params = VehicleParams::uncertain(p);
+        self.inertia_inv = self.params.inertia.map(|i| 1.0 / i);
         self.disturbance.apply_params(p);
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
     }
@@ -221,7 +229,7 @@ impl Plant {
             pos_enu: s.vel_enu,
             vel_enu: acc,
             euler: euler_dot,
-            omega_flu: torque.component_div(&j),
+            omega_flu: torque.component_mul(&self.inertia_inv),
         }
     }
 

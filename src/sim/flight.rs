@@ -440,11 +440,13 @@ struct Metrics {
     sum_e2: f64,
     sum_yaw2: f64,
     n: u64,
-    e_max: f64,
+    /// Largest squared error after the transient, m².
+    e2_max: f64,
     last_out: [f64; 3],
     yaw_last_out: f64,
     overshoot: f64,
-    shock_peak: f64,
+    /// Largest squared error after the shock, m².
+    shock_peak2: f64,
     shock_last_out: Option<f64>,
     rotor_max: f64,
     /// Smallest cos(tilt) seen; acos only once at the end.
@@ -475,11 +477,11 @@ impl Metrics {
             sum_e2: 0.0,
             sum_yaw2: 0.0,
             n: 0,
-            e_max: 0.0,
+            e2_max: 0.0,
             last_out: [0.0; 3],
             yaw_last_out: 0.0,
             overshoot: 0.0,
-            shock_peak: 0.0,
+            shock_peak2: 0.0,
             shock_last_out: None,
             rotor_max: 0.0,
             tilt_cos_min: 1.0,
@@ -497,9 +499,10 @@ impl Metrics {
         let t = sim.time();
         let s = &sim.plant.state;
         let e = r.pos_enu - s.pos_enu;
-        let en = e.norm();
-        if en > DIVERGED_M {
-            return Err(format!("diverged: position error {en:.0} m"));
+        // Squared norms throughout: the square root is taken once, at the end.
+        let en2 = e.norm_squared();
+        if en2 > DIVERGED_M * DIVERGED_M {
+            return Err(format!("diverged: position error {:.0} m", en2.sqrt()));
         }
         let eyaw = wrap_pi(r.yaw - s.euler.z);
         self.rotor_max = sim
@@ -509,10 +512,10 @@ impl Metrics {
             .fold(self.rotor_max, |a, b| a.max(*b));
         self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
         if t >= self.transient - 1e-9 {
-            self.sum_e2 += en * en;
+            self.sum_e2 += en2;
             self.sum_yaw2 += eyaw * eyaw;
             self.n += 1;
-            self.e_max = self.e_max.max(en);
+            self.e2_max = self.e2_max.max(en2);
         }
         if let Some((step, yaw_step)) = self.step {
             for i in 0..3 {
@@ -530,8 +533,8 @@ impl Metrics {
         }
         if let Some(ts) = self.shock_t {
             if t >= ts {
-                self.shock_peak = self.shock_peak.max(en);
-                if en > RECOVERY_BAND_M {
+                self.shock_peak2 = self.shock_peak2.max(en2);
+                if en2 > RECOVERY_BAND_M * RECOVERY_BAND_M {
                     self.shock_last_out = Some(t);
                 }
             }
@@ -567,7 +570,7 @@ impl Metrics {
                 f64::INFINITY
             },
             pos_rms_m: measured.then(|| (self.sum_e2 / self.n as f64).sqrt()),
-            pos_max_m: measured.then_some(self.e_max),
+            pos_max_m: measured.then(|| self.e2_max.sqrt()),
             yaw_rms_rad: measured.then(|| (self.sum_yaw2 / self.n as f64).sqrt()),
             settle_s: settle.filter(|_| ok),
             yaw_settle_s: self
@@ -575,7 +578,7 @@ impl Metrics {
                 .filter(|(_, y)| y.abs() > 1e-9 && ok)
                 .map(|_| self.yaw_last_out),
             overshoot_m: self.step.filter(|_| ok).map(|_| self.overshoot),
-            shock_peak_m: shock_seen.map(|_| self.shock_peak),
+            shock_peak_m: shock_seen.map(|_| self.shock_peak2.sqrt()),
             recovery_s: shock_seen.and_then(|ts| match self.shock_last_out {
                 None => Some(0.0),
                 // Still outside the band at the end: never recovered.
