@@ -10,14 +10,15 @@
 //! ```
 //!
 //! [`Ltp`] is the local tangent plane around `--home` on the WGS-84
-//! ellipsoid (exact geodetic ↔ ECEF ↔ ENU, not a flat-earth approximation),
+//! ellipsoid (exact geodetic ↔ ECEF ↔ ENU, not a flat-earth approximation;
+//! the conversion itself is [`crate::math::geo`], shared with missions),
 //! used for GLOBAL_POSITION_INT, GPS_RAW_INT, HOME_POSITION and for incoming
 //! latitude/longitude. Altitudes are AMSL; the geoid is taken as the
 //! ellipsoid, which is exact enough for a simulator that owns both ends.
 
 use std::f64::consts::FRAC_PI_2;
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::math::wrap_pi;
 
@@ -58,79 +59,36 @@ pub fn quat_ned_frd(euler_enu: &Vector3<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 
-/// WGS-84 semi-major axis, m.
-const WGS84_A: f64 = 6_378_137.0;
-/// WGS-84 first eccentricity squared.
-const WGS84_E2: f64 = 6.694_379_990_14e-3;
-
 /// Geodetic position: latitude and longitude in degrees, altitude in m AMSL.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Geo {
-    pub lat_deg: f64,
-    pub lon_deg: f64,
-    pub alt_m: f64,
-}
+/// The mission model's type: telemetry, commands, offboard GLOBAL_INT and
+/// mission items all convert through the same [`LocalFrame`].
+pub use crate::math::geo::Geodetic as Geo;
+use crate::math::geo::LocalFrame;
 
-fn geo_to_ecef(g: &Geo) -> Vector3<f64> {
-    let (sl, cl) = g.lat_deg.to_radians().sin_cos();
-    let (so, co) = g.lon_deg.to_radians().sin_cos();
-    let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
-    Vector3::new(
-        (n + g.alt_m) * cl * co,
-        (n + g.alt_m) * cl * so,
-        (n * (1.0 - WGS84_E2) + g.alt_m) * sl,
-    )
-}
-
-fn ecef_to_geo(p: &Vector3<f64>) -> Geo {
-    let lon = p.y.atan2(p.x);
-    let r = (p.x * p.x + p.y * p.y).sqrt();
-    // Fixed-point iteration on latitude: converges to < 1e-12 rad in a few
-    // rounds anywhere but at the poles' centre, which a SITL never visits.
-    let mut lat = p.z.atan2(r * (1.0 - WGS84_E2));
-    let mut h = 0.0;
-    for _ in 0..6 {
-        let s = lat.sin();
-        let n = WGS84_A / (1.0 - WGS84_E2 * s * s).sqrt();
-        h = r / lat.cos() - n;
-        lat = p.z.atan2(r * (1.0 - WGS84_E2 * n / (n + h)));
-    }
-    Geo {
-        lat_deg: lat.to_degrees(),
-        lon_deg: lon.to_degrees(),
-        alt_m: h,
-    }
-}
-
-/// Local tangent plane (ENU) around an origin.
+/// Local tangent plane (ENU) around an origin: a thin wrapper over
+/// [`LocalFrame`] that keeps the origin at hand for AMSL arithmetic.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ltp {
     pub origin: Geo,
-    ecef0: Vector3<f64>,
-    /// Rotation ECEF → ENU.
-    r: Matrix3<f64>,
+    frame: LocalFrame,
 }
 
 impl Ltp {
     pub fn new(origin: Geo) -> Self {
-        let (sl, cl) = origin.lat_deg.to_radians().sin_cos();
-        let (so, co) = origin.lon_deg.to_radians().sin_cos();
-        let r = Matrix3::new(-so, co, 0.0, -sl * co, -sl * so, cl, cl * co, cl * so, sl);
         Self {
             origin,
-            ecef0: geo_to_ecef(&origin),
-            r,
+            frame: LocalFrame::new(origin),
         }
     }
 
     /// ENU position (m) → geodetic.
     pub fn to_geo(&self, enu: &Vector3<f64>) -> Geo {
-        ecef_to_geo(&(self.ecef0 + self.r.transpose() * enu))
+        self.frame.to_geodetic(enu)
     }
 
     /// Geodetic → ENU position (m).
     pub fn to_enu(&self, g: &Geo) -> Vector3<f64> {
-        self.r * (geo_to_ecef(g) - self.ecef0)
+        self.frame.to_enu(g)
     }
 }
 
@@ -138,6 +96,7 @@ impl Ltp {
 mod tests {
     use super::*;
     use crate::math::rot_zyx;
+    use nalgebra::Matrix3;
 
     #[test]
     fn vectors_and_yaw() {
