@@ -140,6 +140,14 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
         .iter()
         .map(|l| l.parse::<LinkUrl>().map_err(|e| format!("--link: {e}")))
         .collect::<Result<_, _>>()?;
+    if let Some(path) = &a.mission {
+        // Loaded and validated here so that a bad file stops the start
+        // (exit 2) with the file, item and field named.
+        let file = MissionFile::load(path).map_err(|e| format!("--mission: {e}"))?;
+        quadsitl::link::mission::validate_for(&file.items, cfg.home)
+            .map_err(|e| format!("--mission {}: {e}", path.display()))?;
+        cfg.mission = Some(file.items);
+    }
     Ok(cfg)
 }
 
@@ -159,12 +167,6 @@ fn cmd_run(a: RunArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if let Some(m) = &a.mission {
-        tracing::warn!(
-            "--mission {}: not loaded, the mission server is not part of this build yet",
-            m.display()
-        );
-    }
     match daemon::run(cfg) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e @ daemon::DaemonError::Bind { .. }) | Err(e @ daemon::DaemonError::Config(_)) => {

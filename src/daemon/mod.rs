@@ -30,6 +30,7 @@ use crate::link::peers::{PeerTable, PEER_TIMEOUT};
 use crate::link::{
     Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
 };
+use crate::mission::MissionItem;
 use crate::msg::QuadState;
 use crate::params::Params;
 
@@ -46,6 +47,8 @@ pub struct Config {
     pub controller: ControllerKind,
     /// Where flight records go (`None`: no records).
     pub log_dir: Option<std::path::PathBuf>,
+    /// Mission items preloaded at start (`--mission`), as if uploaded.
+    pub mission: Option<Vec<MissionItem>>,
 }
 
 impl Config {
@@ -59,6 +62,7 @@ impl Config {
             params,
             controller,
             log_dir: None,
+            mission: None,
         }
     }
 }
@@ -223,6 +227,7 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     let speed = cfg.speed;
     let home = cfg.home;
     let log_dir = cfg.log_dir.clone();
+    let mission = cfg.mission.clone();
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -238,8 +243,10 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
                         }
                     }
                 };
-                if let Err(e) =
-                    main_loop(vehicle, ident, home, speed, log_dir, socks, st, stop).await
+                if let Err(e) = main_loop(
+                    vehicle, ident, home, speed, log_dir, mission, socks, st, stop,
+                )
+                .await
                 {
                     tracing::error!("daemon: {e}");
                 }
@@ -287,6 +294,7 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
             cfg.home,
             cfg.speed,
             cfg.log_dir.clone(),
+            cfg.mission.clone(),
             socks,
             status,
             stop,
@@ -333,6 +341,7 @@ async fn main_loop(
     home: Geo,
     speed: Speed,
     log_dir: Option<std::path::PathBuf>,
+    mission: Option<Vec<MissionItem>>,
     socks: Vec<(LinkUrl, std::net::UdpSocket)>,
     status: Arc<Mutex<Status>>,
     stop: impl std::future::Future<Output = ()>,
@@ -391,6 +400,9 @@ async fn main_loop(
         overruns_logged: 0,
         overrun_logged_at: None,
     };
+    if let Some(items) = mission {
+        st.preload(items, now);
+    }
     tokio::pin!(stop);
     let mut next_link = now;
     let mut next_expire = now + Duration::from_secs(1);
@@ -446,6 +458,28 @@ const OVERRUN_WINDOW: Duration = Duration::from_secs(10);
 const OVERRUNS_PERSISTENT: u64 = 3;
 
 impl State {
+    /// Installs a `--mission` as if it had been uploaded.
+    fn preload(&mut self, items: Vec<MissionItem>, now: Instant) {
+        let mut out = Vec::new();
+        {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now,
+            };
+            let home = self.link.ltp.origin;
+            match crate::link::mission::validate_for(&items, home) {
+                Ok(m) => {
+                    tracing::info!("mission preloaded: {} items", m.len());
+                    crate::link::mission::install(&mut self.link, &mut ctx, items, m);
+                }
+                // main() validated it already; a library caller gets a log line.
+                Err(e) => tracing::error!("--mission refused: {e}"),
+            }
+        }
+        self.flush(out);
+    }
+
     fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
         let now = Instant::now();
         if let Some(ep) = self.endpoints.get_mut(k) {

@@ -5,9 +5,10 @@
 //!
 //! Modes (PX4 names): Hold (AUTO.LOITER), Position (hold in place without
 //! sticks), Takeoff, Land, RTL (climb to `RTL_RETURN_ALT` above home, fly
-//! home at `MPC_XY_CRUISE`, land), Mission and Offboard. Mission and Offboard
-//! take their targets from a [`SetpointSource`] plugged in by the mission and
-//! offboard protocols; without one, switching to them is refused.
+//! home at `MPC_XY_CRUISE`, land), Mission, Offboard and Orbit. Those three
+//! take their targets from a [`SetpointSource`] plugged in by the mission
+//! server, the offboard stream and DO_ORBIT; without one, switching to them
+//! is refused.
 //!
 //! Every target goes through [`SetpointGen`], so the controller gets a
 //! continuous position/velocity/acceleration reference. World ENU, SI units.
@@ -29,10 +30,12 @@ pub enum FlightMode {
     Rtl,
     Mission,
     Offboard,
+    /// DO_ORBIT: circling a point (PX4's POSCTL.ORBIT).
+    Orbit,
 }
 
 impl FlightMode {
-    pub const ALL: [FlightMode; 7] = [
+    pub const ALL: [FlightMode; 8] = [
         FlightMode::Position,
         FlightMode::Hold,
         FlightMode::Takeoff,
@@ -40,6 +43,7 @@ impl FlightMode {
         FlightMode::Rtl,
         FlightMode::Mission,
         FlightMode::Offboard,
+        FlightMode::Orbit,
     ];
 
     /// Human name as QGC and PX4 print it.
@@ -52,6 +56,7 @@ impl FlightMode {
             FlightMode::Rtl => "Return",
             FlightMode::Mission => "Mission",
             FlightMode::Offboard => "Offboard",
+            FlightMode::Orbit => "Orbit",
         }
     }
 }
@@ -247,6 +252,7 @@ pub struct Commander {
     takeoff_target: Vector3<f64>,
     mission: Option<Box<dyn SetpointSource>>,
     offboard: Option<Box<dyn SetpointSource>>,
+    orbit: Option<Box<dyn SetpointSource>>,
     link_lost: bool,
     /// Latched fault and the sim time it happened.
     fault: Option<(String, f64)>,
@@ -273,6 +279,7 @@ impl Commander {
             takeoff_target: home,
             mission: None,
             offboard: None,
+            orbit: None,
             link_lost: false,
             fault: None,
             last_ref: None,
@@ -396,6 +403,20 @@ impl Commander {
         }
     }
 
+    /// Plugs in (or removes) the orbit of a DO_ORBIT. Removing it while
+    /// orbiting holds.
+    pub fn set_orbit_source(&mut self, src: Option<Box<dyn SetpointSource>>) {
+        self.orbit = src;
+        if self.orbit.is_none() && self.mode == FlightMode::Orbit {
+            self.enter(FlightMode::Hold);
+        }
+    }
+
+    /// The plugged-in orbit, if any.
+    pub fn orbit_source_mut(&mut self) -> Option<&mut (dyn SetpointSource + 'static)> {
+        self.orbit.as_deref_mut()
+    }
+
     pub fn has_offboard_source(&self) -> bool {
         self.offboard.is_some()
     }
@@ -422,7 +443,7 @@ impl Commander {
             return deny("arming denied: vehicle tilted");
         }
         match self.mode {
-            FlightMode::Land | FlightMode::Rtl => deny(format!(
+            FlightMode::Land | FlightMode::Rtl | FlightMode::Orbit => deny(format!(
                 "arming denied: {} mode is not armable",
                 self.mode.name()
             )),
@@ -612,6 +633,12 @@ impl Commander {
             FlightMode::Mission if self.mission.is_none() => {
                 return deny("Mission denied: no mission uploaded")
             }
+            FlightMode::Orbit if self.orbit.is_none() => {
+                return deny("Orbit denied: no orbit commanded (use DO_ORBIT)")
+            }
+            FlightMode::Orbit if !(self.armed && self.in_air) => {
+                return deny("Orbit denied: not flying")
+            }
             FlightMode::Takeoff if self.armed && self.in_air && self.mode != m => {
                 return deny("Takeoff denied: already flying")
             }
@@ -779,11 +806,11 @@ impl Commander {
                 }
                 RtlPhase::Descend => self.landing_step(inp, dt),
             },
-            FlightMode::Mission | FlightMode::Offboard => {
-                let src = if self.mode == FlightMode::Mission {
-                    self.mission.as_mut()
-                } else {
-                    self.offboard.as_mut()
+            FlightMode::Mission | FlightMode::Offboard | FlightMode::Orbit => {
+                let src = match self.mode {
+                    FlightMode::Mission => self.mission.as_mut(),
+                    FlightMode::Offboard => self.offboard.as_mut(),
+                    _ => self.orbit.as_mut(),
                 };
                 let target = match src {
                     Some(s) => s.target(inp.t, dt, inp.state),

@@ -7,6 +7,7 @@
 //! the link delivers something; the tests below do the same without sockets.
 
 pub mod commander;
+pub mod offboard;
 pub mod setpoint;
 
 use nalgebra::Vector3;

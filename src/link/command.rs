@@ -7,8 +7,20 @@
 //! PX4 personality, relative with `--autopilot generic`; NaN →
 //! `MIS_TAKEOFF_ALT`), 21 land, 20 RTL, 176 set mode (PX4 main/sub), 192
 //! reposition (frames 0/5 AMSL, 3/6 relative to home), 178 change speed,
-//! 300 mission start, 511 message interval, 512 request message, 520
-//! autopilot capabilities.
+//! 300 mission start, 34 orbit, 511 message interval, 512 request message,
+//! 520 autopilot capabilities.
+//!
+//! DO_ORBIT (34): p1 radius (m; > 0 clockwise seen from above, < 0
+//! counter-clockwise; NaN = the current orbit's, else [`ORBIT_RADIUS_DEFAULT`]),
+//! p2 tangential speed (m/s; NaN = [`ORBIT_SPEED_DEFAULT`]), p3 yaw
+//! behaviour (ORBIT_YAW_BEHAVIOUR: 0 or NaN face the centre, 3 tangent,
+//! anything else keeps the initial heading), p4 total angle (rad; 0 or NaN
+//! = until another mode is chosen), x/y centre (unset = where the vehicle
+//! is), z centre altitude **AMSL** whatever the frame says, as PX4 reads
+//! it (MAVSDK sends frame 3 with an AMSL z; NaN = current altitude). The
+//! vehicle flies to the nearest point of the circle, then around it, in
+//! the Orbit mode (PX4 POSCTL.ORBIT); ORBIT_EXECUTION_STATUS streams
+//! while it orbits.
 
 use mavlink::dialects::common::{
     MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity, COMMAND_ACK_DATA,
@@ -19,9 +31,30 @@ use nalgebra::Vector3;
 use super::frames::{yaw_ned_to_enu, Geo};
 use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
 use crate::flight::{Command, Denied, FlightMode};
+use crate::mission::source::OrbitSource;
+use crate::mission::trajectory::{OrbitSpec, OrbitYaw};
+use crate::msg::Reference;
 
 /// Magic number of param2 that forces arming/disarming (MAVLink spec).
 pub const FORCE_MAGIC: f32 = 21196.0;
+
+/// Orbit radius when p1 is NaN and no orbit is flying, m (the paper's circle).
+pub const ORBIT_RADIUS_DEFAULT: f64 = 4.0;
+/// Orbit speed when p2 is NaN, m/s.
+pub const ORBIT_SPEED_DEFAULT: f64 = 1.0;
+/// Accepted orbit radii, m.
+pub const ORBIT_RADIUS_RANGE: (f64, f64) = (0.5, 1000.0);
+
+/// The orbit being flown, as ORBIT_EXECUTION_STATUS reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrbitStatus {
+    /// Signed radius (MAVLink convention), m.
+    pub radius: f32,
+    pub lat_e7: i32,
+    pub lon_e7: i32,
+    /// Centre altitude AMSL, m.
+    pub alt_amsl: f32,
+}
 
 /// Parameters of a command, unified over COMMAND_LONG and COMMAND_INT.
 #[derive(Debug, Clone, Copy)]
@@ -177,6 +210,7 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
             }
         }
         MavCmd::MAV_CMD_DO_REPOSITION => reposition(link, ctx, a),
+        MavCmd::MAV_CMD_DO_ORBIT => orbit(link, ctx, a),
         MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
             let kind = a.p1;
             if !(kind == 0.0 || kind == 1.0 || kind.is_nan()) {
@@ -281,4 +315,103 @@ fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     let yaw = set(a.p4).map(|y| yaw_ned_to_enu(y as f64));
     let speed = set(a.p1).filter(|s| *s > 0.0).map(|s| s as f64);
     deny(ctx.vehicle.command(Command::Goto { pos, yaw, speed }, true))
+}
+
+fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
+    let v = &mut *ctx.vehicle;
+    if !(v.commander.armed() && v.commander.in_air()) {
+        return Reply::Denied("orbit denied: not flying".into());
+    }
+    let radius = match set(a.p1) {
+        Some(r) => r as f64,
+        None => link
+            .orbit
+            .map(|o| o.radius as f64)
+            .unwrap_or(ORBIT_RADIUS_DEFAULT),
+    };
+    let (rmin, rmax) = ORBIT_RADIUS_RANGE;
+    if !(radius.abs() >= rmin && radius.abs() <= rmax) {
+        return Reply::Denied(format!(
+            "orbit denied: radius {radius:.1} m outside {rmin}..{rmax} m"
+        ));
+    }
+    let vmax = v.sim.params.get("MPC_XY_VEL_MAX");
+    let speed = set(a.p2)
+        .map(|s| s.abs() as f64)
+        .unwrap_or(ORBIT_SPEED_DEFAULT);
+    if !(speed > 0.0 && speed <= vmax) {
+        return Reply::Denied(format!(
+            "orbit denied: speed {speed:.1} m/s outside 0..{vmax:.1} (MPC_XY_VEL_MAX)"
+        ));
+    }
+    let yaw = match set(a.p3).map(|y| y as i32) {
+        None | Some(0) => OrbitYaw::FaceCentre,
+        Some(3) => OrbitYaw::Tangent,
+        Some(_) => OrbitYaw::HoldInitial,
+    };
+    let total_angle = set(a.p4).filter(|x| *x != 0.0).map(|x| x.abs() as f64);
+    let here = v
+        .commander
+        .last_reference()
+        .unwrap_or_else(|| Reference::hold(v.measured().pos_enu, v.measured().euler.z));
+    let origin_amsl = link.ltp.origin.alt_m;
+    // z is AMSL in every frame (see the module docs).
+    let z_amsl = set(a.z).map(|z| z as f64);
+    let centre = match (a.lat, a.lon) {
+        (Some(lat), Some(lon)) => {
+            let g = Geo {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: z_amsl.unwrap_or(origin_amsl + here.pos_enu.z),
+            };
+            if !g.is_valid() {
+                return Reply::Denied("orbit denied: centre is not a valid position".into());
+            }
+            link.ltp.to_enu(&g)
+        }
+        _ => Vector3::new(
+            here.pos_enu.x,
+            here.pos_enu.y,
+            z_amsl.map_or(here.pos_enu.z, |z| z - origin_amsl),
+        ),
+    };
+    if centre.z < v.commander.home().z + 0.5 {
+        return Reply::Denied(format!(
+            "orbit denied: centre altitude {:.1} m AMSL is at or below the ground",
+            centre.z + origin_amsl
+        ));
+    }
+    if (centre - here.pos_enu).xy().norm() > crate::mission::MAX_HOME_DISTANCE_M {
+        return Reply::Denied("orbit denied: centre too far away".into());
+    }
+    let spec = OrbitSpec {
+        centre,
+        radius: radius.abs(),
+        speed,
+        clockwise: radius > 0.0,
+        total_angle,
+        yaw,
+    };
+    let replaced = v.commander.mode() == FlightMode::Orbit
+        && v.commander
+            .orbit_source_mut()
+            .and_then(|s| s.as_any_mut().downcast_mut::<OrbitSource>())
+            .map(|s| s.replace(spec))
+            .is_some();
+    if !replaced {
+        let src = OrbitSource::new(&here, spec, &v.sim.params);
+        v.commander.set_orbit_source(Some(Box::new(src)));
+        if let Err(Denied(why)) = v.command(Command::SetMode(FlightMode::Orbit), true) {
+            v.commander.set_orbit_source(None);
+            return Reply::Denied(why);
+        }
+    }
+    let g = link.ltp.to_geo(&centre);
+    link.orbit = Some(OrbitStatus {
+        radius: radius as f32,
+        lat_e7: (g.lat_deg * 1e7).round() as i32,
+        lon_e7: (g.lon_deg * 1e7).round() as i32,
+        alt_amsl: g.alt_m as f32,
+    });
+    Reply::Done(MavResult::MAV_RESULT_ACCEPTED)
 }

@@ -59,6 +59,8 @@ pub const PX4_MAIN_AUTO: u8 = 4;
 pub const PX4_MAIN_OFFBOARD: u8 = 6;
 /// PX4 AUTO sub-modes.
 pub const PX4_AUTO_TAKEOFF: u8 = 2;
+/// PX4 POSCTL sub-mode of an orbit.
+pub const PX4_POSCTL_ORBIT: u8 = 1;
 pub const PX4_AUTO_LOITER: u8 = 3;
 pub const PX4_AUTO_MISSION: u8 = 4;
 pub const PX4_AUTO_RTL: u8 = 5;
@@ -74,6 +76,7 @@ pub fn px4_mode(m: FlightMode) -> (u8, u8) {
         FlightMode::Rtl => (PX4_MAIN_AUTO, PX4_AUTO_RTL),
         FlightMode::Mission => (PX4_MAIN_AUTO, PX4_AUTO_MISSION),
         FlightMode::Offboard => (PX4_MAIN_OFFBOARD, 0),
+        FlightMode::Orbit => (PX4_MAIN_POSCTL, PX4_POSCTL_ORBIT),
     }
 }
 
@@ -85,11 +88,18 @@ pub fn px4_custom_mode(m: FlightMode) -> u32 {
 
 /// The mode for PX4 (main, sub), if the vehicle offers it.
 pub fn mode_from_px4(main: u8, sub: u8) -> Option<FlightMode> {
-    FlightMode::ALL.into_iter().find(|m| {
-        let (mm, ms) = px4_mode(*m);
-        // POSCTL and OFFBOARD have no sub-mode: any sub is accepted for them.
-        mm == main && (ms == sub || mm != PX4_MAIN_AUTO)
-    })
+    let exact = FlightMode::ALL
+        .into_iter()
+        .find(|m| px4_mode(*m) == (main, sub));
+    // POSCTL and OFFBOARD without a known sub-mode: any sub is accepted
+    // (clients send 0 or leftovers); POSCTL.ORBIT needs an orbit, so an
+    // unknown POSCTL sub-mode means plain Position.
+    let fallback = match main {
+        PX4_MAIN_POSCTL => Some(FlightMode::Position),
+        PX4_MAIN_OFFBOARD => Some(FlightMode::Offboard),
+        _ => None,
+    };
+    exact.or(fallback)
 }
 
 /// The mode for a full custom_mode word (legacy SET_MODE).
@@ -148,6 +158,7 @@ pub fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 }
 
 pub fn autopilot_version(link: &Link) -> MavMessage {
@@ -178,6 +189,7 @@ fn standard_mode(m: FlightMode) -> MavStandardMode {
         FlightMode::Land => MavStandardMode::MAV_STANDARD_MODE_LAND,
         FlightMode::Takeoff => MavStandardMode::MAV_STANDARD_MODE_TAKEOFF,
         FlightMode::Rtl => MavStandardMode::MAV_STANDARD_MODE_SAFE_RECOVERY,
+        FlightMode::Orbit => MavStandardMode::MAV_STANDARD_MODE_ORBIT,
         FlightMode::Hold | FlightMode::Offboard => MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
     }
 }
@@ -190,6 +202,11 @@ pub fn available_mode(index: usize) -> Option<MavMessage> {
         FlightMode::Offboard => {
             MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE
                 | MavModeProperty::MAV_MODE_PROPERTY_ADVANCED
+        }
+        // Entered by DO_ORBIT (it needs a centre), not from a mode menu.
+        FlightMode::Orbit => {
+            MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE
+                | MavModeProperty::MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
         }
         _ => MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE,
     };

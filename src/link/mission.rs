@@ -1,83 +1,654 @@
-//! Mission protocol: placeholder until the mission server (issue 5) plugs
-//! the executor of `src/mission/` in here.
+//! Mission protocol server (MAVLink mission microservice, MISSION_INT).
 //!
-//! For now every `mission_type` (mission, fence, rally) is empty: LIST is
-//! answered with COUNT 0 so QGC's connect sequence completes, CLEAR_ALL is
-//! acknowledged, an upload is refused with MAV_MISSION_UNSUPPORTED (an empty
-//! upload, COUNT 0, is accepted), and MISSION_CURRENT reports no mission.
-//! The mission server replaces [`MissionServer`]; the handlers' signatures
-//! are the ones the receiver already dispatches to.
+//! - Upload: MISSION_COUNT → we send MISSION_REQUEST_INT(seq) for each item
+//!   in turn → MISSION_ITEM_INT (or the float MISSION_ITEM of old pymavlink
+//!   scripts; we then ask with MISSION_REQUEST, as PX4 does) → MISSION_ACK
+//!   after the last item only (MAVSDK treats an earlier ACK as an error).
+//!   The whole mission is validated ([`crate::mission::validate`] around
+//!   home) before it replaces the old one; a refused, cancelled or timed-out
+//!   upload leaves the previous mission untouched. Refusals carry the
+//!   MAV_MISSION_RESULT of the first bad item plus a STATUSTEXT naming it.
+//! - Download: MISSION_REQUEST_LIST → MISSION_COUNT; MISSION_REQUEST_INT →
+//!   MISSION_ITEM_INT, MISSION_REQUEST → MISSION_ITEM. The client drives a
+//!   download, so it needs no state here.
+//! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT.
+//! - Fence and rally are not implemented: LIST answers COUNT 0 (QGC asks for
+//!   every type on connect), an empty upload is ACCEPTED, a non-empty one is
+//!   refused with MAV_MISSION_UNSUPPORTED and a STATUSTEXT.
+//! - One upload per peer (ip:port + sysid/compid) at a time; a new COUNT
+//!   from the same peer restarts it. Re-requests run on the wall clock:
+//!   the awaited item is asked for again every [`RETRY_INTERVAL`], and after
+//!   [`MAX_RETRIES`] the upload is cancelled (ACK OPERATION_CANCELLED).
+//!   Duplicates of received items are ignored; out-of-order items are
+//!   ignored and the awaited one asked for again.
+//! - Item 0 is a real item, except the home row 0 of a `QGC WPL 110` file
+//!   as MAVProxy's `wp load` sends it (NAV_WAYPOINT, frame 0, at home, on
+//!   the ground, `current` = 1): it is kept for download but not flown.
+//!
+//! Execution: the validated mission becomes a [`MissionSource`] plugged into
+//! the commander (Mission mode). Its events come back here through
+//! [`tick`]: MISSION_CURRENT on change (plus the 1 Hz stream),
+//! MISSION_ITEM_REACHED, STATUSTEXT.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::{
-    MavMessage, MavMissionResult, MavMissionType, MissionState, MISSION_ACK_DATA,
-    MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_REQUEST_LIST_DATA,
+    MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState,
+    MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA,
+    MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA, MISSION_ITEM_REACHED_DATA, MISSION_REQUEST_DATA,
+    MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MISSION_SET_CURRENT_DATA,
 };
+use num_traits::FromPrimitive;
 
-use super::{Ctx, Link, Sender};
+use crate::math::geo::Geodetic;
 
-/// Mission state shared with telemetry (MISSION_CURRENT).
-#[derive(Debug, Clone, Default)]
-pub struct MissionServer {}
+use super::{Ctx, Dest, Link, PeerId, Sender};
+use crate::flight::FlightMode;
+use crate::mission::executor::{self, MissionEvent};
+use crate::mission::source::MissionSource;
+use crate::mission::{self as mis, Action, MissionError, MissionItem, MissionResult};
+
+/// Re-request the awaited item after this much silence (wall clock).
+pub const RETRY_INTERVAL: Duration = Duration::from_millis(500);
+/// Re-requests before an upload is given up.
+pub const MAX_RETRIES: u32 = 5;
+/// Most items accepted in one mission.
+pub const MAX_ITEMS: u16 = 2000;
+
+/// Who an upload belongs to.
+type PeerKey = (PeerId, u8, u8);
+
+#[derive(Debug, Clone)]
+struct Upload {
+    sender: Sender,
+    kind: MavMissionType,
+    count: u16,
+    items: Vec<MissionItem>,
+    /// The client answers with float MISSION_ITEM: ask with MISSION_REQUEST.
+    float: bool,
+    deadline: Instant,
+    retries: u32,
+}
+
+/// Mission state of the link: the stored mission and the uploads in flight.
+#[derive(Debug, Default)]
+pub struct MissionServer {
+    /// The mission as uploaded (what a download returns).
+    items: Vec<MissionItem>,
+    uploads: HashMap<PeerKey, Upload>,
+    /// Last MISSION_CURRENT content sent (to send on change).
+    last_current: Option<(u16, u16, u8)>,
+    /// Bumped on every change of the stored mission (MISSION_ACK opaque_id).
+    mission_id: u32,
+    in_mission_mode: bool,
+}
 
 impl MissionServer {
+    /// The stored mission items.
+    pub fn items(&self) -> &[MissionItem] {
+        &self.items
+    }
+
+    /// Uploads in flight.
+    pub fn uploads(&self) -> usize {
+        self.uploads.len()
+    }
+
+    /// MISSION_CURRENT as of the last tick (the 1 Hz stream sends this).
     pub fn mission_current(&self) -> MavMessage {
+        let (seq, total, state) = self.last_current.unwrap_or((0, 0, 1));
         MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-            seq: 0,
-            total: 0,
-            mission_state: MissionState::MISSION_STATE_NO_MISSION,
-            mission_mode: 0,
+            seq,
+            total,
+            mission_state: MissionState::from_u8(state)
+                .unwrap_or(MissionState::MISSION_STATE_UNKNOWN),
+            mission_mode: u8::from(self.in_mission_mode),
             mission_id: 0,
             fence_id: 0,
             rally_points_id: 0,
         })
     }
+
+    /// Earliest re-request deadline.
+    pub fn next_due(&self) -> Option<Instant> {
+        self.uploads.values().map(|u| u.deadline).min()
+    }
 }
 
-fn ack(s: &Sender, kind: MavMissionType, result: MavMissionResult) -> MavMessage {
+/// MISSION_CURRENT now.
+pub fn mission_current(v: &mut crate::flight::Vehicle) -> MavMessage {
+    let (seq, total, state) = progress(v);
+    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        seq,
+        total,
+        mission_state: state,
+        mission_mode: u8::from(v.commander.mode() == FlightMode::Mission),
+        mission_id: 0,
+        fence_id: 0,
+        rally_points_id: 0,
+    })
+}
+
+fn source(v: &mut crate::flight::Vehicle) -> Option<&mut MissionSource> {
+    v.commander
+        .mission_source_mut()
+        .and_then(|s| s.as_any_mut().downcast_mut::<MissionSource>())
+}
+
+fn progress(v: &mut crate::flight::Vehicle) -> (u16, u16, MissionState) {
+    let flying = v.commander.mode() == FlightMode::Mission;
+    match source(v) {
+        None => (0, 0, MissionState::MISSION_STATE_NO_MISSION),
+        Some(s) => {
+            let (seq, total, st) = s.progress(flying);
+            let st = match st {
+                executor::MissionState::NoMission => MissionState::MISSION_STATE_NO_MISSION,
+                executor::MissionState::NotStarted => MissionState::MISSION_STATE_NOT_STARTED,
+                executor::MissionState::Active => MissionState::MISSION_STATE_ACTIVE,
+                executor::MissionState::Paused => MissionState::MISSION_STATE_PAUSED,
+                executor::MissionState::Complete => MissionState::MISSION_STATE_COMPLETE,
+            };
+            (seq, total, st)
+        }
+    }
+}
+
+fn ack(s: &Sender, kind: MavMissionType, result: MavMissionResult, id: u32) -> MavMessage {
     MavMessage::MISSION_ACK(MISSION_ACK_DATA {
         target_system: s.sysid,
         target_component: s.compid,
         mavtype: result,
         mission_type: kind,
-        opaque_id: 0,
+        opaque_id: id,
+    })
+}
+
+fn result_of(r: MissionResult) -> MavMissionResult {
+    MavMissionResult::from_u8(r as u8).unwrap_or(MavMissionResult::MAV_MISSION_ERROR)
+}
+
+fn key(s: &Sender) -> PeerKey {
+    (s.peer, s.sysid, s.compid)
+}
+
+fn request(u: &Upload, seq: u16) -> MavMessage {
+    if u.float {
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            seq,
+            target_system: u.sender.sysid,
+            target_component: u.sender.compid,
+            mission_type: u.kind,
+        })
+    } else {
+        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: u.sender.sysid,
+            target_component: u.sender.compid,
+            mission_type: u.kind,
+        })
+    }
+}
+
+fn count_msg(s: &Sender, kind: MavMissionType, count: u16, id: u32) -> MavMessage {
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count,
+        target_system: s.sysid,
+        target_component: s.compid,
+        mission_type: kind,
+        opaque_id: id,
     })
 }
 
 pub fn handle_mission_request_list(
-    _link: &mut Link,
+    link: &mut Link,
     ctx: &mut Ctx,
     s: &Sender,
     m: &MISSION_REQUEST_LIST_DATA,
 ) {
+    let n = if m.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
+        link.mission.items.len() as u16
+    } else {
+        0
+    };
+    ctx.reply(s, count_msg(s, m.mission_type, n, link.mission.mission_id));
+}
+
+fn item_int(it: &MissionItem, s: &Sender) -> MavMessage {
+    MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+        param1: it.param1,
+        param2: it.param2,
+        param3: it.param3,
+        param4: it.param4,
+        x: it.x,
+        y: it.y,
+        z: it.z,
+        seq: it.seq,
+        command: MavCmd::from_u16(it.command).unwrap_or(MavCmd::MAV_CMD_NAV_WAYPOINT),
+        target_system: s.sysid,
+        target_component: s.compid,
+        frame: MavFrame::from_u8(it.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL),
+        current: it.current,
+        autocontinue: it.autocontinue,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+fn item_float(it: &MissionItem, s: &Sender) -> MavMessage {
+    MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+        param1: it.param1,
+        param2: it.param2,
+        param3: it.param3,
+        param4: it.param4,
+        x: it.x_f64() as f32,
+        y: it.y_f64() as f32,
+        z: it.z,
+        seq: it.seq,
+        command: MavCmd::from_u16(it.command).unwrap_or(MavCmd::MAV_CMD_NAV_WAYPOINT),
+        target_system: s.sysid,
+        target_component: s.compid,
+        frame: MavFrame::from_u8(it.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL),
+        current: it.current,
+        autocontinue: it.autocontinue,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+fn download(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    seq: u16,
+    kind: MavMissionType,
+    float: bool,
+) {
+    let item = (kind == MavMissionType::MAV_MISSION_TYPE_MISSION)
+        .then(|| link.mission.items.get(seq as usize))
+        .flatten()
+        .copied();
+    match item {
+        Some(it) if float => ctx.reply(s, item_float(&it, s)),
+        Some(it) => ctx.reply(s, item_int(&it, s)),
+        None => ctx.reply(
+            s,
+            ack(
+                s,
+                kind,
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                link.mission.mission_id,
+            ),
+        ),
+    }
+}
+
+pub fn handle_mission_request_int(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    m: &MISSION_REQUEST_INT_DATA,
+) {
+    download(link, ctx, s, m.seq, m.mission_type, false);
+}
+
+pub fn handle_mission_request(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    m: &MISSION_REQUEST_DATA,
+) {
+    download(link, ctx, s, m.seq, m.mission_type, true);
+}
+
+pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_COUNT_DATA) {
+    let id = link.mission.mission_id;
+    if m.mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
+        let result = if m.count == 0 {
+            MavMissionResult::MAV_MISSION_ACCEPTED
+        } else {
+            link.statustext(
+                ctx,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "Geofence and rally points are not supported",
+            );
+            MavMissionResult::MAV_MISSION_UNSUPPORTED
+        };
+        ctx.reply(s, ack(s, m.mission_type, result, id));
+        return;
+    }
+    link.mission.uploads.remove(&key(s));
+    if m.count == 0 {
+        // An empty upload clears the mission (MAVSDK's clear does this too).
+        clear(link, ctx);
+        ctx.reply(
+            s,
+            ack(
+                s,
+                m.mission_type,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+                link.mission.mission_id,
+            ),
+        );
+        return;
+    }
+    if m.count > MAX_ITEMS {
+        link.statustext(
+            ctx,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            &format!("Mission refused: {} items, at most {MAX_ITEMS}", m.count),
+        );
+        ctx.reply(
+            s,
+            ack(
+                s,
+                m.mission_type,
+                MavMissionResult::MAV_MISSION_NO_SPACE,
+                id,
+            ),
+        );
+        return;
+    }
+    let u = Upload {
+        sender: *s,
+        kind: m.mission_type,
+        count: m.count,
+        items: Vec::with_capacity(m.count as usize),
+        float: false,
+        deadline: ctx.now + RETRY_INTERVAL,
+        retries: 0,
+    };
+    ctx.reply(s, request(&u, 0));
+    link.mission.uploads.insert(key(s), u);
+}
+
+pub fn handle_mission_item_int(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    m: &MISSION_ITEM_INT_DATA,
+) {
+    let it = MissionItem {
+        seq: m.seq,
+        frame: m.frame as u8,
+        command: m.command as u16,
+        current: m.current,
+        autocontinue: m.autocontinue,
+        param1: m.param1,
+        param2: m.param2,
+        param3: m.param3,
+        param4: m.param4,
+        x: m.x,
+        y: m.y,
+        z: m.z,
+        mission_type: m.mission_type as u8,
+    };
+    upload_item(link, ctx, s, it, false);
+}
+
+pub fn handle_mission_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_ITEM_DATA) {
+    let frame = m.frame as u8;
+    let it = MissionItem {
+        seq: m.seq,
+        frame,
+        command: m.command as u16,
+        current: m.current,
+        autocontinue: m.autocontinue,
+        param1: m.param1,
+        param2: m.param2,
+        param3: m.param3,
+        param4: m.param4,
+        x: MissionItem::encode_coord(frame, m.x as f64),
+        y: MissionItem::encode_coord(frame, m.y as f64),
+        z: m.z,
+        mission_type: m.mission_type as u8,
+    };
+    upload_item(link, ctx, s, it, true);
+}
+
+fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, float: bool) {
+    let k = key(s);
+    let Some(u) = link.mission.uploads.get_mut(&k) else {
+        // No upload in progress: a late duplicate after the ACK, or a stray.
+        return;
+    };
+    let expected = u.items.len() as u16;
+    if it.seq != expected {
+        // A duplicate of an item we have, or one from the future: ask again
+        // for the one we need (at once only when it is not a duplicate,
+        // which the client resends anyway on its own timeout).
+        if it.seq > expected {
+            let msg = request(u, expected);
+            ctx.reply(s, msg);
+        }
+        return;
+    }
+    u.float |= float;
+    u.items.push(it);
+    u.deadline = ctx.now + RETRY_INTERVAL;
+    u.retries = 0;
+    if (u.items.len() as u16) < u.count {
+        let msg = request(u, expected + 1);
+        ctx.reply(s, msg);
+        return;
+    }
+    let Some(u) = link.mission.uploads.remove(&k) else {
+        return;
+    };
+    finish_upload(link, ctx, s, u);
+}
+
+/// True for the home row 0 of a WPL file as `wp load` sends it.
+fn is_wpl_home_row(it: &MissionItem, home: &Geodetic) -> bool {
+    if !(it.seq == 0
+        && it.command == mis::cmd::NAV_WAYPOINT
+        && matches!(it.frame, mis::frame::GLOBAL | mis::frame::GLOBAL_INT)
+        && it.current == 1)
+    {
+        return false;
+    }
+    let (lat, lon) = (it.x_f64(), it.y_f64());
+    let at_home = (lat - home.lat_deg).abs() < 1e-3 && (lon - home.lon_deg).abs() < 1e-3;
+    let unset = !lat.is_finite() || (lat == 0.0 && lon == 0.0);
+    (at_home || unset) && (it.z as f64) <= home.alt_m + 1.0
+}
+
+/// Validates a mission for this daemon (home = the link's origin).
+pub fn validate_for(items: &[MissionItem], home: Geodetic) -> Result<mis::Mission, MissionError> {
+    let home_row = items.first().is_some_and(|i| is_wpl_home_row(i, &home));
+    let mut checked: Vec<MissionItem> = items.to_vec();
+    if home_row {
+        // Validate it as what it is (a point at home on the ground) ...
+        checked[0].frame = mis::frame::GLOBAL_RELATIVE_ALT;
+        checked[0].x = MissionItem::encode_coord(mis::frame::GLOBAL, home.lat_deg);
+        checked[0].y = MissionItem::encode_coord(mis::frame::GLOBAL, home.lon_deg);
+        checked[0].z = 0.0;
+    }
+    let mut m = mis::validate(&checked, home)?;
+    if home_row {
+        // ... but do not fly it: a zero speed change is a no-op item.
+        m.steps[0].action = Action::ChangeSpeed {
+            kind: 0,
+            speed_m_s: 0.0,
+        };
+    }
+    Ok(m)
+}
+
+fn finish_upload(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
+    let home = link.ltp.origin;
+    match validate_for(&u.items, home) {
+        Ok(m) => {
+            let n = m.len();
+            install(link, ctx, u.items, m);
+            tracing::info!("mission: {n} items uploaded by {}:{}", s.sysid, s.compid);
+            ctx.reply(
+                s,
+                ack(
+                    s,
+                    u.kind,
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    link.mission.mission_id,
+                ),
+            );
+            link.statustext(
+                ctx,
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!("Mission uploaded: {n} items"),
+            );
+        }
+        Err(e) => refuse(link, ctx, s, u.kind, &e),
+    }
+}
+
+fn refuse(link: &mut Link, ctx: &mut Ctx, s: &Sender, kind: MavMissionType, e: &MissionError) {
+    tracing::info!("mission refused: {e}");
     ctx.reply(
         s,
-        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: 0,
-            target_system: s.sysid,
-            target_component: s.compid,
-            mission_type: m.mission_type,
-            opaque_id: 0,
-        }),
+        ack(s, kind, result_of(e.result()), link.mission.mission_id),
+    );
+    link.statustext(
+        ctx,
+        MavSeverity::MAV_SEVERITY_WARNING,
+        &format!("Mission refused: {e}"),
     );
 }
 
-pub fn handle_mission_count(_link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_COUNT_DATA) {
-    let result = if m.count == 0 {
-        MavMissionResult::MAV_MISSION_ACCEPTED
-    } else {
-        MavMissionResult::MAV_MISSION_UNSUPPORTED
-    };
-    ctx.reply(s, ack(s, m.mission_type, result));
+/// Replaces the stored mission and the commander's executor.
+pub fn install(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>, m: mis::Mission) {
+    link.mission.items = items;
+    link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
+    let src = MissionSource::new(m, &ctx.vehicle.sim.params);
+    ctx.vehicle
+        .commander
+        .set_mission_source(Some(Box::new(src)));
+    send_current(link, ctx);
+}
+
+fn clear(link: &mut Link, ctx: &mut Ctx) {
+    link.mission.items.clear();
+    link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
+    ctx.vehicle.commander.set_mission_source(None);
+    send_current(link, ctx);
 }
 
 pub fn handle_mission_clear_all(
-    _link: &mut Link,
+    link: &mut Link,
     ctx: &mut Ctx,
     s: &Sender,
     m: &MISSION_CLEAR_ALL_DATA,
 ) {
+    if m.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+        || m.mission_type == MavMissionType::MAV_MISSION_TYPE_ALL
+    {
+        clear(link, ctx);
+    }
     ctx.reply(
         s,
-        ack(s, m.mission_type, MavMissionResult::MAV_MISSION_ACCEPTED),
+        ack(
+            s,
+            m.mission_type,
+            MavMissionResult::MAV_MISSION_ACCEPTED,
+            link.mission.mission_id,
+        ),
     );
+}
+
+pub fn handle_mission_set_current(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    m: &MISSION_SET_CURRENT_DATA,
+) {
+    let ok = source(ctx.vehicle).is_some_and(|src| src.exec.set_current(m.seq));
+    if !ok {
+        link.statustext(
+            ctx,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            &format!("Set current denied: no mission item {}", m.seq),
+        );
+    }
+    // MAVSDK waits for a MISSION_CURRENT either way.
+    let msg = mission_current(ctx.vehicle);
+    if let MavMessage::MISSION_CURRENT(d) = &msg {
+        link.mission.last_current = Some((d.seq, d.total, d.mission_state as u8));
+    }
+    ctx.reply(s, msg);
+}
+
+fn send_current(link: &mut Link, ctx: &mut Ctx) {
+    let msg = mission_current(ctx.vehicle);
+    if let MavMessage::MISSION_CURRENT(d) = &msg {
+        link.mission.last_current = Some((d.seq, d.total, d.mission_state as u8));
+    }
+    ctx.send(Dest::All, msg);
+}
+
+/// Wall-clock work: upload re-requests and time-outs, executor events
+/// (MISSION_ITEM_REACHED, STATUSTEXT), MISSION_CURRENT on change.
+pub fn tick(link: &mut Link, ctx: &mut Ctx) {
+    let now = ctx.now;
+    let mut cancelled = Vec::new();
+    for (k, u) in link.mission.uploads.iter_mut() {
+        if now < u.deadline {
+            continue;
+        }
+        if u.retries >= MAX_RETRIES {
+            cancelled.push(*k);
+            continue;
+        }
+        u.retries += 1;
+        u.deadline = now + RETRY_INTERVAL;
+        let msg = request(u, u.items.len() as u16);
+        ctx.send(Dest::Peer(u.sender.peer), msg);
+    }
+    for k in cancelled {
+        if let Some(u) = link.mission.uploads.remove(&k) {
+            let id = link.mission.mission_id;
+            ctx.send(
+                Dest::Peer(u.sender.peer),
+                ack(
+                    &u.sender,
+                    u.kind,
+                    MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                    id,
+                ),
+            );
+            link.statustext(
+                ctx,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "Mission upload timed out at item {} of {}: previous mission kept",
+                    u.items.len(),
+                    u.count
+                ),
+            );
+        }
+    }
+    let events = source(ctx.vehicle)
+        .map(|s| s.take_events())
+        .unwrap_or_default();
+    for e in events {
+        match e {
+            MissionEvent::ItemReached { seq } => ctx.send(
+                Dest::All,
+                MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq }),
+            ),
+            MissionEvent::StatusText { severity, text } => {
+                let sev = MavSeverity::from_u8(severity).unwrap_or(MavSeverity::MAV_SEVERITY_INFO);
+                link.statustext(ctx, sev, &text);
+            }
+            MissionEvent::Complete => {
+                link.statustext(ctx, MavSeverity::MAV_SEVERITY_INFO, "Mission complete");
+            }
+            MissionEvent::CurrentChanged { .. } | MissionEvent::DisarmRequested => {}
+        }
+    }
+    link.mission.in_mission_mode = ctx.vehicle.commander.mode() == FlightMode::Mission;
+    let msg = mission_current(ctx.vehicle);
+    if let MavMessage::MISSION_CURRENT(d) = &msg {
+        let now_c = (d.seq, d.total, d.mission_state as u8);
+        if link.mission.last_current != Some(now_c) {
+            link.mission.last_current = Some(now_c);
+            ctx.send(Dest::All, msg);
+        }
+    }
 }

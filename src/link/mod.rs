@@ -6,7 +6,8 @@
 //! daemon owns the sockets and sends them. Files per protocol, as PX4's
 //! mavlink module: [`receiver`] (one `handle_<message>` per message),
 //! [`command`], [`params`], [`streams`], [`identity`] (heartbeat, modes,
-//! version), [`mission`] (placeholder until the mission server lands),
+//! version), [`mission`] (mission protocol server and execution events),
+//! [`offboard`] (SET_POSITION_TARGET_* streams), DO_ORBIT in [`command`],
 //! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
 //! table), [`frames`] (ENU/FLU ↔ NED/FRD, local tangent plane).
 //!
@@ -24,6 +25,7 @@ pub mod command;
 pub mod frames;
 pub mod identity;
 pub mod mission;
+pub mod offboard;
 pub mod params;
 pub mod peers;
 pub mod receiver;
@@ -231,6 +233,9 @@ pub struct Link {
     pub ltp: Ltp,
     pub streams: streams::Streams,
     pub mission: mission::MissionServer,
+    pub offboard: offboard::OffboardLink,
+    /// The orbit being flown (ORBIT_EXECUTION_STATUS), set by DO_ORBIT.
+    pub orbit: Option<command::OrbitStatus>,
     pub stats: LinkStats,
     next_heartbeat: Instant,
     last_gcs_heartbeat: Option<Instant>,
@@ -249,6 +254,8 @@ impl Link {
             ltp: Ltp::new(home),
             streams: streams::Streams::new(now),
             mission: mission::MissionServer::default(),
+            offboard: offboard::OffboardLink::default(),
+            orbit: None,
             stats: LinkStats::default(),
             next_heartbeat: now,
             last_gcs_heartbeat: None,
@@ -338,13 +345,25 @@ impl Link {
             }
             self.last_mode = Some(mode);
         }
+        mission::tick(self, ctx);
+        offboard::tick(self, ctx);
+        if ctx.vehicle.commander.mode() != crate::flight::FlightMode::Orbit {
+            self.orbit = None;
+        }
         let now = ctx.now;
         for id in self.streams.due(now) {
             if let Some(m) = streams::build(self, ctx.vehicle, id) {
                 ctx.send(Dest::All, m);
             }
         }
-        self.streams.next_due().min(self.next_heartbeat)
+        let mut next = self.streams.next_due().min(self.next_heartbeat);
+        if let Some(t) = self.mission.next_due() {
+            next = next.min(t);
+        }
+        if let Some(t) = self.offboard.next_due() {
+            next = next.min(t);
+        }
+        next
     }
 
     /// Sends a STATUSTEXT to everyone, chunked when longer than 50 bytes.

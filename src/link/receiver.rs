@@ -8,7 +8,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::Message;
 
-use super::{command, identity, mission, params, Ctx, Link, Sender};
+use super::{command, identity, mission, offboard, params, Ctx, Link, Sender};
 use crate::flight::{Command, Denied};
 
 /// True when `m` is meant for us.
@@ -42,6 +42,17 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
         }
         MavMessage::MISSION_COUNT(d) => mission::handle_mission_count(link, ctx, s, d),
         MavMessage::MISSION_CLEAR_ALL(d) => mission::handle_mission_clear_all(link, ctx, s, d),
+        MavMessage::MISSION_ITEM_INT(d) => mission::handle_mission_item_int(link, ctx, s, d),
+        MavMessage::MISSION_ITEM(d) => mission::handle_mission_item(link, ctx, s, d),
+        MavMessage::MISSION_REQUEST_INT(d) => mission::handle_mission_request_int(link, ctx, s, d),
+        MavMessage::MISSION_REQUEST(d) => mission::handle_mission_request(link, ctx, s, d),
+        MavMessage::MISSION_SET_CURRENT(d) => mission::handle_mission_set_current(link, ctx, s, d),
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+            offboard::handle_set_position_target_local_ned(link, ctx, s, d)
+        }
+        MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
+            offboard::handle_set_position_target_global_int(link, ctx, s, d)
+        }
         MavMessage::PING(d) => handle_ping(link, ctx, s, d),
         MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
         MavMessage::FILE_TRANSFER_PROTOCOL(d) => handle_file_transfer_protocol(link, ctx, s, d),

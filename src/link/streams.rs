@@ -10,7 +10,8 @@
 //! BATTERY_STATUS 0.5, ACTUATOR_OUTPUT_STATUS 10 (rotor speeds in rad/s),
 //! SERVO_OUTPUT_RAW off, POSITION_TARGET_LOCAL_NED 10, MISSION_CURRENT 1,
 //! CURRENT_MODE 0.5, DEBUG_VECT "DIST_EST" 10 (the SMDO disturbance
-//! estimate). SET_MESSAGE_INTERVAL changes any of them (0 µs = default,
+//! estimate), ORBIT_EXECUTION_STATUS 2 (while in Orbit; QGC takes a 3 s
+//! silence as the end of the orbit). SET_MESSAGE_INTERVAL changes any of them (0 µs = default,
 //! −1 = off); REQUEST_MESSAGE sends any of them once.
 
 use std::time::{Duration, Instant};
@@ -41,6 +42,7 @@ pub const DEFAULT_RATES: &[(u32, f64)] = &[
     (42, 1.0),   // MISSION_CURRENT
     (436, 0.5),  // CURRENT_MODE
     (250, 10.0), // DEBUG_VECT DIST_EST
+    (360, 2.0),  // ORBIT_EXECUTION_STATUS (only while orbiting)
 ];
 
 /// Name of the DEBUG_VECT carrying the SMDO disturbance estimate (NED, m/s²).
@@ -422,6 +424,20 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
             })
         }
         42 => link.mission.mission_current(),
+        360 => {
+            let o = link.orbit?;
+            if v.commander.mode() != crate::flight::FlightMode::Orbit {
+                return None;
+            }
+            MavMessage::ORBIT_EXECUTION_STATUS(ORBIT_EXECUTION_STATUS_DATA {
+                time_usec: v.sim.time_us(),
+                radius: o.radius,
+                frame: MavFrame::MAV_FRAME_GLOBAL,
+                x: o.lat_e7,
+                y: o.lon_e7,
+                z: o.alt_amsl,
+            })
+        }
         436 => identity::current_mode(v),
         250 => {
             let d = enu_to_ned(&v.sim.out.dist_est);

@@ -271,6 +271,26 @@ impl Executor {
         }
     }
 
+    /// Takes over again after something else flew the vehicle (Hold while
+    /// the mission was paused): the generator restarts at rest at `state`
+    /// and the current item begins again from there; a complete mission
+    /// starts over from its first item.
+    pub fn restart_from(&mut self, state: &QuadState) {
+        if self.traj.is_none() {
+            return;
+        }
+        self.traj = Some(Trajectory::new(state.pos_enu, state.euler.z));
+        self.paused = false;
+        self.landed = false;
+        if self.phase == Phase::Done {
+            if let Some(first) = self.mission.steps.first().map(|s| s.seq) {
+                self.set_current(first);
+            }
+        } else if self.phase != Phase::WaitContinue {
+            self.phase = Phase::Begin;
+        }
+    }
+
     /// MISSION_SET_CURRENT: brake, then fly item `seq` (also restarts a
     /// complete mission). Returns false if there is no such item.
     pub fn set_current(&mut self, seq: u16) -> bool {

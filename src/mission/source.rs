@@ -1,0 +1,124 @@
+//! The mission executor and DO_ORBIT as setpoint sources of the commander
+//! ([`crate::flight::SetpointSource`]): the commander polls them every
+//! physics step in Mission / Orbit mode; the MAVLink side reaches them again
+//! by downcasting (progress, set-current, events). Pure: sim time and the
+//! state estimate come in, references and events go out.
+
+use std::any::Any;
+
+use super::circle::Circle;
+use super::executor::{Executor, MissionEvent, MissionState};
+use super::trajectory::{Cmd, Limits, OrbitSpec, Trajectory};
+use super::Mission;
+use crate::flight::{SetpointSource, SourceTarget};
+use crate::msg::{QuadState, Reference};
+use crate::params::Params;
+
+/// A gap between two polls longer than this many steps means the commander
+/// flew something else in between (Hold while paused).
+const GAP_STEPS: f64 = 1.5;
+
+/// The executor plugged into Mission mode.
+pub struct MissionSource {
+    pub exec: Executor,
+    events: Vec<MissionEvent>,
+    last_t: Option<f64>,
+}
+
+impl MissionSource {
+    pub fn new(mission: Mission, params: &Params) -> Self {
+        Self {
+            exec: Executor::new(mission, params),
+            events: Vec::new(),
+            last_t: None,
+        }
+    }
+
+    /// Events since the last call (MISSION_CURRENT, ITEM_REACHED, STATUSTEXT).
+    pub fn take_events(&mut self) -> Vec<MissionEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// MISSION_CURRENT (seq, total, state); `flying` = the commander is in
+    /// Mission mode (an active mission outside it is paused).
+    pub fn progress(&self, flying: bool) -> (u16, u16, MissionState) {
+        let st = match self.exec.state() {
+            MissionState::Active if !flying => MissionState::Paused,
+            s => s,
+        };
+        (self.exec.current_seq(), self.exec.total(), st)
+    }
+}
+
+impl SetpointSource for MissionSource {
+    fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
+        if let Some(last) = self.last_t {
+            if t - last > GAP_STEPS * dt {
+                // Resumed after Hold: the vehicle is no longer where the
+                // executor left its reference.
+                self.exec.restart_from(state);
+            }
+        }
+        self.last_t = Some(t);
+        let out = self.exec.step(t, dt, state);
+        let landed = out.events.contains(&MissionEvent::DisarmRequested);
+        self.events.extend(out.events);
+        if landed {
+            // Next poll (a restart) must not treat the ground time as a gap
+            // to bridge from the old reference.
+            self.last_t = None;
+            return SourceTarget::Landed;
+        }
+        SourceTarget::Reference(out.reference)
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn Any {
+        self
+    }
+}
+
+/// DO_ORBIT: a trajectory that flies to the circle and around it; Hold once
+/// a finite orbit is done.
+pub struct OrbitSource {
+    traj: Trajectory,
+    pub spec: OrbitSpec,
+    limits: Limits,
+}
+
+impl OrbitSource {
+    /// An orbit starting from the reference `from` (at rest).
+    pub fn new(from: &Reference, spec: OrbitSpec, params: &Params) -> Self {
+        let limits = Limits::from_params(params);
+        let mut traj = Trajectory::new(from.pos_enu, from.yaw);
+        traj.push(Cmd::Orbit { spec, limits });
+        Self { traj, spec, limits }
+    }
+
+    /// A new orbit replaces this one: brake smoothly, then fly it.
+    pub fn replace(&mut self, spec: OrbitSpec) {
+        self.spec = spec;
+        self.traj.replace([Cmd::Orbit {
+            spec,
+            limits: self.limits,
+        }]);
+    }
+
+    /// The circle being flown and the time on it.
+    pub fn circle(&self) -> Option<(f64, Circle)> {
+        self.traj.circle_time()
+    }
+}
+
+impl SetpointSource for OrbitSource {
+    fn target(&mut self, _t: f64, dt: f64, _state: &QuadState) -> SourceTarget {
+        let r = self.traj.step(dt);
+        if !self.traj.is_busy() {
+            return SourceTarget::Hold;
+        }
+        SourceTarget::Reference(r)
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn Any {
+        self
+    }
+}
