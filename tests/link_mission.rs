@@ -1,0 +1,690 @@
+//! Issue 5 over loopback UDP: the mission protocol (round trip of every
+//! shipped mission, interrupted and refused uploads, float items), a
+//! mission flown to completion, DO_ORBIT on the paper's circle and an
+//! offboard stream (enter, track, time out to Hold). Circle tracking is
+//! measured on the vehicle's true state.
+
+// The float MISSION_ITEM / MISSION_REQUEST are exercised on purpose.
+#![allow(deprecated)]
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::*;
+use mavlink::dialects::common::*;
+use nalgebra::Vector3;
+use num_traits::FromPrimitive;
+use quadsitl::flight::FlightMode;
+use quadsitl::mission::{MissionFile, MissionItem};
+
+fn wire(it: &MissionItem) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        param1: it.param1,
+        param2: it.param2,
+        param3: it.param3,
+        param4: it.param4,
+        x: it.x,
+        y: it.y,
+        z: it.z,
+        seq: it.seq,
+        command: MavCmd::from_u16(it.command).expect("known command"),
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::from_u8(it.frame).expect("known frame"),
+        current: it.current,
+        autocontinue: it.autocontinue,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }
+}
+
+fn count(n: u16) -> MavMessage {
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: n,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    })
+}
+
+enum Got {
+    Request(u16, bool),
+    Ack(MavMissionResult),
+}
+
+fn next(c: &mut Client, timeout: Duration) -> Option<Got> {
+    c.wait(timeout, |m| match m {
+        MavMessage::MISSION_REQUEST_INT(r) => Some(Got::Request(r.seq, false)),
+        MavMessage::MISSION_REQUEST(r) => Some(Got::Request(r.seq, true)),
+        MavMessage::MISSION_ACK(a) => Some(Got::Ack(a.mavtype)),
+        _ => None,
+    })
+}
+
+/// Uploads `items` as MAVSDK does (INT items, answering each request);
+/// `float` answers with the float MISSION_ITEM instead. Returns the ACK
+/// result and how many plain MISSION_REQUESTs were seen.
+fn upload_with(c: &mut Client, items: &[MissionItem], float: bool) -> (MavMissionResult, usize) {
+    c.send(&count(items.len() as u16));
+    let mut plain = 0;
+    loop {
+        match next(c, Duration::from_secs(3)).expect("mission upload: no answer") {
+            Got::Request(seq, is_plain) => {
+                plain += is_plain as usize;
+                let it = &items[seq as usize];
+                if float {
+                    let w = wire(it);
+                    c.send(&MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+                        param1: w.param1,
+                        param2: w.param2,
+                        param3: w.param3,
+                        param4: w.param4,
+                        x: it.x_f64() as f32,
+                        y: it.y_f64() as f32,
+                        z: w.z,
+                        seq: w.seq,
+                        command: w.command,
+                        target_system: 1,
+                        target_component: 1,
+                        frame: w.frame,
+                        current: w.current,
+                        autocontinue: w.autocontinue,
+                        mission_type: w.mission_type,
+                    }));
+                } else {
+                    c.send(&MavMessage::MISSION_ITEM_INT(wire(it)));
+                }
+            }
+            Got::Ack(r) => return (r, plain),
+        }
+    }
+}
+
+fn upload(c: &mut Client, items: &[MissionItem]) -> MavMissionResult {
+    upload_with(c, items, false).0
+}
+
+fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
+    c.send(&MavMessage::MISSION_REQUEST_LIST(
+        MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        },
+    ));
+    let n = c
+        .wait(Duration::from_secs(2), |m| match m {
+            MavMessage::MISSION_COUNT(k) => Some(k.count),
+            _ => None,
+        })
+        .expect("MISSION_COUNT");
+    let mut out = Vec::new();
+    for seq in 0..n {
+        c.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }));
+        let it = c
+            .wait(Duration::from_secs(2), |m| match m {
+                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq => Some(i.clone()),
+                _ => None,
+            })
+            .expect("MISSION_ITEM_INT");
+        out.push(it);
+    }
+    c.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: 1,
+        target_component: 1,
+        mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    }));
+    out
+}
+
+fn same(a: &MISSION_ITEM_INT_DATA, b: &MissionItem) -> bool {
+    let f = |x: f32, y: f32| x == y || (x.is_nan() && y.is_nan());
+    a.seq == b.seq
+        && a.command as u16 == b.command
+        && a.frame as u8 == b.frame
+        && a.x == b.x
+        && a.y == b.y
+        && f(a.z, b.z)
+        && f(a.param1, b.param1)
+        && f(a.param2, b.param2)
+        && f(a.param3, b.param3)
+        && f(a.param4, b.param4)
+}
+
+fn shipped() -> Vec<(String, Vec<MissionItem>)> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("missions");
+    let mut out = Vec::new();
+    let mut paths: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .is_some_and(|e| e == "plan" || e == "waypoints")
+        })
+        .collect();
+    paths.sort();
+    for p in paths {
+        let f = MissionFile::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        out.push((p.display().to_string(), f.items));
+    }
+    assert!(out.len() >= 6, "shipped missions: {out:?}");
+    out
+}
+
+fn mission_current(c: &mut Client) -> MISSION_CURRENT_DATA {
+    c.wait(Duration::from_secs(3), |m| match m {
+        MavMessage::MISSION_CURRENT(d) => Some(d.clone()),
+        _ => None,
+    })
+    .expect("MISSION_CURRENT")
+}
+
+#[test]
+fn every_shipped_mission_round_trips() {
+    let (_h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    for (name, items) in shipped() {
+        assert_eq!(
+            upload(&mut c, &items),
+            MavMissionResult::MAV_MISSION_ACCEPTED,
+            "{name}: {:?}",
+            c.texts()
+        );
+        let back = download(&mut c);
+        assert_eq!(back.len(), items.len(), "{name}");
+        for (a, b) in back.iter().zip(&items) {
+            assert!(same(a, b), "{name}: {a:?} vs {b:?}");
+        }
+        let mc = mission_current(&mut c);
+        assert_eq!(mc.total as usize, items.len(), "{name}");
+        assert_eq!(mc.mission_state, MissionState::MISSION_STATE_NOT_STARTED);
+    }
+    // Old pymavlink scripts: float MISSION_ITEM answers make the server ask
+    // with MISSION_REQUEST; the stored items are identical.
+    let (_, items) = &shipped()[0];
+    let (r, plain) = upload_with(&mut c, items, true);
+    assert_eq!(r, MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(
+        plain,
+        items.len() - 1,
+        "requests after the first float item"
+    );
+    // Equal up to what an f32 latitude carries (about 4e-6 degrees).
+    let back = download(&mut c);
+    for (a, b) in back.iter().zip(items) {
+        let mut a = a.clone();
+        assert!(
+            (a.x - b.x).abs() <= 50 && (a.y - b.y).abs() <= 50,
+            "{a:?} vs {b:?}"
+        );
+        (a.x, a.y) = (b.x, b.y);
+        assert!(same(&a, b), "{a:?} vs {b:?}");
+    }
+    // Fence and rally are empty; clear-all empties the mission.
+    for t in [
+        MavMissionType::MAV_MISSION_TYPE_FENCE,
+        MavMissionType::MAV_MISSION_TYPE_RALLY,
+    ] {
+        c.send(&MavMessage::MISSION_REQUEST_LIST(
+            MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+                mission_type: t,
+            },
+        ));
+        let n = c.wait(Duration::from_secs(2), |m| match m {
+            MavMessage::MISSION_COUNT(k) if k.mission_type == t => Some(k.count),
+            _ => None,
+        });
+        assert_eq!(n, Some(0));
+    }
+    c.send(&MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }));
+    let a = c.wait(Duration::from_secs(2), |m| match m {
+        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+        _ => None,
+    });
+    assert_eq!(a, Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+    assert!(download(&mut c).is_empty());
+}
+
+#[test]
+fn an_interrupted_upload_keeps_the_old_mission() {
+    let (_h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let all = shipped();
+    let (_, old) = all.iter().find(|(n, _)| n.ends_with("hover.plan")).unwrap();
+    let (_, new) = all
+        .iter()
+        .find(|(n, _)| n.ends_with("survey.plan"))
+        .unwrap();
+    assert_eq!(upload(&mut c, old), MavMissionResult::MAV_MISSION_ACCEPTED);
+    // Start the survey, answer half the requests, then go silent.
+    c.send(&count(new.len() as u16));
+    let half = new.len() / 2;
+    let mut sent = 0;
+    while sent < half {
+        if let Some(Got::Request(seq, _)) = next(&mut c, Duration::from_secs(2)) {
+            c.send(&MavMessage::MISSION_ITEM_INT(wire(&new[seq as usize])));
+            sent += 1;
+        }
+    }
+    // A duplicate of an item already received changes nothing.
+    c.send(&MavMessage::MISSION_ITEM_INT(wire(&new[0])));
+    let t0 = Instant::now();
+    let mut rerequests = 0;
+    let result = loop {
+        match next(&mut c, Duration::from_secs(6)).expect("re-requests then a cancel") {
+            Got::Request(seq, _) => {
+                assert_eq!(seq as usize, half, "re-requests the awaited item");
+                rerequests += 1;
+            }
+            Got::Ack(r) => break r,
+        }
+    };
+    assert_eq!(result, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED);
+    assert!(rerequests >= 4, "{rerequests}");
+    assert!(t0.elapsed() < Duration::from_secs(5));
+    let back = download(&mut c);
+    assert_eq!(back.len(), old.len());
+    for (a, b) in back.iter().zip(old) {
+        assert!(same(a, b));
+    }
+    assert!(
+        c.texts()
+            .iter()
+            .any(|t| t.contains("previous mission kept")),
+        "{:?}",
+        c.texts()
+    );
+}
+
+#[test]
+fn invalid_items_are_refused_with_the_matching_result() {
+    let (_h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let all = shipped();
+    let (_, good) = all.iter().find(|(n, _)| n.ends_with("hover.plan")).unwrap();
+    assert_eq!(upload(&mut c, good), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let base = good.clone();
+    let last = base.len() - 1;
+    let mut cases: Vec<(Vec<MissionItem>, MavMissionResult, &str)> = Vec::new();
+    // A terrain frame the executor cannot fly.
+    let mut m = base.clone();
+    m[0].frame = 10;
+    cases.push((m, MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME, "item 0"));
+    // A waypoint with a NaN altitude.
+    let mut m = base.clone();
+    let wp = m
+        .iter()
+        .position(|i| i.command == 16)
+        .expect("hover.plan has a waypoint");
+    m[wp].z = f32::NAN;
+    cases.push((
+        m,
+        MavMissionResult::MAV_MISSION_INVALID_PARAM7,
+        "z/altitude",
+    ));
+    // An altitude below the ground (AMSL under home).
+    let mut m = base.clone();
+    m[wp].frame = 0;
+    m[wp].z = 300.0;
+    cases.push((m, MavMissionResult::MAV_MISSION_INVALID_PARAM7, "below"));
+    // A latitude out of range.
+    let mut m = base.clone();
+    m[wp].x = 950_000_000;
+    cases.push((
+        m,
+        MavMissionResult::MAV_MISSION_INVALID_PARAM5_X,
+        "latitude",
+    ));
+    for (items, want, text) in cases {
+        let n_before = c.texts().len();
+        assert_eq!(upload(&mut c, &items), want, "{items:?}");
+        c.pump(Duration::from_millis(100));
+        let texts = c.texts();
+        assert!(
+            texts[n_before..]
+                .iter()
+                .any(|t| t.starts_with("Mission refused: item") && t.contains(text)),
+            "{text}: {texts:?}"
+        );
+        let back = download(&mut c);
+        assert_eq!(back.len(), good.len());
+    }
+    let _ = last;
+    // Fence uploads are refused clearly; empty ones accepted.
+    c.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 3,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+        opaque_id: 0,
+    }));
+    let a = c.wait(Duration::from_secs(2), |m| match m {
+        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+        _ => None,
+    });
+    assert_eq!(a, Some(MavMissionResult::MAV_MISSION_UNSUPPORTED));
+}
+
+fn set_mode(c: &mut Client, main: u8, sub: u8) -> MavResult {
+    c.command_long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, main as f32, sub as f32, 0.0, 0.0, 0.0, 0.0],
+    )
+    .result
+}
+
+fn arm(c: &mut Client) -> MavResult {
+    c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+    .result
+}
+
+/// Radial error statistics of the true track around `centre` (radius `r`),
+/// from the first time the vehicle is within 1 cm of the circle on.
+fn radial(samples: &[Vector3<f64>], centre: Vector3<f64>, r: f64) -> (f64, f64, f64, usize) {
+    let d = |p: &Vector3<f64>| (p - centre).xy().norm() - r;
+    let start = samples
+        .iter()
+        .position(|p| d(p).abs() < 0.01)
+        .unwrap_or(samples.len());
+    let on = &samples[start..];
+    let max = on.iter().map(|p| d(p).abs()).fold(0.0, f64::max);
+    let rms = (on.iter().map(|p| d(p).powi(2)).sum::<f64>() / on.len().max(1) as f64).sqrt();
+    let dz = on
+        .iter()
+        .map(|p| (p.z - centre.z).abs())
+        .fold(0.0, f64::max);
+    (max, rms, dz, on.len())
+}
+
+#[test]
+fn the_circle_mission_flies_to_completion_over_mavlink() {
+    let (h, addr) = start(10.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let all = shipped();
+    let (_, items) = all
+        .iter()
+        .find(|(n, _)| n.ends_with("circle.plan"))
+        .unwrap();
+    assert_eq!(
+        upload(&mut c, items),
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+    // MAVSDK's start_mission(): DO_SET_MODE AUTO.MISSION; then arm: the
+    // mission's NAV_TAKEOFF lifts off.
+    assert_eq!(set_mode(&mut c, 4, 4), MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
+    let loiter = items.iter().position(|i| i.command == 18).unwrap() as u16;
+    let mut track = Vec::new();
+    let mut seq_now = 0;
+    let mut reached = Vec::new();
+    let mut states = Vec::new();
+    let end = Instant::now() + Duration::from_secs(40);
+    let done = loop {
+        assert!(
+            Instant::now() < end,
+            "mission never completed: {:?}",
+            c.texts()
+        );
+        for m in c.pump(Duration::from_millis(10)) {
+            match m {
+                MavMessage::MISSION_CURRENT(d) => {
+                    seq_now = d.seq;
+                    if states.last() != Some(&d.mission_state) {
+                        states.push(d.mission_state);
+                    }
+                }
+                MavMessage::MISSION_ITEM_REACHED(r) => reached.push(r.seq),
+                _ => {}
+            }
+        }
+        let s = h.status();
+        if seq_now == loiter {
+            track.push(s.truth.pos_enu);
+        }
+        if states.last() == Some(&MissionState::MISSION_STATE_COMPLETE) && !s.armed {
+            break s;
+        }
+    };
+    assert_eq!(done.faults, 0);
+    assert!(done.truth.pos_enu.xy().norm() < 0.3, "RTL lands at home");
+    assert!(
+        states.contains(&MissionState::MISSION_STATE_ACTIVE),
+        "{states:?}"
+    );
+    assert!(reached.contains(&loiter), "{reached:?}");
+    let (max, rms, dz, n) = radial(&track, Vector3::new(0.0, 0.0, 5.0), 4.0);
+    println!(
+        "circle mission (true state, {n} samples on the circle): radial max {:.1} mm, rms {:.1} mm, altitude max {:.1} mm",
+        max * 1e3,
+        rms * 1e3,
+        dz * 1e3
+    );
+    assert!(n > 50, "{n}");
+    assert!(max < 0.10, "radial error {max}");
+}
+
+#[test]
+fn do_orbit_flies_the_papers_circle_with_status() {
+    let (h, addr) = start(10.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
+    // QGC's takeoff: p7 AMSL (home 400 m).
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [NAN, NAN, NAN, NAN, NAN, NAN, 405.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| {
+        s.mode == Some(FlightMode::Hold) && s.in_air
+    }));
+    // Not on the ground, not a zero radius.
+    let orbit = |c: &mut Client, r: f32| {
+        c.send(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: r,
+            param2: 0.4,
+            param3: 0.0,
+            param4: NAN,
+            x: 465_191_000,
+            y: 65_668_000,
+            z: 405.0,
+            command: MavCmd::MAV_CMD_DO_ORBIT,
+            target_system: 1,
+            target_component: 1,
+            // MAVSDK's frame (z is AMSL nonetheless).
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            current: 0,
+            autocontinue: 0,
+        }));
+        c.wait(Duration::from_secs(2), |m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_DO_ORBIT => Some(a.result),
+            _ => None,
+        })
+        .expect("orbit ACK")
+    };
+    assert_eq!(orbit(&mut c, 0.0), MavResult::MAV_RESULT_DENIED);
+    assert_eq!(orbit(&mut c, -4.0), MavResult::MAV_RESULT_ACCEPTED);
+    let st = c
+        .wait(Duration::from_secs(2), |m| match m {
+            MavMessage::ORBIT_EXECUTION_STATUS(o) => Some(o.clone()),
+            _ => None,
+        })
+        .expect("ORBIT_EXECUTION_STATUS while orbiting");
+    assert_eq!(st.radius, -4.0);
+    assert_eq!((st.x, st.y), (465_191_000, 65_668_000));
+    assert!((st.z - 405.0).abs() < 0.01);
+    let hb = c.heartbeat_of_vehicle();
+    assert_eq!(hb.custom_mode, 3 << 16 | 1 << 24, "POSCTL.ORBIT");
+    // One and a half laps (about 95 s of sim time).
+    let mut track = Vec::new();
+    let mut statuses = 0;
+    let end = Instant::now() + Duration::from_secs(12);
+    while Instant::now() < end {
+        for m in c.pump(Duration::from_millis(10)) {
+            statuses += matches!(m, MavMessage::ORBIT_EXECUTION_STATUS(_)) as usize;
+        }
+        track.push(h.status().truth.pos_enu);
+    }
+    assert!(statuses >= 15, "{statuses}");
+    let (max, rms, dz, n) = radial(&track, Vector3::new(0.0, 0.0, 5.0), 4.0);
+    println!(
+        "DO_ORBIT (true state, {n} samples on the circle): radial max {:.1} mm, rms {:.1} mm, altitude max {:.1} mm",
+        max * 1e3,
+        rms * 1e3,
+        dz * 1e3
+    );
+    assert!(n > 200, "{n}");
+    assert!(max < 0.10, "radial error {max}");
+    // Counter-clockwise seen from above: the angle grows.
+    let ang = |p: &Vector3<f64>| p.y.atan2(p.x);
+    let k = track.len() - 1;
+    let da = quadsitl::math::wrap_pi(ang(&track[k]) - ang(&track[k - 20]));
+    assert!(da > 0.0, "counter-clockwise: {da}");
+    // Hold ends the orbit; the status stops.
+    assert_eq!(set_mode(&mut c, 4, 3), MavResult::MAV_RESULT_ACCEPTED);
+    c.pump(Duration::from_millis(600));
+    let more = c.pump(Duration::from_millis(1500));
+    assert!(!more
+        .iter()
+        .any(|m| matches!(m, MavMessage::ORBIT_EXECUTION_STATUS(_))));
+    assert_eq!(h.status().mode, Some(FlightMode::Hold));
+}
+
+fn local_sp(mask: u16, p: Vector3<f64>, v: Vector3<f64>, a: Vector3<f64>) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: 0,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+        afx: a.x as f32,
+        afy: a.y as f32,
+        afz: a.z as f32,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(mask),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+#[test]
+fn offboard_stream_enters_tracks_and_times_out_to_hold() {
+    let (h, addr) = start(2.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [NAN, NAN, NAN, NAN, NAN, NAN, 403.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(10), |s| {
+        s.mode == Some(FlightMode::Hold) && s.in_air
+    }));
+    // No stream: OFFBOARD is refused with a reason.
+    assert_eq!(set_mode(&mut c, 6, 0), MavResult::MAV_RESULT_DENIED);
+    c.pump(Duration::from_millis(100));
+    assert!(
+        c.texts().iter().any(|t| t.contains("no setpoint stream")),
+        "{:?}",
+        c.texts()
+    );
+    // The paper's sinusoid along north, 1 m amplitude, 0.5 rad/s, at 3 m,
+    // streamed at 20 Hz (wall) with velocity and acceleration feed-forward
+    // (type_mask 0xC00: yaw and yaw rate ignored).
+    let (amp, w, alt) = (1.0, 0.5, 3.0);
+    let sine = |t: f64| {
+        (
+            Vector3::new(amp * (w * t).sin(), 0.0, -alt),
+            Vector3::new(amp * w * (w * t).cos(), 0.0, 0.0),
+            Vector3::new(-amp * w * w * (w * t).sin(), 0.0, 0.0),
+        )
+    };
+    let t_start = h.status().sim_time;
+    let mut errs = Vec::new();
+    let mut echoes = Vec::new();
+    let mut entered = false;
+    let end = Instant::now() + Duration::from_secs(14);
+    let mut next = Instant::now();
+    while Instant::now() < end {
+        if Instant::now() >= next {
+            next += Duration::from_millis(50);
+            let s = h.status();
+            let (p, v, a) = sine(s.sim_time - t_start);
+            c.send(&local_sp(0xC00, p, v, a));
+            if !entered {
+                assert_eq!(set_mode(&mut c, 6, 0), MavResult::MAV_RESULT_ACCEPTED);
+                entered = true;
+            }
+            // After 10 s of sim time the entry transient is over.
+            if s.sim_time - t_start > 10.0 {
+                let (p, _, _) = sine(s.sim_time - t_start);
+                let truth_ned =
+                    Vector3::new(s.truth.pos_enu.y, s.truth.pos_enu.x, -s.truth.pos_enu.z);
+                errs.push((truth_ned - p).norm());
+            }
+        }
+        for m in c.pump(Duration::from_millis(5)) {
+            if let MavMessage::POSITION_TARGET_LOCAL_NED(t) = m {
+                echoes.push(t);
+            }
+        }
+    }
+    assert_eq!(h.status().mode, Some(FlightMode::Offboard));
+    let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+    let max = errs.iter().cloned().fold(0.0, f64::max);
+    println!(
+        "offboard sinusoid (true state vs setpoint, {} samples): rms {:.1} mm, max {:.1} mm",
+        errs.len(),
+        rms * 1e3,
+        max * 1e3
+    );
+    assert!(errs.len() > 100);
+    assert!(rms < 0.05 && max < 0.10, "{rms} {max}");
+    // The echo is the tracked reference: on the sinusoid's line.
+    let last = echoes.last().expect("POSITION_TARGET_LOCAL_NED");
+    assert!(
+        (last.z + alt as f32).abs() < 0.05 && last.y.abs() < 0.05,
+        "{last:?}"
+    );
+    // Stop streaming: Hold within 0.5 s of wall time (plus a tick).
+    let t0 = Instant::now();
+    assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| {
+        s.mode == Some(FlightMode::Hold)
+    }));
+    let dt = t0.elapsed();
+    assert!(
+        dt >= Duration::from_millis(400) && dt < Duration::from_millis(900),
+        "{dt:?}"
+    );
+    c.pump(Duration::from_millis(300));
+    assert!(c
+        .texts()
+        .iter()
+        .any(|t| t.contains("Offboard setpoints lost")));
+}
