@@ -223,3 +223,38 @@ fn csv_header_and_rows_have_the_same_width() {
     assert_eq!(header, quadsitl::sim::flight::CSV_COLUMNS);
     assert!(lines.all(|l| l.split(',').count() == header));
 }
+
+#[test]
+fn bad_mission_files_stop_run_with_exit_2() {
+    // Unreadable / malformed file: named, with the field.
+    expect_bad_input(
+        &["run", "--mission", "/nonexistent/x.plan"],
+        &["--mission", "x.plan"],
+    );
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/missions/circle.waypoints"
+    ))
+    .unwrap();
+    // A valid file with an invalid item: a terrain frame (10) on row 1.
+    let bad: String = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 2 {
+                let mut f: Vec<&str> = l.split('\t').collect();
+                f[2] = "10";
+                f.join("\t")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let p = tmp("bad-frame.waypoints");
+    std::fs::write(&p, bad + "\n").unwrap();
+    expect_bad_input(
+        &["run", "--mission", p.to_str().unwrap()],
+        &["bad-frame.waypoints", "item 0", "frame 10"],
+    );
+}

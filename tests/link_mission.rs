@@ -688,3 +688,112 @@ fn offboard_stream_enters_tracks_and_times_out_to_hold() {
         .iter()
         .any(|t| t.contains("Offboard setpoints lost")));
 }
+
+#[test]
+fn a_preloaded_mission_downloads_as_loaded() {
+    let file = MissionFile::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/missions/survey.plan"
+    )))
+    .unwrap();
+    let mut cfg = quadsitl::daemon::Config::new(
+        quadsitl::params::Params::default(),
+        quadsitl::control::ControllerKind::ALL[0],
+    );
+    cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
+    cfg.mission = Some(file.items.clone());
+    let h = quadsitl::daemon::spawn(cfg).unwrap();
+    let mut c = Client::new(h.local_addrs[0]);
+    c.heartbeat_of_vehicle();
+    let back = download(&mut c);
+    assert_eq!(back.len(), file.items.len());
+    for (a, b) in back.iter().zip(&file.items) {
+        assert!(same(a, b));
+    }
+    let mc = mission_current(&mut c);
+    assert_eq!(mc.total as usize, file.items.len());
+}
+
+fn it(seq: u16, frame: u8, cmd: u16, p: [f32; 4], n_m: f64, e_m: f64, z: f32) -> MissionItem {
+    // Positions as metres from home (EPFL) through the same tangent plane.
+    let ltp = quadsitl::link::Ltp::new(quadsitl::daemon::DEFAULT_HOME);
+    let g = ltp.to_geo(&Vector3::new(e_m, n_m, 0.0));
+    let mut i = MissionItem::new(seq, frame, cmd);
+    (i.param1, i.param2, i.param3, i.param4) = (p[0], p[1], p[2], p[3]);
+    if frame != 2 {
+        i.x = MissionItem::encode_coord(frame, g.lat_deg);
+        i.y = MissionItem::encode_coord(frame, g.lon_deg);
+    }
+    i.z = z;
+    i.current = u8::from(seq == 0);
+    i
+}
+
+#[test]
+fn hold_pauses_the_mission_and_set_mode_resumes_it() {
+    let (h, addr) = start(5.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let items = vec![
+        it(0, 3, 22, [0.0, 0.0, 0.0, NAN], 0.0, 0.0, 3.0),
+        it(1, 3, 16, [0.0, 0.3, 0.0, NAN], 12.0, 0.0, 3.0),
+        // An unknown DO_* item is skipped with a STATUSTEXT.
+        it(2, 2, 183, [1.0, 1500.0, 0.0, 0.0], 0.0, 0.0, 0.0),
+        it(3, 3, 21, [0.0, 0.0, 0.0, NAN], 12.0, 0.0, 0.0),
+    ];
+    assert_eq!(
+        upload(&mut c, &items),
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+    // Arm in Hold, then MAV_CMD_MISSION_START: the mission's takeoff lifts off.
+    assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    // Halfway to the waypoint: Hold.
+    assert!(wait_status(&h, &mut c, Duration::from_secs(20), |s| {
+        s.truth.pos_enu.y > 5.0
+    }));
+    assert_eq!(set_mode(&mut c, 4, 3), MavResult::MAV_RESULT_ACCEPTED);
+    let paused = c.wait(Duration::from_secs(3), |m| match m {
+        MavMessage::MISSION_CURRENT(d) if d.mission_state == MissionState::MISSION_STATE_PAUSED => {
+            Some(d.seq)
+        }
+        _ => None,
+    });
+    assert_eq!(paused, Some(1));
+    c.pump(Duration::from_millis(1500));
+    let stopped = h.status().truth;
+    assert!(stopped.vel_enu.norm() < 0.05, "{:?}", stopped.vel_enu);
+    assert!(stopped.pos_enu.y < 11.0, "{:?}", stopped.pos_enu);
+    // QGC resumes with the legacy SET_MODE (AUTO.MISSION custom mode).
+    c.send(&MavMessage::SET_MODE(SET_MODE_DATA {
+        custom_mode: 4 << 16 | 4 << 24,
+        target_system: 1,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    }));
+    let end = Instant::now() + Duration::from_secs(30);
+    let mut complete = false;
+    while Instant::now() < end {
+        for m in c.pump(Duration::from_millis(50)) {
+            if let MavMessage::MISSION_CURRENT(d) = m {
+                complete |= d.mission_state == MissionState::MISSION_STATE_COMPLETE;
+            }
+        }
+        if complete && !h.status().armed {
+            break;
+        }
+    }
+    assert!(complete && !h.status().armed, "{:?}", c.texts());
+    let p = h.status().truth.pos_enu;
+    assert!(
+        (p - Vector3::new(0.0, 12.0, 0.0)).norm() < 0.3,
+        "landed at the last item: {p}"
+    );
+    assert!(
+        c.texts()
+            .iter()
+            .any(|t| t.contains("item 2") && t.contains("not supported")),
+        "{:?}",
+        c.texts()
+    );
+}

@@ -11,7 +11,8 @@
 //! - Download: MISSION_REQUEST_LIST → MISSION_COUNT; MISSION_REQUEST_INT →
 //!   MISSION_ITEM_INT, MISSION_REQUEST → MISSION_ITEM. The client drives a
 //!   download, so it needs no state here.
-//! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT.
+//! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT; a
+//!   MISSION_ACK from the client during an upload cancels it.
 //! - Fence and rally are not implemented: LIST answers COUNT 0 (QGC asks for
 //!   every type on connect), an empty upload is ACCEPTED, a non-empty one is
 //!   refused with MAV_MISSION_UNSUPPORTED and a STATUSTEXT.
@@ -528,6 +529,22 @@ fn clear(link: &mut Link, ctx: &mut Ctx) {
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
     ctx.vehicle.commander.set_mission_source(None);
     send_current(link, ctx);
+}
+
+/// A MISSION_ACK from the client: the end of a download (nothing to do), or
+/// an upload cancelled by the client (MAVSDK's cancel, or its NACK of a
+/// request it cannot answer): the upload is dropped, the old mission kept.
+pub fn handle_mission_ack(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_ACK_DATA) {
+    if link.mission.uploads.remove(&key(s)).is_some() {
+        link.statustext(
+            ctx,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            &format!(
+                "Mission upload cancelled by the ground station ({:?}): previous mission kept",
+                m.mavtype
+            ),
+        );
+    }
 }
 
 pub fn handle_mission_clear_all(

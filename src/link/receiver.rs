@@ -47,6 +47,7 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
         MavMessage::MISSION_REQUEST_INT(d) => mission::handle_mission_request_int(link, ctx, s, d),
         MavMessage::MISSION_REQUEST(d) => mission::handle_mission_request(link, ctx, s, d),
         MavMessage::MISSION_SET_CURRENT(d) => mission::handle_mission_set_current(link, ctx, s, d),
+        MavMessage::MISSION_ACK(d) => mission::handle_mission_ack(link, ctx, s, d),
         MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
             offboard::handle_set_position_target_local_ned(link, ctx, s, d)
         }
