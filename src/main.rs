@@ -7,8 +7,6 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
-use quadsitl::daemon::{self, Config};
-use quadsitl::link::LinkUrl;
 use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
@@ -110,7 +108,7 @@ fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
     }
 }
 
-fn run_config(a: &RunArgs) -> Result<Config, String> {
+fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     let controller = match &a.controller {
         Some(c) => c.parse().map_err(|e| format!("--controller: {e}"))?,
         None => default_controller(),
@@ -124,7 +122,7 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
             .set_assignment(p)
             .map_err(|e| format!("--param {p}: {e}"))?;
     }
-    let mut cfg = Config::new(params, controller);
+    let mut cfg = quadsitl::daemon::Config::new(params, controller);
     cfg.speed = a.speed.parse().map_err(|e| format!("--speed {e}"))?;
     cfg.instance = a.instance;
     cfg.log_dir = Some(a.log_dir.clone());
@@ -138,7 +136,10 @@ fn run_config(a: &RunArgs) -> Result<Config, String> {
     cfg.links = a
         .links
         .iter()
-        .map(|l| l.parse::<LinkUrl>().map_err(|e| format!("--link: {e}")))
+        .map(|l| {
+            l.parse::<quadsitl::link::LinkUrl>()
+                .map_err(|e| format!("--link: {e}"))
+        })
         .collect::<Result<_, _>>()?;
     if let Some(path) = &a.mission {
         // Loaded and validated here so that a bad file stops the start
@@ -167,9 +168,10 @@ fn cmd_run(a: RunArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    match daemon::run(cfg) {
+    match quadsitl::daemon::run(cfg) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e @ daemon::DaemonError::Bind { .. }) | Err(e @ daemon::DaemonError::Config(_)) => {
+        Err(e @ quadsitl::daemon::DaemonError::Bind { .. })
+        | Err(e @ quadsitl::daemon::DaemonError::Config(_)) => {
             eprintln!("quadsitl run: {e}");
             ExitCode::from(2)
         }
