@@ -141,6 +141,14 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
                 .map_err(|e| format!("--link: {e}"))
         })
         .collect::<Result<_, _>>()?;
+    if let Some(path) = &a.mission {
+        // Loaded and validated here so that a bad file stops the start
+        // (exit 2) with the file, item and field named.
+        let file = MissionFile::load(path).map_err(|e| format!("--mission: {e}"))?;
+        quadsitl::link::mission::validate_for(&file.items, cfg.home)
+            .map_err(|e| format!("--mission {}: {e}", path.display()))?;
+        cfg.mission = Some(file.items);
+    }
     Ok(cfg)
 }
 
@@ -160,12 +168,6 @@ fn cmd_run(a: RunArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if let Some(m) = &a.mission {
-        tracing::warn!(
-            "--mission {}: not loaded, the mission server is not part of this build yet",
-            m.display()
-        );
-    }
     match quadsitl::daemon::run(cfg) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e @ quadsitl::daemon::DaemonError::Bind { .. })
