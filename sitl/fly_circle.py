@@ -13,7 +13,11 @@ around home at 5 m, 0.1 rad/s (0.4 m/s), yaw 0.1 rad, with +20 % uncertainty
 --method offboard  the time-indexed reference x = 4 cos(0.1 t), y = 4 sin(0.1 t)
                    streamed with velocity and acceleration feed-forward
 
-The error is measured from LOCAL_POSITION_NED after the 10 s transient. For
+The error is measured from LOCAL_POSITION_NED after the 10 s transient. The
+daemon's telemetry is the *measured* state (what the controller sees), so with
+SIM_NOISE_VAR = 0.001 it carries white noise of sigma = 3.2 cm per axis: the
+JSON gives that noise floor and a 1 s moving-average error next to the raw
+one. For
 offboard it is the distance to r(t); for mission and orbit, where the vehicle's
 phase on the circle is its own, it is the distance to the circle itself
 (radial and vertical error), which is what those commands promise.
@@ -47,11 +51,21 @@ def circle_tracking(v, sc, t_start, t_end, method, transient):
     z = float(sc.pos_enu(0.0)[2])
     err = metrics.circle_error(pos, (0.0, 0.0), RADIUS, z)
     tw, ew = metrics.window(t, err, transient)
+    # A circle's radial + vertical error, averaged over 1 s (noise / ~3.5).
+    d = pos.copy()
+    rxy = np.linalg.norm(d[:, :2], axis=1, keepdims=True)
+    nearest = np.hstack([d[:, :2] / np.maximum(rxy, 1e-9) * RADIUS, np.full((len(d), 1), z)])
+    smooth = metrics.window(*metrics.smoothed_error(t, pos, nearest), transient)[1]
     return metrics.Tracking(
         script="fly_circle", metric=f"distance to the circle r = {RADIUS} m at z = {z} m ({method})",
         samples=int(tw.size), window_s=[float(tw[0]), float(tw[-1])] if tw.size else [0.0, 0.0],
         pos_rms_m=metrics.rms(ew), pos_max_m=float(ew.max()) if ew.size else math.nan,
-        speed=v.clock.rate(), extra={"method": method, "circle_s": float(t_end - t_start)},
+        speed=v.clock.rate(),
+        extra={"method": method, "circle_s": float(t_end - t_start), "smoothed_rms_m": metrics.rms(smooth),
+               "t_of_max_s": float(tw[np.argmax(ew)]) if ew.size else None,
+               # The injected measurement noise alone gives this RMS on the
+               # radial + vertical distance (2 axes of sigma^2 = SIM_NOISE_VAR).
+               "noise_floor_rms_m": math.sqrt(2 * sc.params.get("SIM_NOISE_VAR", 0.0))},
     )
 
 
@@ -127,6 +141,8 @@ async def fly(url, v, sc, args, log=print):
             t0 = await offboard.stream(drone, v, sc, args.duration, log=log)
             result = offboard.tracking(v, sc, t0, args.duration, "fly_circle")
             result.extra["method"] = "offboard"
+            # 3 axes of noise on the 3-D distance to r(t).
+            result.extra["noise_floor_rms_m"] = math.sqrt(3 * sc.params.get("SIM_NOISE_VAR", 0.0))
         elif args.method == "orbit":
             result = await fly_orbit(drone, v, sc, home, args, log)
         else:

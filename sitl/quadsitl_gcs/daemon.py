@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import atexit
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -87,6 +88,7 @@ class Daemon:
         extra_args: list | tuple = (),
         binary: str | Path | None = None,
         startup_timeout: float = 20.0,
+        keep_logs: bool = False,
     ):
         self.speed = speed
         self.instance = instance
@@ -96,7 +98,10 @@ class Daemon:
         self.extra_args = list(extra_args)
         self.binary = Path(binary) if binary else quadsitl_bin()
         self.startup_timeout = startup_timeout
+        # Without log_dir the records go to a temporary directory, removed at
+        # stop() unless keep_logs (tests that read records pass their own dir).
         self._own_log_dir = log_dir is None
+        self.keep_logs = keep_logs
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="quadsitl-logs-"))
         self.proc: subprocess.Popen | None = None
         self._stderr_file = None
@@ -259,8 +264,8 @@ class Daemon:
                     pass
                 p.wait(5)
         _RUNNING.discard(self)
-        if self._own_log_dir and self.log_dir.is_dir() and not any(self.log_dir.iterdir()):
-            self.log_dir.rmdir()  # a temporary records dir the flight left empty
+        if self._own_log_dir and not self.keep_logs:
+            shutil.rmtree(self.log_dir, ignore_errors=True)  # our temporary records dir
         return p.returncode
 
     def records(self, pattern: str = "*") -> list[Path]:

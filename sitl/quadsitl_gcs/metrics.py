@@ -30,6 +30,7 @@ class Tracking:
     extra: dict | None = None
 
     def summary(self) -> str:
+        extra = self.extra or {}
         s = (
             f"{self.script}: tracking error from telemetry ({self.metric}), "
             f"{self.samples} samples over t = {self.window_s[0]:.1f}..{self.window_s[1]:.1f} s: "
@@ -39,6 +40,9 @@ class Tracking:
             s += f", final {self.final_err_m * 100:.2f} cm"
         if self.yaw_rms_rad is not None:
             s += f", yaw RMS {math.degrees(self.yaw_rms_rad):.2f} deg"
+        if extra.get("noise_floor_rms_m"):
+            s += (f" (measurement noise alone: {extra['noise_floor_rms_m'] * 100:.2f} cm RMS; "
+                  f"1 s average of the error: {extra['smoothed_rms_m'] * 100:.2f} cm RMS)")
         if self.shock_peak_m is not None:
             rec = "never" if self.recovery_s is None else f"{self.recovery_s:.2f} s"
             s += f"; shock peak {self.shock_peak_m * 100:.1f} cm, back within 5 cm after {rec}"
@@ -96,3 +100,23 @@ def recovery(t, err, t_shock, tol=0.05):
     if last_out == ea.size - 1:
         return peak, None
     return peak, float(ta[last_out + 1] - t_shock)
+
+
+def smoothed_error(t, pos, ref, window_s: float = 1.0):
+    """(t, |moving average of p - r|) over `window_s` of vehicle time.
+
+    With SIM_NOISE_VAR > 0 the daemon's telemetry reports the *measured*
+    state (SPEC §4: what the controller sees), so the raw error carries the
+    injected noise (sigma = sqrt(var) per axis). Averaging the error vector
+    over 1 s (~12 samples at 50 Hz wall, --speed 4) divides the noise by ~3.5
+    and leaves the slow tracking error of a 0.1 rad/s trajectory."""
+    t = np.asarray(t)
+    e = np.asarray(pos) - np.asarray(ref)
+    out = np.empty(len(t))
+    j = 0
+    csum = np.vstack([np.zeros(3), np.cumsum(e, axis=0)])
+    for i in range(len(t)):
+        while t[i] - t[j] > window_s:
+            j += 1
+        out[i] = np.linalg.norm((csum[i + 1] - csum[j]) / (i + 1 - j))
+    return t, out

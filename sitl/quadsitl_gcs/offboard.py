@@ -135,5 +135,7 @@ def tracking(v, sc, t0: float, duration: float, script: str, shock_t: float | No
         pos_rms_m=metrics.rms(ew), pos_max_m=float(ew.max()) if ew.size else math.nan,
         shock_peak_m=peak, recovery_s=rec, speed=v.clock.rate(),
         extra={"rms_all_after_transient_m": metrics.rms(metrics.window(t, err, tr)[1]),
+               "t_of_max_s": float(tw[np.argmax(ew)]) if ew.size else None,
+               "smoothed_rms_m": metrics.rms(metrics.window(*metrics.smoothed_error(t, pos, sc.pos_enu(t)), tr)[1]),
                "final_err_m": float(err[-1]) if err.size else None},
     )

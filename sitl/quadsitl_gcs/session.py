@@ -11,7 +11,7 @@ Command line:
     --speed X        sim/wall speed of the daemon the script starts (and the
                      first guess of the sim clock's rate when connecting)
     --json FILE      write the tracking result as JSON
-    --log-dir DIR    where a started daemon writes its records
+    --log-dir DIR    where a started daemon writes its records (default logs/)
     --tlog FILE      write the measuring link's telemetry as a .tlog
     --qgc            a started daemon also sends to 127.0.0.1:14550, so
                      QGroundControl shows the flight
@@ -52,7 +52,8 @@ def parser(description: str, *, mavsdk: bool) -> argparse.ArgumentParser:
                         help=f"pymavlink URL the error is measured on (default with --connect: {DEFAULT_PYMAVLINK})")
     ap.add_argument("--speed", type=float, default=1.0, help="sim/wall speed factor (default 1)")
     ap.add_argument("--json", metavar="FILE", help="write the tracking result as JSON")
-    ap.add_argument("--log-dir", metavar="DIR", help="records directory of a started daemon")
+    ap.add_argument("--log-dir", metavar="DIR", default="logs",
+                    help="records directory of a started daemon (default: logs/, as the daemon's)")
     ap.add_argument("--controller", help="controller of a started daemon (smdo-hinf|pid)")
     ap.add_argument("--tlog", metavar="FILE", help="write the received telemetry as a .tlog (ground side)")
     ap.add_argument("--qgc", action="store_true", help="a started daemon also streams to QGC on 127.0.0.1:14550")
@@ -77,7 +78,7 @@ def session(args, *, mavsdk: bool, params: dict | None = None):
             tel_url = (getattr(args, "telemetry", None) or DEFAULT_PYMAVLINK) if mavsdk else url
         else:
             extra = ["--link", "udpout:127.0.0.1:14550"] if args.qgc else []
-            daemon = Daemon(args.speed, params=params, log_dir=args.log_dir,
+            daemon = Daemon(args.speed, params=params, log_dir=Path(args.log_dir).resolve(),
                             controller=args.controller, extra_args=extra)
             print(f"starting: {' '.join(daemon.command())}", file=sys.stderr)
             daemon.start()

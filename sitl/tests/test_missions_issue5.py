@@ -168,17 +168,25 @@ def test_fly_mission_script(tmp_path, uploader, kind, features):
 
 @needs_mission_files
 def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path, features):
-    """MAVProxy, a real GCS, headless: `--cmd "wp load FILE"`, then MISSION
-    mode and arm from its command line; the mission runs to completion."""
+    """MAVProxy, a real GCS, headless: `wp load FILE`, AUTO.MISSION, arm; the
+    mission runs to completion (MISSION_CURRENT COMPLETED, landed, disarmed).
+
+    Two MAVProxy 1.8.75 facts shape this test:
+    - `--cmd` runs before MAVProxy has heard the vehicle; its udpin master
+      has nowhere to send yet, so a `wp load` there is lost. `--cmd` only
+      turns the heartbeat on here; the commands go to MAVProxy's stdin once it
+      prints "online system".
+    - `mode MISSION` fails for PX4 ("required argument is not a float": it
+      passes pymavlink's px4_map tuple to set_mode), so AUTO.MISSION is set
+      with `long DO_SET_MODE 1 4 4`, the command MAVSDK sends.
+    MAVProxy uploads the file's home row as item 0 (ArduPilot style); the
+    daemon takes it as a waypoint at home."""
     require(features, "mission_upload")
     wp = _pick(WAYPOINTS)
     items, _ = missionfile.read_waypoints(wp)
     d = daemon()
-    # Without --nowait MAVProxy waits for the first HEARTBEAT before it runs
-    # --cmd, so `wp load` has a target system. Later commands go to its stdin
-    # (not --non-interactive) once the upload is done.
     cmd = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={d.gcs_pymavlink}",
-           "--no-state", f"--cmd=wp load {wp}"]
+           "--no-state", "--cmd=set heartbeat 1"]
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, cwd=tmp_path, env=dict(os.environ, TERM="dumb"))
     lines: queue.Queue = queue.Queue()
@@ -201,27 +209,27 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path, features):
                 return ln
         raise AssertionError(f"MAVProxy never said {pattern!r}:\n{''.join(log)[-3000:]}")
 
+    def say(command):
+        p.stdin.write(command + "\n")
+        p.stdin.flush()
+
     try:
         with Vehicle(d.api_pymavlink, daemon=d, speed_hint=SPEED) as v:
             v.wait_heartbeat()
-            expect("Sent all", 30)  # MAVProxy: "Sent all N waypoints"
-            p.stdin.write("mode MISSION\n")
-            p.stdin.flush()
+            expect("online system", 20)
+            say(f"wp load {wp}")
+            expect(f"Sent all {len(items) + 1} waypoints", 20)  # + the home row
+            expect("MISSION_ACK: TYPE_MISSION: ACCEPTED", 10)
+            say("long DO_SET_MODE 1 4 4")
             v.wait(lambda: v.mode == "MISSION", 10, "MISSION mode set by MAVProxy")
-            p.stdin.write("arm throttle\n")
-            p.stdin.flush()
+            say("arm throttle")
             v.wait(lambda: v.armed, 10, "armed by MAVProxy")
-            # Completion: MISSION_CURRENT.mission_state == COMPLETED (5), and
-            # for missions ending with LAND/RTL, back on the ground disarmed.
             v.wait(lambda: (mc := v.latest.get("MISSION_CURRENT")) is not None
                    and getattr(mc, "mission_state", 0) == 5, 240 / SPEED + 30, "mission complete")
             if items[-1].command in (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH):
                 v.wait(lambda: not v.armed, 120 / SPEED + 20, "disarm at the end")
+                assert abs(v.position_enu()[2]) < 0.1
     finally:
         if p.poll() is None:
-            p.terminate()
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+            p.kill()
+            p.wait(5)

@@ -11,6 +11,7 @@ each says where its number came from.
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 from conftest import SPEED, needs_run, require, run_script
@@ -106,27 +107,36 @@ def test_daemon_flight_records(hover, tmp_path):
 def test_sinusoid_offboard_with_shock(tmp_path, features):
     require(features, "offboard")
     res, _, _ = fly("fly_sinusoid.py", tmp_path)
-    assert res["samples"] > 100
-    # Tracking RMS from telemetry outside the shock's recovery: bound set
-    # from measurement (see the README table), with a margin.
-    assert res["pos_rms_m"] < SINUSOID_RMS_BOUND_M, res
-    # The literal 10 ms shock: the vehicle survives and is back within 5 cm
-    # of r(t) for good (CONTROL.md §6.4 goal: <= 5 s; PID baseline 6.0 s).
-    assert res["shock_peak_m"] is not None and res["shock_peak_m"] < 3.0, res
-    assert res["recovery_s"] is not None and res["recovery_s"] < RECOVERY_BOUND_S, res
+    assert res["samples"] > 300  # 50 Hz wall over 50 s of sim at --speed 4
+    # Tracking RMS from telemetry outside the shock's recovery. Measured
+    # 0.39-0.48 cm at --speed 2 and 4 (the headless run: a few mm, the rest is
+    # offboard setpoints arriving every 80 ms of sim time); bound 3x that.
+    assert res["pos_rms_m"] < 0.015, res
+    # The literal 10 ms shock: measured peak 20-22 cm, back within 5 cm for
+    # good after 1.2-1.3 s; bounds are CONTROL.md §6.4's goals (peak <= 3 m,
+    # recovery <= 5 s).
+    assert res["shock_peak_m"] is not None and 0.05 < res["shock_peak_m"] < 3.0, res
+    assert res["recovery_s"] is not None and res["recovery_s"] < 5.0, res
+
+
+# The circle's telemetry is the measured state, with SIM_NOISE_VAR = 0.001
+# white noise (sigma 3.2 cm per axis): noise alone gives an RMS of 4.47 cm on
+# the distance to the circle (2 axes) and 5.48 cm on the distance to r(t)
+# (3 axes). Measured at --speed 4: mission 4.63, orbit 4.28-4.55, offboard
+# 5.39 cm. Bound: the noise floor plus 3 cm of tracking error in quadrature.
+# The 1 s average of the error removes most of the noise (measured 1.1-1.4 cm,
+# of which ~1.3 cm is residual noise): bound 2.5 cm. Max: ~700 samples of
+# 3-D noise reach 4-4.5 sigma (measured 12-15 cm); bound 6 sigma + 1 cm.
+CIRCLE_NOISE_FLOOR_M = {"mission": math.sqrt(2e-3), "orbit": math.sqrt(2e-3), "offboard": math.sqrt(3e-3)}
 
 
 @pytest.mark.parametrize("method", ["mission", "orbit", "offboard"])
 def test_circle_with_noise_and_uncertainty(tmp_path, method, features):
     require(features, {"mission": "mission_upload", "orbit": "orbit", "offboard": "offboard"}[method])
     res, _, _ = fly("fly_circle.py", tmp_path, "--method", method)
-    assert res["samples"] > 100
-    assert res["pos_rms_m"] < CIRCLE_RMS_BOUND_M[method], res
-    assert res["pos_max_m"] < CIRCLE_MAX_BOUND_M[method], res
-
-
-# --- measured bounds ----------------------------------------------------------
-SINUSOID_RMS_BOUND_M = 0.05
-RECOVERY_BOUND_S = 8.0
-CIRCLE_RMS_BOUND_M = {"mission": 0.10, "orbit": 0.10, "offboard": 0.10}
-CIRCLE_MAX_BOUND_M = {"mission": 0.30, "orbit": 0.30, "offboard": 0.30}
+    assert res["samples"] > 300
+    floor = CIRCLE_NOISE_FLOOR_M[method]
+    assert res["extra"]["noise_floor_rms_m"] == pytest.approx(floor)
+    assert res["pos_rms_m"] < math.hypot(floor, 0.03), res
+    assert res["extra"]["smoothed_rms_m"] < 0.025, res
+    assert res["pos_max_m"] < 6 * math.sqrt(1e-3) + 0.01, res
