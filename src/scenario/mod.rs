@@ -29,6 +29,10 @@ pub struct AxisRef {
     /// rad
     #[serde(default)]
     pub phase: f64,
+    /// (sin, cos) of `phase`, filled by [`TrajectorySpec::prepare`] so that
+    /// axes sharing `omega` share one sin/cos per evaluation.
+    #[serde(skip)]
+    phase_sc: Option<(f64, f64)>,
 }
 
 impl AxisRef {
@@ -61,12 +65,50 @@ pub struct TrajectorySpec {
     pub yaw: AxisRef,
 }
 
+impl AxisRef {
+    /// [`AxisRef::eval`] given (sin, cos) of `omega·t`, when the phase's
+    /// sin/cos are cached: cos(ωt + φ) = cos ωt cos φ − sin ωt sin φ.
+    fn eval_shared(&self, wt_sc: (f64, f64)) -> Option<(f64, f64, f64)> {
+        let (sp, cp) = self.phase_sc?;
+        let (sw, cw) = wt_sc;
+        let (s, c) = (sw * cp + cw * sp, cw * cp - sw * sp);
+        Some((
+            self.offset + self.amp * c,
+            -self.amp * self.omega * s,
+            -self.amp * self.omega * self.omega * c,
+        ))
+    }
+}
+
 impl TrajectorySpec {
+    /// Caches what evaluation can share (the phases' sin/cos).
+    pub fn prepare(&mut self) {
+        for a in [&mut self.x, &mut self.y, &mut self.z, &mut self.yaw] {
+            a.phase_sc = Some(a.phase.sin_cos());
+        }
+    }
+
     pub fn at(&self, t: f64) -> Reference {
-        let (x, vx, ax) = self.x.eval(t);
-        let (y, vy, ay) = self.y.eval(t);
-        let (z, vz, az) = self.z.eval(t);
-        let (yaw, yaw_rate, _) = self.yaw.eval(t);
+        // The circle's x and y turn at one rate: one sin/cos serves both.
+        let mut shared: Option<(f64, (f64, f64))> = None;
+        let mut eval = |a: &AxisRef| {
+            if a.is_constant() {
+                return a.eval(t);
+            }
+            let wt_sc = match shared {
+                Some((w, sc)) if w == a.omega => sc,
+                _ => {
+                    let sc = (a.omega * t).sin_cos();
+                    shared = Some((a.omega, sc));
+                    sc
+                }
+            };
+            a.eval_shared(wt_sc).unwrap_or_else(|| a.eval(t))
+        };
+        let (x, vx, ax) = eval(&self.x);
+        let (y, vy, ay) = eval(&self.y);
+        let (z, vz, az) = eval(&self.z);
+        let (yaw, yaw_rate, _) = eval(&self.yaw);
         Reference {
             pos_enu: Vector3::new(x, y, z),
             vel_enu: Vector3::new(vx, vy, vz),
@@ -157,7 +199,8 @@ pub const BUILTIN: &[(&str, &str)] = &[
 impl Scenario {
     /// Parses scenario text; `origin` names the file in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        let s: Scenario = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        let mut s: Scenario = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        s.reference.prepare();
         if !(s.duration_s > 0.0 && s.duration_s.is_finite()) {
             return Err(format!(
                 "{origin}: field duration_s: expected a positive number of seconds"
@@ -221,6 +264,21 @@ mod tests {
         for (name, _) in BUILTIN {
             let s = Scenario::load(name).unwrap();
             assert_eq!(&s.name, name);
+        }
+    }
+
+    #[test]
+    fn shared_evaluation_equals_the_direct_one() {
+        let s = Scenario::load("circle").unwrap();
+        let mut raw = s.reference;
+        for a in [&mut raw.x, &mut raw.y, &mut raw.z, &mut raw.yaw] {
+            a.phase_sc = None;
+        }
+        for k in 0..100 {
+            let t = k as f64 * 0.77;
+            let (a, b) = (s.reference.at(t), raw.at(t));
+            assert!((a.pos_enu - b.pos_enu).norm() < 1e-12, "{t}");
+            assert!((a.acc_enu - b.acc_enu).norm() < 1e-12, "{t}");
         }
     }
 
