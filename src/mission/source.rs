@@ -52,12 +52,13 @@ impl MissionSource {
 
 impl SetpointSource for MissionSource {
     fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
-        if let Some(last) = self.last_t {
-            if t - last > GAP_STEPS * dt {
-                // Resumed after Hold: the vehicle is no longer where the
-                // executor left its reference.
-                self.exec.restart_from(state);
-            }
+        match self.last_t {
+            // Resumed after Hold: the vehicle is no longer where the
+            // executor left its reference.
+            Some(last) if t - last > GAP_STEPS * dt => self.exec.restart_from(state),
+            // Armed again after the mission ended on the ground: fly it again.
+            None if self.exec.is_complete() => self.exec.restart_from(state),
+            _ => {}
         }
         self.last_t = Some(t);
         let out = self.exec.step(t, dt, state);
@@ -120,5 +121,63 @@ impl SetpointSource for OrbitSource {
 
     fn as_any_mut(&mut self) -> &mut dyn Any {
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::geo::Geodetic;
+    use crate::mission::{cmd, frame, validate, MissionItem};
+    use nalgebra::Vector3;
+
+    fn mission() -> Mission {
+        let home = Geodetic::new(46.5191, 6.5668, 400.0);
+        let mut t = MissionItem::new(0, frame::GLOBAL_RELATIVE_ALT, cmd::NAV_TAKEOFF);
+        t.z = 2.0;
+        let l = MissionItem::new(1, frame::GLOBAL_RELATIVE_ALT, cmd::NAV_LAND);
+        validate(&[t, l], home).unwrap()
+    }
+
+    /// The vehicle follows the reference exactly (a point mass).
+    fn fly(src: &mut MissionSource, s: &mut QuadState, t: &mut f64, secs: f64) -> SourceTarget {
+        let dt = 0.001;
+        let mut last = SourceTarget::Hold;
+        for _ in 0..(secs / dt) as usize {
+            last = src.target(*t, dt, s);
+            if let SourceTarget::Reference(r) = last {
+                s.pos_enu = r.pos_enu;
+                s.vel_enu = r.vel_enu;
+            }
+            *t += dt;
+            if last == SourceTarget::Landed {
+                break;
+            }
+        }
+        last
+    }
+
+    #[test]
+    fn landed_at_the_end_then_flown_again_and_resumed_after_a_gap() {
+        let mut src = MissionSource::new(mission(), &Params::default());
+        let mut s = QuadState::default();
+        let mut t = 0.0;
+        assert_eq!(fly(&mut src, &mut s, &mut t, 60.0), SourceTarget::Landed);
+        assert!(src.exec.is_complete());
+        let ev = src.take_events();
+        assert!(ev.contains(&MissionEvent::Complete), "{ev:?}");
+        // Armed again in Mission mode: starts over with the takeoff.
+        t += 5.0;
+        fly(&mut src, &mut s, &mut t, 1.0);
+        assert!(!src.exec.is_complete());
+        assert_eq!(src.exec.current_seq(), 0);
+        // A gap (Hold moved the vehicle): the reference restarts from there.
+        t += 3.0;
+        s.pos_enu += Vector3::new(1.0, 0.0, 0.0);
+        let here = s.pos_enu;
+        let SourceTarget::Reference(r) = src.target(t, 0.001, &s) else {
+            panic!("reference expected");
+        };
+        assert!((r.pos_enu - here).norm() < 1e-3, "{} vs {here}", r.pos_enu);
     }
 }
