@@ -208,6 +208,17 @@ fn every_shipped_mission_round_trips() {
         assert_eq!(mc.total as usize, items.len(), "{name}");
         assert_eq!(mc.mission_state, MissionState::MISSION_STATE_NOT_STARTED);
     }
+    // The ACK was lost: the client resends the last item and gets it again.
+    let (_, items) = &shipped()[0];
+    assert_eq!(
+        upload(&mut c, items),
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+    c.send(&MavMessage::MISSION_ITEM_INT(wire(items.last().unwrap())));
+    assert!(matches!(
+        next(&mut c, Duration::from_secs(2)),
+        Some(Got::Ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+    ));
     // Old pymavlink scripts: float MISSION_ITEM answers make the server ask
     // with MISSION_REQUEST; the stored items are identical.
     let (_, items) = &shipped()[0];

@@ -57,6 +57,11 @@ pub const MAX_RETRIES: u32 = 5;
 /// Most items accepted in one mission.
 pub const MAX_ITEMS: u16 = 2000;
 
+/// Finished uploads remembered (for a lost final ACK).
+const MAX_FINISHED: usize = 64;
+/// Uploads in flight at once (one per peer; a flood of peers is refused).
+const MAX_UPLOADS: usize = 16;
+
 /// Who an upload belongs to.
 type PeerKey = (PeerId, u8, u8);
 
@@ -83,6 +88,9 @@ pub struct MissionServer {
     /// Bumped on every change of the stored mission (MISSION_ACK opaque_id).
     mission_id: u32,
     in_mission_mode: bool,
+    /// The last finished upload per peer (count, kind, result): a client
+    /// whose ACK was lost resends the last item and gets the ACK again.
+    finished: HashMap<PeerKey, (u16, MavMissionType, MavMissionResult)>,
 }
 
 impl MissionServer {
@@ -104,7 +112,7 @@ impl MissionServer {
             total,
             mission_state: MissionState::from_u8(state)
                 .unwrap_or(MissionState::MISSION_STATE_UNKNOWN),
-            mission_mode: u8::from(self.in_mission_mode),
+            mission_mode: if self.in_mission_mode { 1 } else { 2 },
             mission_id: 0,
             fence_id: 0,
             rally_points_id: 0,
@@ -124,7 +132,12 @@ pub fn mission_current(v: &mut crate::flight::Vehicle) -> MavMessage {
         seq,
         total,
         mission_state: state,
-        mission_mode: u8::from(v.commander.mode() == FlightMode::Mission),
+        // 1 = in mission mode, 2 = suspended (another mode flies).
+        mission_mode: if v.commander.mode() == FlightMode::Mission {
+            1
+        } else {
+            2
+        },
         mission_id: 0,
         fence_id: 0,
         rally_points_id: 0,
@@ -317,6 +330,7 @@ pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISS
         return;
     }
     link.mission.uploads.remove(&key(s));
+    link.mission.finished.remove(&key(s));
     if m.count == 0 {
         // An empty upload clears the mission (MAVSDK's clear does this too).
         clear(link, ctx);
@@ -345,6 +359,13 @@ pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISS
                 MavMissionResult::MAV_MISSION_NO_SPACE,
                 id,
             ),
+        );
+        return;
+    }
+    if link.mission.uploads.len() >= MAX_UPLOADS {
+        ctx.reply(
+            s,
+            ack(s, m.mission_type, MavMissionResult::MAV_MISSION_DENIED, id),
         );
         return;
     }
@@ -408,7 +429,13 @@ pub fn handle_mission_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSI
 fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, float: bool) {
     let k = key(s);
     let Some(u) = link.mission.uploads.get_mut(&k) else {
-        // No upload in progress: a late duplicate after the ACK, or a stray.
+        // No upload in progress: the last item again means our ACK was
+        // lost; anything else is a stray.
+        if let Some((n, kind, r)) = link.mission.finished.get(&k).copied() {
+            if it.seq + 1 == n {
+                ctx.reply(s, ack(s, kind, r, link.mission.mission_id));
+            }
+        }
         return;
     };
     let expected = u.items.len() as u16;
@@ -476,7 +503,19 @@ pub fn validate_for(items: &[MissionItem], home: Geodetic) -> Result<mis::Missio
 
 fn finish_upload(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
     let home = link.ltp.origin;
-    match validate_for(&u.items, home) {
+    let result = validate_for(&u.items, home);
+    let code = match &result {
+        Ok(_) => MavMissionResult::MAV_MISSION_ACCEPTED,
+        Err(e) => result_of(e.result()),
+    };
+    // Peers come and go (ephemeral ports): keep the memory bounded.
+    if link.mission.finished.len() >= MAX_FINISHED {
+        link.mission.finished.clear();
+    }
+    link.mission
+        .finished
+        .insert(key(s), (u.count, u.kind, code));
+    match result {
         Ok(m) => {
             let n = m.len();
             install(link, ctx, u.items, m);
