@@ -808,3 +808,89 @@ fn hold_pauses_the_mission_and_set_mode_resumes_it() {
         c.texts()
     );
 }
+
+#[test]
+fn wild_mission_and_offboard_messages_break_nothing() {
+    let (h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let wild = [
+        f32::NAN,
+        f32::INFINITY,
+        -f32::INFINITY,
+        f32::MAX,
+        -1e30,
+        0.0,
+        -1.0,
+        4.0,
+    ];
+    let ints = [i32::MAX, i32::MIN, 0, 465_191_000, -900_000_000];
+    let seqs = [0u16, 1, 2, u16::MAX, u16::MAX - 1, 1999, 2000];
+    for k in 0..600 {
+        let f = |r: u64| wild[(r % wild.len() as u64) as usize];
+        let msg = match k % 6 {
+            0 => count(seqs[(rnd() % seqs.len() as u64) as usize]),
+            1 | 2 => {
+                let mut it = MissionItem::new(
+                    seqs[(rnd() % seqs.len() as u64) as usize],
+                    [0u8, 1, 2, 3, 5, 6, 10][(rnd() % 7) as usize],
+                    [16u16, 17, 18, 19, 20, 21, 22, 177, 178, 183][(rnd() % 10) as usize],
+                );
+                (it.param1, it.param2, it.param3, it.param4) =
+                    (f(rnd()), f(rnd()), f(rnd()), f(rnd()));
+                (it.x, it.y, it.z) = (
+                    ints[(rnd() % ints.len() as u64) as usize],
+                    ints[(rnd() % ints.len() as u64) as usize],
+                    f(rnd()),
+                );
+                MavMessage::MISSION_ITEM_INT(wire(&it))
+            }
+            3 => MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+                seq: seqs[(rnd() % seqs.len() as u64) as usize],
+                target_system: 1,
+                target_component: 1,
+            }),
+            4 => local_sp(
+                (rnd() % 4096) as u16,
+                Vector3::new(f(rnd()) as f64, f(rnd()) as f64, f(rnd()) as f64),
+                Vector3::new(f(rnd()) as f64, f(rnd()) as f64, f(rnd()) as f64),
+                Vector3::new(f(rnd()) as f64, f(rnd()) as f64, f(rnd()) as f64),
+            ),
+            _ => MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                param1: f(rnd()),
+                param2: f(rnd()),
+                param3: f(rnd()),
+                param4: f(rnd()),
+                x: ints[(rnd() % ints.len() as u64) as usize],
+                y: ints[(rnd() % ints.len() as u64) as usize],
+                z: f(rnd()),
+                command: MavCmd::MAV_CMD_DO_ORBIT,
+                target_system: 1,
+                target_component: 1,
+                frame: MavFrame::MAV_FRAME_GLOBAL,
+                current: 0,
+                autocontinue: 0,
+            }),
+        };
+        c.send(&msg);
+        if k % 50 == 0 {
+            c.pump(Duration::from_millis(20));
+        }
+    }
+    // Still answering, nothing crashed, a good upload still works.
+    c.pump(Duration::from_millis(200));
+    let all = shipped();
+    let (_, good) = all.iter().find(|(n, _)| n.ends_with("hover.plan")).unwrap();
+    assert_eq!(upload(&mut c, good), MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(download(&mut c).len(), good.len());
+    let s = h.status();
+    assert_eq!(s.faults, 0);
+    assert!(!s.armed);
+}

@@ -42,6 +42,10 @@ pub const FORCE_MAGIC: f32 = 21196.0;
 pub const ORBIT_RADIUS_DEFAULT: f64 = 4.0;
 /// Orbit speed when p2 is NaN, m/s.
 pub const ORBIT_SPEED_DEFAULT: f64 = 1.0;
+/// Slowest orbit accepted, m/s.
+pub const ORBIT_SPEED_MIN: f64 = 0.05;
+/// Highest orbit centre accepted, m above home.
+pub const ORBIT_HEIGHT_MAX: f64 = 1000.0;
 /// Accepted orbit radii, m.
 pub const ORBIT_RADIUS_RANGE: (f64, f64) = (0.5, 1000.0);
 
@@ -344,9 +348,9 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     let speed = set(a.p2)
         .map(|s| s.abs() as f64)
         .unwrap_or(ORBIT_SPEED_DEFAULT);
-    if !(speed > 0.0 && speed <= vmax) {
+    if !(speed >= ORBIT_SPEED_MIN && speed <= vmax) {
         return Reply::Denied(format!(
-            "orbit denied: speed {speed:.1} m/s outside 0..{vmax:.1} (MPC_XY_VEL_MAX)"
+            "orbit denied: speed {speed:.2} m/s outside {ORBIT_SPEED_MIN}..{vmax:.1} (MPC_XY_VEL_MAX)"
         ));
     }
     let yaw = match set(a.p3).map(|y| y as i32) {
@@ -380,6 +384,11 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
             z_amsl.map_or(here.pos_enu.z, |z| z - origin_amsl),
         ),
     };
+    if centre.z > v.commander.home().z + ORBIT_HEIGHT_MAX {
+        return Reply::Denied(format!(
+            "orbit denied: centre more than {ORBIT_HEIGHT_MAX} m above home"
+        ));
+    }
     if centre.z < v.commander.home().z + 0.5 {
         return Reply::Denied(format!(
             "orbit denied: centre altitude {:.1} m AMSL is at or below the ground",

@@ -432,7 +432,7 @@ fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, floa
         // No upload in progress: the last item again means our ACK was
         // lost; anything else is a stray.
         if let Some((n, kind, r)) = link.mission.finished.get(&k).copied() {
-            if it.seq + 1 == n {
+            if u32::from(it.seq) + 1 == u32::from(n) {
                 ctx.reply(s, ack(s, kind, r, link.mission.mission_id));
             }
         }
@@ -493,10 +493,12 @@ pub fn validate_for(items: &[MissionItem], home: Geodetic) -> Result<mis::Missio
     let mut m = mis::validate(&checked, home)?;
     if home_row {
         // ... but do not fly it: a zero speed change is a no-op item.
-        m.steps[0].action = Action::ChangeSpeed {
-            kind: 0,
-            speed_m_s: 0.0,
-        };
+        if let Some(first) = m.steps.first_mut() {
+            first.action = Action::ChangeSpeed {
+                kind: 0,
+                speed_m_s: 0.0,
+            };
+        }
     }
     Ok(m)
 }
