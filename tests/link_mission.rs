@@ -894,3 +894,67 @@ fn wild_mission_and_offboard_messages_break_nothing() {
     assert_eq!(s.faults, 0);
     assert!(!s.armed);
 }
+
+#[test]
+fn offboard_global_int_positions_use_the_same_tangent_plane() {
+    let (h, addr) = start(5.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [NAN, NAN, NAN, NAN, NAN, NAN, 403.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(10), |s| {
+        s.mode == Some(FlightMode::Hold) && s.in_air
+    }));
+    // 2 m east, 1 m north of home, 4 m above it (relative-altitude frame),
+    // position only with a yaw (MAVSDK's 0x9F8 mask).
+    let ltp = quadsitl::link::Ltp::new(quadsitl::daemon::DEFAULT_HOME);
+    let goal = Vector3::new(2.0, 1.0, 4.0);
+    let g = ltp.to_geo(&goal);
+    let sp = MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+        time_boot_ms: 0,
+        lat_int: (g.lat_deg * 1e7).round() as i32,
+        lon_int: (g.lon_deg * 1e7).round() as i32,
+        alt: 4.0,
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(0x9F8),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    });
+    let end = Instant::now() + Duration::from_secs(6);
+    let mut entered = false;
+    while Instant::now() < end {
+        c.send(&sp);
+        if !entered {
+            c.pump(Duration::from_millis(60));
+            assert_eq!(set_mode(&mut c, 6, 0), MavResult::MAV_RESULT_ACCEPTED);
+            entered = true;
+        }
+        c.pump(Duration::from_millis(50));
+    }
+    let s = h.status();
+    assert_eq!(s.mode, Some(FlightMode::Offboard));
+    // Within a centimetre (the 1e-7 degree grid is about 1 cm).
+    assert!(
+        (s.truth.pos_enu - goal).norm() < 0.02,
+        "{} vs {goal}",
+        s.truth.pos_enu
+    );
+    // Yaw 0 in NED = facing north = π/2 in ENU.
+    assert!(
+        (s.truth.euler.z - std::f64::consts::FRAC_PI_2).abs() < 0.02,
+        "{}",
+        s.truth.euler.z
+    );
+}
