@@ -409,13 +409,25 @@ fn arm(c: &mut Client) -> MavResult {
     .result
 }
 
-/// Radial error statistics of the true track around `centre` (radius `r`),
-/// from the first time the vehicle is within 1 cm of the circle on.
+/// Radial error statistics of the true track around `centre` (radius `r`)
+/// once the vehicle is on the circle: from the first sample, after it came
+/// within 1 cm of the circle, that has moved 0.02 rad along it (the radial
+/// approach to the entry point is not circle tracking).
 fn radial(samples: &[Vector3<f64>], centre: Vector3<f64>, r: f64) -> (f64, f64, f64, usize) {
     let d = |p: &Vector3<f64>| (p - centre).xy().norm() - r;
-    let start = samples
+    let ang = |p: &Vector3<f64>| (p.y - centre.y).atan2(p.x - centre.x);
+    let near = samples
         .iter()
         .position(|p| d(p).abs() < 0.01)
+        .unwrap_or(samples.len());
+    let start = samples
+        .get(near)
+        .map(|p0| {
+            samples[near..]
+                .iter()
+                .position(|p| quadsitl::math::wrap_pi(ang(p) - ang(p0)).abs() > 0.02)
+                .map_or(samples.len(), |k| near + k)
+        })
         .unwrap_or(samples.len());
     let on = &samples[start..];
     let max = on.iter().map(|p| d(p).abs()).fold(0.0, f64::max);
@@ -450,6 +462,7 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
     let mut seq_now = 0;
     let mut reached = Vec::new();
     let mut states = Vec::new();
+    let mut left_loiter = None;
     let end = Instant::now() + Duration::from_secs(40);
     let done = loop {
         assert!(
@@ -471,7 +484,9 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
         }
         let s = h.status();
         if seq_now == loiter {
-            track.push(s.truth.pos_enu);
+            track.push((s.sim_time, s.truth.pos_enu));
+        } else if left_loiter.is_none() && !track.is_empty() {
+            left_loiter = Some(s.sim_time);
         }
         if states.last() == Some(&MissionState::MISSION_STATE_COMPLETE) && !s.armed {
             break s;
@@ -484,9 +499,18 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
         "{states:?}"
     );
     assert!(reached.contains(&loiter), "{reached:?}");
+    // MISSION_CURRENT reaches us on the 1 Hz / on-change wall-clock tick,
+    // up to about 0.5 s of sim time (at --speed 10) after the executor moved
+    // on to RTL: drop the last second of sim time before we saw it.
+    let cut = left_loiter.expect("left the loiter item") - 1.0;
+    let track: Vec<_> = track
+        .into_iter()
+        .filter(|(t, _)| *t < cut)
+        .map(|(_, p)| p)
+        .collect();
     let (max, rms, dz, n) = radial(&track, Vector3::new(0.0, 0.0, 5.0), 4.0);
     println!(
-        "circle mission (true state, {n} samples on the circle): radial max {:.1} mm, rms {:.1} mm, altitude max {:.1} mm",
+        "circle mission (true state, {n} samples on the circle): radial max {:.3} mm, rms {:.3} mm, altitude max {:.3} mm",
         max * 1e3,
         rms * 1e3,
         dz * 1e3
@@ -560,7 +584,7 @@ fn do_orbit_flies_the_papers_circle_with_status() {
     assert!(statuses >= 15, "{statuses}");
     let (max, rms, dz, n) = radial(&track, Vector3::new(0.0, 0.0, 5.0), 4.0);
     println!(
-        "DO_ORBIT (true state, {n} samples on the circle): radial max {:.1} mm, rms {:.1} mm, altitude max {:.1} mm",
+        "DO_ORBIT (true state, {n} samples on the circle): radial max {:.3} mm, rms {:.3} mm, altitude max {:.3} mm",
         max * 1e3,
         rms * 1e3,
         dz * 1e3
