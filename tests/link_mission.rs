@@ -208,6 +208,17 @@ fn every_shipped_mission_round_trips() {
         assert_eq!(mc.total as usize, items.len(), "{name}");
         assert_eq!(mc.mission_state, MissionState::MISSION_STATE_NOT_STARTED);
     }
+    // The ACK was lost: the client resends the last item and gets it again.
+    let (_, items) = &shipped()[0];
+    assert_eq!(
+        upload(&mut c, items),
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+    c.send(&MavMessage::MISSION_ITEM_INT(wire(items.last().unwrap())));
+    assert!(matches!(
+        next(&mut c, Duration::from_secs(2)),
+        Some(Got::Ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+    ));
     // Old pymavlink scripts: float MISSION_ITEM answers make the server ask
     // with MISSION_REQUEST; the stored items are identical.
     let (_, items) = &shipped()[0];
@@ -398,13 +409,25 @@ fn arm(c: &mut Client) -> MavResult {
     .result
 }
 
-/// Radial error statistics of the true track around `centre` (radius `r`),
-/// from the first time the vehicle is within 1 cm of the circle on.
+/// Radial error statistics of the true track around `centre` (radius `r`)
+/// once the vehicle is on the circle: from the first sample, after it came
+/// within 1 cm of the circle, that has moved 0.02 rad along it (the radial
+/// approach to the entry point is not circle tracking).
 fn radial(samples: &[Vector3<f64>], centre: Vector3<f64>, r: f64) -> (f64, f64, f64, usize) {
     let d = |p: &Vector3<f64>| (p - centre).xy().norm() - r;
-    let start = samples
+    let ang = |p: &Vector3<f64>| (p.y - centre.y).atan2(p.x - centre.x);
+    let near = samples
         .iter()
         .position(|p| d(p).abs() < 0.01)
+        .unwrap_or(samples.len());
+    let start = samples
+        .get(near)
+        .map(|p0| {
+            samples[near..]
+                .iter()
+                .position(|p| quadsitl::math::wrap_pi(ang(p) - ang(p0)).abs() > 0.02)
+                .map_or(samples.len(), |k| near + k)
+        })
         .unwrap_or(samples.len());
     let on = &samples[start..];
     let max = on.iter().map(|p| d(p).abs()).fold(0.0, f64::max);
@@ -439,6 +462,7 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
     let mut seq_now = 0;
     let mut reached = Vec::new();
     let mut states = Vec::new();
+    let mut left_loiter = None;
     let end = Instant::now() + Duration::from_secs(40);
     let done = loop {
         assert!(
@@ -460,7 +484,9 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
         }
         let s = h.status();
         if seq_now == loiter {
-            track.push(s.truth.pos_enu);
+            track.push((s.sim_time, s.truth.pos_enu));
+        } else if left_loiter.is_none() && !track.is_empty() {
+            left_loiter = Some(s.sim_time);
         }
         if states.last() == Some(&MissionState::MISSION_STATE_COMPLETE) && !s.armed {
             break s;
@@ -473,9 +499,18 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
         "{states:?}"
     );
     assert!(reached.contains(&loiter), "{reached:?}");
+    // MISSION_CURRENT reaches us on the 1 Hz / on-change wall-clock tick,
+    // up to about 0.5 s of sim time (at --speed 10) after the executor moved
+    // on to RTL: drop the last second of sim time before we saw it.
+    let cut = left_loiter.expect("left the loiter item") - 1.0;
+    let track: Vec<_> = track
+        .into_iter()
+        .filter(|(t, _)| *t < cut)
+        .map(|(_, p)| p)
+        .collect();
     let (max, rms, dz, n) = radial(&track, Vector3::new(0.0, 0.0, 5.0), 4.0);
     println!(
-        "circle mission (true state, {n} samples on the circle): radial max {:.1} mm, rms {:.1} mm, altitude max {:.1} mm",
+        "circle mission (true state, {n} samples on the circle): radial max {:.3} mm, rms {:.3} mm, altitude max {:.3} mm",
         max * 1e3,
         rms * 1e3,
         dz * 1e3
@@ -549,7 +584,7 @@ fn do_orbit_flies_the_papers_circle_with_status() {
     assert!(statuses >= 15, "{statuses}");
     let (max, rms, dz, n) = radial(&track, Vector3::new(0.0, 0.0, 5.0), 4.0);
     println!(
-        "DO_ORBIT (true state, {n} samples on the circle): radial max {:.1} mm, rms {:.1} mm, altitude max {:.1} mm",
+        "DO_ORBIT (true state, {n} samples on the circle): radial max {:.3} mm, rms {:.3} mm, altitude max {:.3} mm",
         max * 1e3,
         rms * 1e3,
         dz * 1e3
@@ -795,5 +830,155 @@ fn hold_pauses_the_mission_and_set_mode_resumes_it() {
             .any(|t| t.contains("item 2") && t.contains("not supported")),
         "{:?}",
         c.texts()
+    );
+}
+
+#[test]
+fn wild_mission_and_offboard_messages_break_nothing() {
+    let (h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let wild = [
+        f32::NAN,
+        f32::INFINITY,
+        -f32::INFINITY,
+        f32::MAX,
+        -1e30,
+        0.0,
+        -1.0,
+        4.0,
+    ];
+    let ints = [i32::MAX, i32::MIN, 0, 465_191_000, -900_000_000];
+    let seqs = [0u16, 1, 2, u16::MAX, u16::MAX - 1, 1999, 2000];
+    for k in 0..600 {
+        let f = |r: u64| wild[(r % wild.len() as u64) as usize];
+        let msg = match k % 6 {
+            0 => count(seqs[(rnd() % seqs.len() as u64) as usize]),
+            1 | 2 => {
+                let mut it = MissionItem::new(
+                    seqs[(rnd() % seqs.len() as u64) as usize],
+                    [0u8, 1, 2, 3, 5, 6, 10][(rnd() % 7) as usize],
+                    [16u16, 17, 18, 19, 20, 21, 22, 177, 178, 183][(rnd() % 10) as usize],
+                );
+                (it.param1, it.param2, it.param3, it.param4) =
+                    (f(rnd()), f(rnd()), f(rnd()), f(rnd()));
+                (it.x, it.y, it.z) = (
+                    ints[(rnd() % ints.len() as u64) as usize],
+                    ints[(rnd() % ints.len() as u64) as usize],
+                    f(rnd()),
+                );
+                MavMessage::MISSION_ITEM_INT(wire(&it))
+            }
+            3 => MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+                seq: seqs[(rnd() % seqs.len() as u64) as usize],
+                target_system: 1,
+                target_component: 1,
+            }),
+            4 => local_sp(
+                (rnd() % 4096) as u16,
+                Vector3::new(f(rnd()) as f64, f(rnd()) as f64, f(rnd()) as f64),
+                Vector3::new(f(rnd()) as f64, f(rnd()) as f64, f(rnd()) as f64),
+                Vector3::new(f(rnd()) as f64, f(rnd()) as f64, f(rnd()) as f64),
+            ),
+            _ => MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                param1: f(rnd()),
+                param2: f(rnd()),
+                param3: f(rnd()),
+                param4: f(rnd()),
+                x: ints[(rnd() % ints.len() as u64) as usize],
+                y: ints[(rnd() % ints.len() as u64) as usize],
+                z: f(rnd()),
+                command: MavCmd::MAV_CMD_DO_ORBIT,
+                target_system: 1,
+                target_component: 1,
+                frame: MavFrame::MAV_FRAME_GLOBAL,
+                current: 0,
+                autocontinue: 0,
+            }),
+        };
+        c.send(&msg);
+        if k % 50 == 0 {
+            c.pump(Duration::from_millis(20));
+        }
+    }
+    // Still answering, nothing crashed, a good upload still works.
+    c.pump(Duration::from_millis(200));
+    let all = shipped();
+    let (_, good) = all.iter().find(|(n, _)| n.ends_with("hover.plan")).unwrap();
+    assert_eq!(upload(&mut c, good), MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(download(&mut c).len(), good.len());
+    let s = h.status();
+    assert_eq!(s.faults, 0);
+    assert!(!s.armed);
+}
+
+#[test]
+fn offboard_global_int_positions_use_the_same_tangent_plane() {
+    let (h, addr) = start(5.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [NAN, NAN, NAN, NAN, NAN, NAN, 403.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(10), |s| {
+        s.mode == Some(FlightMode::Hold) && s.in_air
+    }));
+    // 2 m east, 1 m north of home, 4 m above it (relative-altitude frame),
+    // position only with a yaw (MAVSDK's 0x9F8 mask).
+    let ltp = quadsitl::link::Ltp::new(quadsitl::daemon::DEFAULT_HOME);
+    let goal = Vector3::new(2.0, 1.0, 4.0);
+    let g = ltp.to_geo(&goal);
+    let sp = MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+        time_boot_ms: 0,
+        lat_int: (g.lat_deg * 1e7).round() as i32,
+        lon_int: (g.lon_deg * 1e7).round() as i32,
+        alt: 4.0,
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(0x9F8),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    });
+    let end = Instant::now() + Duration::from_secs(6);
+    let mut entered = false;
+    while Instant::now() < end {
+        c.send(&sp);
+        if !entered {
+            c.pump(Duration::from_millis(60));
+            assert_eq!(set_mode(&mut c, 6, 0), MavResult::MAV_RESULT_ACCEPTED);
+            entered = true;
+        }
+        c.pump(Duration::from_millis(50));
+    }
+    let s = h.status();
+    assert_eq!(s.mode, Some(FlightMode::Offboard));
+    // Within a centimetre (the 1e-7 degree grid is about 1 cm).
+    assert!(
+        (s.truth.pos_enu - goal).norm() < 0.02,
+        "{} vs {goal}",
+        s.truth.pos_enu
+    );
+    // Yaw 0 in NED = facing north = π/2 in ENU.
+    assert!(
+        (s.truth.euler.z - std::f64::consts::FRAC_PI_2).abs() < 0.02,
+        "{}",
+        s.truth.euler.z
     );
 }
