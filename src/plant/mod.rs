@@ -351,7 +351,7 @@ impl Plant {
             return Err(PlantFault::Diverged("body rate above 200 rad/s"));
         }
         // The Euler model is singular at θ = ±90° (CONTROL.md §9 risk 4).
-        if s.euler.y.cos().abs() < 1e-3 {
+        if self.trig[1].1.abs() < 1e-3 {
             return Err(PlantFault::Diverged(
                 "tumbled through pitch ±90° (Euler singularity)",
             ));
