@@ -44,13 +44,19 @@ def target_tracking(v, t0, t1, transient, path):
     t = np.array([x.t for x in s])
     pos = np.array([x.pos for x in s])
     ref = np.stack([np.interp(t, tt, tp[:, i]) for i in range(3)], axis=1)
+    # A landing reference aims below the ground to keep the vehicle pressed
+    # down; the ground is the real target (as `quadsitl fly FILE` measures).
+    ref[:, 2] = np.maximum(ref[:, 2], 0.0)
     err = metrics.error_norm(pos, ref)
     tw, ew = metrics.window(t - t0, err, transient)
     return metrics.Tracking(
         script="fly_mission", metric=f"3-D distance to POSITION_TARGET_LOCAL_NED ({Path(path).name})",
         samples=int(tw.size), window_s=[float(tw[0]), float(tw[-1])] if tw.size else [0.0, 0.0],
         pos_rms_m=metrics.rms(ew), pos_max_m=float(ew.max()) if ew.size else math.nan,
-        speed=v.clock.rate(), extra={"mission_s": float(t1 - t0), "file": str(path)},
+        speed=v.clock.rate(),
+        extra={"mission_s": float(t1 - t0), "file": str(path),
+               "t_of_max_s": float(tw[np.argmax(ew)]) if ew.size else None,
+               "pos_at_max_enu": pos[np.argmax(err * ((t - t0) >= transient))].tolist()},
     )
 
 

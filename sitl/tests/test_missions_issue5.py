@@ -160,10 +160,12 @@ def test_fly_mission_script(tmp_path, uploader, kind, features):
     assert "mission" in r.stdout
     res = json.loads(out.read_text())
     assert res["samples"] > 10
-    # The daemon's own mission reference is smooth and the SMDO tracks it to
-    # millimetres headless; from telemetry we allow 20 cm (stream rate and
-    # timestamp interpolation at --speed 4).
-    assert res["pos_rms_m"] < 0.20, res
+    # Against the daemon's own reference (POSITION_TARGET_LOCAL_NED, 25 Hz
+    # wall, interpolated to the position stamps), measured at --speed 4:
+    # hover.plan/.waypoints RMS 0.03 cm, max 0.37 cm; circle.plan 0.11 / 1.1 cm;
+    # survey.waypoints (4 m/s legs) 0.64 / 1.95 cm. Bounds: 3x the worst.
+    assert res["pos_rms_m"] < 0.02, res
+    assert res["pos_max_m"] < 0.06, res
 
 
 @needs_mission_files
