@@ -129,27 +129,31 @@ async def fly(url, v, sc, args, log=print):
 
     async with mavsdk_system(url) as drone:
         log(f"MAVSDK connected on {url}")
-        param = ParamAsync(drone)
-        for k in ("SIM_UNC_PCT", "SIM_UNC_MODE", "SIM_NOISE_VAR"):
-            if k in sc.params:
-                await offboard.set_param(param, k, sc.params[k])
-                log(f"{k} = {sc.params[k]:g}")
-        home = v.home()
-        await actions.takeoff(drone, v, float(sc.pos_enu(0.0)[2]), timeout=args.timeout, log=log)
-        if args.method == "offboard":
-            await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home, log=log)
-            t0 = await offboard.stream(drone, v, sc, args.duration, log=log)
-            result = offboard.tracking(v, sc, t0, args.duration, "fly_circle")
-            result.extra["method"] = "offboard"
-            # 3 axes of noise on the 3-D distance to r(t).
-            result.extra["noise_floor_rms_m"] = math.sqrt(3 * sc.params.get("SIM_NOISE_VAR", 0.0))
-        elif args.method == "orbit":
-            result = await fly_orbit(drone, v, sc, home, args, log)
-        else:
-            result = await fly_mission(drone, v, sc, home, args, log)
-        if not args.no_land:
-            await actions.land(drone, v, timeout=args.timeout, log=log)
-        return result
+        async with offboard.RestoredParams(ParamAsync(drone)) as params:
+            return await fly_with(drone, v, sc, args, params, log)
+
+
+async def fly_with(drone, v, sc, args, params, log):
+    for k in ("SIM_UNC_PCT", "SIM_UNC_MODE", "SIM_NOISE_VAR"):
+        if k in sc.params:
+            await params.set(k, sc.params[k])
+            log(f"{k} = {sc.params[k]:g}")
+    home = v.home()
+    await actions.takeoff(drone, v, float(sc.pos_enu(0.0)[2]), timeout=args.timeout, log=log)
+    if args.method == "offboard":
+        await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home, log=log)
+        t0 = await offboard.stream(drone, v, sc, args.duration, log=log)
+        result = offboard.tracking(v, sc, t0, args.duration, "fly_circle")
+        result.extra["method"] = "offboard"
+        # 3 axes of noise on the 3-D distance to r(t).
+        result.extra["noise_floor_rms_m"] = math.sqrt(3 * sc.params.get("SIM_NOISE_VAR", 0.0))
+    elif args.method == "orbit":
+        result = await fly_orbit(drone, v, sc, home, args, log)
+    else:
+        result = await fly_mission(drone, v, sc, home, args, log)
+    if not args.no_land:
+        await actions.land(drone, v, timeout=args.timeout, log=log)
+    return result
 
 
 def main(argv=None) -> int:

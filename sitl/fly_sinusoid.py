@@ -30,22 +30,27 @@ async def fly(url, v, sc, args):
 
     async with mavsdk_system(url) as drone:
         print(f"MAVSDK connected on {url}", flush=True)
-        param = ParamAsync(drone)
-        for k in ("SIM_UNC_PCT", "SIM_UNC_MODE", "SIM_NOISE_VAR"):
-            if k in sc.params:
-                await offboard.set_param(param, k, sc.params[k])
-                print(f"{k} = {sc.params[k]:g}", flush=True)
-        z0 = float(sc.pos_enu(0.0)[2])
-        home = v.home()
-        await actions.takeoff(drone, v, z0, timeout=args.timeout)
-        # Onto r(0) with the daemon's smooth goto, then offboard takes over.
-        await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home)
-        t0 = await offboard.stream(drone, v, sc, args.duration, shock=sc.shock if not args.no_shock else None)
-        result = offboard.tracking(v, sc, t0, args.duration, "fly_sinusoid",
-                                   shock_t=sc.shock["SIM_SHOVE_T"] if sc.shock and not args.no_shock else None)
-        if not args.no_land:
-            await actions.land(drone, v, timeout=args.timeout)
-        return result
+        async with offboard.RestoredParams(ParamAsync(drone)) as params:
+            return await fly_with(drone, v, sc, args, params)
+
+
+async def fly_with(drone, v, sc, args, params):
+    for k in ("SIM_UNC_PCT", "SIM_UNC_MODE", "SIM_NOISE_VAR"):
+        if k in sc.params:
+            await params.set(k, sc.params[k])
+            print(f"{k} = {sc.params[k]:g}", flush=True)
+    z0 = float(sc.pos_enu(0.0)[2])
+    home = v.home()
+    await actions.takeoff(drone, v, z0, timeout=args.timeout)
+    # Onto r(0) with the daemon's smooth goto, then offboard takes over.
+    await actions.goto_enu(drone, v, sc.pos_enu(0.0), float(sc.yaw_enu(0.0)), home)
+    shock = sc.shock if not args.no_shock else None
+    t0 = await offboard.stream(drone, v, sc, args.duration, shock=shock, params=params)
+    result = offboard.tracking(v, sc, t0, args.duration, "fly_sinusoid",
+                               shock_t=shock["SIM_SHOVE_T"] if shock else None)
+    if not args.no_land:
+        await actions.land(drone, v, timeout=args.timeout)
+    return result
 
 
 def main(argv=None) -> int:

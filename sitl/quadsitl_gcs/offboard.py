@@ -42,6 +42,31 @@ def _sp(sc, t, hold=False):
             AccelerationNed(float(a[0]), float(a[1]), float(a[2])))
 
 
+class RestoredParams:
+    """Sets parameters for a flight and puts the old values back at the end,
+    so a script flown against a running daemon leaves its SIM_* as it found
+    them (the uncertainty, noise and shock are this flight's, not the next)."""
+
+    def __init__(self, param):
+        self.param = param
+        self.old = {}
+
+    async def set(self, name: str, value: float) -> None:
+        if name not in self.old:
+            self.old[name] = await self.param.get_param_float(name)
+        await set_param(self.param, name, value)
+
+    async def __aenter__(self):
+        return self
+
+    async def __aexit__(self, *exc):
+        for name, value in reversed(list(self.old.items())):
+            try:
+                await set_param(self.param, name, value)
+            except Exception:  # the daemon may be gone; the flight's error matters more
+                pass
+
+
 async def set_param(param, name: str, value: float) -> None:
     """PARAM_SET through MAVSDK, as a float (every SIM_* is REAL32)."""
     await param.set_param_float(name, float(value))
@@ -51,16 +76,15 @@ async def set_param(param, name: str, value: float) -> None:
 
 
 async def stream(drone, v, sc, duration: float, *, shock: dict | None = None,
-                 approach_timeout: float = 30.0, log=print) -> float:
+                 params: RestoredParams | None = None, approach_timeout: float = 30.0,
+                 log=print) -> float:
     """Fly `sc` for `duration` s of trajectory time; returns t0 (sim s).
 
     `shock`: the scenario's SIM_SHOVE_* dict; SIM_SHOVE_T in it is trajectory
     time and is rescheduled to t0 + that on the vehicle's clock."""
     from mavsdk.asyncio.plugins.offboard import OffboardAsync
-    from mavsdk.asyncio.plugins.param import ParamAsync
 
     off = OffboardAsync(drone)
-    param = ParamAsync(drone)
     await off.set_position_velocity_acceleration_ned(*_sp(sc, 0.0, hold=True))
     await off.start()
     log("offboard started; approaching r(0)")
@@ -88,8 +112,8 @@ async def stream(drone, v, sc, duration: float, *, shock: dict | None = None,
     if shock:
         for k, val in shock.items():
             if k != "SIM_SHOVE_T":
-                await set_param(param, k, val)
-        await set_param(param, "SIM_SHOVE_T", t0 + shock["SIM_SHOVE_T"])
+                await params.set(k, val)
+        await params.set("SIM_SHOVE_T", t0 + shock["SIM_SHOVE_T"])
         log(f"shock scheduled at trajectory t = {shock['SIM_SHOVE_T']:.1f} s (sim {t0 + shock['SIM_SHOVE_T']:.2f} s)")
     log(f"trajectory '{sc.name}' starts at sim t = {t0:.2f} s for {duration:.0f} s")
     last_print = -10.0
