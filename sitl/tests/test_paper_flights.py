@@ -17,7 +17,11 @@ import pytest
 from conftest import SPEED, needs_run, require, run_script
 from pymavlink import mavutil
 
+from quadsitl_gcs.session import TELEMETRY_RATES
+
 pytestmark = needs_run
+# LOCAL_POSITION_NED rate the scripts request (wall Hz).
+TELEMETRY_HZ = TELEMETRY_RATES[32]
 
 
 def fly(script, tmp_path, *args, timeout=240):
@@ -107,7 +111,8 @@ def test_daemon_flight_records(hover, tmp_path):
 def test_sinusoid_offboard_with_shock(tmp_path, features):
     require(features, "offboard")
     res, _, _ = fly("fly_sinusoid.py", tmp_path)
-    assert res["samples"] > 300  # 50 Hz wall over 50 s of sim at --speed 4
+    # 50 Hz wall over ~48 s of sim (the recovery excluded), at least half of them.
+    assert res["samples"] > 0.5 * TELEMETRY_HZ / SPEED * 48, res
     # Tracking RMS from telemetry outside the shock's recovery. Measured
     # 0.39-0.48 cm at --speed 2 and 4 (the headless run: a few mm, the rest is
     # offboard setpoints arriving every 80 ms of sim time); bound 3x that.
@@ -124,9 +129,11 @@ def test_sinusoid_offboard_with_shock(tmp_path, features):
 # the distance to the circle (2 axes) and 5.48 cm on the distance to r(t)
 # (3 axes). Measured at --speed 4: mission 4.63, orbit 4.28-4.55, offboard
 # 5.39 cm. Bound: the noise floor plus 3 cm of tracking error in quadrature.
-# The 1 s average of the error removes most of the noise (measured 1.1-1.4 cm,
-# of which ~1.3 cm is residual noise): bound 2.5 cm. Max: ~700 samples of
-# 3-D noise reach 4-4.5 sigma (measured 12-15 cm); bound 6 sigma + 1 cm.
+# The 1 s average of the error divides the noise by sqrt(samples per second),
+# 50 Hz wall / SITL_SPEED: residual 1.26 cm (2-D) / 1.55 cm (3-D) at --speed 4,
+# measured 1.14-1.53 cm (2.29 cm offboard at --speed 8); bound: that residual
+# plus 2 cm of tracking error in quadrature. Max: ~700 samples of 3-D noise
+# reach 4-4.5 sigma (measured 10.5-15.1 cm); bound 6 sigma + 1 cm.
 CIRCLE_NOISE_FLOOR_M = {"mission": math.sqrt(2e-3), "orbit": math.sqrt(2e-3), "offboard": math.sqrt(3e-3)}
 
 
@@ -134,9 +141,10 @@ CIRCLE_NOISE_FLOOR_M = {"mission": math.sqrt(2e-3), "orbit": math.sqrt(2e-3), "o
 def test_circle_with_noise_and_uncertainty(tmp_path, method, features):
     require(features, {"mission": "mission_upload", "orbit": "orbit", "offboard": "offboard"}[method])
     res, _, _ = fly("fly_circle.py", tmp_path, "--method", method)
-    assert res["samples"] > 300
+    per_s = TELEMETRY_HZ / SPEED  # position samples per second of sim time
+    assert res["samples"] > 0.5 * per_s * 50, res  # >= 50 s of circle after the transient
     floor = CIRCLE_NOISE_FLOOR_M[method]
     assert res["extra"]["noise_floor_rms_m"] == pytest.approx(floor)
     assert res["pos_rms_m"] < math.hypot(floor, 0.03), res
-    assert res["extra"]["smoothed_rms_m"] < 0.025, res
+    assert res["extra"]["smoothed_rms_m"] < math.hypot(floor / math.sqrt(per_s), 0.02), res
     assert res["pos_max_m"] < 6 * math.sqrt(1e-3) + 0.01, res
