@@ -128,7 +128,7 @@ def test_helper_raises_with_stderr_when_the_daemon_dies_in_flight():
 
 @pytest.mark.skipif(not __import__("conftest").RUN_AVAILABLE,
                     reason="waits on issue 4: `quadsitl run` is not in this build")
-def test_a_script_killed_mid_flight_takes_its_daemon_along():
+def test_a_script_killed_mid_flight_takes_its_daemon_along(tmp_path):
     """SIGTERM to fly_hover.py while it flies: its daemon is stopped too."""
     import signal
     import sys
@@ -139,7 +139,7 @@ def test_a_script_killed_mid_flight_takes_its_daemon_along():
     from quadsitl_gcs.daemon import running_daemon_pids
 
     before = set(running_daemon_pids())
-    p = subprocess.Popen([sys.executable, str(SITL / "fly_hover.py"), "--speed", "4"],
+    p = subprocess.Popen([sys.executable, str(SITL / "fly_hover.py"), "--speed", "4", "--log-dir", str(tmp_path)],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 30
