@@ -74,14 +74,9 @@ struct RunArgs {
     /// Directory for flight records.
     #[arg(long, default_value = "logs", value_name = "DIR")]
     log_dir: std::path::PathBuf,
-    /// Controller (default: smdo-hinf where built, else pid).
+    /// Controller (default: smdo-hinf, the paper's).
     #[arg(long)]
     controller: Option<String>,
-}
-
-/// The controller `run` uses when none is named: the paper's, once it exists.
-fn default_controller() -> ControllerKind {
-    "smdo-hinf".parse().unwrap_or(ControllerKind::ALL[0])
 }
 
 fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
@@ -111,7 +106,7 @@ fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
 fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     let controller = match &a.controller {
         Some(c) => c.parse().map_err(|e| format!("--controller: {e}"))?,
-        None => default_controller(),
+        None => ControllerKind::DEFAULT,
     };
     let mut params = Params::default();
     if let Some(f) = &a.params_file {
@@ -187,7 +182,7 @@ struct FlyArgs {
     /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet), a scenario file (.toml), or a mission file (.plan, .waypoints).
     scenario: String,
     /// Controller.
-    #[arg(long, default_value = "smdo-hinf")]
+    #[arg(long, default_value = ControllerKind::DEFAULT.as_str())]
     controller: String,
     /// Seed of every random stream (overrides SIM_SEED).
     #[arg(long)]
@@ -215,7 +210,7 @@ struct FlyArgs {
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Controller.
-    #[arg(long, default_value = "smdo-hinf")]
+    #[arg(long, default_value = ControllerKind::DEFAULT.as_str())]
     controller: String,
     /// Scenario to fly.
     #[arg(long, default_value = "circle")]

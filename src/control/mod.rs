@@ -67,7 +67,11 @@ impl ControllerKind {
         ControllerKind::Se3,
     ];
 
-    pub fn as_str(&self) -> &'static str {
+    /// What `fly`, `bench` and `run` use when `--controller` is not given:
+    /// the paper's controller.
+    pub const DEFAULT: ControllerKind = ControllerKind::SmdoHinf;
+
+    pub const fn as_str(&self) -> &'static str {
         match self {
             ControllerKind::SmdoHinf => "smdo-hinf",
             ControllerKind::Pid => "pid",

@@ -137,7 +137,6 @@ impl Smdo {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::G;
 
     #[test]
     fn estimate_converges_to_a_constant_disturbance() {
@@ -167,7 +166,6 @@ mod tests {
         // second-order filter; 5 % of |d| is the convergence band.
         assert!(worst_after < 0.05 * d.norm(), "|v̂ + d| = {worst_after}");
         assert!(m.pos_enu.norm() < 0.05, "{:?}", m.pos_enu);
-        let _ = G;
     }
 
     #[test]

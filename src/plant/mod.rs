@@ -21,6 +21,7 @@ pub mod disturbance;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 
+use crate::math::sin_cos_shifted;
 use crate::msg::QuadState;
 use crate::params::Params;
 
@@ -208,6 +209,9 @@ impl Plant {
     /// State derivative; `trig` holds (sin, cos) of the three Euler angles of `s`.
     fn deriv(&self, s: &QuadState, trig: &[(f64, f64); 3], u: &StepInput) -> QuadState {
         let vp = &self.params;
+        // The formulas of `math::EulerTrig::{thrust_axis, euler_rates}`,
+        // written out on the plant's (sin, cos) array: the version built on
+        // `EulerTrig` measured 6 % slower in `quadsitl bench` (2,800x vs 3,000x).
         let [(sf, cf), (st, ct), (sp, cp)] = *trig;
         let axis = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
         let inv_m = 1.0 / vp.mass;
@@ -360,35 +364,6 @@ impl Plant {
     }
 }
 
-/// sin and cos of `a + d` from `(sin a, cos a)`. For |d| ≤ 0.05 rad (50 rad/s
-/// over a 1 ms step) the Taylor series of sin d and cos d below are exact to
-/// rounding (next terms d⁹/9! < 6e-18 and d¹⁰/10! < 3e-20); beyond, libm.
-#[inline]
-fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
-    if d.abs() > 0.05 {
-        return (a + d).sin_cos();
-    }
-    // Multiplications by reciprocals: divisions would cost more than libm.
-    const S3: f64 = 1.0 / 6.0;
-    const S5: f64 = 1.0 / 20.0;
-    const S7: f64 = 1.0 / 42.0;
-    const C4: f64 = 1.0 / 12.0;
-    const C6: f64 = 1.0 / 30.0;
-    const C8: f64 = 1.0 / 56.0;
-    let d2 = d * d;
-    // Below 1 mrad per half step (2 rad/s, most of any flight) two terms
-    // fewer are still exact to rounding: d⁵/5! < 1e-17, d⁶/6! < 2e-21.
-    let (sd, cd) = if d2 < 1e-6 {
-        (d * (1.0 - d2 * S3), 1.0 - d2 * 0.5 * (1.0 - d2 * C4))
-    } else {
-        (
-            d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7))),
-            1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8))),
-        )
-    };
-    (s * cd + c * sd, c * cd - s * sd)
-}
-
 fn euler_trig(e: &Vector3<f64>) -> [(f64, f64); 3] {
     [e.x.sin_cos(), e.y.sin_cos(), e.z.sin_cos()]
 }
@@ -428,20 +403,6 @@ mod tests {
             r.inertia.x, r.inertia.y,
             "independent factors per parameter"
         );
-    }
-
-    #[test]
-    fn shifted_sin_cos_is_exact_to_rounding() {
-        for k in 0..200 {
-            let a = -3.0 + 0.03 * k as f64;
-            for d in [
-                -0.05, -0.013, -1e-3, -1e-4, 0.0, 2e-6, 9.9e-4, 0.021, 0.05, 0.3,
-            ] {
-                let (s, c) = sin_cos_shifted(a.sin_cos(), a, d);
-                assert!((s - (a + d).sin()).abs() < 4e-16, "sin {a} {d}");
-                assert!((c - (a + d).cos()).abs() < 4e-16, "cos {a} {d}");
-            }
-        }
     }
 
     #[test]

@@ -85,7 +85,7 @@ pub struct FlyOptions {
 impl Default for FlyOptions {
     fn default() -> Self {
         Self {
-            controller: ControllerKind::Pid,
+            controller: ControllerKind::DEFAULT,
             overrides: Vec::new(),
             seed: None,
             csv_every: 10,
