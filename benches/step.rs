@@ -5,11 +5,11 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
 use quadsitl::control::ControllerKind;
+use quadsitl::fly::{scenario_params, FlyOptions};
 use quadsitl::msg::QuadState;
 use quadsitl::params::Params;
 use quadsitl::plant::Plant;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{scenario_params, FlyOptions};
 use quadsitl::sim::Sim;
 
 fn plant_step(c: &mut Criterion) {

@@ -18,13 +18,13 @@
 pub mod control;
 pub mod daemon;
 pub mod flight;
+pub mod fly;
 pub mod link;
 pub mod math;
 pub mod mission;
 pub mod msg;
 pub mod params;
 pub mod plant;
-pub mod plot;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;

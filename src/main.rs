@@ -7,12 +7,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
+use quadsitl::fly::{fly, fly_mission, fly_recorded, plot_svg, FlyError, FlyOptions};
 use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{
-    fly, fly_mission, fly_recorded, loop_row, plot_svg, FlyError, FlyOptions,
-};
+use quadsitl::sim::record::loop_row;
 
 #[derive(Parser)]
 #[command(
@@ -203,7 +202,7 @@ struct FlyArgs {
     #[arg(long, value_name = "FILE")]
     plot: Option<std::path::PathBuf>,
     /// Missions: sim-time limit, s (not complete by then = failed).
-    #[arg(long, default_value_t = quadsitl::sim::flight::MISSION_TIME_LIMIT_S, value_name = "S")]
+    #[arg(long, default_value_t = quadsitl::fly::MISSION_TIME_LIMIT_S, value_name = "S")]
     time_limit: f64,
 }
 
@@ -293,11 +292,9 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
     let result = match (&mission, &sc) {
         (Some(m), _) => {
             // Sample the mission flight at 100 Hz for the plot.
-            let mut record = |sim: &quadsitl::sim::Sim,
-                              _: &quadsitl::mission::executor::Executor,
-                              r: &quadsitl::msg::Reference| {
-                if want_plot && sim.steps.is_multiple_of(10) {
-                    samples.push(loop_row(sim, r));
+            let mut record = |v: &quadsitl::flight::Vehicle, r: &quadsitl::msg::Reference| {
+                if want_plot && v.sim.steps.is_multiple_of(10) {
+                    samples.push(loop_row(&v.sim, r));
                 }
             };
             fly_mission(&name, m, &opt, a.time_limit, csv, Some(&mut record))
@@ -359,7 +356,7 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         controller,
         ..Default::default()
     };
-    let mut best: Option<quadsitl::sim::flight::FlightReport> = None;
+    let mut best: Option<quadsitl::fly::FlightReport> = None;
     for _ in 0..a.repeat.max(1) {
         match fly(&sc, &opt, None) {
             Ok(r) => {

@@ -220,7 +220,7 @@ fn csv_header_and_rows_have_the_same_width() {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap().split(',').count();
-    assert_eq!(header, quadsitl::sim::flight::CSV_COLUMNS);
+    assert_eq!(header, quadsitl::sim::record::CSV_COLUMNS);
     assert!(lines.all(|l| l.split(',').count() == header));
 }
 

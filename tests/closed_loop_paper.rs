@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 
 use quadsitl::control::ControllerKind;
+use quadsitl::fly::{fly, FlightReport, FlyError, FlyOptions};
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, FlightReport, FlyError, FlyOptions};
 
 fn options(kind: ControllerKind, overrides: &[(&str, f64)], seed: Option<u64>) -> FlyOptions {
     FlyOptions {

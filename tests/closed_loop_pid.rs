@@ -2,8 +2,8 @@
 //! scenarios (headless, fixed sim duration; never timed on the wall clock).
 
 use quadsitl::control::ControllerKind;
+use quadsitl::fly::{fly, FlightReport, FlyOptions};
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::flight::{fly, FlightReport, FlyOptions};
 
 fn fly_pid(name: &str) -> FlightReport {
     let sc = Scenario::load(name).unwrap();

@@ -8,13 +8,10 @@
 use std::path::{Path, PathBuf};
 
 use quadsitl::control::ControllerKind;
-use quadsitl::mission::executor::Executor;
+use quadsitl::flight::Vehicle;
+use quadsitl::fly::{fly_mission, FlightReport, FlyOptions, MissionObserver, MISSION_TIME_LIMIT_S};
 use quadsitl::mission::{Action, Mission, MissionFile};
 use quadsitl::msg::Reference;
-use quadsitl::sim::flight::{
-    fly_mission, FlightReport, FlyOptions, MissionObserver, MISSION_TIME_LIMIT_S,
-};
-use quadsitl::sim::Sim;
 
 const MISSIONS: [&str; 3] = ["circle", "hover", "survey"];
 
@@ -59,10 +56,10 @@ fn every_mission_completes(kind: ControllerKind) {
     for name in MISSIONS {
         let mut prev: Option<Reference> = None;
         let mut worst = (0.0f64, 0.0f64);
-        let mut obs = |sim: &Sim, _: &Executor, r: &Reference| {
+        let mut obs = |v: &Vehicle, r: &Reference| {
             if let Some(q) = prev {
-                worst.0 = worst.0.max((r.pos_enu - q.pos_enu).norm() / sim.dt);
-                worst.1 = worst.1.max((r.vel_enu - q.vel_enu).norm() / sim.dt);
+                worst.0 = worst.0.max((r.pos_enu - q.pos_enu).norm() / v.sim.dt);
+                worst.1 = worst.1.max((r.vel_enu - q.vel_enu).norm() / v.sim.dt);
             }
             prev = Some(*r);
         };
@@ -86,9 +83,9 @@ fn circle_track(kind: ControllerKind) -> (f64, f64, usize) {
     let mut worst: f64 = 0.0;
     let mut n = 0usize;
     let mut max_speed: f64 = 0.0;
-    let mut obs = |sim: &Sim, ex: &Executor, r: &Reference| {
-        if let Some((_, c)) = ex.circle() {
-            let p = sim.plant.state.pos_enu;
+    let mut obs = |v: &Vehicle, r: &Reference| {
+        if let Some((_, c)) = v.commander.mission().and_then(|m| m.exec.circle()) {
+            let p = v.truth().pos_enu;
             let radial = (p.xy() - c.centre.xy()).norm() - c.radius;
             let e = (radial * radial + (p.z - c.centre.z).powi(2)).sqrt();
             assert!((c.radius - 4.0).abs() < 1e-9 && (c.centre.z - 5.0).abs() < 1e-3);
@@ -202,9 +199,11 @@ fn hover_mission_holds_the_paper_set_point() {
     // While holding at the waypoint the vehicle sits at (0, 1, 2) with
     // heading π/4, as in the paper's hover test.
     let mut samples = Vec::new();
-    let mut obs = |sim: &Sim, ex: &Executor, _: &Reference| {
-        if ex.current_seq() == 1 && sim.time() > 15.0 && sim.time() < 25.0 {
-            samples.push((sim.plant.state.pos_enu, sim.plant.state.euler.z));
+    let mut obs = |v: &Vehicle, _: &Reference| {
+        let seq = v.commander.mission().map(|m| m.exec.current_seq());
+        let t = v.sim.time();
+        if seq == Some(1) && t > 15.0 && t < 25.0 {
+            samples.push((v.truth().pos_enu, v.truth().euler.z));
         }
     };
     let r = fly("hover", "waypoints", ControllerKind::Pid, Some(&mut obs));

@@ -521,7 +521,9 @@ impl State {
         while done < n {
             let chunk = (n - done).min(CHUNK_STEPS);
             for _ in 0..chunk {
-                self.vehicle.step(link_ok);
+                // A fault is latched and reported by the commander; the
+                // daemon keeps running on the reset vehicle.
+                let _ = self.vehicle.step(link_ok);
                 if let Some(r) = &mut self.records {
                     if r.recording() {
                         r.step(&self.vehicle);

@@ -19,7 +19,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use crate::flight::Vehicle;
 use crate::msg::Reference;
-use crate::sim::flight::{write_csv_row, CSV_HEADER};
+use crate::sim::record::{write_csv_row, CSV_HEADER};
 
 /// CSV rows every this many physics steps (50 Hz at 1 kHz).
 const CSV_EVERY: u64 = 20;

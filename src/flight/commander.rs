@@ -1,65 +1,29 @@
-//! The commander: arming, PX4-style flight modes, auto-disarm and the GCS
-//! link-loss failsafe. Pure: the caller passes sim time, the measured state
-//! and the ground-contact flag each physics step; the commander answers with
+//! The commander: arming, flight modes, auto-disarm and the GCS link-loss
+//! failsafe. Pure: the caller passes sim time, the measured state and the
+//! ground-contact flag each physics step (1 kHz); the commander answers with
 //! the reference to fly (`None` = motors off) and never reads a clock.
 //!
-//! Modes (PX4 names): Hold (AUTO.LOITER), Position (hold in place without
-//! sticks), Takeoff, Land, RTL (climb to `RTL_RETURN_ALT` above home, fly
-//! home at `MPC_XY_CRUISE`, land), Mission, Offboard and Orbit. Those three
-//! take their targets from a [`SetpointSource`] plugged in by the mission
-//! server, the offboard stream and DO_ORBIT; without one, switching to them
-//! is refused.
+//! What each mode is and does lives in [`super::modes`]: the table says what
+//! the commander checks (armable, needs a source, lifts off when armed), the
+//! behaviour files say what the mode flies. Mission, Offboard, Orbit and
+//! Scenario follow a setpoint source ([`super::source`]) that the mission
+//! server, the offboard stream, DO_ORBIT or the headless runner plug in;
+//! without one, switching to them is refused.
 //!
-//! Every target goes through [`SetpointGen`], so the controller gets a
-//! continuous position/velocity/acceleration reference. World ENU, SI units.
+//! Every target of the commander's own modes goes through [`SetpointGen`],
+//! so the controller gets a continuous position/velocity/acceleration
+//! reference. World ENU, SI units.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
+use super::modes::FlightMode;
 use super::setpoint::{Limits, SetpointGen};
+use super::source::{
+    MissionSource, OffboardSource, OrbitSource, ScenarioSource, Source, SourceKind, Sources,
+};
 use crate::math::tilt;
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
-
-/// PX4 flight modes the vehicle offers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FlightMode {
-    Hold,
-    Position,
-    Takeoff,
-    Land,
-    Rtl,
-    Mission,
-    Offboard,
-    /// DO_ORBIT: circling a point (PX4's POSCTL.ORBIT).
-    Orbit,
-}
-
-impl FlightMode {
-    pub const ALL: [FlightMode; 8] = [
-        FlightMode::Position,
-        FlightMode::Hold,
-        FlightMode::Takeoff,
-        FlightMode::Land,
-        FlightMode::Rtl,
-        FlightMode::Mission,
-        FlightMode::Offboard,
-        FlightMode::Orbit,
-    ];
-
-    /// Human name as QGC and PX4 print it.
-    pub fn name(&self) -> &'static str {
-        match self {
-            FlightMode::Hold => "Hold",
-            FlightMode::Position => "Position",
-            FlightMode::Takeoff => "Takeoff",
-            FlightMode::Land => "Land",
-            FlightMode::Rtl => "Return",
-            FlightMode::Mission => "Mission",
-            FlightMode::Offboard => "Offboard",
-            FlightMode::Orbit => "Orbit",
-        }
-    }
-}
 
 /// What the vehicle is asked to do (the link turns MAVLink into these).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,42 +88,6 @@ pub struct Event {
     pub text: String,
 }
 
-/// What an external setpoint source (mission executor, offboard stream) wants.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SourceTarget {
-    /// Fly to this ENU position through the setpoint generator.
-    Position {
-        pos: Vector3<f64>,
-        yaw: Option<f64>,
-        speed: Option<f64>,
-    },
-    /// Track this reference as it is (the source makes it smooth itself).
-    Reference(Reference),
-    /// Hand over to Land.
-    Land,
-    /// Hand over to RTL.
-    Rtl,
-    /// Done or no valid setpoint: the commander holds position.
-    Hold,
-    /// The source has put the vehicle on the ground: motors off, then
-    /// auto-disarm after `COM_DISARM_LAND`.
-    Landed,
-}
-
-/// A source of targets for Mission or Offboard, polled every physics step.
-///
-/// The mission server keeps its executor here and reaches it again through
-/// [`Commander::mission_source_mut`] and [`SetpointSource::as_any_mut`]
-/// (progress for MISSION_CURRENT, set-current, pause), so the commander
-/// needs to know nothing about missions.
-pub trait SetpointSource: Send {
-    /// The target at sim time `t` after a step of `dt` (s), given the
-    /// measured state.
-    fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget;
-    /// For downcasting to the concrete source.
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
-}
-
 /// Per-step inputs of the commander.
 #[derive(Debug, Clone, Copy)]
 pub struct Inputs<'a> {
@@ -176,19 +104,19 @@ pub struct Inputs<'a> {
 
 /// Flight-stack parameters, read once per change.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Config {
-    takeoff_alt: f64,
+pub(super) struct Config {
+    pub(super) takeoff_alt: f64,
     cruise: f64,
-    vel_max: f64,
+    pub(super) vel_max: f64,
     vel_up: f64,
     vel_down: f64,
     acc_hor: f64,
     acc_vert: f64,
     jerk: f64,
     yaw_rate: f64,
-    land_speed: f64,
-    rtl_alt: f64,
-    acc_rad: f64,
+    pub(super) land_speed: f64,
+    pub(super) rtl_alt: f64,
+    pub(super) acc_rad: f64,
     dll_act: u8,
     disarm_land: f64,
     disarm_prflt: f64,
@@ -216,8 +144,9 @@ impl Config {
     }
 }
 
+/// Phase of a return to launch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum RtlPhase {
+pub(super) enum RtlPhase {
     Climb,
     Return,
     Descend,
@@ -225,8 +154,6 @@ enum RtlPhase {
 
 /// Tilt above which arming is refused, rad (a vehicle on its side).
 const ARM_TILT_MAX: f64 = 0.35;
-/// Takeoff is complete within this height of the target, m.
-const TAKEOFF_TOL: f64 = 0.15;
 /// How long a plant fault stays latched (reported, arming refused), s of
 /// sim time: long enough for every client to see it, short enough that the
 /// simulation can be flown again without a restart.
@@ -237,25 +164,24 @@ const GOTO_MAX_M: f64 = 10_000.0;
 /// Largest takeoff height accepted, m.
 const TAKEOFF_MAX: f64 = 1000.0;
 
-/// Arming, modes and failsafes.
+/// Arming, modes and failsafes. The fields are the flight stack's shared
+/// state; the mode behaviours in [`super::modes`] read and write them.
 pub struct Commander {
-    cfg: Config,
+    pub(super) cfg: Config,
     armed: bool,
-    mode: FlightMode,
-    in_air: bool,
-    gen: SetpointGen,
-    home: Vector3<f64>,
-    rtl: RtlPhase,
+    pub(super) mode: FlightMode,
+    pub(super) in_air: bool,
+    pub(super) gen: SetpointGen,
+    pub(super) home: Vector3<f64>,
+    pub(super) rtl: RtlPhase,
     /// Sim time since which the armed vehicle stands on the ground.
-    ground_since: f64,
+    pub(super) ground_since: f64,
     /// True once the vehicle has flown since arming (selects the disarm delay).
     flew: bool,
     speed_override: Option<f64>,
-    goto_speed: Option<f64>,
-    takeoff_target: Vector3<f64>,
-    mission: Option<Box<dyn SetpointSource>>,
-    offboard: Option<Box<dyn SetpointSource>>,
-    orbit: Option<Box<dyn SetpointSource>>,
+    pub(super) goto_speed: Option<f64>,
+    pub(super) takeoff_target: Vector3<f64>,
+    pub(super) sources: Sources,
     link_lost: bool,
     /// Latched fault and the sim time it happened.
     fault: Option<(String, f64)>,
@@ -280,9 +206,7 @@ impl Commander {
             speed_override: None,
             goto_speed: None,
             takeoff_target: home,
-            mission: None,
-            offboard: None,
-            orbit: None,
+            sources: Sources::default(),
             link_lost: false,
             fault: None,
             last_ref: None,
@@ -305,11 +229,11 @@ impl Commander {
             .min(self.cfg.vel_max)
     }
 
-    fn apply_limits(&mut self) {
+    /// Limits of the generator for the current mode (a landing descends at
+    /// `MPC_LAND_SPEED`).
+    pub(super) fn apply_limits(&mut self) {
         let c = self.cfg;
-        let down = if self.mode == FlightMode::Land
-            || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend)
-        {
+        let down = if (self.mode.info().behaviour.landing)(self) {
             c.land_speed.min(c.vel_down.max(c.land_speed))
         } else {
             c.vel_down
@@ -367,9 +291,7 @@ impl Commander {
             LandedState::OnGround
         } else if self.mode == FlightMode::Takeoff {
             LandedState::Takeoff
-        } else if self.mode == FlightMode::Land
-            || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend)
-        {
+        } else if (self.mode.info().behaviour.landing)(self) {
             LandedState::Landing
         } else {
             LandedState::InAir
@@ -381,57 +303,56 @@ impl Commander {
         std::mem::take(&mut self.events)
     }
 
-    fn event(&mut self, severity: Severity, text: impl Into<String>) {
+    pub(super) fn event(&mut self, severity: Severity, text: impl Into<String>) {
         self.events.push(Event {
             severity,
             text: text.into(),
         });
     }
 
-    /// Plugs in (or removes) the mission executor.
-    pub fn set_mission_source(&mut self, src: Option<Box<dyn SetpointSource>>) {
-        self.mission = src;
-        if self.mission.is_none() && self.mode == FlightMode::Mission {
+    /// Plugs in a setpoint source, replacing one of the same kind.
+    pub fn set_source(&mut self, src: Source) {
+        self.sources.put(src);
+    }
+
+    /// Removes a setpoint source. Removing the one the current mode follows
+    /// falls back to Hold (an offboard stream that stopped says so).
+    pub fn remove_source(&mut self, kind: SourceKind) {
+        self.sources.remove(kind);
+        if self.mode.info().source == Some(kind) {
+            if kind == SourceKind::Offboard {
+                self.event(Severity::Warning, "Offboard setpoints lost, holding");
+            }
             self.enter(FlightMode::Hold);
         }
     }
 
-    /// Plugs in (or removes) the offboard setpoint stream. Removing it while
-    /// in Offboard falls back to Hold (the stream stopped).
-    pub fn set_offboard_source(&mut self, src: Option<Box<dyn SetpointSource>>) {
-        self.offboard = src;
-        if self.offboard.is_none() && self.mode == FlightMode::Offboard {
-            self.event(Severity::Warning, "Offboard setpoints lost, holding");
-            self.enter(FlightMode::Hold);
-        }
-    }
-
-    /// Plugs in (or removes) the orbit of a DO_ORBIT. Removing it while
-    /// orbiting holds.
-    pub fn set_orbit_source(&mut self, src: Option<Box<dyn SetpointSource>>) {
-        self.orbit = src;
-        if self.orbit.is_none() && self.mode == FlightMode::Orbit {
-            self.enter(FlightMode::Hold);
-        }
-    }
-
-    /// The plugged-in orbit, if any.
-    pub fn orbit_source_mut(&mut self) -> Option<&mut (dyn SetpointSource + 'static)> {
-        self.orbit.as_deref_mut()
-    }
-
-    pub fn has_offboard_source(&self) -> bool {
-        self.offboard.is_some()
+    pub fn has_source(&self, kind: SourceKind) -> bool {
+        self.sources.has(kind)
     }
 
     /// The plugged-in mission executor, if any.
-    pub fn mission_source_mut(&mut self) -> Option<&mut (dyn SetpointSource + 'static)> {
-        self.mission.as_deref_mut()
+    pub fn mission(&self) -> Option<&MissionSource> {
+        self.sources.mission.as_ref()
+    }
+
+    pub fn mission_mut(&mut self) -> Option<&mut MissionSource> {
+        self.sources.mission.as_mut()
     }
 
     /// The plugged-in offboard stream, if any.
-    pub fn offboard_source_mut(&mut self) -> Option<&mut (dyn SetpointSource + 'static)> {
-        self.offboard.as_deref_mut()
+    pub fn offboard_mut(&mut self) -> Option<&mut OffboardSource> {
+        self.sources.offboard.as_mut()
+    }
+
+    /// The plugged-in orbit, if any.
+    pub fn orbit_mut(&mut self) -> Option<&mut OrbitSource> {
+        self.sources.orbit.as_mut()
+    }
+
+    /// The plugged-in scenario, if any.
+    pub fn scenario(&self) -> Option<&ScenarioSource> {
+        self.sources.scenario.as_ref()
     }
 
     /// Why arming would be refused now (`Ok` = armable; SYS_STATUS PREARM_CHECK).
@@ -445,17 +366,12 @@ impl Commander {
         if tilt(&inp.state.euler) > ARM_TILT_MAX {
             return deny("arming denied: vehicle tilted");
         }
-        match self.mode {
-            FlightMode::Land | FlightMode::Rtl | FlightMode::Orbit => deny(format!(
-                "arming denied: {} mode is not armable",
-                self.mode.name()
-            )),
-            FlightMode::Mission if self.mission.is_none() => {
-                deny("arming denied: no mission uploaded")
-            }
-            FlightMode::Offboard if self.offboard.is_none() => {
-                deny("arming denied: no offboard setpoints")
-            }
+        let info = self.mode.info();
+        if !info.armable {
+            return deny(format!("arming denied: {} mode is not armable", info.name));
+        }
+        match info.source {
+            Some(k) if !self.sources.has(k) => deny(format!("arming denied: {}", k.missing())),
             _ => Ok(()),
         }
     }
@@ -595,10 +511,7 @@ impl Commander {
         self.armed = false;
         self.in_air = false;
         self.last_ref = None;
-        if matches!(
-            self.mode,
-            FlightMode::Takeoff | FlightMode::Land | FlightMode::Rtl
-        ) {
+        if self.mode.info().hold_on_disarm {
             self.mode = FlightMode::Hold;
         }
         self.event(Severity::Info, why);
@@ -619,7 +532,7 @@ impl Commander {
         Ok(())
     }
 
-    fn start_takeoff(&mut self, alt: f64, inp: &Inputs) {
+    pub(super) fn start_takeoff(&mut self, alt: f64, inp: &Inputs) {
         self.mode = FlightMode::Takeoff;
         self.in_air = true;
         self.flew = true;
@@ -632,23 +545,18 @@ impl Commander {
     }
 
     fn set_mode(&mut self, m: FlightMode, inp: &Inputs) -> Result<(), Denied> {
-        match m {
-            FlightMode::Offboard if self.offboard.is_none() => {
-                return deny("Offboard denied: no setpoint stream")
+        let info = m.info();
+        if let Some(k) = info.source {
+            if !self.sources.has(k) {
+                return deny(format!("{} denied: {}", info.name, k.missing()));
             }
-            FlightMode::Mission if self.mission.is_none() => {
-                return deny("Mission denied: no mission uploaded")
-            }
-            FlightMode::Orbit if self.orbit.is_none() => {
-                return deny("Orbit denied: no orbit commanded (use DO_ORBIT)")
-            }
-            FlightMode::Orbit if !(self.armed && self.in_air) => {
-                return deny("Orbit denied: not flying")
-            }
-            FlightMode::Takeoff if self.armed && self.in_air && self.mode != m => {
-                return deny("Takeoff denied: already flying")
-            }
-            _ => {}
+        }
+        if !info.armable && info.source.is_some() && !(self.armed && self.in_air) {
+            // A source mode that cannot be armed (Orbit) needs a flying vehicle.
+            return deny(format!("{} denied: not flying", info.name));
+        }
+        if m == FlightMode::Takeoff && self.armed && self.in_air && self.mode != m {
+            return deny("Takeoff denied: already flying");
         }
         if self.mode == m {
             return Ok(());
@@ -661,8 +569,8 @@ impl Commander {
         Ok(())
     }
 
-    /// Switches mode and sets the generator up for it.
-    fn enter(&mut self, m: FlightMode) {
+    /// Switches mode and lets the mode set the generator up.
+    pub(super) fn enter(&mut self, m: FlightMode) {
         let was = self.mode;
         self.mode = m;
         self.goto_speed = None;
@@ -671,23 +579,7 @@ impl Commander {
         if !self.in_air {
             return;
         }
-        match m {
-            FlightMode::Hold | FlightMode::Position => {
-                let sp = self.gen.stop_point();
-                self.gen.set_target(sp);
-            }
-            FlightMode::Land => {
-                let sp = self.gen.stop_point();
-                self.gen
-                    .set_target_descend(Vector2::new(sp.x, sp.y), -self.cfg.land_speed);
-            }
-            FlightMode::Rtl => {
-                let sp = self.gen.stop_point();
-                let z = sp.z.max(self.home.z + self.cfg.rtl_alt);
-                self.gen.set_target(Vector3::new(sp.x, sp.y, z));
-            }
-            _ => {}
-        }
+        (m.info().behaviour.enter)(self);
         if was != m {
             self.event(Severity::Info, format!("Mode: {}", m.name()));
         }
@@ -745,141 +637,39 @@ impl Commander {
 
     fn armed_step(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
         if !self.in_air {
-            // Armed on the ground: idle until a mode lifts off, or disarm.
-            match self.mode {
-                FlightMode::Mission | FlightMode::Offboard => {
-                    self.in_air = true;
-                    self.flew = true;
-                    self.gen
-                        .reset(inp.state.pos_enu, Vector3::zeros(), inp.state.euler.z);
-                }
-                _ => {
-                    let delay = if self.flew {
-                        self.cfg.disarm_land
+            if self.mode.info().lifts_off {
+                // The source flies the takeoff.
+                self.in_air = true;
+                self.flew = true;
+                self.gen
+                    .reset(inp.state.pos_enu, Vector3::zeros(), inp.state.euler.z);
+            } else {
+                // Armed on the ground: idle until a mode lifts off, or disarm.
+                let delay = if self.flew {
+                    self.cfg.disarm_land
+                } else {
+                    self.cfg.disarm_prflt
+                };
+                if delay > 0.0 && inp.t - self.ground_since >= delay {
+                    self.do_disarm(if self.flew {
+                        "Landed, disarmed"
                     } else {
-                        self.cfg.disarm_prflt
-                    };
-                    if delay > 0.0 && inp.t - self.ground_since >= delay {
-                        self.do_disarm(if self.flew {
-                            "Landed, disarmed"
-                        } else {
-                            "Disarmed: no takeoff"
-                        });
-                    }
-                    return None;
+                        "Disarmed: no takeoff"
+                    });
                 }
+                return None;
             }
         }
-        match self.mode {
-            FlightMode::Takeoff => {
-                let r = self.gen.step(dt);
-                if self.gen.settled(0.05)
-                    && (inp.state.pos_enu.z - self.takeoff_target.z).abs() < TAKEOFF_TOL
-                {
-                    self.event(Severity::Info, "Takeoff complete");
-                    self.enter(FlightMode::Hold);
-                    // Hold at the takeoff altitude itself, not at the point
-                    // where the reference was declared close enough.
-                    self.gen.set_target(self.takeoff_target);
-                }
-                Some(r)
-            }
-            FlightMode::Hold | FlightMode::Position => Some(self.gen.step(dt)),
-            FlightMode::Land => self.landing_step(inp, dt),
-            FlightMode::Rtl => match self.rtl {
-                RtlPhase::Climb => {
-                    let r = self.gen.step(dt);
-                    if self.gen.settled(0.2) {
-                        self.rtl = RtlPhase::Return;
-                        let z = self.gen.target().z;
-                        self.gen
-                            .set_target(Vector3::new(self.home.x, self.home.y, z));
-                    }
-                    Some(r)
-                }
-                RtlPhase::Return => {
-                    let r = self.gen.step(dt);
-                    let e = self.gen.pos() - self.gen.target();
-                    if (e.x * e.x + e.y * e.y).sqrt() < self.cfg.acc_rad
-                        && self.gen.vel().norm() < 0.2
-                    {
-                        self.rtl = RtlPhase::Descend;
-                        self.apply_limits();
-                        self.gen.set_target_descend(
-                            Vector2::new(self.home.x, self.home.y),
-                            -self.cfg.land_speed,
-                        );
-                        self.event(Severity::Info, "RTL: landing at home");
-                    }
-                    Some(r)
-                }
-                RtlPhase::Descend => self.landing_step(inp, dt),
-            },
-            FlightMode::Mission | FlightMode::Offboard | FlightMode::Orbit => {
-                let src = match self.mode {
-                    FlightMode::Mission => self.mission.as_mut(),
-                    FlightMode::Offboard => self.offboard.as_mut(),
-                    _ => self.orbit.as_mut(),
-                };
-                let target = match src {
-                    Some(s) => s.target(inp.t, dt, inp.state),
-                    None => SourceTarget::Hold,
-                };
-                match target {
-                    SourceTarget::Position { pos, yaw, speed } => {
-                        if self.goto_speed != speed {
-                            self.goto_speed = speed;
-                            self.apply_limits();
-                        }
-                        if self.gen.target() != pos {
-                            self.gen.set_target(pos);
-                        }
-                        if let Some(y) = yaw {
-                            self.gen.set_target_yaw(y);
-                        }
-                        Some(self.gen.step(dt))
-                    }
-                    SourceTarget::Reference(r) => {
-                        // Keep the generator on the reference so that a later
-                        // hand-over to Hold starts from where the vehicle is.
-                        self.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
-                        Some(r)
-                    }
-                    SourceTarget::Land => {
-                        self.enter(FlightMode::Land);
-                        Some(self.gen.step(dt))
-                    }
-                    SourceTarget::Rtl => {
-                        self.enter(FlightMode::Rtl);
-                        Some(self.gen.step(dt))
-                    }
-                    SourceTarget::Hold => {
-                        self.enter(FlightMode::Hold);
-                        Some(self.gen.step(dt))
-                    }
-                    SourceTarget::Landed => {
-                        self.in_air = false;
-                        self.ground_since = inp.t;
-                        self.event(Severity::Info, "Landed");
-                        self.mode = FlightMode::Hold;
-                        self.apply_limits();
-                        None
-                    }
-                }
-            }
-        }
+        (self.mode.info().behaviour.step)(self, inp, dt)
     }
 
-    fn landing_step(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
-        if inp.on_ground {
-            self.in_air = false;
-            self.ground_since = inp.t;
-            self.event(Severity::Info, "Landed");
-            self.mode = FlightMode::Hold;
-            self.apply_limits();
-            return None;
-        }
-        Some(self.gen.step(dt))
+    /// Touchdown: motors off, Hold on the ground, auto-disarm timer running.
+    pub(super) fn touch_down(&mut self, inp: &Inputs) {
+        self.in_air = false;
+        self.ground_since = inp.t;
+        self.event(Severity::Info, "Landed");
+        self.mode = FlightMode::Hold;
+        self.apply_limits();
     }
 }
 
@@ -1087,77 +877,56 @@ mod tests {
         assert!(!w.c.in_air());
     }
 
-    struct Fixed(Vector3<f64>);
-    impl SetpointSource for Fixed {
-        fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-            self
-        }
-        fn target(&mut self, _t: f64, _dt: f64, _s: &QuadState) -> SourceTarget {
-            SourceTarget::Position {
-                pos: self.0,
-                yaw: None,
-                speed: None,
-            }
-        }
-    }
-
     #[test]
     fn offboard_source_flies_and_loss_falls_back_to_hold() {
         let mut w = World::new();
         w.cmd(Command::Arm { force: false }).unwrap();
         w.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
         w.run(6.0);
-        w.c.set_offboard_source(Some(Box::new(Fixed(Vector3::new(3.0, 0.0, 4.0)))));
+        let mut src = OffboardSource::from_state();
+        src.set(crate::flight::source::Setpoint {
+            pos: Some(Vector3::new(3.0, 0.0, 4.0)),
+            ..Default::default()
+        });
+        w.c.set_source(Source::Offboard(src));
         w.cmd(Command::SetMode(FlightMode::Offboard)).unwrap();
         w.run(10.0);
         assert!((w.s.pos_enu - Vector3::new(3.0, 0.0, 4.0)).norm() < 0.05);
-        w.c.set_offboard_source(None);
+        w.c.remove_source(SourceKind::Offboard);
         assert_eq!(w.c.mode(), FlightMode::Hold);
     }
 
-    /// A mission stand-in: climbs to 2 m, comes back down, reports Landed.
-    struct UpDown {
-        steps: u32,
-    }
-    impl SetpointSource for UpDown {
-        fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-            self
-        }
-        fn target(&mut self, _t: f64, _dt: f64, s: &QuadState) -> SourceTarget {
-            self.steps += 1;
-            match self.steps {
-                0..=5000 => SourceTarget::Position {
-                    pos: Vector3::new(0.0, 0.0, 2.0),
-                    yaw: None,
-                    speed: None,
-                },
-                _ if s.pos_enu.z > 0.0 => SourceTarget::Position {
-                    pos: Vector3::new(0.0, 0.0, -1.0),
-                    yaw: None,
-                    speed: None,
-                },
-                _ => SourceTarget::Landed,
-            }
-        }
+    /// Takeoff to 2 m, then land: a real mission through the real executor.
+    fn up_down() -> crate::mission::Mission {
+        use crate::math::geo::Geodetic;
+        use crate::mission::{cmd, frame, validate, MissionItem};
+        let mut t = MissionItem::new(0, frame::GLOBAL_RELATIVE_ALT, cmd::NAV_TAKEOFF);
+        t.z = 2.0;
+        let l = MissionItem::new(1, frame::GLOBAL_RELATIVE_ALT, cmd::NAV_LAND);
+        validate(&[t, l], Geodetic::new(46.5191, 6.5668, 400.0)).unwrap()
     }
 
     #[test]
     fn mission_source_flies_lands_and_is_reachable_for_the_server() {
         let mut w = World::new();
-        w.c.set_mission_source(Some(Box::new(UpDown { steps: 0 })));
+        let src = MissionSource::new(up_down(), &Params::default());
+        w.c.set_source(Source::Mission(src));
         // QGC's Start Mission: mode first, then arm.
         w.cmd(Command::SetMode(FlightMode::Mission)).unwrap();
         w.cmd(Command::Arm { force: false }).unwrap();
         w.run(4.0);
         assert!(w.s.pos_enu.z > 1.5, "{}", w.s.pos_enu.z);
-        let steps =
-            w.c.mission_source_mut()
-                .and_then(|s| s.as_any_mut().downcast_mut::<UpDown>())
-                .map(|u| u.steps);
-        assert_eq!(steps, Some(4000));
-        w.run(10.0);
+        // The server reaches the executor through a typed accessor.
+        assert_eq!(w.c.mission().map(|m| m.exec.current_seq()), Some(1));
+        for _ in 0..300 {
+            if !w.c.armed() {
+                break;
+            }
+            w.run(0.1);
+        }
         assert!(!w.c.in_air());
         assert!(!w.c.armed(), "auto-disarmed after the mission landed");
+        assert!(w.c.mission().unwrap().exec.is_complete());
     }
 
     #[test]

@@ -1,26 +1,32 @@
-//! The flight stack around the closed loop: [`commander`] (arming, modes,
-//! failsafes), [`setpoint`] (smooth reference generator) and [`Vehicle`],
+//! The flight stack around the closed loop: [`commander`] (arming,
+//! failsafes, dispatch), [`modes`] (the mode table and each mode's
+//! behaviour), [`source`] (mission, offboard, orbit and scenario setpoint
+//! sources), [`setpoint`] (smooth reference generator) and [`Vehicle`],
 //! which steps commander and [`Sim`] together on the simulation clock.
 //!
-//! Pure: no sockets, no wall clock. The daemon calls [`Vehicle::step`] at
-//! the physics rate and [`Vehicle::command`] / [`Vehicle::set_param`] when
-//! the link delivers something; the tests below do the same without sockets.
+//! Pure: no sockets, no wall clock. The daemon and the headless runner
+//! (`crate::fly`) both call [`Vehicle::step`] at the physics rate (1 kHz)
+//! and [`Vehicle::command`] / [`Vehicle::set_param`] / [`Vehicle::load_mission`]
+//! when something arrives; only the pacing and the link differ.
 
 pub mod commander;
-pub mod offboard;
+pub mod modes;
 pub mod setpoint;
+pub mod source;
 
 use nalgebra::Vector3;
 
-pub use commander::{
-    Command, Commander, Denied, Event, FlightMode, Inputs, LandedState, SetpointSource, Severity,
-    SourceTarget,
-};
+pub use commander::{Command, Commander, Denied, Event, Inputs, LandedState, Severity};
+pub use modes::FlightMode;
+pub use source::{Source, SourceKind, SourceTarget};
 
 use crate::control::ControllerKind;
+use crate::mission::Mission;
 use crate::msg::QuadState;
 use crate::params::{ParamError, Params};
+use crate::scenario::TrajectorySpec;
 use crate::sim::{SetupError, Sim};
+use source::{MissionSource, ScenarioSource};
 
 /// Parameters the flight stack reads; setting them never rebuilds the controller.
 const FLIGHT_STACK_MPC: &[&str] = &[
@@ -64,8 +70,18 @@ pub struct Vehicle {
 impl Vehicle {
     /// A disarmed vehicle standing at the local origin (home).
     pub fn new(params: Params, kind: ControllerKind) -> Result<Self, SetupError> {
-        let commander = Commander::new(&params, Vector3::zeros());
-        let sim = Sim::new(params, kind, QuadState::default())?;
+        Self::with_state(params, kind, QuadState::default())
+    }
+
+    /// A disarmed vehicle starting in `initial` (a scenario's initial state);
+    /// home is where it starts.
+    pub fn with_state(
+        params: Params,
+        kind: ControllerKind,
+        initial: QuadState,
+    ) -> Result<Self, SetupError> {
+        let commander = Commander::new(&params, initial.pos_enu);
+        let sim = Sim::new(params, kind, initial)?;
         Ok(Self {
             sim,
             commander,
@@ -89,10 +105,12 @@ impl Vehicle {
         (self.sim.meas, self.sim.plant.on_ground, self.sim.time())
     }
 
-    /// One physics step. A plant fault disarms, latches the reason for the
-    /// ground station and puts the vehicle back on the ground where it was,
-    /// so the daemon keeps running.
-    pub fn step(&mut self, link_ok: bool) {
+    /// One physics step; returns the reference flown during it (`None`:
+    /// motors off). A fault (plant, controller or divergence, judged by
+    /// [`Sim::step`]) disarms, latches the reason for the ground station and
+    /// puts the vehicle back on the ground where it was, so the daemon keeps
+    /// running; the reason and the sim time are returned in `Err`.
+    pub fn step(&mut self, link_ok: bool) -> Result<Option<crate::msg::Reference>, StepFault> {
         let (state, on_ground, t) = self.snapshot();
         let inp = Inputs {
             t,
@@ -101,18 +119,17 @@ impl Vehicle {
             link_ok,
         };
         let r = self.commander.update(&inp, self.sim.dt);
-        let res = self.sim.step(r.as_ref());
-        let bad_output = !self.sim.out.rotor_cmd.iter().all(|w| w.is_finite());
-        let fault = match res {
-            Err(e) => Some(e.to_string()),
-            Ok(()) if bad_output => Some("controller output is not finite".to_string()),
-            Ok(()) => None,
-        };
-        if let Some(reason) = fault {
+        if let Err(e) = self.sim.step(r.as_ref()) {
+            let fault = StepFault {
+                reason: e.to_string(),
+                t: self.sim.time(),
+            };
             self.faults += 1;
-            self.commander.fault_stop(&reason, self.sim.time());
+            self.commander.fault_stop(&fault.reason, fault.t);
             self.reset_on_ground();
+            return Err(fault);
         }
+        Ok(r)
     }
 
     fn reset_on_ground(&mut self) {
@@ -148,6 +165,26 @@ impl Vehicle {
         self.commander.handle(cmd, &inp)
     }
 
+    /// Installs a validated mission as Mission mode's source (replacing any
+    /// earlier one): what the mission server does after an upload, and what
+    /// `quadsitl fly FILE.plan` does before arming.
+    pub fn load_mission(&mut self, mission: Mission) {
+        let src = MissionSource::new(mission, &self.sim.params);
+        self.commander.set_source(Source::Mission(src));
+    }
+
+    /// Removes the mission (MISSION_CLEAR_ALL); Mission mode falls back to Hold.
+    pub fn clear_mission(&mut self) {
+        self.commander.remove_source(SourceKind::Mission);
+    }
+
+    /// Plugs a scenario reference in and selects Scenario mode (headless).
+    pub fn load_scenario(&mut self, reference: TrajectorySpec) -> Result<(), Denied> {
+        self.commander
+            .set_source(Source::Scenario(ScenarioSource::new(reference)));
+        self.command(Command::SetMode(FlightMode::Scenario), true)
+    }
+
     /// Pre-arm check result now.
     pub fn prearm(&self) -> Result<(), Denied> {
         let (state, on_ground, t) = self.snapshot();
@@ -181,13 +218,20 @@ impl Vehicle {
     }
 }
 
+/// A fault that stopped the vehicle: why, and the sim time, s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepFault {
+    pub reason: String,
+    pub t: f64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn fly(v: &mut Vehicle, secs: f64) {
         for _ in 0..(secs / v.sim.dt) as usize {
-            v.step(true);
+            let _ = v.step(true);
         }
     }
 

@@ -30,8 +30,8 @@ use nalgebra::Vector3;
 
 use super::frames::{yaw_ned_to_enu, Geo};
 use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
+use crate::flight::source::{OrbitSource, Source, SourceKind};
 use crate::flight::{Command, Denied, FlightMode};
-use crate::mission::source::OrbitSource;
 use crate::mission::trajectory::{OrbitSpec, OrbitYaw};
 use crate::msg::Reference;
 
@@ -260,7 +260,7 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
             // param2: 0 = all modes, else the one 1-based index.
             let idx = if a.p2.is_finite() { a.p2 as usize } else { 0 };
             let msgs: Vec<_> = if idx == 0 {
-                (1..=FlightMode::ALL.len())
+                (1..=identity::mode_count())
                     .filter_map(identity::available_mode)
                     .collect()
             } else {
@@ -407,16 +407,12 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
         yaw,
     };
     let replaced = v.commander.mode() == FlightMode::Orbit
-        && v.commander
-            .orbit_source_mut()
-            .and_then(|s| s.as_any_mut().downcast_mut::<OrbitSource>())
-            .map(|s| s.replace(spec))
-            .is_some();
+        && v.commander.orbit_mut().map(|s| s.replace(spec)).is_some();
     if !replaced {
         let src = OrbitSource::new(&here, spec, &v.sim.params);
-        v.commander.set_orbit_source(Some(Box::new(src)));
+        v.commander.set_source(Source::Orbit(src));
         if let Err(Denied(why)) = v.command(Command::SetMode(FlightMode::Orbit), true) {
-            v.commander.set_orbit_source(None);
+            v.commander.remove_source(SourceKind::Orbit);
             return Reply::Denied(why);
         }
     }

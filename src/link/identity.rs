@@ -8,12 +8,12 @@
 //! nothing about the firmware (takeoff altitude then is relative).
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavMessage, MavModeFlag, MavModeProperty, MavProtocolCapability, MavStandardMode,
-    MavState, MavType, AUTOPILOT_VERSION_DATA, AVAILABLE_MODES_DATA, CURRENT_MODE_DATA,
-    HEARTBEAT_DATA,
+    MavAutopilot, MavMessage, MavModeFlag, MavModeProperty, MavProtocolCapability, MavState,
+    MavType, AUTOPILOT_VERSION_DATA, AVAILABLE_MODES_DATA, CURRENT_MODE_DATA, HEARTBEAT_DATA,
 };
 
 use super::Link;
+use crate::flight::modes::{ModeClass, PX4_MAIN_AUTO};
 use crate::flight::{FlightMode, Vehicle};
 
 /// Firmware personality.
@@ -53,53 +53,30 @@ impl Identity {
     }
 }
 
-/// PX4 main modes.
-pub const PX4_MAIN_POSCTL: u8 = 3;
-pub const PX4_MAIN_AUTO: u8 = 4;
-pub const PX4_MAIN_OFFBOARD: u8 = 6;
-/// PX4 AUTO sub-modes.
-pub const PX4_AUTO_TAKEOFF: u8 = 2;
-/// PX4 POSCTL sub-mode of an orbit.
-pub const PX4_POSCTL_ORBIT: u8 = 1;
-pub const PX4_AUTO_LOITER: u8 = 3;
-pub const PX4_AUTO_MISSION: u8 = 4;
-pub const PX4_AUTO_RTL: u8 = 5;
-pub const PX4_AUTO_LAND: u8 = 6;
-
-/// (main, sub) of a mode.
-pub fn px4_mode(m: FlightMode) -> (u8, u8) {
-    match m {
-        FlightMode::Position => (PX4_MAIN_POSCTL, 0),
-        FlightMode::Hold => (PX4_MAIN_AUTO, PX4_AUTO_LOITER),
-        FlightMode::Takeoff => (PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF),
-        FlightMode::Land => (PX4_MAIN_AUTO, PX4_AUTO_LAND),
-        FlightMode::Rtl => (PX4_MAIN_AUTO, PX4_AUTO_RTL),
-        FlightMode::Mission => (PX4_MAIN_AUTO, PX4_AUTO_MISSION),
-        FlightMode::Offboard => (PX4_MAIN_OFFBOARD, 0),
-        FlightMode::Orbit => (PX4_MAIN_POSCTL, PX4_POSCTL_ORBIT),
-    }
+/// The modes a client can see, in AVAILABLE_MODES order (1-based index).
+fn link_modes() -> impl Iterator<Item = FlightMode> {
+    FlightMode::on_link()
 }
 
 /// HEARTBEAT.custom_mode of a mode.
 pub fn px4_custom_mode(m: FlightMode) -> u32 {
-    let (main, sub) = px4_mode(m);
-    (main as u32) << 16 | (sub as u32) << 24
+    let i = m.info();
+    (i.px4_main as u32) << 16 | (i.px4_sub as u32) << 24
 }
 
-/// The mode for PX4 (main, sub), if the vehicle offers it.
+/// The mode for PX4 (main, sub), if the vehicle offers it on the link.
 pub fn mode_from_px4(main: u8, sub: u8) -> Option<FlightMode> {
-    let exact = FlightMode::ALL
-        .into_iter()
-        .find(|m| px4_mode(*m) == (main, sub));
+    let exact = link_modes().find(|m| (m.info().px4_main, m.info().px4_sub) == (main, sub));
     // POSCTL and OFFBOARD without a known sub-mode: any sub is accepted
     // (clients send 0 or leftovers); POSCTL.ORBIT needs an orbit, so an
     // unknown POSCTL sub-mode means plain Position.
-    let fallback = match main {
-        PX4_MAIN_POSCTL => Some(FlightMode::Position),
-        PX4_MAIN_OFFBOARD => Some(FlightMode::Offboard),
-        _ => None,
+    let fallback = || {
+        link_modes().find(|m| {
+            let i = m.info();
+            i.px4_main == main && i.px4_sub == 0 && i.selectable && main != PX4_MAIN_AUTO
+        })
     };
-    exact.or(fallback)
+    exact.or_else(fallback)
 }
 
 /// The mode for a full custom_mode word (legacy SET_MODE).
@@ -113,15 +90,15 @@ pub fn heartbeat(link: &Link, v: &Vehicle) -> MavMessage {
     if c.armed() {
         base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    base |= match c.mode() {
-        FlightMode::Position => {
+    base |= match c.mode().info().class {
+        ModeClass::Manual => {
             MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
         }
-        FlightMode::Offboard => {
+        ModeClass::Guided => {
             MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
         }
-        _ => {
+        ModeClass::Auto => {
             MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
@@ -182,41 +159,33 @@ pub fn autopilot_version(link: &Link) -> MavMessage {
     })
 }
 
-fn standard_mode(m: FlightMode) -> MavStandardMode {
-    match m {
-        FlightMode::Position => MavStandardMode::MAV_STANDARD_MODE_POSITION_HOLD,
-        FlightMode::Mission => MavStandardMode::MAV_STANDARD_MODE_MISSION,
-        FlightMode::Land => MavStandardMode::MAV_STANDARD_MODE_LAND,
-        FlightMode::Takeoff => MavStandardMode::MAV_STANDARD_MODE_TAKEOFF,
-        FlightMode::Rtl => MavStandardMode::MAV_STANDARD_MODE_SAFE_RECOVERY,
-        FlightMode::Orbit => MavStandardMode::MAV_STANDARD_MODE_ORBIT,
-        FlightMode::Hold | FlightMode::Offboard => MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
-    }
+/// Number of modes AVAILABLE_MODES lists.
+pub fn mode_count() -> usize {
+    link_modes().count()
 }
 
 /// AVAILABLE_MODES for `index` (1-based); `None` when out of range.
 pub fn available_mode(index: usize) -> Option<MavMessage> {
-    let m = *FlightMode::ALL.get(index.checked_sub(1)?)?;
-    let props = match m {
-        FlightMode::Position => MavModeProperty::empty(),
-        FlightMode::Offboard => {
+    let m = link_modes().nth(index.checked_sub(1)?)?;
+    let i = m.info();
+    let mut props = match i.class {
+        ModeClass::Manual => MavModeProperty::empty(),
+        ModeClass::Guided => {
             MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE
                 | MavModeProperty::MAV_MODE_PROPERTY_ADVANCED
         }
-        // Entered by DO_ORBIT (it needs a centre), not from a mode menu.
-        FlightMode::Orbit => {
-            MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE
-                | MavModeProperty::MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
-        }
-        _ => MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE,
+        ModeClass::Auto => MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE,
     };
+    if !i.selectable {
+        props |= MavModeProperty::MAV_MODE_PROPERTY_NOT_USER_SELECTABLE;
+    }
     Some(MavMessage::AVAILABLE_MODES(AVAILABLE_MODES_DATA {
         custom_mode: px4_custom_mode(m),
         properties: props,
-        number_modes: FlightMode::ALL.len() as u8,
+        number_modes: mode_count() as u8,
         mode_index: index as u8,
-        standard_mode: standard_mode(m),
-        mode_name: m.name().into(),
+        standard_mode: i.standard,
+        mode_name: i.name.into(),
     }))
 }
 
@@ -225,7 +194,7 @@ pub fn current_mode(v: &Vehicle) -> MavMessage {
     MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
         custom_mode: px4_custom_mode(m),
         intended_custom_mode: px4_custom_mode(m),
-        standard_mode: standard_mode(m),
+        standard_mode: m.info().standard,
     })
 }
 
@@ -235,16 +204,20 @@ mod tests {
 
     #[test]
     fn mode_encoding_round_trips() {
-        for m in FlightMode::ALL {
+        for m in FlightMode::on_link() {
             assert_eq!(mode_from_custom(px4_custom_mode(m)), Some(m));
         }
+        // Orbit's unknown POSCTL sub-modes mean Position; OFFBOARD any sub.
+        assert_eq!(mode_from_px4(3, 9), Some(FlightMode::Position));
+        assert_eq!(mode_from_px4(6, 2), Some(FlightMode::Offboard));
+        assert_eq!(mode_from_px4(0, 0), None, "Scenario is not on the link");
         // AUTO.LOITER as MAVSDK's hold() sends it.
         assert_eq!(mode_from_px4(4, 3), Some(FlightMode::Hold));
         assert_eq!(px4_custom_mode(FlightMode::Hold), 0x0304_0000);
         assert_eq!(mode_from_px4(7, 0), None, "STABILIZED is not offered");
         assert_eq!(mode_from_px4(4, 8), None, "FOLLOW is not offered");
         assert!(available_mode(0).is_none());
-        assert!(available_mode(FlightMode::ALL.len()).is_some());
+        assert!(available_mode(mode_count()).is_some());
         assert!(available_mode(FlightMode::ALL.len() + 1).is_none());
     }
 }

@@ -45,9 +45,9 @@ use num_traits::FromPrimitive;
 use crate::math::geo::Geodetic;
 
 use super::{Ctx, Dest, Link, PeerId, Sender};
+use crate::flight::source::MissionSource;
 use crate::flight::FlightMode;
 use crate::mission::executor::{self, MissionEvent};
-use crate::mission::source::MissionSource;
 use crate::mission::{self as mis, Action, MissionError, MissionItem, MissionResult};
 
 /// Re-request the awaited item after this much silence (wall clock).
@@ -145,9 +145,7 @@ pub fn mission_current(v: &mut crate::flight::Vehicle) -> MavMessage {
 }
 
 fn source(v: &mut crate::flight::Vehicle) -> Option<&mut MissionSource> {
-    v.commander
-        .mission_source_mut()
-        .and_then(|s| s.as_any_mut().downcast_mut::<MissionSource>())
+    v.commander.mission_mut()
 }
 
 fn progress(v: &mut crate::flight::Vehicle) -> (u16, u16, MissionState) {
@@ -558,17 +556,14 @@ fn refuse(link: &mut Link, ctx: &mut Ctx, s: &Sender, kind: MavMissionType, e: &
 pub fn install(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>, m: mis::Mission) {
     link.mission.items = items;
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
-    let src = MissionSource::new(m, &ctx.vehicle.sim.params);
-    ctx.vehicle
-        .commander
-        .set_mission_source(Some(Box::new(src)));
+    ctx.vehicle.load_mission(m);
     send_current(link, ctx);
 }
 
 fn clear(link: &mut Link, ctx: &mut Ctx) {
     link.mission.items.clear();
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
-    ctx.vehicle.commander.set_mission_source(None);
+    ctx.vehicle.clear_mission();
     send_current(link, ctx);
 }
 

@@ -23,7 +23,7 @@ use nalgebra::Vector3;
 
 use super::frames::{ned_to_enu, yaw_ned_to_enu, Geo};
 use super::{Ctx, Link, Sender};
-use crate::flight::offboard::{OffboardSource, Setpoint};
+use crate::flight::source::{OffboardSource, Setpoint, Source, SourceKind};
 
 /// The stream counts as stopped after this much wall time without a sample.
 pub const STREAM_TIMEOUT: Duration = Duration::from_millis(500);
@@ -180,18 +180,13 @@ fn accept(link: &mut Link, ctx: &mut Ctx, sp: Setpoint) {
     link.offboard.last_sample = Some(ctx.now);
     link.offboard.samples += 1;
     let c = &mut ctx.vehicle.commander;
-    if let Some(src) = c
-        .offboard_source_mut()
-        .and_then(|s| s.as_any_mut().downcast_mut::<OffboardSource>())
-    {
+    if let Some(src) = c.offboard_mut() {
         src.set(sp);
         return;
     }
     let mut src = OffboardSource::from_state();
     src.set(sp);
-    ctx.vehicle
-        .commander
-        .set_offboard_source(Some(Box::new(src)));
+    ctx.vehicle.commander.set_source(Source::Offboard(src));
 }
 
 /// Drops the source when the stream stopped (the commander then holds).
@@ -199,7 +194,7 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
     if let Some(t) = link.offboard.last_sample {
         if ctx.now.duration_since(t) >= STREAM_TIMEOUT {
             link.offboard.last_sample = None;
-            ctx.vehicle.commander.set_offboard_source(None);
+            ctx.vehicle.commander.remove_source(SourceKind::Offboard);
         }
     }
 }

@@ -25,7 +25,6 @@ pub mod circle;
 pub mod executor;
 pub mod plan;
 pub mod profile;
-pub mod source;
 pub mod trajectory;
 pub mod wpl;
 

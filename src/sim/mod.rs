@@ -3,10 +3,13 @@
 //!
 //! Rates: physics at `SIM_RATE_HZ` (RK4, default 1 kHz), the controller every
 //! `SIM_RATE_HZ / CTL_RATE_HZ` physics steps with the rotor commands held in
-//! between (zero-order hold). The same [`Sim`] runs headless in `quadsitl fly`
-//! and inside the daemon, which only adds pacing and the flight stack.
+//! between (zero-order hold). The same [`Sim`] runs inside
+//! [`crate::flight::Vehicle`], headless (`quadsitl fly`) and in the daemon.
+//! Every step is checked here, once: a plant fault, a controller output that
+//! is not finite, or a tracking error beyond [`DIVERGED_M`] ends the step with
+//! a [`Fault`]. [`record`] is the one CSV schema of the loop.
 
-pub mod flight;
+pub mod record;
 
 use crate::control::{self, ControlInput, Controller, ControllerKind};
 use crate::msg::{ControlOutput, QuadState, Reference};
@@ -21,6 +24,20 @@ pub enum SetupError {
     Rates { sim: u32, ctl: u32 },
     #[error("controller design failed: {0}")]
     Control(#[from] control::ControlError),
+}
+
+/// Position error beyond which the flight counts as diverged, m.
+pub const DIVERGED_M: f64 = 100.0;
+
+/// Why a step failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    #[error(transparent)]
+    Plant(#[from] PlantFault),
+    #[error("controller output is not finite")]
+    ControllerNotFinite,
+    #[error("diverged: position error {0:.0} m")]
+    Tracking(f64),
 }
 
 /// Plant, sensors and controller wired at fixed rates.
@@ -91,7 +108,7 @@ impl Sim {
     /// Advances one physics step. With `reference` the controller flies it;
     /// with `None` the motors are off (disarmed). The first step with a
     /// reference after one without resets the controller.
-    pub fn step(&mut self, reference: Option<&Reference>) -> Result<(), PlantFault> {
+    pub fn step(&mut self, reference: Option<&Reference>) -> Result<(), Fault> {
         let t = self.time();
         if self.is_control_tick() {
             self.meas = self.sensors.measure(&self.plant.state);
@@ -108,6 +125,9 @@ impl Sim {
                         reference: r,
                     };
                     self.out = self.controller.update(&input);
+                    if !self.out.rotor_cmd.iter().all(|w| w.is_finite()) {
+                        return Err(Fault::ControllerNotFinite);
+                    }
                 }
                 None => {
                     self.active = false;
@@ -117,6 +137,13 @@ impl Sim {
         }
         self.plant.step(t, self.dt, &self.out.rotor_cmd)?;
         self.steps += 1;
+        if let Some(r) = reference {
+            // Squared: the root only when it fails.
+            let e2 = (r.pos_enu - self.plant.state.pos_enu).norm_squared();
+            if e2 > DIVERGED_M * DIVERGED_M {
+                return Err(Fault::Tracking(e2.sqrt()));
+            }
+        }
         Ok(())
     }
 

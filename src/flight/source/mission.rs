@@ -1,17 +1,13 @@
-//! The mission executor and DO_ORBIT as setpoint sources of the commander
-//! ([`crate::flight::SetpointSource`]): the commander polls them every
-//! physics step in Mission / Orbit mode; the MAVLink side reaches them again
-//! by downcasting (progress, set-current, events). Pure: sim time and the
-//! state estimate come in, references and events go out.
+//! The mission executor as the setpoint source of Mission mode: the
+//! commander polls it every physics step (1 kHz) in Mission mode; the
+//! mission server reaches it through [`crate::flight::Commander::mission`]
+//! (progress, set-current, events). Pure: sim time (s) and the state
+//! estimate come in, references (ENU, SI) and events go out.
 
-use std::any::Any;
-
-use super::circle::Circle;
-use super::executor::{Executor, MissionEvent, MissionState};
-use super::trajectory::{Cmd, Limits, OrbitSpec, Trajectory};
-use super::Mission;
-use crate::flight::{SetpointSource, SourceTarget};
-use crate::msg::{QuadState, Reference};
+use super::SourceTarget;
+use crate::mission::executor::{Executor, MissionEvent, MissionState};
+use crate::mission::Mission;
+use crate::msg::QuadState;
 use crate::params::Params;
 
 /// A gap between two polls longer than this many steps means the commander
@@ -50,8 +46,10 @@ impl MissionSource {
     }
 }
 
-impl SetpointSource for MissionSource {
-    fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
+impl MissionSource {
+    /// The reference at sim time `t` after a step of `dt` (s), given the
+    /// state estimate.
+    pub fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
         match self.last_t {
             // Resumed after Hold: the vehicle is no longer where the
             // executor left its reference.
@@ -71,56 +69,6 @@ impl SetpointSource for MissionSource {
             return SourceTarget::Landed;
         }
         SourceTarget::Reference(out.reference)
-    }
-
-    fn as_any_mut(&mut self) -> &mut dyn Any {
-        self
-    }
-}
-
-/// DO_ORBIT: a trajectory that flies to the circle and around it; Hold once
-/// a finite orbit is done.
-pub struct OrbitSource {
-    traj: Trajectory,
-    pub spec: OrbitSpec,
-    limits: Limits,
-}
-
-impl OrbitSource {
-    /// An orbit starting from the reference `from` (at rest).
-    pub fn new(from: &Reference, spec: OrbitSpec, params: &Params) -> Self {
-        let limits = Limits::from_params(params);
-        let mut traj = Trajectory::new(from.pos_enu, from.yaw);
-        traj.push(Cmd::Orbit { spec, limits });
-        Self { traj, spec, limits }
-    }
-
-    /// A new orbit replaces this one: brake smoothly, then fly it.
-    pub fn replace(&mut self, spec: OrbitSpec) {
-        self.spec = spec;
-        self.traj.replace([Cmd::Orbit {
-            spec,
-            limits: self.limits,
-        }]);
-    }
-
-    /// The circle being flown and the time on it.
-    pub fn circle(&self) -> Option<(f64, Circle)> {
-        self.traj.circle_time()
-    }
-}
-
-impl SetpointSource for OrbitSource {
-    fn target(&mut self, _t: f64, dt: f64, _state: &QuadState) -> SourceTarget {
-        let r = self.traj.step(dt);
-        if !self.traj.is_busy() {
-            return SourceTarget::Hold;
-        }
-        SourceTarget::Reference(r)
-    }
-
-    fn as_any_mut(&mut self) -> &mut dyn Any {
-        self
     }
 }
 

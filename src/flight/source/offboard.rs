@@ -18,11 +18,9 @@
 //! filter tracks the velocity; without a velocity it brings the velocity to
 //! zero at the position. Pure: sim time in, reference out.
 
-use std::any::Any;
-
 use nalgebra::Vector3;
 
-use super::{SetpointSource, SourceTarget};
+use super::SourceTarget;
 use crate::math::wrap_pi;
 use crate::msg::{QuadState, Reference};
 
@@ -118,8 +116,10 @@ impl OffboardSource {
     }
 }
 
-impl SetpointSource for OffboardSource {
-    fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
+impl OffboardSource {
+    /// The reference at sim time `t` after a step of `dt` (s), given the
+    /// state estimate.
+    pub fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
         let gap = self.last_t.is_some_and(|l| t - l > GAP_STEPS * dt);
         if (!self.started && self.seed_from_state) || gap {
             // Taking over from another mode: start where the vehicle is
@@ -173,10 +173,6 @@ impl SetpointSource for OffboardSource {
         r.yaw = wrap_pi(r.yaw + r.yaw_rate * dt);
         r.yaw_rate = (r.yaw_rate + yaw_acc * dt).clamp(-YAW_RATE_MAX, YAW_RATE_MAX);
         SourceTarget::Reference(*r)
-    }
-
-    fn as_any_mut(&mut self) -> &mut dyn Any {
-        self
     }
 }
 

@@ -1,0 +1,30 @@
+//! Land (AUTO.LAND): descend at `MPC_LAND_SPEED` over the stop point until
+//! ground contact, then motors off and the auto-disarm timer. Physics rate,
+//! world ENU, m, m/s.
+
+use nalgebra::Vector2;
+
+use super::Behaviour;
+use crate::flight::commander::{Commander, Inputs};
+use crate::msg::Reference;
+
+pub(super) const BEHAVIOUR: Behaviour = Behaviour {
+    enter,
+    step: descend,
+    landing: |_| true,
+};
+
+fn enter(c: &mut Commander) {
+    let sp = c.gen.stop_point();
+    c.gen
+        .set_target_descend(Vector2::new(sp.x, sp.y), -c.cfg.land_speed);
+}
+
+/// The descent shared with RTL's last phase.
+pub(super) fn descend(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+    if inp.on_ground {
+        c.touch_down(inp);
+        return None;
+    }
+    Some(c.gen.step(dt))
+}

@@ -1,0 +1,296 @@
+//! The report of a headless flight (`quadsitl fly`, SPEC §3 and §10) and
+//! the running metrics behind it, measured against the reference on the
+//! *true* state once per physics step (1 kHz).
+//!
+//! Metrics (after the scenario's transient window unless stated):
+//! - `pos_rms_m`, `pos_max_m`: 3-D position error RMS and maximum;
+//! - `yaw_rms_rad`: wrapped yaw error RMS;
+//! - `settle_s` (set-point scenarios only): the latest time any stepped
+//!   position axis is outside 2 % of its step, from t = 0; `yaw_settle_s`
+//!   likewise for yaw; `overshoot_m`: largest excursion past the set point;
+//! - `shock_peak_m`, `recovery_s` (scenarios with a shock): peak 3-D error
+//!   after the shock, and the time from the shock until the error stays
+//!   within 5 cm (null if it never does);
+//! - `rotor_max_rad_s`, `saturated_frac` (fraction of control ticks in
+//!   which the allocator cut something), `tilt_max_deg` (true tilt), all
+//!   over the whole flight.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use crate::math::wrap_pi;
+use crate::msg::Reference;
+use crate::scenario::Scenario;
+use crate::sim::Sim;
+
+/// Error band that counts as "recovered" after a shock, m.
+pub const RECOVERY_BAND_M: f64 = 0.05;
+/// Settling band as a fraction of the step.
+pub const SETTLE_FRAC: f64 = 0.02;
+
+/// The JSON summary of SPEC §3 (fields that do not apply are null).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FlightReport {
+    pub scenario: String,
+    pub controller: String,
+    pub sim_s: f64,
+    pub wall_s: f64,
+    pub rtf: f64,
+    pub pos_rms_m: Option<f64>,
+    pub pos_max_m: Option<f64>,
+    pub yaw_rms_rad: Option<f64>,
+    pub settle_s: Option<f64>,
+    pub yaw_settle_s: Option<f64>,
+    pub overshoot_m: Option<f64>,
+    pub shock_peak_m: Option<f64>,
+    pub recovery_s: Option<f64>,
+    pub rotor_max_rad_s: f64,
+    pub saturated_frac: f64,
+    pub tilt_max_deg: f64,
+    pub ok: bool,
+    /// Why the flight failed (null when ok).
+    pub failure: Option<String>,
+    /// Sim time of the failure, s.
+    pub failure_t: Option<f64>,
+    /// Missions only: RMS and maximum distance of the true position from
+    /// the circle being flown (NAV_LOITER_TURNS), from its entry point on,
+    /// m. Absent for scenarios and for missions without a circle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_rms_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_max_m: Option<f64>,
+}
+
+/// Running metrics of a flight.
+pub(super) struct Metrics {
+    transient: f64,
+    step: Option<(Vector3<f64>, f64)>,
+    shock_t: Option<f64>,
+    sum_e2: f64,
+    sum_yaw2: f64,
+    n: u64,
+    /// Largest squared error after the transient, m².
+    e2_max: f64,
+    last_out: [f64; 3],
+    yaw_last_out: f64,
+    overshoot: f64,
+    /// Largest squared error after the shock, m².
+    shock_peak2: f64,
+    shock_last_out: Option<f64>,
+    rotor_max: f64,
+    /// Smallest cos(tilt) seen; acos only once at the end.
+    tilt_cos_min: f64,
+    ticks: u64,
+    sat_ticks: u64,
+}
+
+impl Metrics {
+    pub(super) fn for_scenario(sc: &Scenario, sim: &Sim) -> Self {
+        let p0 = sim.plant.state;
+        let step = sc.is_step_scenario().then(|| {
+            let r = sc.reference.at(0.0);
+            (r.pos_enu - p0.pos_enu, wrap_pi(r.yaw - p0.euler.z))
+        });
+        Self::new(sc.transient_s, step, sc.duration_s, sim)
+    }
+
+    /// `step`: the set-point step (position, yaw) for settling metrics;
+    /// `duration`: the flight length (a shock after it is not reported).
+    pub(super) fn new(
+        transient: f64,
+        step: Option<(Vector3<f64>, f64)>,
+        duration: f64,
+        sim: &Sim,
+    ) -> Self {
+        let d = &sim.plant.disturbance;
+        let has_shock = d.shove_force.norm() > 0.0 || d.shove_torque.norm() > 0.0;
+        Self {
+            transient,
+            step,
+            shock_t: (d.shove_t >= 0.0 && has_shock && d.shove_t < duration).then_some(d.shove_t),
+            sum_e2: 0.0,
+            sum_yaw2: 0.0,
+            n: 0,
+            e2_max: 0.0,
+            last_out: [0.0; 3],
+            yaw_last_out: 0.0,
+            overshoot: 0.0,
+            shock_peak2: 0.0,
+            shock_last_out: None,
+            rotor_max: 0.0,
+            tilt_cos_min: 1.0,
+            ticks: 0,
+            sat_ticks: 0,
+        }
+    }
+
+    pub(super) fn control_tick(&mut self, saturated: bool) {
+        self.ticks += 1;
+        self.sat_ticks += saturated as u64;
+    }
+
+    pub(super) fn sample(&mut self, sim: &Sim, r: &Reference) {
+        let t = sim.time();
+        let s = &sim.plant.state;
+        let e = r.pos_enu - s.pos_enu;
+        // Squared norms throughout: the square root is taken once, at the end.
+        let en2 = e.norm_squared();
+        let eyaw = wrap_pi(r.yaw - s.euler.z);
+        self.rotor_max = sim
+            .out
+            .rotor_cmd
+            .iter()
+            .fold(self.rotor_max, |a, b| a.max(*b));
+        self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
+        if t >= self.transient - 1e-9 {
+            self.sum_e2 += en2;
+            self.sum_yaw2 += eyaw * eyaw;
+            self.n += 1;
+            self.e2_max = self.e2_max.max(en2);
+        }
+        if let Some((step, yaw_step)) = self.step {
+            for i in 0..3 {
+                if step[i].abs() > 1e-9 {
+                    if e[i].abs() > SETTLE_FRAC * step[i].abs() {
+                        self.last_out[i] = t;
+                    }
+                    // Past the set point means the error has the other sign.
+                    self.overshoot = self.overshoot.max(-e[i] * step[i].signum());
+                }
+            }
+            if yaw_step.abs() > 1e-9 && eyaw.abs() > SETTLE_FRAC * yaw_step.abs() {
+                self.yaw_last_out = t;
+            }
+        }
+        if let Some(ts) = self.shock_t {
+            if t >= ts {
+                self.shock_peak2 = self.shock_peak2.max(en2);
+                if en2 > RECOVERY_BAND_M * RECOVERY_BAND_M {
+                    self.shock_last_out = Some(t);
+                }
+            }
+        }
+    }
+
+    pub(super) fn report(
+        &self,
+        name: &str,
+        sim: &Sim,
+        wall_s: f64,
+        failure: Option<(String, f64)>,
+    ) -> FlightReport {
+        let sim_s = sim.time();
+        let measured = self.n > 0;
+        let settle = self.step.map(|(step, _)| {
+            (0..3)
+                .filter(|i| step[*i].abs() > 1e-9)
+                .map(|i| self.last_out[i])
+                .fold(0.0, f64::max)
+        });
+        let ok = failure.is_none();
+        let shock_seen = self.shock_t.filter(|ts| sim_s > *ts);
+        FlightReport {
+            scenario: name.to_string(),
+            controller: sim.kind.to_string(),
+            sim_s,
+            wall_s,
+            rtf: if wall_s > 0.0 {
+                sim_s / wall_s
+            } else {
+                f64::INFINITY
+            },
+            pos_rms_m: measured.then(|| (self.sum_e2 / self.n as f64).sqrt()),
+            pos_max_m: measured.then(|| self.e2_max.sqrt()),
+            yaw_rms_rad: measured.then(|| (self.sum_yaw2 / self.n as f64).sqrt()),
+            settle_s: settle.filter(|_| ok),
+            yaw_settle_s: self
+                .step
+                .filter(|(_, y)| y.abs() > 1e-9 && ok)
+                .map(|_| self.yaw_last_out),
+            overshoot_m: self.step.filter(|_| ok).map(|_| self.overshoot),
+            shock_peak_m: shock_seen.map(|_| self.shock_peak2.sqrt()),
+            recovery_s: shock_seen.and_then(|ts| match self.shock_last_out {
+                None => Some(0.0),
+                // Still outside the band at the end: never recovered.
+                Some(last) if last >= sim_s - sim.dt * 1.5 => None,
+                Some(last) => Some(last - ts),
+            }),
+            rotor_max_rad_s: self.rotor_max,
+            saturated_frac: if self.ticks > 0 {
+                self.sat_ticks as f64 / self.ticks as f64
+            } else {
+                0.0
+            },
+            tilt_max_deg: self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees(),
+            ok,
+            failure_t: failure.as_ref().map(|f| f.1),
+            failure: failure.map(|f| f.0),
+            circle_rms_m: None,
+            circle_max_m: None,
+        }
+    }
+}
+
+impl Scenario {
+    /// True for a set-point scenario (settling time and overshoot apply).
+    pub fn is_step_scenario(&self) -> bool {
+        self.reference.is_step()
+    }
+}
+
+impl FlightReport {
+    /// Human summary for the terminal.
+    pub fn summary(&self) -> String {
+        let f = |v: Option<f64>, unit: &str, scale: f64| match v {
+            Some(x) => format!("{:.4} {unit}", x * scale),
+            None => "n/a".to_string(),
+        };
+        let mut s = format!(
+            "{} with {}: {} after {:.2} s sim in {:.3} s wall ({:.0}x real time)\n",
+            self.scenario,
+            self.controller,
+            if self.ok { "ok" } else { "FAILED" },
+            self.sim_s,
+            self.wall_s,
+            self.rtf
+        );
+        if let (Some(why), Some(t)) = (&self.failure, self.failure_t) {
+            s += &format!("  failure at t = {t:.3} s: {why}\n");
+        }
+        s += &format!(
+            "  position error after transient: rms {}, max {}\n  yaw rms {}\n",
+            f(self.pos_rms_m, "mm", 1e3),
+            f(self.pos_max_m, "mm", 1e3),
+            f(self.yaw_rms_rad, "rad", 1.0)
+        );
+        if self.settle_s.is_some() {
+            s += &format!(
+                "  settling (2 %): position {}, yaw {}; overshoot {}\n",
+                f(self.settle_s, "s", 1.0),
+                f(self.yaw_settle_s, "s", 1.0),
+                f(self.overshoot_m, "mm", 1e3)
+            );
+        }
+        if self.shock_peak_m.is_some() {
+            s += &format!(
+                "  shock: peak {}, back within 5 cm after {}\n",
+                f(self.shock_peak_m, "m", 1.0),
+                f(self.recovery_s, "s", 1.0)
+            );
+        }
+        if self.circle_max_m.is_some() {
+            s += &format!(
+                "  circle (from entry): distance from the circle rms {}, max {}\n",
+                f(self.circle_rms_m, "mm", 1e3),
+                f(self.circle_max_m, "mm", 1e3)
+            );
+        }
+        s += &format!(
+            "  rotors: max {:.1} rad/s, saturated {:.2} % of ticks; max tilt {:.1} deg",
+            self.rotor_max_rad_s,
+            self.saturated_frac * 100.0,
+            self.tilt_max_deg
+        );
+        s
+    }
+}
