@@ -28,3 +28,4 @@ pub mod plant;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod trajectory;

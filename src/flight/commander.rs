@@ -10,20 +10,20 @@
 //! server, the offboard stream, DO_ORBIT or the headless runner plug in;
 //! without one, switching to them is refused.
 //!
-//! Every target of the commander's own modes goes through [`SetpointGen`],
+//! Every target of the commander's own modes goes through the trajectory generator's [`Tracker`],
 //! so the controller gets a continuous position/velocity/acceleration
 //! reference. World ENU, SI units.
 
 use nalgebra::Vector3;
 
 use super::modes::FlightMode;
-use super::setpoint::{Limits, SetpointGen};
 use super::source::{
     MissionSource, OffboardSource, OrbitSource, ScenarioSource, Source, SourceKind, Sources,
 };
 use crate::math::tilt;
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
+use crate::trajectory::{Limits, Tracker};
 
 /// What the vehicle is asked to do (the link turns MAVLink into these).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,12 +108,8 @@ pub(super) struct Config {
     pub(super) takeoff_alt: f64,
     cruise: f64,
     pub(super) vel_max: f64,
-    vel_up: f64,
-    vel_down: f64,
-    acc_hor: f64,
-    acc_vert: f64,
-    jerk: f64,
-    yaw_rate: f64,
+    /// MPC_* limits (horizontal speed = cruise, capped at the maximum).
+    limits: Limits,
     pub(super) land_speed: f64,
     pub(super) rtl_alt: f64,
     pub(super) acc_rad: f64,
@@ -128,12 +124,7 @@ impl Config {
             takeoff_alt: p.get("MIS_TAKEOFF_ALT"),
             cruise: p.get("MPC_XY_CRUISE"),
             vel_max: p.get("MPC_XY_VEL_MAX"),
-            vel_up: p.get("MPC_Z_VEL_MAX_UP"),
-            vel_down: p.get("MPC_Z_VEL_MAX_DN"),
-            acc_hor: p.get("MPC_ACC_HOR"),
-            acc_vert: p.get("MPC_ACC_VERT"),
-            jerk: p.get("MPC_JERK_AUTO"),
-            yaw_rate: p.get("MPC_YAWRAUTO_MAX").to_radians(),
+            limits: Limits::from_params(p),
             land_speed: p.get("MPC_LAND_SPEED"),
             rtl_alt: p.get("RTL_RETURN_ALT"),
             acc_rad: p.get("NAV_ACC_RAD"),
@@ -171,7 +162,7 @@ pub struct Commander {
     armed: bool,
     pub(super) mode: FlightMode,
     pub(super) in_air: bool,
-    pub(super) gen: SetpointGen,
+    pub(super) gen: Tracker,
     pub(super) home: Vector3<f64>,
     pub(super) rtl: RtlPhase,
     /// Sim time since which the armed vehicle stands on the ground.
@@ -198,7 +189,7 @@ impl Commander {
             armed: false,
             mode: FlightMode::Hold,
             in_air: false,
-            gen: SetpointGen::new(home, 0.0, Limits::default()),
+            gen: Tracker::new(home, 0.0, Limits::default()),
             home,
             rtl: RtlPhase::Climb,
             ground_since: 0.0,
@@ -234,18 +225,14 @@ impl Commander {
     pub(super) fn apply_limits(&mut self) {
         let c = self.cfg;
         let down = if (self.mode.info().behaviour.landing)(self) {
-            c.land_speed.min(c.vel_down.max(c.land_speed))
+            c.land_speed.min(c.limits.v_dn.max(c.land_speed))
         } else {
-            c.vel_down
+            c.limits.v_dn
         };
         self.gen.limits = Limits {
-            vel_xy: self.cruise(),
-            vel_up: c.vel_up,
-            vel_down: down,
-            acc_xy: c.acc_hor,
-            acc_z: c.acc_vert,
-            jerk: c.jerk,
-            yaw_rate: c.yaw_rate,
+            v_xy: self.cruise(),
+            v_dn: down,
+            ..c.limits
         };
     }
 

@@ -11,7 +11,7 @@
 
 pub mod commander;
 pub mod modes;
-pub mod setpoint;
+
 pub mod source;
 
 use nalgebra::Vector3;

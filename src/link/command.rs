@@ -32,8 +32,8 @@ use super::frames::{yaw_ned_to_enu, Geo};
 use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
 use crate::flight::source::{OrbitSource, Source, SourceKind};
 use crate::flight::{Command, Denied, FlightMode};
-use crate::mission::trajectory::{OrbitSpec, OrbitYaw};
 use crate::msg::Reference;
+use crate::trajectory::{OrbitSpec, OrbitYaw};
 
 /// Magic number of param2 that forces arming/disarming (MAVLink spec).
 pub const FORCE_MAGIC: f32 = 21196.0;

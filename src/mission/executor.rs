@@ -19,14 +19,14 @@
 //!   (ahead of its heading when at the centre), waits until it has settled
 //!   there ([`CIRCLE_ENTRY_TOL_M`], at most [`CIRCLE_ENTRY_WAIT_S`]), then
 //!   leaves tangentially with the angular rate ramped up to the mission
-//!   speed ([`super::circle`]) and stops where it entered. p2 (heading
+//!   speed ([`crate::trajectory::circle`]) and stops where it entered. p2 (heading
 //!   required) and p4 (exit track) concern fixed wings and are ignored.
 //! - DO_CHANGE_SPEED: p1 type (0/1 horizontal, 2 climb, 3 descent), p2 m/s.
 //! - DO_JUMP: to item p1, p2 times (−1 forever).
 //! - Any other non-NAV command: skipped with a STATUSTEXT.
 //!
 //! Every manoeuvre starts and ends at rest and is an S-curve or a ramped
-//! circle ([`super::trajectory`]), so position, velocity and acceleration of
+//! circle ([`crate::trajectory`]), so position, velocity and acceleration of
 //! the reference are continuous and within the MPC_* limits. Pause (Hold)
 //! brakes along the path; set-current brakes and then flies the new item.
 
@@ -34,11 +34,11 @@ use std::f64::consts::TAU;
 
 use nalgebra::Vector3;
 
-use super::circle::Circle;
-use super::trajectory::{Cmd, Limits, OrbitSpec, OrbitYaw, Trajectory, YawCmd};
 use super::{Action, Mission, Target};
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
+use crate::trajectory::circle::Circle;
+use crate::trajectory::{Cmd, Limits, OrbitSpec, OrbitYaw, Trajectory, YawCmd};
 
 /// Landed: below this height above home, m …
 pub const LAND_DETECT_ALT_M: f64 = 0.15;
@@ -669,8 +669,8 @@ mod tests {
     use super::*;
     use crate::math::geo::Geodetic;
     use crate::math::wrap_pi;
-    use crate::mission::trajectory::tests::check_step;
     use crate::mission::Step;
+    use crate::trajectory::tests::check_step;
     use nalgebra::Vector2;
 
     const DT: f64 = 1e-3;

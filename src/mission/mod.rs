@@ -21,11 +21,8 @@
 //! for items without a position (DO_*, RTL). Yaw in items is a NED heading in
 //! degrees; inside it is ENU radians, yaw_enu = π/2 − yaw_ned.
 
-pub mod circle;
 pub mod executor;
 pub mod plan;
-pub mod profile;
-pub mod trajectory;
 pub mod wpl;
 
 use std::fmt;

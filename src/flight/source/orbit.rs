@@ -3,10 +3,10 @@
 //! finite orbit is done. World ENU, SI units.
 
 use super::SourceTarget;
-use crate::mission::circle::Circle;
-use crate::mission::trajectory::{Cmd, Limits, OrbitSpec, Trajectory};
 use crate::msg::Reference;
 use crate::params::Params;
+use crate::trajectory::circle::Circle;
+use crate::trajectory::{Cmd, Limits, OrbitSpec, Trajectory};
 
 /// DO_ORBIT: a trajectory that flies to the circle and around it; Hold once
 /// a finite orbit is done.

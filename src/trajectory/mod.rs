@@ -1,7 +1,15 @@
-//! The smooth reference generator under the mission executor (and, later,
-//! the daemon's Hold, goto and DO_ORBIT): a queue of manoeuvres flown one
-//! after the other, each starting and ending at rest, plus a time warp for
-//! pausing and braking.
+//! The trajectory generator: every smooth, jerk-limited reference the
+//! vehicle flies comes from here, with one set of [`Limits`] read from the
+//! `MPC_*` parameters ([`Limits::from_params`]). Two kinds of motion:
+//!
+//! - [`Trajectory`] (this file): a queue of manoeuvres flown one after the
+//!   other, each starting and ending at rest, plus a time warp for pausing
+//!   and braking on the path. The mission executor and DO_ORBIT fly it:
+//!   straight legs stay straight and a pause stops on the path.
+//! - [`Tracker`] ([`track`]): a reference model that flies to a target from
+//!   any state and can be re-targeted at any time; the commander's own modes
+//!   (Hold, goto, Takeoff, Land, RTL) fly it, since a goto, a land or a
+//!   hand-over from a source arrives while the vehicle moves.
 //!
 //! - A straight move ([`Cmd::Goto`]) is a jerk-limited [`SCurve`] along the
 //!   segment, with the speed and acceleration limits of the segment's
@@ -21,11 +29,17 @@ use std::collections::VecDeque;
 
 use nalgebra::Vector3;
 
-use super::circle::{Circle, CircleSpec, CircleYaw};
-use super::profile::{smootherstep, SCurve, SMOOTHERSTEP_MAX_SLOPE};
+pub mod circle;
+pub mod profile;
+pub mod track;
+
+pub use track::Tracker;
+
 use crate::math::wrap_pi;
 use crate::msg::Reference;
 use crate::params::Params;
+use circle::{Circle, CircleSpec, CircleYaw};
+use profile::{smootherstep, SCurve, SMOOTHERSTEP_MAX_SLOPE};
 
 /// Shortest brake / resume ramp, s.
 pub const MIN_BRAKE_S: f64 = 0.5;
@@ -50,6 +64,21 @@ pub struct Limits {
     pub jerk: f64,
     /// Yaw rate, rad/s.
     pub yaw_rate: f64,
+}
+
+impl Default for Limits {
+    /// The tracker's limits before the parameters are read.
+    fn default() -> Self {
+        Self {
+            v_xy: 2.0,
+            v_up: 1.5,
+            v_dn: 1.0,
+            a_xy: 2.0,
+            a_z: 2.0,
+            jerk: 8.0,
+            yaw_rate: 0.8,
+        }
+    }
 }
 
 impl Limits {

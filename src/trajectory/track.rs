@@ -1,6 +1,10 @@
-//! Smooth setpoint generator: turns a target position (which may jump) into
-//! a reference with continuous position, velocity and acceleration, so the
-//! SMDO gets the ẍ_c it needs and the controller never sees a step.
+//! The re-targetable motion of the trajectory generator: the [`Tracker`]
+//! turns a target position (which may jump, and may arrive while the
+//! vehicle moves) into a reference with continuous position, velocity and
+//! acceleration, so the SMDO gets the ẍ_c it needs and the controller never
+//! sees a step. The commander's own modes (Hold, goto, Takeoff, Land, RTL)
+//! fly it; the from-rest manoeuvres of missions and orbits are in the parent
+//! module. Both take the same [`Limits`] from the `MPC_*` parameters.
 //!
 //! A jerk-limited reference model, stepped at the physics rate (1 kHz):
 //!
@@ -18,41 +22,9 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use super::Limits;
 use crate::math::wrap_pi;
 use crate::msg::Reference;
-
-/// Limits of the generated trajectory.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    /// Horizontal speed, m/s.
-    pub vel_xy: f64,
-    /// Climb rate, m/s.
-    pub vel_up: f64,
-    /// Descent rate, m/s.
-    pub vel_down: f64,
-    /// Horizontal acceleration, m/s².
-    pub acc_xy: f64,
-    /// Vertical acceleration, m/s².
-    pub acc_z: f64,
-    /// Jerk, m/s³.
-    pub jerk: f64,
-    /// Yaw rate, rad/s.
-    pub yaw_rate: f64,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Self {
-            vel_xy: 2.0,
-            vel_up: 1.5,
-            vel_down: 1.0,
-            acc_xy: 2.0,
-            acc_z: 2.0,
-            jerk: 8.0,
-            yaw_rate: 0.8,
-        }
-    }
-}
 
 /// Position-loop gain near the target, 1/s (overdamped with the loops below).
 const K_P: f64 = 1.0;
@@ -70,7 +42,7 @@ const YAW_ACC: f64 = 1.5;
 
 /// The reference model's state and target.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SetpointGen {
+pub struct Tracker {
     pos: Vector3<f64>,
     vel: Vector3<f64>,
     acc: Vector3<f64>,
@@ -83,7 +55,7 @@ pub struct SetpointGen {
     pub limits: Limits,
 }
 
-impl SetpointGen {
+impl Tracker {
     /// A generator at rest at `pos` facing `yaw`, targeting where it is.
     pub fn new(pos: Vector3<f64>, yaw: f64, limits: Limits) -> Self {
         Self {
@@ -151,11 +123,11 @@ impl SetpointGen {
         let stop = |v: f64, a: f64| v * v.abs() / (2.0 * BRAKE_FRAC * a.max(1e-3));
         let vxy = Vector2::new(self.vel.x, self.vel.y);
         let sxy = if vxy.norm() > 1e-9 {
-            vxy.normalize() * stop(vxy.norm(), self.limits.acc_xy)
+            vxy.normalize() * stop(vxy.norm(), self.limits.a_xy)
         } else {
             Vector2::zeros()
         };
-        self.pos + Vector3::new(sxy.x, sxy.y, stop(self.vel.z, self.limits.acc_z))
+        self.pos + Vector3::new(sxy.x, sxy.y, stop(self.vel.z, self.limits.a_z))
     }
 
     /// True when the reference has (nearly) reached the target and stopped.
@@ -171,30 +143,30 @@ impl SetpointGen {
         let d = e.norm();
         let v_d = if d > 1e-9 {
             e / d
-                * l.vel_xy
-                    .min((2.0 * BRAKE_FRAC * l.acc_xy * d).sqrt())
+                * l.v_xy
+                    .min((2.0 * BRAKE_FRAC * l.a_xy * d).sqrt())
                     .min(K_P * d)
         } else {
             Vector2::zeros()
         };
         let vxy = Vector2::new(self.vel.x, self.vel.y);
-        let a_d = sat2(K_V * (v_d - vxy), l.acc_xy);
+        let a_d = sat2(K_V * (v_d - vxy), l.a_xy);
         let axy = Vector2::new(self.acc.x, self.acc.y);
         let j = sat2(K_A * (a_d - axy), l.jerk);
 
         // Vertical channel, asymmetric speed limits.
         let vz_d = match self.vz_cmd {
-            Some(vz) => vz.clamp(-l.vel_down, l.vel_up),
+            Some(vz) => vz.clamp(-l.v_dn, l.v_up),
             None => {
                 let ez = self.target.z - self.pos.z;
-                let mag = (2.0 * BRAKE_FRAC * l.acc_z * ez.abs())
+                let mag = (2.0 * BRAKE_FRAC * l.a_z * ez.abs())
                     .sqrt()
                     .min(K_P * ez.abs());
-                let lim = if ez >= 0.0 { l.vel_up } else { l.vel_down };
+                let lim = if ez >= 0.0 { l.v_up } else { l.v_dn };
                 ez.signum() * mag.min(lim)
             }
         };
-        let az_d = (K_V * (vz_d - self.vel.z)).clamp(-l.acc_z, l.acc_z);
+        let az_d = (K_V * (vz_d - self.vel.z)).clamp(-l.a_z, l.a_z);
         let jz = (K_A * (az_d - self.acc.z)).clamp(-l.jerk, l.jerk);
 
         let jerk = Vector3::new(j.x, j.y, jz);
@@ -249,7 +221,7 @@ mod tests {
     fn reaches_a_far_target_within_limits_and_smoothly() {
         // Given a generator at rest and a 20 m diagonal target, 5 m up
         let lim = Limits::default();
-        let mut g = SetpointGen::new(Vector3::zeros(), 0.0, lim);
+        let mut g = Tracker::new(Vector3::zeros(), 0.0, lim);
         g.set_target(Vector3::new(12.0, 16.0, 5.0));
         let mut prev = g.reference();
         // When stepped for 40 s
@@ -257,9 +229,9 @@ mod tests {
             let r = g.step(DT);
             // Then speed and acceleration respect the limits (small overshoot allowed)
             let vxy = (r.vel_enu.x.powi(2) + r.vel_enu.y.powi(2)).sqrt();
-            assert!(vxy <= lim.vel_xy * 1.02, "vxy {vxy}");
-            assert!(r.vel_enu.z <= lim.vel_up * 1.02 && r.vel_enu.z >= -lim.vel_down * 1.02);
-            assert!(r.acc_enu.norm() <= (lim.acc_xy.powi(2) + lim.acc_z.powi(2)).sqrt() + 1e-6);
+            assert!(vxy <= lim.v_xy * 1.02, "vxy {vxy}");
+            assert!(r.vel_enu.z <= lim.v_up * 1.02 && r.vel_enu.z >= -lim.v_dn * 1.02);
+            assert!(r.acc_enu.norm() <= (lim.a_xy.powi(2) + lim.a_z.powi(2)).sqrt() + 1e-6);
             // and nothing steps: acceleration changes by at most jerk·dt per axis
             let da = r.acc_enu - prev.acc_enu;
             assert!(da.amax() <= lim.jerk * DT * 1.0001, "acc step {da}");
@@ -272,7 +244,7 @@ mod tests {
 
     #[test]
     fn stop_does_not_overshoot_much() {
-        let mut g = SetpointGen::new(Vector3::zeros(), 0.0, Limits::default());
+        let mut g = Tracker::new(Vector3::zeros(), 0.0, Limits::default());
         g.set_target(Vector3::new(10.0, 0.0, 0.0));
         let mut max_x: f64 = 0.0;
         for _ in 0..30_000 {
@@ -284,7 +256,7 @@ mod tests {
     #[test]
     fn retarget_from_a_moving_state_is_continuous() {
         // Given a reference cruising east
-        let mut g = SetpointGen::new(Vector3::zeros(), 0.0, Limits::default());
+        let mut g = Tracker::new(Vector3::zeros(), 0.0, Limits::default());
         g.set_target(Vector3::new(100.0, 0.0, 0.0));
         for _ in 0..5_000 {
             g.step(DT);
@@ -307,7 +279,7 @@ mod tests {
     #[test]
     fn descends_at_the_commanded_rate_and_yaw_is_rate_limited() {
         let lim = Limits::default();
-        let mut g = SetpointGen::new(Vector3::new(0.0, 0.0, 10.0), 0.0, lim);
+        let mut g = Tracker::new(Vector3::new(0.0, 0.0, 10.0), 0.0, lim);
         g.set_target_descend(Vector2::zeros(), -0.5);
         g.set_target_yaw(3.0);
         for _ in 0..5_000 {
