@@ -32,6 +32,18 @@ fn arm_takeoff_hold_land_disarm_true_altitude() {
         })
         .expect("armed heartbeat");
     assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
+    // PX4's param7 is AMSL: an altitude below home is refused, saying so.
+    let below_home = [NAN, NAN, NAN, NAN, NAN, NAN, -1000.0];
+    let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, below_home);
+    assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
+    c.pump(Duration::from_millis(100));
+    assert!(
+        c.texts()
+            .iter()
+            .any(|t| t.contains("out of range (param7 is AMSL)")),
+        "{:?}",
+        c.texts()
+    );
     // Takeoff with NaN altitude → MIS_TAKEOFF_ALT (2.5 m).
     let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);

@@ -90,13 +90,48 @@ pub enum Command {
     SetSpeed(Option<f64>),
 }
 
+/// What a refusal is about, for callers that treat one kind differently
+/// (the link adds a hint to a refused takeoff altitude).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DenyKind {
+    /// Not now: the vehicle's state or mode does not allow the command.
+    State,
+    /// Not as given: an argument is out of range or not a number.
+    Argument,
+}
+
 /// A refused command, with the reason a ground station shows.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct Denied(pub String);
+#[error("{text}")]
+pub struct Denied {
+    pub kind: DenyKind,
+    pub text: String,
+}
+
+impl Denied {
+    /// Refused for the vehicle's state or mode.
+    pub fn state(text: impl Into<String>) -> Self {
+        Self {
+            kind: DenyKind::State,
+            text: text.into(),
+        }
+    }
+
+    /// Refused for an argument.
+    pub fn argument(text: impl Into<String>) -> Self {
+        Self {
+            kind: DenyKind::Argument,
+            text: text.into(),
+        }
+    }
+}
 
 fn deny<T>(why: impl Into<String>) -> Result<T, Denied> {
-    Err(Denied(why.into()))
+    Err(Denied::state(why))
+}
+
+fn deny_arg<T>(why: impl Into<String>) -> Result<T, Denied> {
+    Err(Denied::argument(why))
 }
 
 /// MAVLink-style landed state.
@@ -503,18 +538,18 @@ impl Commander {
                 }
                 if let Some(p) = pos {
                     if !p.iter().all(|x| x.is_finite()) {
-                        return deny("goto denied: target is not a number");
+                        return deny_arg("goto denied: target is not a number");
                     }
                     if p.z < self.home.z - 1.0 {
-                        return deny("goto denied: target below home");
+                        return deny_arg("goto denied: target below home");
                     }
                     if (p - self.home).norm() > GOTO_MAX_M {
-                        return deny("goto denied: target more than 10 km from home");
+                        return deny_arg("goto denied: target more than 10 km from home");
                     }
                 }
                 if let Some(s) = speed {
                     if !(s.is_finite() && s > 0.0) {
-                        return deny("goto denied: bad speed");
+                        return deny_arg("goto denied: bad speed");
                     }
                 }
                 self.enter(FlightMode::Hold);
@@ -531,7 +566,7 @@ impl Commander {
             Command::SetSpeed(s) => {
                 match s {
                     Some(v) if !(v.is_finite() && v > 0.0) => {
-                        return deny("speed change denied: speed must be positive")
+                        return deny_arg("speed change denied: speed must be positive")
                     }
                     Some(v) if v > self.cfg.vel_max => {
                         self.event(
@@ -613,7 +648,7 @@ impl Commander {
         }
         let alt = alt_rel.unwrap_or(self.cfg.takeoff_alt);
         if !(alt.is_finite() && alt > 0.0 && alt <= TAKEOFF_MAX) {
-            return deny(format!("takeoff denied: altitude {alt:.1} m out of range"));
+            return deny_arg(format!("takeoff denied: altitude {alt:.1} m out of range"));
         }
         self.start_takeoff(alt, inp);
         Ok(())
@@ -953,10 +988,17 @@ mod tests {
         let mut w = World::new();
         // Given a disarmed vehicle, takeoff is refused with a reason
         let e = w.cmd(Command::Takeoff { alt_rel: None }).unwrap_err();
-        assert!(e.0.contains("not armed"), "{e}");
+        assert!(e.text.contains("not armed"), "{e}");
+        assert_eq!(e.kind, DenyKind::State);
         // When armed and told to take off (NaN altitude → MIS_TAKEOFF_ALT)
         w.cmd(Command::Arm { force: false }).unwrap();
         assert!(w.c.armed());
+        let e = w
+            .cmd(Command::Takeoff {
+                alt_rel: Some(-3.0),
+            })
+            .unwrap_err();
+        assert_eq!(e.kind, DenyKind::Argument, "{e}");
         w.cmd(Command::Takeoff { alt_rel: None }).unwrap();
         assert_eq!(w.c.mode(), FlightMode::Takeoff);
         assert_eq!(w.c.landed_state(), LandedState::Takeoff);
@@ -1019,7 +1061,7 @@ mod tests {
         assert!(w
             .cmd(Command::SetMode(FlightMode::Offboard))
             .unwrap_err()
-            .0
+            .text
             .contains("setpoint"));
         assert!(w.cmd(Command::SetMode(FlightMode::Mission)).is_err());
         // Goto far away or underground is refused even when flying.
@@ -1052,7 +1094,7 @@ mod tests {
         // A latched fault blocks arming, for FAULT_HOLD_S
         w.c.fault_stop("crashed", w.t);
         let e = w.cmd(Command::Arm { force: false }).unwrap_err();
-        assert!(e.0.contains("crashed"));
+        assert!(e.text.contains("crashed"));
         w.run(FAULT_HOLD_S + 0.01);
         assert!(w.c.fault().is_none());
         w.cmd(Command::Arm { force: false }).unwrap();

@@ -13,44 +13,15 @@ pub mod setpoint;
 use nalgebra::Vector3;
 
 pub use commander::{
-    Command, Commander, Denied, Event, FlightMode, Inputs, LandedState, SetpointSource, Severity,
-    SourceTarget,
+    Command, Commander, Denied, DenyKind, Event, FlightMode, Inputs, LandedState, SetpointSource,
+    Severity, SourceTarget,
 };
 
 use crate::control::ControllerKind;
 use crate::msg::QuadState;
-use crate::params::{ParamError, Params};
+use crate::params::Params;
+pub use crate::sim::SetParamError;
 use crate::sim::{SetupError, Sim};
-
-/// Parameters the flight stack reads; setting them never rebuilds the controller.
-const FLIGHT_STACK_MPC: &[&str] = &[
-    "MPC_XY_CRUISE",
-    "MPC_XY_VEL_MAX",
-    "MPC_Z_VEL_MAX_UP",
-    "MPC_Z_VEL_MAX_DN",
-    "MPC_ACC_HOR",
-    "MPC_ACC_VERT",
-    "MPC_LAND_SPEED",
-    "MPC_JERK_AUTO",
-    "MPC_YAWRAUTO_MAX",
-];
-
-/// True for parameters of the flight stack (not plant, not controller).
-pub fn is_flight_stack_param(name: &str) -> bool {
-    ["MIS_", "RTL_", "NAV_", "COM_", "SYS_", "MAV_"]
-        .iter()
-        .any(|g| name.starts_with(g))
-        || FLIGHT_STACK_MPC.contains(&name)
-}
-
-/// Why a parameter change was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SetParamError {
-    #[error("{0}")]
-    Invalid(#[from] ParamError),
-    #[error("{0}")]
-    Refused(String),
-}
 
 /// Plant + controller + flight stack.
 pub struct Vehicle {
@@ -160,24 +131,14 @@ impl Vehicle {
         self.commander.prearm(&inp)
     }
 
-    /// Sets a parameter and applies it live. Flight-stack parameters reach the
-    /// commander; every other one goes through [`Sim::set_param`] (plant at
-    /// once, controller rebuilt or the change refused).
+    /// Sets a parameter and applies it live to what its table row names:
+    /// [`Sim::set_param`] stores it and reaches plant, sensors and controller;
+    /// flight-stack rows then reach the commander.
     pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), SetParamError> {
-        if Params::def(name).is_none() {
-            return Err(ParamError::Unknown(name.to_string()).into());
-        }
-        if is_flight_stack_param(name) {
-            self.sim.params.set(name, value)?;
+        if self.sim.set_param(name, value)?.flight_stack() {
             self.commander.apply_params(&self.sim.params);
-            return Ok(());
         }
-        // Validate first so range errors come back typed.
-        let mut probe = self.sim.params.clone();
-        probe.set(name, value)?;
-        self.sim
-            .set_param(name, value)
-            .map_err(SetParamError::Refused)
+        Ok(())
     }
 }
 
@@ -218,10 +179,13 @@ mod tests {
             v.set_param("MIS_TAKEOFF_ALT", -3.0),
             Err(SetParamError::Invalid(_))
         ));
-        assert!(matches!(
+        assert_eq!(
             v.set_param("SIM_RATE_HZ", 500.0),
-            Err(SetParamError::Refused(_))
-        ));
+            Err(SetParamError::StartUpOnly {
+                name: "SIM_RATE_HZ"
+            })
+        );
+        assert_eq!(v.sim.params.get("SIM_RATE_HZ"), 1000.0);
         assert!(v.set_param("NOPE", 1.0).is_err());
     }
 

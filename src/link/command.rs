@@ -30,7 +30,7 @@ use nalgebra::Vector3;
 
 use super::frames::{yaw_ned_to_enu, Geo};
 use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
-use crate::flight::{Command, Denied, FlightMode};
+use crate::flight::{Command, Denied, DenyKind, FlightMode};
 use crate::mission::source::OrbitSource;
 use crate::mission::trajectory::{OrbitSpec, OrbitYaw};
 use crate::msg::Reference;
@@ -165,7 +165,7 @@ pub fn ack_unknown(ctx: &mut Ctx, s: &Sender, command: u16) {
 fn deny(r: Result<(), Denied>) -> Reply {
     match r {
         Ok(()) => Reply::Done(MavResult::MAV_RESULT_ACCEPTED),
-        Err(Denied(why)) => Reply::Denied(why),
+        Err(d) => Reply::Denied(d.text),
     }
 }
 
@@ -189,10 +189,11 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
             });
             let v = &mut *ctx.vehicle;
             match v.command(Command::Takeoff { alt_rel }, true) {
-                Err(Denied(why))
-                    if why.contains("out of range") && link.ident.autopilot == Autopilot::Px4 =>
+                // The only argument of a takeoff is its altitude.
+                Err(d)
+                    if d.kind == DenyKind::Argument && link.ident.autopilot == Autopilot::Px4 =>
                 {
-                    Reply::Denied(format!("{why} (param7 is AMSL)"))
+                    Reply::Denied(format!("{} (param7 is AMSL)", d.text))
                 }
                 r => deny(r),
             }
@@ -415,9 +416,9 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     if !replaced {
         let src = OrbitSource::new(&here, spec, &v.sim.params);
         v.commander.set_orbit_source(Some(Box::new(src)));
-        if let Err(Denied(why)) = v.command(Command::SetMode(FlightMode::Orbit), true) {
+        if let Err(d) = v.command(Command::SetMode(FlightMode::Orbit), true) {
             v.commander.set_orbit_source(None);
-            return Reply::Denied(why);
+            return Reply::Denied(d.text);
         }
     }
     let g = link.ltp.to_geo(&centre);

@@ -19,7 +19,7 @@ use mavlink::dialects::common::{
 
 use super::{Ctx, Dest, Link, Sender};
 use crate::flight::SetParamError;
-use crate::params::{ParamDef, ParamType, Params, PARAMS};
+use crate::params::{ParamDef, ParamError, ParamType, Params, PARAMS};
 
 /// The wire form of a value: (param_value, param_type).
 pub fn to_wire(def: &ParamDef, value: f64) -> (f32, MavParamType) {
@@ -129,15 +129,17 @@ pub fn handle_param_set(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PARAM_SE
     let result = from_wire(def, m.param_value, m.param_type)
         .map_err(|e| (MavParamError::MAV_PARAM_ERROR_TYPE_UNSUPPORTED, e))
         .and_then(|v| {
-            ctx.vehicle.set_param(&name, v).map_err(|e| match e {
-                SetParamError::Invalid(e) => (
-                    MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE,
-                    e.to_string(),
-                ),
-                SetParamError::Refused(e) if e.contains("start-up") => {
-                    (MavParamError::MAV_PARAM_ERROR_READ_ONLY, e)
-                }
-                SetParamError::Refused(e) => (MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE, e),
+            ctx.vehicle.set_param(&name, v).map_err(|e| {
+                let code = match e {
+                    SetParamError::StartUpOnly { .. } => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
+                    SetParamError::Invalid(ParamError::Unknown(_)) => {
+                        MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST
+                    }
+                    SetParamError::Invalid(_) | SetParamError::Design(_) => {
+                        MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+                    }
+                };
+                (code, e.to_string())
             })
         });
     match result {

@@ -74,13 +74,13 @@ pub fn handle_set_mode(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &SET_MODE_
         .base_mode
         .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
     {
-        Err(Denied(
-            "mode denied: only PX4 custom modes are supported".into(),
+        Err(Denied::argument(
+            "mode denied: only PX4 custom modes are supported",
         ))
     } else {
         match identity::mode_from_custom(m.custom_mode) {
             Some(mode) => ctx.vehicle.command(Command::SetMode(mode), true),
-            None => Err(Denied(format!(
+            None => Err(Denied::argument(format!(
                 "mode denied: custom mode {:#x} not supported",
                 m.custom_mode
             ))),
@@ -103,8 +103,8 @@ pub fn handle_set_mode(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &SET_MODE_
             target_component: s.compid,
         }),
     );
-    if let Err(Denied(why)) = result {
-        link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &why);
+    if let Err(d) = result {
+        link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &d.text);
     }
 }
 

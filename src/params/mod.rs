@@ -12,7 +12,7 @@ pub mod table;
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub use table::{ParamDef, ParamType, PARAMS};
+pub use table::{Apply, ParamDef, ParamType, PARAMS};
 
 /// Why a parameter write was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -176,13 +176,14 @@ impl Params {
         for p in PARAMS {
             let _ = writeln!(
                 s,
-                "{:<16} {:>12} [{} .. {}] {:<9} {}",
+                "{:<16} {:>12} [{} .. {}] {:<9} {} (live: {})",
                 p.name,
                 fmt_value(p, p.default),
                 fmt_value(p, p.min),
                 fmt_value(p, p.max),
                 p.unit,
-                p.desc
+                p.desc,
+                p.apply.as_str()
             );
         }
         s
@@ -191,7 +192,7 @@ impl Params {
     /// The README's parameter section (for `quadsitl params --markdown`).
     pub fn table_markdown() -> String {
         let mut s = String::from(
-            "| name | type | default | min | max | unit | description |\n|---|---|---|---|---|---|---|\n",
+            "| name | type | default | min | max | unit | a live change reaches | description |\n|---|---|---|---|---|---|---|---|\n",
         );
         for p in PARAMS {
             let kind = match p.kind {
@@ -200,13 +201,14 @@ impl Params {
             };
             let _ = writeln!(
                 s,
-                "| `{}` | {} | {} | {} | {} | {} | {} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} |",
                 p.name,
                 kind,
                 fmt_value(p, p.default),
                 fmt_value(p, p.min),
                 fmt_value(p, p.max),
                 p.unit,
+                p.apply.as_str(),
                 p.desc.replace('|', "\\|")
             );
         }
@@ -241,6 +243,12 @@ mod tests {
                 p.name
             );
             assert!(Params::check(p, p.default).is_ok(), "{}", p.name);
+            // The loop's parameters never reach the commander.
+            assert!(
+                p.group != "SIM" || !p.apply.flight_stack(),
+                "{} routed to the flight stack",
+                p.name
+            );
             assert_eq!(
                 Params::index_of(p.name),
                 Some(k),

@@ -1,9 +1,11 @@
 //! The single declaration of every parameter.
 //!
 //! One row per parameter: MAVLink name (≤ 16 characters), type, default, range,
-//! unit, description and group. The same table serves the MAVLink parameter
-//! protocol, `--param`, `--params FILE`, `quadsitl params`, validation and the
-//! README's parameter section (a test keeps README's copy fresh).
+//! unit, description, group and what a live change reaches ([`Apply`]). The
+//! same table serves the MAVLink parameter protocol, `--param`, `--params FILE`,
+//! `quadsitl params`, validation, the live dispatch of `Sim::set_param` and
+//! `Vehicle::set_param`, and the README's parameter section (a test keeps
+//! README's copy fresh).
 //!
 //! Rows are append-only in spirit: the MAVLink `param_index` of a parameter is
 //! its position in this table, so a parameter is retired by leaving a comment,
@@ -16,6 +18,81 @@ pub enum ParamType {
     Float,
     /// Signed 32-bit integer (`MAV_PARAM_TYPE_INT32`).
     Int,
+}
+
+/// What a live change of a parameter (PARAM_SET while the daemon runs)
+/// reaches. At start-up every part is built from the whole table, so this
+/// only matters for changes while running. Each row names who reads the
+/// parameter (checked against the code that reads it when the row is written).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Apply {
+    /// The plant: disturbances, uncertainty factors, motor faults.
+    Plant,
+    /// The sensor model.
+    Sensors,
+    /// Plant and sensors (the seed of their random streams).
+    World,
+    /// The plant and the controller's nominal model, so the controller is
+    /// redesigned (and the change refused if the design fails).
+    Airframe,
+    /// The controller, redesigned (the change refused if the design fails).
+    Controller,
+    /// The flight stack: commander, setpoint generator, mission executor.
+    FlightStack,
+    /// The flight stack and the controller (the PID baseline's velocity
+    /// limits are the trajectory limits too).
+    FlightStackAndController,
+    /// The daemon's link supervision, which reads the value at every loop.
+    Link,
+    /// Kept and reported; read once at start-up, so a change takes effect at
+    /// the next start (as PX4's reboot-required parameters).
+    NextStart,
+    /// Kept and reported for ground stations; nothing in quadsitl reads it.
+    Reported,
+    /// Refused while running: the loop rates fix the step and its divider.
+    StartUp,
+}
+
+impl Apply {
+    /// The plant re-reads its parameters.
+    pub const fn plant(self) -> bool {
+        matches!(self, Apply::Plant | Apply::World | Apply::Airframe)
+    }
+
+    /// The sensor model re-reads its parameters.
+    pub const fn sensors(self) -> bool {
+        matches!(self, Apply::Sensors | Apply::World)
+    }
+
+    /// The controller is rebuilt from the parameters.
+    pub const fn controller(self) -> bool {
+        matches!(
+            self,
+            Apply::Airframe | Apply::Controller | Apply::FlightStackAndController
+        )
+    }
+
+    /// The commander re-reads its parameters.
+    pub const fn flight_stack(self) -> bool {
+        matches!(self, Apply::FlightStack | Apply::FlightStackAndController)
+    }
+
+    /// The README's and `quadsitl params`' short name.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Apply::Plant => "plant",
+            Apply::Sensors => "sensors",
+            Apply::World => "plant, sensors",
+            Apply::Airframe => "plant, controller",
+            Apply::Controller => "controller",
+            Apply::FlightStack => "flight stack",
+            Apply::FlightStackAndController => "flight stack, controller",
+            Apply::Link => "link",
+            Apply::NextStart => "next start",
+            Apply::Reported => "reported only",
+            Apply::StartUp => "start-up only",
+        }
+    }
 }
 
 /// One parameter's declaration.
@@ -33,8 +110,12 @@ pub struct ParamDef {
     pub desc: &'static str,
     /// Group prefix, e.g. `SIM`.
     pub group: &'static str,
+    /// What a live change reaches.
+    pub apply: Apply,
 }
 
+// One argument per column, so that every row states all of them.
+#[allow(clippy::too_many_arguments)]
 const fn f(
     name: &'static str,
     default: f64,
@@ -42,6 +123,7 @@ const fn f(
     max: f64,
     unit: &'static str,
     group: &'static str,
+    apply: Apply,
     desc: &'static str,
 ) -> ParamDef {
     ParamDef {
@@ -53,9 +135,12 @@ const fn f(
         unit,
         desc,
         group,
+        apply,
     }
 }
 
+// One argument per column, so that every row states all of them.
+#[allow(clippy::too_many_arguments)]
 const fn i(
     name: &'static str,
     default: f64,
@@ -63,6 +148,7 @@ const fn i(
     max: f64,
     unit: &'static str,
     group: &'static str,
+    apply: Apply,
     desc: &'static str,
 ) -> ParamDef {
     ParamDef {
@@ -74,122 +160,128 @@ const fn i(
         unit,
         desc,
         group,
+        apply,
     }
 }
+
+use Apply::{
+    Airframe, Controller, FlightStack, FlightStackAndController, Link, NextStart, Plant, Reported,
+    Sensors, StartUp, World,
+};
 
 /// Every parameter of quadsitl, in MAVLink index order.
 #[rustfmt::skip]
 pub static PARAMS: &[ParamDef] = &[
     // ---- SIM: the OS4 plant (Bouabdallah & Siegwart 2005/2007; CONTROL.md §1) ----
-    f("SIM_MASS", 0.65, 0.05, 20.0, "kg", "SIM", "Nominal vehicle mass (OS4); the controllers assume it, the plant scales it by SIM_UNC_PCT"),
-    f("SIM_ARM_LEN", 0.23, 0.02, 2.0, "m", "SIM", "Centre to rotor axis distance, + frame"),
-    f("SIM_IXX", 7.5e-3, 1e-5, 10.0, "kg m^2", "SIM", "Roll moment of inertia"),
-    f("SIM_IYY", 7.5e-3, 1e-5, 10.0, "kg m^2", "SIM", "Pitch moment of inertia"),
-    f("SIM_IZZ", 1.3e-2, 1e-5, 10.0, "kg m^2", "SIM", "Yaw moment of inertia"),
-    f("SIM_JR", 6.0e-5, 0.0, 1.0, "kg m^2", "SIM", "Rotor + propeller inertia (gyroscopic torque)"),
-    f("SIM_KT", 3.13e-5, 1e-8, 1e-2, "N s^2", "SIM", "Thrust factor b: rotor thrust = b Omega^2"),
-    f("SIM_KD", 7.5e-7, 1e-10, 1e-3, "N m s^2", "SIM", "Drag factor d: rotor drag torque = d Omega^2"),
-    f("SIM_ROTOR_MAX", 330.0, 50.0, 5000.0, "rad/s", "SIM", "Rotor speed limit Omega_max (assumed: thrust/weight 2.2)"),
-    f("SIM_DRAG_X", 0.0, 0.0, 10.0, "N s/m", "SIM", "Linear translational drag, world x (ENU east)"),
-    f("SIM_DRAG_Y", 0.0, 0.0, 10.0, "N s/m", "SIM", "Linear translational drag, world y (ENU north)"),
-    f("SIM_DRAG_Z", 0.0, 0.0, 10.0, "N s/m", "SIM", "Linear translational drag, world z (up)"),
-    f("SIM_DRAG_ROT", 0.0, 0.0, 1.0, "N m s/rad", "SIM", "Linear rotational drag on body rates"),
-    i("SIM_RATE_HZ", 1000.0, 100.0, 10000.0, "Hz", "SIM", "Physics (RK4) rate; every loop rate must divide it"),
+    f("SIM_MASS", 0.65, 0.05, 20.0, "kg", "SIM", Airframe, "Nominal vehicle mass (OS4); the controllers assume it, the plant scales it by SIM_UNC_PCT"),
+    f("SIM_ARM_LEN", 0.23, 0.02, 2.0, "m", "SIM", Airframe, "Centre to rotor axis distance, + frame"),
+    f("SIM_IXX", 7.5e-3, 1e-5, 10.0, "kg m^2", "SIM", Airframe, "Roll moment of inertia"),
+    f("SIM_IYY", 7.5e-3, 1e-5, 10.0, "kg m^2", "SIM", Airframe, "Pitch moment of inertia"),
+    f("SIM_IZZ", 1.3e-2, 1e-5, 10.0, "kg m^2", "SIM", Airframe, "Yaw moment of inertia"),
+    f("SIM_JR", 6.0e-5, 0.0, 1.0, "kg m^2", "SIM", Plant, "Rotor + propeller inertia (gyroscopic torque)"),
+    f("SIM_KT", 3.13e-5, 1e-8, 1e-2, "N s^2", "SIM", Airframe, "Thrust factor b: rotor thrust = b Omega^2"),
+    f("SIM_KD", 7.5e-7, 1e-10, 1e-3, "N m s^2", "SIM", Airframe, "Drag factor d: rotor drag torque = d Omega^2"),
+    f("SIM_ROTOR_MAX", 330.0, 50.0, 5000.0, "rad/s", "SIM", Airframe, "Rotor speed limit Omega_max (assumed: thrust/weight 2.2)"),
+    f("SIM_DRAG_X", 0.0, 0.0, 10.0, "N s/m", "SIM", Airframe, "Linear translational drag, world x (ENU east)"),
+    f("SIM_DRAG_Y", 0.0, 0.0, 10.0, "N s/m", "SIM", Airframe, "Linear translational drag, world y (ENU north)"),
+    f("SIM_DRAG_Z", 0.0, 0.0, 10.0, "N s/m", "SIM", Airframe, "Linear translational drag, world z (up)"),
+    f("SIM_DRAG_ROT", 0.0, 0.0, 1.0, "N m s/rad", "SIM", Plant, "Linear rotational drag on body rates"),
+    i("SIM_RATE_HZ", 1000.0, 100.0, 10000.0, "Hz", "SIM", StartUp, "Physics (RK4) rate; every loop rate must divide it"),
     // ---- SIM: uncertainty, noise and disturbances (the paper's tests; SPEC §5) ----
-    f("SIM_UNC_PCT", 0.0, -60.0, 100.0, "%", "SIM", "Parametric uncertainty: plant m, I, Jr, drag are (1+pct/100) x nominal"),
-    i("SIM_UNC_MODE", 0.0, 0.0, 1.0, "", "SIM", "0: one factor for all; 1: seeded random factor per parameter within +-|pct|"),
-    f("SIM_NOISE_VAR", 0.0, 0.0, 1.0, "", "SIM", "Variance of white Gaussian noise on each of the 12 measured states, per sample"),
-    i("SIM_SEED", 1.0, 0.0, 2147483647.0, "", "SIM", "Seed of every random stream (noise, random uncertainty)"),
-    f("SIM_SHOVE_FX", 0.0, -1000.0, 1000.0, "N", "SIM", "Shock force, world x (ENU east)"),
-    f("SIM_SHOVE_FY", 0.0, -1000.0, 1000.0, "N", "SIM", "Shock force, world y (ENU north)"),
-    f("SIM_SHOVE_FZ", 0.0, -1000.0, 1000.0, "N", "SIM", "Shock force, world z (up)"),
-    f("SIM_SHOVE_MX", 0.0, -100.0, 100.0, "N m", "SIM", "Shock torque, body x (forward)"),
-    f("SIM_SHOVE_MY", 0.0, -100.0, 100.0, "N m", "SIM", "Shock torque, body y (left)"),
-    f("SIM_SHOVE_MZ", 0.0, -100.0, 100.0, "N m", "SIM", "Shock torque, body z (up)"),
-    f("SIM_SHOVE_DUR", 0.01, 0.0, 10.0, "s", "SIM", "Shock duration (rectangular pulse)"),
-    f("SIM_SHOVE_T", -1.0, -1.0, 1e7, "s", "SIM", "Simulation time of the shock; -1: none. Setting it schedules a shock"),
-    f("SIM_WIND_N", 0.0, -50.0, 50.0, "m/s", "SIM", "Steady wind towards north, through the drag model"),
-    f("SIM_WIND_E", 0.0, -50.0, 50.0, "m/s", "SIM", "Steady wind towards east, through the drag model"),
-    f("SIM_WIND_D", 0.0, -50.0, 50.0, "m/s", "SIM", "Steady wind downwards, through the drag model"),
-    f("SIM_WIND_GUST", 0.0, 0.0, 50.0, "m/s", "SIM", "Standard deviation of seeded gusts (first-order, 1 s) per axis"),
-    i("SIM_MOT_FAIL", 0.0, 0.0, 15.0, "", "SIM", "Motor failure bitmask: bit i-1 set = rotor i gives no thrust"),
+    f("SIM_UNC_PCT", 0.0, -60.0, 100.0, "%", "SIM", Plant, "Parametric uncertainty: plant m, I, Jr, drag are (1+pct/100) x nominal"),
+    i("SIM_UNC_MODE", 0.0, 0.0, 1.0, "", "SIM", Plant, "0: one factor for all; 1: seeded random factor per parameter within +-|pct|"),
+    f("SIM_NOISE_VAR", 0.0, 0.0, 1.0, "", "SIM", Sensors, "Variance of white Gaussian noise on each of the 12 measured states, per sample"),
+    i("SIM_SEED", 1.0, 0.0, 2147483647.0, "", "SIM", World, "Seed of every random stream (noise, random uncertainty)"),
+    f("SIM_SHOVE_FX", 0.0, -1000.0, 1000.0, "N", "SIM", Plant, "Shock force, world x (ENU east)"),
+    f("SIM_SHOVE_FY", 0.0, -1000.0, 1000.0, "N", "SIM", Plant, "Shock force, world y (ENU north)"),
+    f("SIM_SHOVE_FZ", 0.0, -1000.0, 1000.0, "N", "SIM", Plant, "Shock force, world z (up)"),
+    f("SIM_SHOVE_MX", 0.0, -100.0, 100.0, "N m", "SIM", Plant, "Shock torque, body x (forward)"),
+    f("SIM_SHOVE_MY", 0.0, -100.0, 100.0, "N m", "SIM", Plant, "Shock torque, body y (left)"),
+    f("SIM_SHOVE_MZ", 0.0, -100.0, 100.0, "N m", "SIM", Plant, "Shock torque, body z (up)"),
+    f("SIM_SHOVE_DUR", 0.01, 0.0, 10.0, "s", "SIM", Plant, "Shock duration (rectangular pulse)"),
+    f("SIM_SHOVE_T", -1.0, -1.0, 1e7, "s", "SIM", Plant, "Simulation time of the shock; -1: none. Setting it schedules a shock"),
+    f("SIM_WIND_N", 0.0, -50.0, 50.0, "m/s", "SIM", Plant, "Steady wind towards north, through the drag model"),
+    f("SIM_WIND_E", 0.0, -50.0, 50.0, "m/s", "SIM", Plant, "Steady wind towards east, through the drag model"),
+    f("SIM_WIND_D", 0.0, -50.0, 50.0, "m/s", "SIM", Plant, "Steady wind downwards, through the drag model"),
+    f("SIM_WIND_GUST", 0.0, 0.0, 50.0, "m/s", "SIM", Plant, "Standard deviation of seeded gusts (first-order, 1 s) per axis"),
+    i("SIM_MOT_FAIL", 0.0, 0.0, 15.0, "", "SIM", Plant, "Motor failure bitmask: bit i-1 set = rotor i gives no thrust"),
     // ---- CTL: shared by every controller (inversion, limits, rates) ----
-    i("CTL_RATE_HZ", 1000.0, 50.0, 10000.0, "Hz", "CTL", "Controller rate (position and attitude loops); divides SIM_RATE_HZ"),
-    f("CTL_TILT_MAX", 35.0, 5.0, 80.0, "deg", "CTL", "Maximum commanded tilt of the thrust vector"),
-    f("CTL_AZ_MIN", 0.5, 0.05, 1.0, "g", "CTL", "Minimum commanded vertical acceleration incl. gravity (U1 >= m g CTL_AZ_MIN)"),
-    f("CTL_THR_MAX", 0.95, 0.3, 1.0, "", "CTL", "Maximum collective thrust as a fraction of 4 b Omega_max^2"),
-    f("CTL_CF_W_RP", 20.0, 1.0, 200.0, "rad/s", "CTL", "Roll/pitch command filter natural frequency (zeta = 1)"),
-    f("CTL_CF_W_Y", 3.0, 0.5, 100.0, "rad/s", "CTL", "Yaw command filter natural frequency (zeta = 1)"),
+    i("CTL_RATE_HZ", 1000.0, 50.0, 10000.0, "Hz", "CTL", StartUp, "Controller rate (position and attitude loops); divides SIM_RATE_HZ"),
+    f("CTL_TILT_MAX", 35.0, 5.0, 80.0, "deg", "CTL", Controller, "Maximum commanded tilt of the thrust vector"),
+    f("CTL_AZ_MIN", 0.5, 0.05, 1.0, "g", "CTL", Controller, "Minimum commanded vertical acceleration incl. gravity (U1 >= m g CTL_AZ_MIN)"),
+    f("CTL_THR_MAX", 0.95, 0.3, 1.0, "", "CTL", Controller, "Maximum collective thrust as a fraction of 4 b Omega_max^2"),
+    f("CTL_CF_W_RP", 20.0, 1.0, 200.0, "rad/s", "CTL", Controller, "Roll/pitch command filter natural frequency (zeta = 1)"),
+    f("CTL_CF_W_Y", 3.0, 0.5, 100.0, "rad/s", "CTL", Controller, "Yaw command filter natural frequency (zeta = 1)"),
     // ---- SMC: SMDO translational controller (paper §3.1-3.2; CONTROL.md §3) ----
-    f("SMC_C", 1.25, 0.01, 20.0, "1/s", "SMC", "Sliding surface slope c: sigma = de + c e"),
-    f("SMC_K0", 15.0, 0.1, 200.0, "1/s", "SMC", "Reaching gain K0 on sigma"),
-    f("SMC_RHO", 1.0, 0.0, 50.0, "m/s^2", "SMC", "Reaching margin rho of the switching term"),
-    f("SMC_L_XY", 4.0, 0.0, 100.0, "m/s^2", "SMC", "Disturbance bound L, horizontal axes"),
-    f("SMC_L_Z", 8.0, 0.0, 100.0, "m/s^2", "SMC", "Disturbance bound L, vertical axis"),
-    f("SMC_TAU", 0.01, 0.0005, 1.0, "s", "SMC", "Time constant of the equivalent-control filter 1/(tau s + 1)^2"),
+    f("SMC_C", 1.25, 0.01, 20.0, "1/s", "SMC", Controller, "Sliding surface slope c: sigma = de + c e"),
+    f("SMC_K0", 15.0, 0.1, 200.0, "1/s", "SMC", Controller, "Reaching gain K0 on sigma"),
+    f("SMC_RHO", 1.0, 0.0, 50.0, "m/s^2", "SMC", Controller, "Reaching margin rho of the switching term"),
+    f("SMC_L_XY", 4.0, 0.0, 100.0, "m/s^2", "SMC", Controller, "Disturbance bound L, horizontal axes"),
+    f("SMC_L_Z", 8.0, 0.0, 100.0, "m/s^2", "SMC", Controller, "Disturbance bound L, vertical axis"),
+    f("SMC_TAU", 0.01, 0.0005, 1.0, "s", "SMC", Controller, "Time constant of the equivalent-control filter 1/(tau s + 1)^2"),
     // ---- HINF: nonlinear H-infinity attitude controller (paper §3.3-3.4; CONTROL.md §5) ----
-    i("HINF_METHOD", 1.0, 0.0, 1.0, "", "HINF", "0: Taylor series of the HJI solution; 1: closed-form Lagrangian law (Raffo; default: recovers faster from the shock)"),
-    i("HINF_ORDER", 4.0, 2.0, 4.0, "", "HINF", "Taylor series order of V(x): 2 (Riccati only), 3 or 4"),
-    f("HINF_GAMMA", 0.2, 0.001, 100.0, "", "HINF", "Attenuation level gamma (must exceed HINF_W)"),
-    f("HINF_W", 0.1, 0.001, 100.0, "", "HINF", "Control weight W (z2 = W u, R = W^2)"),
-    f("HINF_K1_RP", 2.0, 0.0, 100.0, "", "HINF", "Roll/pitch weight k1 on e in z1 = (1/s)(k1 e + k2 de)"),
-    f("HINF_K2_RP", 0.4, 0.0, 100.0, "", "HINF", "Roll/pitch weight k2 on de"),
-    f("HINF_K1_Y", 0.2, 0.0, 100.0, "", "HINF", "Yaw weight k1"),
-    f("HINF_K2_Y", 0.06, 0.0, 100.0, "", "HINF", "Yaw weight k2"),
-    i("HINF_AW", 1.0, 0.0, 1.0, "", "HINF", "Anti-windup of the attitude integrators: 1 clamp when the allocator cuts the torque; 0 off (as in the paper)"),
-    f("HINF_CF_W1_RP", 1.0, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w1 on the rate error"),
-    f("HINF_CF_W2_RP", 9.8, 0.0, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w2 on the angle error"),
-    f("HINF_CF_W3_RP", 50.0, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: weight w3 on the integral error"),
-    f("HINF_CF_WU_RP", 5.13, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: control weight wu (z = wu u)"),
-    f("HINF_CF_GAM_RP", 10.26, 0.001, 1000.0, "", "HINF", "Closed-form law, roll/pitch: attenuation gamma (must exceed wu)"),
-    f("HINF_CF_W1_Y", 1.0, 0.001, 1000.0, "", "HINF", "Closed-form law, yaw: weight w1 on the rate error"),
-    f("HINF_CF_W2_Y", 2.828, 0.0, 1000.0, "", "HINF", "Closed-form law, yaw: weight w2 on the angle error"),
-    f("HINF_CF_W3_Y", 4.0, 0.001, 1000.0, "", "HINF", "Closed-form law, yaw: weight w3 on the integral error"),
-    f("HINF_CF_WU_Y", 8.88, 0.001, 1000.0, "", "HINF", "Closed-form law, yaw: control weight wu"),
-    f("HINF_CF_GAM_Y", 17.76, 0.001, 1000.0, "", "HINF", "Closed-form law, yaw: attenuation gamma (must exceed wu)"),
+    i("HINF_METHOD", 1.0, 0.0, 1.0, "", "HINF", Controller, "0: Taylor series of the HJI solution; 1: closed-form Lagrangian law (Raffo; default: recovers faster from the shock)"),
+    i("HINF_ORDER", 4.0, 2.0, 4.0, "", "HINF", Controller, "Taylor series order of V(x): 2 (Riccati only), 3 or 4"),
+    f("HINF_GAMMA", 0.2, 0.001, 100.0, "", "HINF", Controller, "Attenuation level gamma (must exceed HINF_W)"),
+    f("HINF_W", 0.1, 0.001, 100.0, "", "HINF", Controller, "Control weight W (z2 = W u, R = W^2)"),
+    f("HINF_K1_RP", 2.0, 0.0, 100.0, "", "HINF", Controller, "Roll/pitch weight k1 on e in z1 = (1/s)(k1 e + k2 de)"),
+    f("HINF_K2_RP", 0.4, 0.0, 100.0, "", "HINF", Controller, "Roll/pitch weight k2 on de"),
+    f("HINF_K1_Y", 0.2, 0.0, 100.0, "", "HINF", Controller, "Yaw weight k1"),
+    f("HINF_K2_Y", 0.06, 0.0, 100.0, "", "HINF", Controller, "Yaw weight k2"),
+    i("HINF_AW", 1.0, 0.0, 1.0, "", "HINF", Controller, "Anti-windup of the attitude integrators: 1 clamp when the allocator cuts the torque; 0 off (as in the paper)"),
+    f("HINF_CF_W1_RP", 1.0, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, roll/pitch: weight w1 on the rate error"),
+    f("HINF_CF_W2_RP", 9.8, 0.0, 1000.0, "", "HINF", Controller, "Closed-form law, roll/pitch: weight w2 on the angle error"),
+    f("HINF_CF_W3_RP", 50.0, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, roll/pitch: weight w3 on the integral error"),
+    f("HINF_CF_WU_RP", 5.13, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, roll/pitch: control weight wu (z = wu u)"),
+    f("HINF_CF_GAM_RP", 10.26, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, roll/pitch: attenuation gamma (must exceed wu)"),
+    f("HINF_CF_W1_Y", 1.0, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, yaw: weight w1 on the rate error"),
+    f("HINF_CF_W2_Y", 2.828, 0.0, 1000.0, "", "HINF", Controller, "Closed-form law, yaw: weight w2 on the angle error"),
+    f("HINF_CF_W3_Y", 4.0, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, yaw: weight w3 on the integral error"),
+    f("HINF_CF_WU_Y", 8.88, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, yaw: control weight wu"),
+    f("HINF_CF_GAM_Y", 17.76, 0.001, 1000.0, "", "HINF", Controller, "Closed-form law, yaw: attenuation gamma (must exceed wu)"),
     // ---- MPC / MC: PX4-style cascaded PID baseline (CONTROL.md §7), PX4 names ----
-    f("MPC_XY_P", 0.95, 0.0, 10.0, "1/s", "MPC", "PID baseline: horizontal position P gain"),
-    f("MPC_Z_P", 1.0, 0.0, 10.0, "1/s", "MPC", "PID baseline: vertical position P gain"),
-    f("MPC_XY_VEL_P_ACC", 1.8, 0.0, 20.0, "1/s", "MPC", "PID baseline: horizontal velocity P gain (to acceleration)"),
-    f("MPC_XY_VEL_I_ACC", 0.4, 0.0, 20.0, "1/s^2", "MPC", "PID baseline: horizontal velocity I gain"),
-    f("MPC_XY_VEL_D_ACC", 0.2, 0.0, 5.0, "", "MPC", "PID baseline: horizontal velocity D gain"),
-    f("MPC_Z_VEL_P_ACC", 4.0, 0.0, 20.0, "1/s", "MPC", "PID baseline: vertical velocity P gain"),
-    f("MPC_Z_VEL_I_ACC", 2.0, 0.0, 20.0, "1/s^2", "MPC", "PID baseline: vertical velocity I gain"),
-    f("MPC_Z_VEL_D_ACC", 0.0, 0.0, 5.0, "", "MPC", "PID baseline: vertical velocity D gain"),
-    f("MC_ROLL_P", 6.5, 0.0, 20.0, "1/s", "MC", "PID baseline: roll attitude P gain"),
-    f("MC_PITCH_P", 6.5, 0.0, 20.0, "1/s", "MC", "PID baseline: pitch attitude P gain"),
-    f("MC_YAW_P", 2.8, 0.0, 20.0, "1/s", "MC", "PID baseline: yaw attitude P gain"),
-    f("MC_ROLLRATE_P", 0.15, 0.0, 5.0, "", "MC", "PID baseline: roll rate P (normalised torque per rad/s)"),
-    f("MC_ROLLRATE_I", 0.2, 0.0, 5.0, "", "MC", "PID baseline: roll rate I"),
-    f("MC_ROLLRATE_D", 0.003, 0.0, 1.0, "", "MC", "PID baseline: roll rate D"),
-    f("MC_PITCHRATE_P", 0.15, 0.0, 5.0, "", "MC", "PID baseline: pitch rate P"),
-    f("MC_PITCHRATE_I", 0.2, 0.0, 5.0, "", "MC", "PID baseline: pitch rate I"),
-    f("MC_PITCHRATE_D", 0.003, 0.0, 1.0, "", "MC", "PID baseline: pitch rate D"),
-    f("MC_YAWRATE_P", 0.2, 0.0, 5.0, "", "MC", "PID baseline: yaw rate P"),
-    f("MC_YAWRATE_I", 0.1, 0.0, 5.0, "", "MC", "PID baseline: yaw rate I"),
-    f("MC_RR_INT_LIM", 0.3, 0.0, 1.0, "", "MC", "PID baseline: rate integrator limit (normalised torque)"),
-    f("MC_ROLLRATE_MAX", 220.0, 10.0, 1800.0, "deg/s", "MC", "PID baseline: roll rate limit"),
-    f("MC_PITCHRATE_MAX", 220.0, 10.0, 1800.0, "deg/s", "MC", "PID baseline: pitch rate limit"),
-    f("MC_YAWRATE_MAX", 200.0, 10.0, 1800.0, "deg/s", "MC", "PID baseline: yaw rate limit"),
+    f("MPC_XY_P", 0.95, 0.0, 10.0, "1/s", "MPC", Controller, "PID baseline: horizontal position P gain"),
+    f("MPC_Z_P", 1.0, 0.0, 10.0, "1/s", "MPC", Controller, "PID baseline: vertical position P gain"),
+    f("MPC_XY_VEL_P_ACC", 1.8, 0.0, 20.0, "1/s", "MPC", Controller, "PID baseline: horizontal velocity P gain (to acceleration)"),
+    f("MPC_XY_VEL_I_ACC", 0.4, 0.0, 20.0, "1/s^2", "MPC", Controller, "PID baseline: horizontal velocity I gain"),
+    f("MPC_XY_VEL_D_ACC", 0.2, 0.0, 5.0, "", "MPC", Controller, "PID baseline: horizontal velocity D gain"),
+    f("MPC_Z_VEL_P_ACC", 4.0, 0.0, 20.0, "1/s", "MPC", Controller, "PID baseline: vertical velocity P gain"),
+    f("MPC_Z_VEL_I_ACC", 2.0, 0.0, 20.0, "1/s^2", "MPC", Controller, "PID baseline: vertical velocity I gain"),
+    f("MPC_Z_VEL_D_ACC", 0.0, 0.0, 5.0, "", "MPC", Controller, "PID baseline: vertical velocity D gain"),
+    f("MC_ROLL_P", 6.5, 0.0, 20.0, "1/s", "MC", Controller, "PID baseline: roll attitude P gain"),
+    f("MC_PITCH_P", 6.5, 0.0, 20.0, "1/s", "MC", Controller, "PID baseline: pitch attitude P gain"),
+    f("MC_YAW_P", 2.8, 0.0, 20.0, "1/s", "MC", Controller, "PID baseline: yaw attitude P gain"),
+    f("MC_ROLLRATE_P", 0.15, 0.0, 5.0, "", "MC", Controller, "PID baseline: roll rate P (normalised torque per rad/s)"),
+    f("MC_ROLLRATE_I", 0.2, 0.0, 5.0, "", "MC", Controller, "PID baseline: roll rate I"),
+    f("MC_ROLLRATE_D", 0.003, 0.0, 1.0, "", "MC", Controller, "PID baseline: roll rate D"),
+    f("MC_PITCHRATE_P", 0.15, 0.0, 5.0, "", "MC", Controller, "PID baseline: pitch rate P"),
+    f("MC_PITCHRATE_I", 0.2, 0.0, 5.0, "", "MC", Controller, "PID baseline: pitch rate I"),
+    f("MC_PITCHRATE_D", 0.003, 0.0, 1.0, "", "MC", Controller, "PID baseline: pitch rate D"),
+    f("MC_YAWRATE_P", 0.2, 0.0, 5.0, "", "MC", Controller, "PID baseline: yaw rate P"),
+    f("MC_YAWRATE_I", 0.1, 0.0, 5.0, "", "MC", Controller, "PID baseline: yaw rate I"),
+    f("MC_RR_INT_LIM", 0.3, 0.0, 1.0, "", "MC", Controller, "PID baseline: rate integrator limit (normalised torque)"),
+    f("MC_ROLLRATE_MAX", 220.0, 10.0, 1800.0, "deg/s", "MC", Controller, "PID baseline: roll rate limit"),
+    f("MC_PITCHRATE_MAX", 220.0, 10.0, 1800.0, "deg/s", "MC", Controller, "PID baseline: pitch rate limit"),
+    f("MC_YAWRATE_MAX", 200.0, 10.0, 1800.0, "deg/s", "MC", Controller, "PID baseline: yaw rate limit"),
     // ---- Flight stack (PX4 names where PX4 has one: MAVSDK and QGC read them) ----
-    f("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "m", "MIS", "Takeoff altitude above home when the command gives none"),
-    f("MPC_XY_CRUISE", 2.0, 0.1, 20.0, "m/s", "MPC", "Default horizontal speed in missions and goto"),
-    f("MPC_XY_VEL_MAX", 5.0, 0.1, 20.0, "m/s", "MPC", "Maximum horizontal speed of generated trajectories"),
-    f("MPC_Z_VEL_MAX_UP", 1.5, 0.1, 8.0, "m/s", "MPC", "Maximum climb rate of generated trajectories"),
-    f("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 4.0, "m/s", "MPC", "Maximum descent rate of generated trajectories"),
-    f("MPC_ACC_HOR", 2.0, 0.1, 15.0, "m/s^2", "MPC", "Horizontal acceleration limit of generated trajectories"),
-    f("MPC_ACC_VERT", 2.0, 0.1, 15.0, "m/s^2", "MPC", "Vertical acceleration limit of generated trajectories"),
-    f("MPC_LAND_SPEED", 0.5, 0.1, 3.0, "m/s", "MPC", "Descent speed in Land"),
-    f("MPC_JERK_AUTO", 4.0, 0.5, 80.0, "m/s^3", "MPC", "Jerk limit of generated trajectories (missions, goto, orbit entry)"),
-    f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "MPC", "Maximum yaw rate of generated trajectories"),
-    f("RTL_RETURN_ALT", 10.0, 0.5, 200.0, "m", "RTL", "RTL climbs to this altitude above home before returning"),
-    f("NAV_ACC_RAD", 0.3, 0.05, 50.0, "m", "NAV", "Default waypoint acceptance radius"),
-    i("NAV_DLL_ACT", 0.0, 0.0, 3.0, "", "NAV", "GCS link loss action: 0 none, 1 hold, 2 RTL, 3 land"),
-    f("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "COM", "GCS heartbeat silence that counts as link loss"),
-    f("COM_DISARM_LAND", 2.0, 0.0, 20.0, "s", "COM", "Auto-disarm after landing; 0 disables"),
-    i("COM_RC_IN_MODE", 4.0, 0.0, 4.0, "", "COM", "RC input mode (4: no RC, as in SITL; read by QGC)"),
-    i("SYS_AUTOSTART", 4001.0, 0.0, 9999999.0, "", "SYS", "Airframe id (4001: generic quadcopter; read by QGC)"),
-    i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAV", "MAVLink system id (1 + --instance unless set)"),
+    f("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "m", "MIS", FlightStack, "Takeoff altitude above home when the command gives none"),
+    f("MPC_XY_CRUISE", 2.0, 0.1, 20.0, "m/s", "MPC", FlightStack, "Default horizontal speed in missions and goto"),
+    f("MPC_XY_VEL_MAX", 5.0, 0.1, 20.0, "m/s", "MPC", FlightStackAndController, "Maximum horizontal speed of generated trajectories"),
+    f("MPC_Z_VEL_MAX_UP", 1.5, 0.1, 8.0, "m/s", "MPC", FlightStackAndController, "Maximum climb rate of generated trajectories"),
+    f("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 4.0, "m/s", "MPC", FlightStackAndController, "Maximum descent rate of generated trajectories"),
+    f("MPC_ACC_HOR", 2.0, 0.1, 15.0, "m/s^2", "MPC", FlightStack, "Horizontal acceleration limit of generated trajectories"),
+    f("MPC_ACC_VERT", 2.0, 0.1, 15.0, "m/s^2", "MPC", FlightStack, "Vertical acceleration limit of generated trajectories"),
+    f("MPC_LAND_SPEED", 0.5, 0.1, 3.0, "m/s", "MPC", FlightStack, "Descent speed in Land"),
+    f("MPC_JERK_AUTO", 4.0, 0.5, 80.0, "m/s^3", "MPC", FlightStack, "Jerk limit of generated trajectories (missions, goto, orbit entry)"),
+    f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "MPC", FlightStack, "Maximum yaw rate of generated trajectories"),
+    f("RTL_RETURN_ALT", 10.0, 0.5, 200.0, "m", "RTL", FlightStack, "RTL climbs to this altitude above home before returning"),
+    f("NAV_ACC_RAD", 0.3, 0.05, 50.0, "m", "NAV", FlightStack, "Default waypoint acceptance radius"),
+    i("NAV_DLL_ACT", 0.0, 0.0, 3.0, "", "NAV", FlightStack, "GCS link loss action: 0 none, 1 hold, 2 RTL, 3 land"),
+    f("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "COM", Link, "GCS heartbeat silence that counts as link loss"),
+    f("COM_DISARM_LAND", 2.0, 0.0, 20.0, "s", "COM", FlightStack, "Auto-disarm after landing; 0 disables"),
+    i("COM_RC_IN_MODE", 4.0, 0.0, 4.0, "", "COM", Reported, "RC input mode (4: no RC, as in SITL; read by QGC)"),
+    i("SYS_AUTOSTART", 4001.0, 0.0, 9999999.0, "", "SYS", Reported, "Airframe id (4001: generic quadcopter; read by QGC)"),
+    i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAV", NextStart, "MAVLink system id (1 + --instance unless set)"),
     // ---- Flight stack, added with the daemon (issue 4) ----
-    f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", "Auto-disarm when armed on the ground without taking off; 0 disables"),
+    f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", FlightStack, "Auto-disarm when armed on the ground without taking off; 0 disables"),
 ];

@@ -28,6 +28,8 @@ pub struct Disturbance {
     /// Current wind incl. gust, world ENU, m/s.
     pub wind: Vector3<f64>,
     gust: Vector3<f64>,
+    /// `SIM_SEED` the gust generator was seeded with.
+    seed: u64,
     rng: rand::rngs::SmallRng,
     /// Force applied in the last step, world ENU, N (for logs).
     pub last_force: Vector3<f64>,
@@ -38,8 +40,14 @@ pub struct Disturbance {
 /// Correlation time of the gust process, s.
 const GUST_TAU: f64 = 1.0;
 
+/// The gust generator for `SIM_SEED`, a stream apart from the sensor noise.
+fn gust_rng(seed: u64) -> rand::rngs::SmallRng {
+    rand::rngs::SmallRng::seed_from_u64(seed ^ 0x9057)
+}
+
 impl Disturbance {
     pub fn new(p: &Params) -> Self {
+        let seed = p.get("SIM_SEED") as u64;
         let mut d = Self {
             shove_force: Vector3::zeros(),
             shove_torque: Vector3::zeros(),
@@ -49,7 +57,8 @@ impl Disturbance {
             gust_sigma: 0.0,
             wind: Vector3::zeros(),
             gust: Vector3::zeros(),
-            rng: rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x9057),
+            seed,
+            rng: gust_rng(seed),
             last_force: Vector3::zeros(),
             last_torque: Vector3::zeros(),
         };
@@ -57,7 +66,14 @@ impl Disturbance {
         d
     }
 
+    /// A live change. A new `SIM_SEED` restarts the gust stream; an
+    /// unchanged one keeps it going.
     pub fn apply_params(&mut self, p: &Params) {
+        let seed = p.get("SIM_SEED") as u64;
+        if seed != self.seed {
+            self.seed = seed;
+            self.rng = gust_rng(seed);
+        }
         self.shove_force = Vector3::new(
             p.get("SIM_SHOVE_FX"),
             p.get("SIM_SHOVE_FY"),

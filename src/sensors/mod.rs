@@ -15,19 +15,30 @@ use crate::params::Params;
 #[derive(Debug, Clone)]
 pub struct Sensors {
     sigma: f64,
+    /// `SIM_SEED` the generator was seeded with.
+    seed: u64,
     rng: rand::rngs::SmallRng,
 }
 
 impl Sensors {
     pub fn new(p: &Params) -> Self {
+        let seed = p.get("SIM_SEED") as u64;
         Self {
             sigma: p.get("SIM_NOISE_VAR").sqrt(),
-            rng: rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64),
+            seed,
+            rng: rand::rngs::SmallRng::seed_from_u64(seed),
         }
     }
 
+    /// A live change: the new variance at once; a new `SIM_SEED` restarts
+    /// the noise stream (an unchanged one keeps it going, so setting the
+    /// variance does not replay the noise).
     pub fn apply_params(&mut self, p: &Params) {
         self.sigma = p.get("SIM_NOISE_VAR").sqrt();
+        let seed = p.get("SIM_SEED") as u64;
+        if seed != self.seed {
+            *self = Self::new(p);
+        }
     }
 
     /// Truth plus noise (exactly the truth when the variance is zero).

@@ -10,7 +10,7 @@ pub mod flight;
 
 use crate::control::{self, ControlInput, Controller, ControllerKind};
 use crate::msg::{ControlOutput, QuadState, Reference};
-use crate::params::Params;
+use crate::params::{Apply, ParamError, Params};
 use crate::plant::{Plant, PlantFault};
 use crate::sensors::Sensors;
 
@@ -21,6 +21,21 @@ pub enum SetupError {
     Rates { sim: u32, ctl: u32 },
     #[error("controller design failed: {0}")]
     Control(#[from] control::ControlError),
+}
+
+/// Why a live parameter change was refused (the old value is kept).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetParamError {
+    /// Unknown name, or a value the table refuses (range, type, NaN).
+    #[error("{0}")]
+    Invalid(#[from] ParamError),
+    /// The row is [`Apply::StartUp`]: only `--param`, `--params` or the
+    /// state file set it.
+    #[error("{name} can only be set at start-up")]
+    StartUpOnly { name: &'static str },
+    /// The controller's design refused the new value.
+    #[error("{0}")]
+    Design(control::ControlError),
 }
 
 /// Plant, sensors and controller wired at fixed rates.
@@ -120,32 +135,129 @@ impl Sim {
         Ok(())
     }
 
-    /// Sets a parameter and applies it live: `SIM_*` changes reach the plant
-    /// and sensors at once; controller gains rebuild the controller (whose
-    /// design may refuse, in which case the old value is restored).
-    pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), String> {
+    /// Sets a parameter and applies it live to what its table row names
+    /// ([`Apply`]): plant and sensors re-read their parameters at once, the
+    /// controller is redesigned (a design that fails refuses the change and
+    /// keeps the old value); start-up-only rows are refused. Flight-stack
+    /// rows are only stored here: the commander is outside the loop
+    /// ([`crate::flight::Vehicle::set_param`]).
+    pub fn set_param(&mut self, name: &str, value: f64) -> Result<Apply, SetParamError> {
+        let def = Params::def(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        Params::check(def, value)?;
+        let apply = def.apply;
+        if apply == Apply::StartUp {
+            return Err(SetParamError::StartUpOnly { name: def.name });
+        }
         let old = self.params.clone();
-        self.params.set(name, value).map_err(|e| e.to_string())?;
-        if name.starts_with("SIM_RATE") || name.starts_with("CTL_RATE") {
-            self.params = old;
-            return Err(format!("{name} can only be set at start-up"));
+        self.params.set(name, value)?;
+        if apply.controller() {
+            match control::build(self.kind, &self.params) {
+                Ok(c) => {
+                    self.controller = c;
+                    // The next step resets the new design from the current state.
+                    self.active = false;
+                }
+                Err(e) => {
+                    self.params = old;
+                    return Err(SetParamError::Design(e));
+                }
+            }
         }
-        if name.starts_with("SIM_") {
+        if apply.plant() {
             self.plant.apply_params(&self.params);
+        }
+        if apply.sensors() {
             self.sensors.apply_params(&self.params);
-            return Ok(());
         }
-        match control::build(self.kind, &self.params) {
-            Ok(c) => {
-                self.controller = c;
-                // The next step resets the new design from the current state.
-                self.active = false;
-                Ok(())
-            }
-            Err(e) => {
-                self.params = old;
-                Err(e.to_string())
-            }
-        }
+        Ok(apply)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flying() -> Sim {
+        let mut sim = Sim::new(
+            Params::default(),
+            ControllerKind::DEFAULT,
+            QuadState::default(),
+        )
+        .unwrap();
+        let r = Reference::hold(nalgebra::Vector3::new(0.0, 0.0, 1.0), 0.0);
+        sim.step(Some(&r)).unwrap();
+        assert!(sim.active);
+        sim
+    }
+
+    #[test]
+    fn a_live_change_reaches_what_its_row_names() {
+        let mut sim = flying();
+        // Plant only: the controller keeps running (not rebuilt).
+        assert_eq!(sim.set_param("SIM_MOT_FAIL", 1.0), Ok(Apply::Plant));
+        assert_eq!(sim.plant.motor_fail, 1);
+        assert!(sim.active);
+        // Flight stack only: stored, nothing in the loop rebuilt.
+        assert_eq!(sim.set_param("MPC_XY_CRUISE", 3.0), Ok(Apply::FlightStack));
+        assert_eq!(sim.params.get("MPC_XY_CRUISE"), 3.0);
+        assert!(sim.active);
+        // The airframe: the plant's mass and the controller's nominal model.
+        assert_eq!(sim.set_param("SIM_MASS", 0.8), Ok(Apply::Airframe));
+        assert_eq!(sim.plant.params.mass, sim.params.get("SIM_MASS"));
+        assert!((sim.plant.params.mass - 0.8).abs() < 1e-6);
+        assert!(!sim.active, "the controller was not redesigned");
+        // PID's velocity limits are the flight stack's too.
+        let mut pid =
+            Sim::new(Params::default(), ControllerKind::Pid, QuadState::default()).unwrap();
+        pid.step(Some(&Reference::hold(nalgebra::Vector3::zeros(), 0.0)))
+            .unwrap();
+        assert_eq!(
+            pid.set_param("MPC_XY_VEL_MAX", 3.0),
+            Ok(Apply::FlightStackAndController)
+        );
+        assert!(!pid.active, "PID kept the old velocity limit");
+    }
+
+    #[test]
+    fn a_new_seed_restarts_the_noise_stream_and_an_old_one_does_not() {
+        let noisy = |sim: &mut Sim| sim.sensors.measure(&QuadState::default()).pos_enu.x;
+        let mut a = flying();
+        a.set_param("SIM_NOISE_VAR", 0.01).unwrap();
+        let first = noisy(&mut a);
+        // Same seed again: the stream goes on.
+        assert_eq!(a.set_param("SIM_SEED", 1.0), Ok(Apply::World));
+        let second = noisy(&mut a);
+        assert_ne!(first, second);
+        // A new seed and then the first one back: the stream starts over.
+        a.set_param("SIM_SEED", 2.0).unwrap();
+        a.set_param("SIM_SEED", 1.0).unwrap();
+        assert_eq!(noisy(&mut a), first);
+    }
+
+    #[test]
+    fn refused_changes_are_typed_and_keep_the_old_value() {
+        let mut sim = flying();
+        assert_eq!(
+            sim.set_param("CTL_RATE_HZ", 500.0),
+            Err(SetParamError::StartUpOnly {
+                name: "CTL_RATE_HZ"
+            })
+        );
+        assert_eq!(sim.params.get("CTL_RATE_HZ"), 1000.0);
+        // Inside the table's range, refused by the SMDO design at 1 kHz.
+        assert!(matches!(
+            sim.set_param("SMC_TAU", 0.001),
+            Err(SetParamError::Design(_))
+        ));
+        assert_eq!(sim.params.get("SMC_TAU"), Params::default().get("SMC_TAU"));
+        assert!(sim.active, "a refused design replaced the controller");
+        assert!(matches!(
+            sim.set_param("SIM_MASS", -1.0),
+            Err(SetParamError::Invalid(ParamError::OutOfRange { .. }))
+        ));
+        assert!(matches!(
+            sim.set_param("NOPE", 1.0),
+            Err(SetParamError::Invalid(ParamError::Unknown(_)))
+        ));
     }
 }
