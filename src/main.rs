@@ -3,10 +3,13 @@
 
 use std::io::Write;
 use std::process::ExitCode;
+use std::str::FromStr;
 
 use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
+use quadsitl::daemon::Speed;
+use quadsitl::link::{check_instance, Autopilot, MAX_INSTANCE};
 use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
@@ -45,20 +48,21 @@ enum Cmd {
     },
 }
 
-#[derive(clap::Args, Default)]
+#[derive(clap::Args)]
 struct RunArgs {
-    /// Sim-time / wall-time ratio, or 'max' to free-run.
-    #[arg(long, default_value = "1", value_name = "X|max")]
-    speed: String,
-    /// Instance N: system id 1+N, every local UDP port +N (as PX4 SITL).
-    #[arg(long, default_value_t = 0)]
+    /// Sim-time / wall-time ratio in (0, 10000], or 'max' to free-run.
+    #[arg(long, default_value = "1", value_name = "X|max", value_parser = Speed::from_str)]
+    speed: Speed,
+    /// Instance N: system id 1+N, every local UDP port +N (as PX4 SITL; above 9
+    /// the API link sends to 14549).
+    #[arg(long, default_value_t = 0, value_name = "N", value_parser = parse_instance)]
     instance: u16,
     /// udpin:HOST:PORT or udpout:HOST:PORT (repeatable; replaces the defaults).
     #[arg(long = "link", value_name = "URL")]
     links: Vec<String>,
-    /// Firmware personality: px4 (QGC modes and actions) or generic.
-    #[arg(long, default_value = "px4")]
-    autopilot: String,
+    /// Firmware personality.
+    #[arg(long, value_enum, default_value_t = Autopilot::Px4)]
+    autopilot: Autopilot,
     /// Home (local origin) as LAT,LON,ALT_AMSL.
     #[arg(long, value_name = "LAT,LON,ALT", allow_hyphen_values = true)]
     home: Option<String>,
@@ -75,8 +79,18 @@ struct RunArgs {
     #[arg(long, default_value = "logs", value_name = "DIR")]
     log_dir: std::path::PathBuf,
     /// Controller (default: smdo-hinf, the paper's).
-    #[arg(long)]
-    controller: Option<String>,
+    #[arg(long, value_enum)]
+    controller: Option<ControllerKind>,
+}
+
+/// `--instance`: a number whose ports fit (checked again by the daemon,
+/// which refuses before binding anything).
+fn parse_instance(s: &str) -> Result<u16, String> {
+    let n: u64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': expected an instance number 0..={MAX_INSTANCE}"))?;
+    check_instance(n).map_err(|e| e.to_string())
 }
 
 fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
@@ -104,10 +118,7 @@ fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
 }
 
 fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
-    let controller = match &a.controller {
-        Some(c) => c.parse().map_err(|e| format!("--controller: {e}"))?,
-        None => ControllerKind::DEFAULT,
-    };
+    let controller = a.controller.unwrap_or(ControllerKind::DEFAULT);
     let mut params = Params::default();
     if let Some(f) = &a.params_file {
         params.load_qgc_file(f)?;
@@ -118,13 +129,10 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
             .map_err(|e| format!("--param {p}: {e}"))?;
     }
     let mut cfg = quadsitl::daemon::Config::new(params, controller);
-    cfg.speed = a.speed.parse().map_err(|e| format!("--speed {e}"))?;
+    cfg.speed = a.speed;
     cfg.instance = a.instance;
     cfg.log_dir = Some(a.log_dir.clone());
-    cfg.autopilot = a
-        .autopilot
-        .parse()
-        .map_err(|e| format!("--autopilot: {e}"))?;
+    cfg.autopilot = a.autopilot;
     if let Some(h) = &a.home {
         cfg.home = parse_home(h)?;
     }
@@ -182,8 +190,8 @@ struct FlyArgs {
     /// Scenario name (hover, sinusoid, sinusoid-lscaled, sinusoid-noshock, circle, circle-quiet), a scenario file (.toml), or a mission file (.plan, .waypoints).
     scenario: String,
     /// Controller.
-    #[arg(long, default_value = ControllerKind::DEFAULT.as_str())]
-    controller: String,
+    #[arg(long, value_enum, default_value_t = ControllerKind::DEFAULT)]
+    controller: ControllerKind,
     /// Seed of every random stream (overrides SIM_SEED).
     #[arg(long)]
     seed: Option<u64>,
@@ -210,8 +218,8 @@ struct FlyArgs {
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Controller.
-    #[arg(long, default_value = ControllerKind::DEFAULT.as_str())]
-    controller: String,
+    #[arg(long, value_enum, default_value_t = ControllerKind::DEFAULT)]
+    controller: ControllerKind,
     /// Scenario to fly.
     #[arg(long, default_value = "circle")]
     scenario: String,
@@ -241,10 +249,7 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         eprintln!("quadsitl fly: {msg}");
         ExitCode::from(2)
     };
-    let controller: ControllerKind = match a.controller.parse() {
-        Ok(c) => c,
-        Err(e) => return bad(format!("--controller: {e}")),
-    };
+    let controller = a.controller;
     let overrides = match parse_overrides(&a.params) {
         Ok(o) => o,
         Err(e) => return bad(e),
@@ -341,13 +346,7 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
 }
 
 fn cmd_bench(a: BenchArgs) -> ExitCode {
-    let controller: ControllerKind = match a.controller.parse() {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("quadsitl bench: --controller: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let controller = a.controller;
     let sc = match Scenario::load(&a.scenario) {
         Ok(s) => s,
         Err(e) => {

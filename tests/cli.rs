@@ -130,6 +130,47 @@ fn bad_usage_exits_2() {
 }
 
 #[test]
+fn bad_run_options_exit_2_before_anything_binds() {
+    expect_bad_input(&["run", "--speed", "fast"], &["--speed", "fast", "max"]);
+    expect_bad_input(&["run", "--speed", "0"], &["--speed", "(0, 10000]"]);
+    expect_bad_input(
+        &["run", "--autopilot", "ardupilot"],
+        &["--autopilot", "ardupilot", "px4, generic"],
+    );
+    expect_bad_input(
+        &["run", "--controller", "lqr"],
+        &["--controller", "lqr", "smdo-hinf, pid, se3"],
+    );
+    expect_bad_input(&["bench", "--controller", "lqr"], &["lqr"]);
+    // 18570 + N must be a UDP port.
+    expect_bad_input(
+        &["run", "--instance", "70000"],
+        &["--instance", "0..=46965"],
+    );
+    expect_bad_input(&["run", "--instance", "46966"], &["--instance", "46966"]);
+    expect_bad_input(&["run", "--instance", "two"], &["--instance", "two"]);
+    // Instance 300 has valid ports but no valid system id (1 + N > 250): the
+    // daemon says so before binding its ports (18870 is held here, so a bind
+    // first would fail with "cannot bind" instead). The accepted spellings
+    // of --speed, --autopilot and --controller get that far.
+    let _held = std::net::UdpSocket::bind("0.0.0.0:18870");
+    expect_bad_input(
+        &[
+            "run",
+            "--instance",
+            "300",
+            "--speed",
+            "max",
+            "--autopilot",
+            "generic",
+            "--controller",
+            "se3",
+        ],
+        &["--instance 300", "MAV_SYS_ID"],
+    );
+}
+
+#[test]
 fn a_failed_flight_exits_1_with_reason_and_time() {
     // All four motors failed at 10 m: the vehicle falls and hits the ground.
     let file = tmp("fall.toml");

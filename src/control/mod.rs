@@ -49,14 +49,18 @@ pub trait Controller: Send {
     fn update(&mut self, input: &ControlInput) -> ControlOutput;
 }
 
-/// Which controller to build.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which controller to build. `--controller` takes the names of
+/// [`ControllerKind::as_str`] (clap's `ValueEnum`, kept equal by a test).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ControllerKind {
     /// The paper's SMDO + nonlinear H∞ (the default).
+    #[value(name = "smdo-hinf")]
     SmdoHinf,
     /// PX4-style cascaded PID baseline.
+    #[value(name = "pid")]
     Pid,
     /// Geometric SE(3) baseline (Lee et al. 2010, RotorPy gains).
+    #[value(name = "se3")]
     Se3,
 }
 
@@ -89,17 +93,13 @@ impl fmt::Display for ControllerKind {
 impl FromStr for ControllerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        ControllerKind::ALL
-            .iter()
-            .find(|k| k.as_str() == s)
-            .copied()
-            .ok_or_else(|| {
-                let names: Vec<_> = ControllerKind::ALL.iter().map(|k| k.as_str()).collect();
-                format!(
-                    "unknown controller '{s}' (expected one of: {})",
-                    names.join(", ")
-                )
-            })
+        <Self as clap::ValueEnum>::from_str(s, false).map_err(|_| {
+            let names: Vec<_> = ControllerKind::ALL.iter().map(|k| k.as_str()).collect();
+            format!(
+                "unknown controller '{s}' (expected one of: {})",
+                names.join(", ")
+            )
+        })
     }
 }
 
@@ -118,5 +118,26 @@ pub fn build(kind: ControllerKind, p: &Params) -> Result<Box<dyn Controller>, Co
         ControllerKind::SmdoHinf => Ok(Box::new(smdo_hinf::SmdoHinf::new(p, dt)?)),
         ControllerKind::Pid => Ok(Box::new(pid::PidController::new(p, dt))),
         ControllerKind::Se3 => Ok(Box::new(se3::Se3Controller::new(p, dt))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn command_line_names_are_the_display_names() {
+        assert_eq!(ControllerKind::value_variants(), ControllerKind::ALL);
+        for k in ControllerKind::ALL {
+            let v = k.to_possible_value().unwrap();
+            assert_eq!(v.get_name(), k.as_str());
+            assert_eq!(k.as_str().parse::<ControllerKind>(), Ok(*k));
+        }
+        let e = "lqr".parse::<ControllerKind>().unwrap_err();
+        assert!(
+            e.contains("lqr") && e.contains("smdo-hinf, pid, se3"),
+            "{e}"
+        );
     }
 }

@@ -164,9 +164,12 @@ fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
     } else {
         1.0 + cfg.instance as f64
     };
-    params
-        .set("MAV_SYS_ID", sysid)
-        .map_err(|e| DaemonError::Config(format!("--instance {}: {e}", cfg.instance)))?;
+    params.set("MAV_SYS_ID", sysid).map_err(|e| {
+        DaemonError::Config(format!(
+            "--instance {}: its system id 1 + N: {e}; set MAV_SYS_ID (--param) to run it",
+            cfg.instance
+        ))
+    })?;
     let vehicle = Vehicle::new(params, cfg.controller)?;
     Ok((vehicle, Identity::new(sysid as u8, cfg.autopilot)))
 }
@@ -204,23 +207,25 @@ impl Drop for DaemonHandle {
     }
 }
 
-fn effective_links(cfg: &Config) -> Vec<LinkUrl> {
+fn effective_links(cfg: &Config) -> Result<Vec<LinkUrl>, DaemonError> {
     if cfg.links.is_empty() {
         crate::link::default_links(cfg.instance)
+            .map_err(|e| DaemonError::Config(format!("--instance: {e}")))
     } else {
-        cfg.links.clone()
+        Ok(cfg.links.clone())
     }
 }
 
 /// Starts the daemon on a new thread; returns once its sockets are bound.
 pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
-    let links = effective_links(&cfg);
+    // Everything the configuration can refuse is checked before anything binds.
+    let links = effective_links(&cfg)?;
+    let (vehicle, ident) = prepare(&cfg)?;
     let socks = bind_all(&links)?;
     let local_addrs = socks
         .iter()
         .map(|(_, s)| s.local_addr().map_err(DaemonError::Runtime))
         .collect::<Result<Vec<_>, _>>()?;
-    let (vehicle, ident) = prepare(&cfg)?;
     let status = Arc::new(Mutex::new(Status::default()));
     let (stop_tx, mut stop_rx) = watch::channel(false);
     let st = status.clone();
@@ -263,9 +268,10 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
 
 /// Runs the daemon in the calling thread until Ctrl-C or SIGTERM.
 pub fn run(cfg: Config) -> Result<(), DaemonError> {
-    let links = effective_links(&cfg);
-    let socks = bind_all(&links)?;
+    // Everything the configuration can refuse is checked before anything binds.
+    let links = effective_links(&cfg)?;
     let (vehicle, ident) = prepare(&cfg)?;
+    let socks = bind_all(&links)?;
     for (u, s) in &socks {
         tracing::info!(
             "link {u} on local {}",

@@ -16,21 +16,22 @@ use mavlink::dialects::common::{
 use super::Link;
 use crate::flight::{FlightMode, Vehicle};
 
-/// Firmware personality.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Firmware personality (`--autopilot`, through clap's `ValueEnum`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Autopilot {
+    /// PX4: QGC's flight modes and actions; takeoff altitude AMSL.
+    #[value(name = "px4")]
     Px4,
+    /// Generic MAVLink autopilot; takeoff altitude relative to home.
+    #[value(name = "generic")]
     Generic,
 }
 
 impl std::str::FromStr for Autopilot {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "px4" => Ok(Autopilot::Px4),
-            "generic" => Ok(Autopilot::Generic),
-            _ => Err(format!("unknown autopilot '{s}' (expected px4 or generic)")),
-        }
+        <Self as clap::ValueEnum>::from_str(s, false)
+            .map_err(|_| format!("unknown autopilot '{s}' (expected px4 or generic)"))
     }
 }
 

@@ -104,23 +104,58 @@ impl std::fmt::Display for LinkUrl {
     }
 }
 
-/// PX4 SITL's default links for `--instance n`: GCS to 14550 from 18570+n,
-/// API/offboard to 14540+n from 14580+n.
-pub fn default_links(instance: u16) -> Vec<LinkUrl> {
+/// PX4 SITL's ports (`ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink`):
+/// QGC listens on 14550; instance N binds 18570 + N for the GCS link and
+/// 14580 + N for the API/offboard link, which sends to 14540 + N.
+const QGC_PORT: u16 = 14550;
+const GCS_LOCAL_BASE: u16 = 18570;
+const API_LOCAL_BASE: u16 = 14580;
+const API_REMOTE_BASE: u16 = 14540;
+/// PX4 sends the API link of every instance above 9 to one port, 14549,
+/// since 14540 + 10 would be QGC's 14550 (clients tell them apart by sysid).
+const API_REMOTE_ABOVE_9: u16 = 14549;
+
+/// The largest `--instance` whose ports (18570 + N) fit in a UDP port.
+pub const MAX_INSTANCE: u16 = u16::MAX - GCS_LOCAL_BASE;
+
+/// An instance whose ports do not fit in a UDP port.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "instance {0} is out of range 0..={MAX_INSTANCE} (its GCS port 18570 + N must fit in 65535)"
+)]
+pub struct BadInstance(pub u64);
+
+/// Checks an instance number before anything binds.
+pub fn check_instance(n: u64) -> Result<u16, BadInstance> {
+    u16::try_from(n)
+        .ok()
+        .filter(|n| *n <= MAX_INSTANCE)
+        .ok_or(BadInstance(n))
+}
+
+/// PX4 SITL's default links for `--instance n`: GCS to 14550 from 18570 + n,
+/// API/offboard to 14540 + n (14549 for n > 9, as PX4) from 14580 + n.
+pub fn default_links(instance: u16) -> Result<Vec<LinkUrl>, BadInstance> {
+    let n = check_instance(instance.into())?;
     let lo = |p: u16| SocketAddr::from(([127, 0, 0, 1], p));
     let any = |p: u16| SocketAddr::from(([0, 0, 0, 0], p));
-    vec![
+    let api_remote = if n > 9 {
+        API_REMOTE_ABOVE_9
+    } else {
+        API_REMOTE_BASE + n
+    };
+    Ok(vec![
         LinkUrl {
             mode: LinkMode::UdpOut,
-            addr: lo(14550),
-            local: Some(any(18570 + instance)),
+            addr: lo(QGC_PORT),
+            local: Some(any(GCS_LOCAL_BASE + n)),
         },
         LinkUrl {
             mode: LinkMode::UdpOut,
-            addr: lo(14540 + instance),
-            local: Some(any(14580 + instance)),
+            addr: lo(api_remote),
+            local: Some(any(API_LOCAL_BASE + n)),
         },
-    ]
+    ])
 }
 
 /// A peer on one of the daemon's sockets.
@@ -416,10 +451,30 @@ mod tests {
         assert_eq!(u.addr.port(), 14550);
         assert!("tcp:1.2.3.4:5".parse::<LinkUrl>().is_err());
         assert!("udpin:nohost".parse::<LinkUrl>().is_err());
-        let d = default_links(2);
-        assert_eq!(d[0].addr.port(), 14550);
-        assert_eq!(d[0].local.unwrap().port(), 18572);
-        assert_eq!(d[1].addr.port(), 14542);
-        assert_eq!(d[1].local.unwrap().port(), 14582);
+    }
+
+    #[test]
+    fn default_ports_follow_px4_sitl() {
+        let ports = |n: u16| {
+            let d = default_links(n).unwrap();
+            [
+                d[0].addr.port(),
+                d[0].local.unwrap().port(),
+                d[1].addr.port(),
+                d[1].local.unwrap().port(),
+            ]
+        };
+        assert_eq!(ports(0), [14550, 18570, 14540, 14580]);
+        assert_eq!(ports(2), [14550, 18572, 14542, 14582]);
+        assert_eq!(ports(9), [14550, 18579, 14549, 14589]);
+        // Above 9 every API link goes to 14549, never to QGC's 14550.
+        assert_eq!(ports(10), [14550, 18580, 14549, 14590]);
+        assert_eq!(ports(MAX_INSTANCE), [14550, 65535, 14549, 61545]);
+        assert_eq!(
+            default_links(MAX_INSTANCE + 1),
+            Err(BadInstance(u64::from(MAX_INSTANCE) + 1))
+        );
+        assert_eq!(check_instance(70_000), Err(BadInstance(70_000)));
+        assert_eq!(check_instance(7), Ok(7));
     }
 }
