@@ -139,8 +139,8 @@ impl Sim {
     /// ([`Apply`]): plant and sensors re-read their parameters at once, the
     /// controller is redesigned (a design that fails refuses the change and
     /// keeps the old value); start-up-only rows are refused. Flight-stack
-    /// rows are only stored here: the commander is outside the loop
-    /// ([`crate::flight::Vehicle::set_param`]).
+    /// rows are only stored here: the commander is outside the loop, so the
+    /// row's [`Apply`] is returned for [`crate::flight::Vehicle::set_param`].
     pub fn set_param(&mut self, name: &str, value: f64) -> Result<Apply, SetParamError> {
         let def = Params::def(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
         Params::check(def, value)?;
