@@ -8,9 +8,13 @@
 //! as an enum), yet MAVLink requires an ACK. [`decode`] reports such commands
 //! so the link can answer UNSUPPORTED, with [`encode_ack_raw`].
 
-use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
+use mavlink::dialects::common::{
+    MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+};
 use mavlink::error::{MessageReadError, ParserError};
-use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message};
+use mavlink::{
+    MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message, MessageData,
+};
 
 /// A command whose id the dialect does not know.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,8 +38,6 @@ pub struct Decoded {
 /// COMMAND_LONG and COMMAND_INT both carry `command` at payload offset 28,
 /// then target system and component (wire order sorts fields by size).
 const CMD_OFFSET: usize = 28;
-const COMMAND_INT_ID: u32 = 75;
-const COMMAND_LONG_ID: u32 = 76;
 
 /// Splits a datagram into frames (MAVLink 1 and 2 accepted).
 ///
@@ -103,7 +105,9 @@ fn take_frame(d: &mut Decoded, raw: &MAVLinkMessageRaw) {
     };
     match MavMessage::parse(version, id, raw.payload()) {
         Ok(m) => d.frames.push((header, m)),
-        Err(ParserError::InvalidEnum { .. }) if id == COMMAND_LONG_ID || id == COMMAND_INT_ID => {
+        Err(ParserError::InvalidEnum { .. })
+            if id == COMMAND_LONG_DATA::ID || id == COMMAND_INT_DATA::ID =>
+        {
             let mut p = [0u8; 32];
             let src = raw.payload();
             let n = src.len().min(p.len());
@@ -153,7 +157,10 @@ pub fn encode_ack_raw(header: MavHeader, command: u16, result: MavResult, to: (u
     // Payload starts after STX and the header.
     let po = 1 + hl;
     bytes[po..po + 2].copy_from_slice(&command.to_le_bytes());
-    let crc = mavlink::calculate_crc(&bytes[1..po + plen], MavMessage::extra_crc(77));
+    let crc = mavlink::calculate_crc(
+        &bytes[1..po + plen],
+        MavMessage::extra_crc(COMMAND_ACK_DATA::ID),
+    );
     bytes[po + plen..po + plen + 2].copy_from_slice(&crc.to_le_bytes());
     bytes[..po + plen + 2].to_vec()
 }
@@ -222,7 +229,10 @@ mod tests {
         let plen = raw.payload_length() as usize;
         let b = raw.as_mut_slice();
         b[1 + hl + 28..1 + hl + 30].copy_from_slice(&31337u16.to_le_bytes());
-        let crc = mavlink::calculate_crc(&b[1..1 + hl + plen], MavMessage::extra_crc(76));
+        let crc = mavlink::calculate_crc(
+            &b[1..1 + hl + plen],
+            MavMessage::extra_crc(COMMAND_LONG_DATA::ID),
+        );
         b[1 + hl + plen..1 + hl + plen + 2].copy_from_slice(&crc.to_le_bytes());
         let bytes = b[..1 + hl + plen + 2].to_vec();
         let d = decode(&bytes);

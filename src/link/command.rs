@@ -23,9 +23,10 @@
 //! while it orbits.
 
 use mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity, COMMAND_ACK_DATA,
-    COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity, AUTOPILOT_VERSION_DATA,
+    AVAILABLE_MODES_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
 };
+use mavlink::MessageData;
 use nalgebra::Vector3;
 
 use super::frames::{yaw_ned_to_enu, Geo};
@@ -255,8 +256,8 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     }
     let id = a.p1 as u32;
     match id {
-        148 => Reply::With(vec![identity::autopilot_version(link)]),
-        435 => {
+        AUTOPILOT_VERSION_DATA::ID => Reply::With(vec![identity::autopilot_version(link)]),
+        AVAILABLE_MODES_DATA::ID => {
             // param2: 0 = all modes, else the one 1-based index.
             let idx = if a.p2.is_finite() { a.p2 as usize } else { 0 };
             let msgs: Vec<_> = if idx == 0 {

@@ -17,6 +17,7 @@
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::*;
+use mavlink::MessageData;
 
 use super::frames::{
     enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned, Geo,
@@ -26,23 +27,23 @@ use crate::flight::{LandedState, Vehicle};
 
 /// Message ids of the streamable messages with their default rates, Hz.
 pub const DEFAULT_RATES: &[(u32, f64)] = &[
-    (1, 1.0),    // SYS_STATUS
-    (245, 1.0),  // EXTENDED_SYS_STATE
-    (30, 20.0),  // ATTITUDE
-    (31, 10.0),  // ATTITUDE_QUATERNION
-    (32, 10.0),  // LOCAL_POSITION_NED
-    (33, 10.0),  // GLOBAL_POSITION_INT
-    (24, 5.0),   // GPS_RAW_INT
-    (74, 4.0),   // VFR_HUD
-    (242, 0.5),  // HOME_POSITION
-    (147, 0.5),  // BATTERY_STATUS
-    (375, 10.0), // ACTUATOR_OUTPUT_STATUS
-    (36, 0.0),   // SERVO_OUTPUT_RAW
-    (85, 10.0),  // POSITION_TARGET_LOCAL_NED
-    (42, 1.0),   // MISSION_CURRENT
-    (436, 0.5),  // CURRENT_MODE
-    (250, 10.0), // DEBUG_VECT DIST_EST
-    (360, 2.0),  // ORBIT_EXECUTION_STATUS (only while orbiting)
+    (SYS_STATUS_DATA::ID, 1.0),
+    (EXTENDED_SYS_STATE_DATA::ID, 1.0),
+    (ATTITUDE_DATA::ID, 20.0),
+    (ATTITUDE_QUATERNION_DATA::ID, 10.0),
+    (LOCAL_POSITION_NED_DATA::ID, 10.0),
+    (GLOBAL_POSITION_INT_DATA::ID, 10.0),
+    (GPS_RAW_INT_DATA::ID, 5.0),
+    (VFR_HUD_DATA::ID, 4.0),
+    (HOME_POSITION_DATA::ID, 0.5),
+    (BATTERY_STATUS_DATA::ID, 0.5),
+    (ACTUATOR_OUTPUT_STATUS_DATA::ID, 10.0),
+    (SERVO_OUTPUT_RAW_DATA::ID, 0.0),
+    (POSITION_TARGET_LOCAL_NED_DATA::ID, 10.0),
+    (MISSION_CURRENT_DATA::ID, 1.0),
+    (CURRENT_MODE_DATA::ID, 0.5),
+    (DEBUG_VECT_DATA::ID, 10.0),            // "DIST_EST"
+    (ORBIT_EXECUTION_STATUS_DATA::ID, 2.0), // only while orbiting
 ];
 
 /// Name of the DEBUG_VECT carrying the SMDO disturbance estimate (NED, m/s²).
@@ -206,8 +207,8 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
     let m = v.measured();
     let t_ms = time_boot_ms(v);
     Some(match id {
-        0 => identity::heartbeat(link, v),
-        1 => {
+        HEARTBEAT_DATA::ID => identity::heartbeat(link, v),
+        SYS_STATUS_DATA::ID => {
             // No fence: report "not breached" (the health bit) without
             // claiming one is present; MAVProxy announces a breach otherwise.
             let mut health = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
@@ -234,7 +235,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
             })
         }
-        245 => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        EXTENDED_SYS_STATE_DATA::ID => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
             vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
             landed_state: match v.commander.landed_state() {
                 LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
@@ -243,7 +244,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
             },
         }),
-        30 => {
+        ATTITUDE_DATA::ID => {
             let e = euler_enu_to_ned(&m.euler);
             let w = rates_flu_to_frd(&m.omega_flu);
             MavMessage::ATTITUDE(ATTITUDE_DATA {
@@ -256,7 +257,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 yawspeed: w.z as f32,
             })
         }
-        31 => {
+        ATTITUDE_QUATERNION_DATA::ID => {
             let q = quat_ned_frd(&m.euler);
             let w = rates_flu_to_frd(&m.omega_flu);
             MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
@@ -271,7 +272,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 repr_offset_q: [0.0; 4],
             })
         }
-        32 => {
+        LOCAL_POSITION_NED_DATA::ID => {
             let p = enu_to_ned(&m.pos_enu);
             let vel = enu_to_ned(&m.vel_enu);
             MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
@@ -284,7 +285,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 vz: vel.z as f32,
             })
         }
-        33 => {
+        GLOBAL_POSITION_INT_DATA::ID => {
             let (g, rel) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
             MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
@@ -299,7 +300,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 hdg: cdeg_heading(yaw_enu_to_ned(m.euler.z)),
             })
         }
-        24 => {
+        GPS_RAW_INT_DATA::ID => {
             let (g, _) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
             let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
@@ -326,7 +327,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 yaw: 0,
             })
         }
-        74 => {
+        VFR_HUD_DATA::ID => {
             let (g, _) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
             // Throttle as the collective thrust's share of the rotors' maximum.
@@ -340,7 +341,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 throttle: (v.sim.out.wrench_sp.thrust / max * 100.0).clamp(0.0, 100.0) as u16,
             })
         }
-        242 => {
+        HOME_POSITION_DATA::ID => {
             let h = v.commander.home();
             let g = link.ltp.to_geo(&h);
             let n = enu_to_ned(&h);
@@ -358,7 +359,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 time_usec: v.sim.time_us(),
             })
         }
-        147 => {
+        BATTERY_STATUS_DATA::ID => {
             let mut cells = [u16::MAX; 10];
             cells[0] = BATTERY_MV;
             MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
@@ -378,7 +379,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 fault_bitmask: MavBatteryFault::empty(),
             })
         }
-        375 => {
+        ACTUATOR_OUTPUT_STATUS_DATA::ID => {
             let mut act = [0.0f32; 32];
             for (k, w) in v.sim.plant.rotor_applied.iter().enumerate() {
                 act[k] = *w as f32;
@@ -389,7 +390,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 actuator: act,
             })
         }
-        36 => {
+        SERVO_OUTPUT_RAW_DATA::ID => {
             let max = v.sim.plant.params.rotor_max;
             let pwm = |k: usize| {
                 let w = v.sim.plant.rotor_applied[k];
@@ -404,7 +405,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 ..Default::default()
             })
         }
-        85 => {
+        POSITION_TARGET_LOCAL_NED_DATA::ID => {
             let r = v.commander.last_reference()?;
             let p = enu_to_ned(&r.pos_enu);
             let vel = enu_to_ned(&r.vel_enu);
@@ -426,8 +427,8 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
             })
         }
-        42 => link.mission.mission_current(),
-        360 => {
+        MISSION_CURRENT_DATA::ID => link.mission.mission_current(),
+        ORBIT_EXECUTION_STATUS_DATA::ID => {
             let o = link.orbit?;
             if v.commander.mode() != crate::flight::FlightMode::Orbit {
                 return None;
@@ -441,8 +442,8 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 z: o.alt_amsl,
             })
         }
-        436 => identity::current_mode(v),
-        250 => {
+        CURRENT_MODE_DATA::ID => identity::current_mode(v),
+        DEBUG_VECT_DATA::ID => {
             let d = enu_to_ned(&v.sim.out.dist_est);
             MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
                 time_usec: v.sim.time_us(),
@@ -464,22 +465,32 @@ mod tests {
     fn intervals_follow_mavlink_semantics() {
         let t0 = Instant::now();
         let mut s = Streams::new(t0);
-        assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
-        s.set_interval(30, 1_000_000.0, t0).unwrap();
-        assert_eq!(s.interval(30), Some(Duration::from_secs(1)));
-        s.set_interval(30, -1.0, t0).unwrap();
-        assert_eq!(s.interval(30), None);
-        s.set_interval(30, 0.0, t0).unwrap();
-        assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
+        assert_eq!(
+            s.interval(ATTITUDE_DATA::ID),
+            Some(Duration::from_millis(50))
+        );
+        s.set_interval(ATTITUDE_DATA::ID, 1_000_000.0, t0).unwrap();
+        assert_eq!(s.interval(ATTITUDE_DATA::ID), Some(Duration::from_secs(1)));
+        s.set_interval(ATTITUDE_DATA::ID, -1.0, t0).unwrap();
+        assert_eq!(s.interval(ATTITUDE_DATA::ID), None);
+        s.set_interval(ATTITUDE_DATA::ID, 0.0, t0).unwrap();
+        assert_eq!(
+            s.interval(ATTITUDE_DATA::ID),
+            Some(Duration::from_millis(50))
+        );
         assert!(s.set_interval(9999, 0.0, t0).is_err());
-        assert!(s.set_interval(30, -7.0, t0).is_err());
+        assert!(s.set_interval(ATTITUDE_DATA::ID, -7.0, t0).is_err());
         assert!(
-            s.set_interval(30, 3.0e38, t0).is_err(),
+            s.set_interval(ATTITUDE_DATA::ID, 3.0e38, t0).is_err(),
             "no Duration overflow"
         );
         // Due once, then not again until the interval passed.
-        assert!(s.due(t0).contains(&30));
-        assert!(!s.due(t0 + Duration::from_millis(10)).contains(&30));
-        assert!(s.due(t0 + Duration::from_millis(51)).contains(&30));
+        assert!(s.due(t0).contains(&ATTITUDE_DATA::ID));
+        assert!(!s
+            .due(t0 + Duration::from_millis(10))
+            .contains(&ATTITUDE_DATA::ID));
+        assert!(s
+            .due(t0 + Duration::from_millis(51))
+            .contains(&ATTITUDE_DATA::ID));
     }
 }
