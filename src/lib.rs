@@ -21,6 +21,7 @@ pub mod flight;
 pub mod link;
 pub mod math;
 pub mod mission;
+pub mod model;
 pub mod msg;
 pub mod params;
 pub mod plant;

@@ -3,9 +3,10 @@
 //! conservation, ground contact and the RK4 order of convergence.
 
 use nalgebra::Vector3;
+use quadsitl::model::{VehicleParams, G};
 use quadsitl::msg::QuadState;
 use quadsitl::params::Params;
-use quadsitl::plant::{Plant, VehicleParams, G};
+use quadsitl::plant::Plant;
 
 fn at_altitude(z: f64) -> QuadState {
     QuadState {

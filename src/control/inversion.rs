@@ -9,8 +9,8 @@
 
 use nalgebra::Vector3;
 
+use crate::model::G;
 use crate::params::Params;
-use crate::plant::G;
 
 /// Limits of the inversion (shared by every controller).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -10,8 +10,8 @@
 //!
 //! Shared by every controller, so comparisons use one allocator.
 
+use crate::model::VehicleParams;
 use crate::msg::Wrench;
-use crate::plant::VehicleParams;
 
 /// Allocator built from the nominal vehicle.
 #[derive(Debug, Clone, Copy)]

@@ -21,9 +21,9 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::{ControlInput, Controller};
 use crate::math::filters::LowPass1;
+use crate::model::VehicleParams;
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
-use crate::plant::VehicleParams;
 
 /// Velocity-derivative low pass (PX4 MPC_VELD_LP default 5 Hz), s.
 const VEL_D_TAU: f64 = 1.0 / (2.0 * std::f64::consts::PI * 5.0);

@@ -25,9 +25,9 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::{ControlInput, Controller};
 use crate::math::rot_zyx;
+use crate::model::VehicleParams;
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
-use crate::plant::VehicleParams;
 
 /// RotorPy `SE3Control` position gains per unit mass, 1/s².
 const KP_POS: [f64; 3] = [6.5, 6.5, 15.0];
@@ -118,7 +118,7 @@ impl Controller for Se3Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::G;
+    use crate::model::G;
 
     #[test]
     fn hover_at_the_reference_needs_weight_and_no_torque() {

@@ -27,9 +27,9 @@
 use nalgebra::Vector3;
 
 use crate::math::filters::LowPass2;
+use crate::model::VehicleParams;
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
-use crate::plant::VehicleParams;
 
 /// The SMDO and its sliding-mode control law, three axes.
 #[derive(Debug, Clone)]

@@ -17,9 +17,9 @@ use super::mixer::Mixer;
 use super::smdo::Smdo;
 use super::{ControlError, ControlInput, Controller};
 use crate::math::EulerTrig;
+use crate::model::{VehicleParams, G};
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
-use crate::plant::{VehicleParams, G};
 
 /// SMDO + nonlinear H∞.
 #[derive(Debug, Clone)]

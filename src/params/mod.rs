@@ -4,7 +4,7 @@
 //! Every write goes through [`Params::set`], which refuses unknown names,
 //! non-finite values, non-integers for integer parameters and out-of-range
 //! values with a reason; nothing is ever clamped silently. Cores read typed
-//! configuration structs built from a `Params` (e.g. `plant::VehicleParams`),
+//! configuration structs built from a `Params` (e.g. `model::VehicleParams`),
 //! so the hot path never looks names up.
 
 pub mod table;

@@ -14,7 +14,8 @@
 //! World ENU, body FLU, SI units. Ground contact at z = 0 keeps a vehicle
 //! whose thrust does not lift it at rest (no falling through, no bounce).
 //! The plant knows its *true* parameters (nominal scaled by the uncertainty
-//! of `SIM_UNC_PCT`); controllers only get the nominal [`VehicleParams`].
+//! of `SIM_UNC_PCT`, [`true_params`]); controllers only get the nominal
+//! model of [`crate::model`].
 
 pub mod disturbance;
 
@@ -22,113 +23,43 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 
 use crate::math::sin_cos_shifted;
+use crate::model::{VehicleParams, G};
 use crate::msg::QuadState;
 use crate::params::Params;
 
 pub use disturbance::Disturbance;
 
-/// Gravity, m/s².
-pub const G: f64 = 9.81;
-
-/// Physical parameters of the vehicle (nominal values are what controllers assume).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VehicleParams {
-    /// Mass, kg.
-    pub mass: f64,
-    /// Arm length (centre to rotor axis), m.
-    pub arm: f64,
-    /// Principal inertia (I_xx, I_yy, I_zz), kg·m².
-    pub inertia: Vector3<f64>,
-    /// Rotor inertia J_r, kg·m².
-    pub jr: f64,
-    /// Thrust factor b, N·s².
-    pub kt: f64,
-    /// Drag-torque factor d, N·m·s².
-    pub kd: f64,
-    /// Rotor speed limit, rad/s.
-    pub rotor_max: f64,
-    /// Translational drag K_t (world axes), N·s/m.
-    pub drag: Vector3<f64>,
-    /// Rotational drag K_r, N·m·s/rad.
-    pub drag_rot: f64,
-}
-
-impl VehicleParams {
-    /// Nominal parameters from the `SIM_*` rows.
-    pub fn nominal(p: &Params) -> Self {
-        Self {
-            mass: p.get("SIM_MASS"),
-            arm: p.get("SIM_ARM_LEN"),
-            inertia: Vector3::new(p.get("SIM_IXX"), p.get("SIM_IYY"), p.get("SIM_IZZ")),
-            jr: p.get("SIM_JR"),
-            kt: p.get("SIM_KT"),
-            kd: p.get("SIM_KD"),
-            rotor_max: p.get("SIM_ROTOR_MAX"),
-            drag: Vector3::new(
-                p.get("SIM_DRAG_X"),
-                p.get("SIM_DRAG_Y"),
-                p.get("SIM_DRAG_Z"),
-            ),
-            drag_rot: p.get("SIM_DRAG_ROT"),
-        }
+/// The plant's true parameters: mass, inertia, rotor inertia and the aero
+/// (drag) coefficients scaled by `SIM_UNC_PCT` (mode 0: one factor; mode 1:
+/// a seeded factor per parameter within ±|pct|). Thrust and drag-torque
+/// factors stay nominal, so +30 % is a heavier vehicle on the same rotors
+/// (CONTROL.md §3: −30 % mass gives a 0.43 g hover disturbance).
+pub fn true_params(p: &Params) -> VehicleParams {
+    let nominal = VehicleParams::nominal(p);
+    let pct = p.get("SIM_UNC_PCT") / 100.0;
+    if pct == 0.0 {
+        return nominal;
     }
-
-    /// The plant's true parameters: mass, inertia, rotor inertia and the aero
-    /// (drag) coefficients scaled by `SIM_UNC_PCT` (mode 0: one factor; mode 1:
-    /// a seeded factor per parameter within ±|pct|). Thrust and drag-torque
-    /// factors stay nominal, so +30 % is a heavier vehicle on the same rotors
-    /// (CONTROL.md §3: −30 % mass gives a 0.43 g hover disturbance).
-    pub fn uncertain(p: &Params) -> Self {
-        let nominal = Self::nominal(p);
-        let pct = p.get("SIM_UNC_PCT") / 100.0;
-        if pct == 0.0 {
-            return nominal;
+    let mode = p.get("SIM_UNC_MODE") as i64;
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x5eed_0c4a);
+    let mut factor = || {
+        if mode == 1 {
+            1.0 + rng.random_range(-pct.abs()..=pct.abs())
+        } else {
+            1.0 + pct
         }
-        let mode = p.get("SIM_UNC_MODE") as i64;
-        let mut rng = rand::rngs::SmallRng::seed_from_u64(p.get("SIM_SEED") as u64 ^ 0x5eed_0c4a);
-        let mut factor = || {
-            if mode == 1 {
-                1.0 + rng.random_range(-pct.abs()..=pct.abs())
-            } else {
-                1.0 + pct
-            }
-        };
-        Self {
-            mass: nominal.mass * factor(),
-            inertia: Vector3::new(
-                nominal.inertia.x * factor(),
-                nominal.inertia.y * factor(),
-                nominal.inertia.z * factor(),
-            ),
-            jr: nominal.jr * factor(),
-            drag: nominal.drag * factor(),
-            drag_rot: nominal.drag_rot * factor(),
-            ..nominal
-        }
-    }
-
-    /// Rotor speed that hovers the vehicle, √(mg/4b), rad/s.
-    pub fn hover_rotor_speed(&self) -> f64 {
-        (self.mass * G / (4.0 * self.kt)).sqrt()
-    }
-
-    /// Collective thrust U1 and body torques from rotor speeds (the mixer
-    /// matrix M of CONTROL.md §2).
-    pub fn wrench(&self, omega: &[f64; 4]) -> (f64, Vector3<f64>) {
-        let w2 = [
-            omega[0] * omega[0],
-            omega[1] * omega[1],
-            omega[2] * omega[2],
-            omega[3] * omega[3],
-        ];
-        let u1 = self.kt * (w2[0] + w2[1] + w2[2] + w2[3]);
-        let lb = self.arm * self.kt;
-        let tau = Vector3::new(
-            lb * (w2[1] - w2[3]),
-            lb * (w2[2] - w2[0]),
-            self.kd * (-w2[0] + w2[1] - w2[2] + w2[3]),
-        );
-        (u1, tau)
+    };
+    VehicleParams {
+        mass: nominal.mass * factor(),
+        inertia: Vector3::new(
+            nominal.inertia.x * factor(),
+            nominal.inertia.y * factor(),
+            nominal.inertia.z * factor(),
+        ),
+        jr: nominal.jr * factor(),
+        drag: nominal.drag * factor(),
+        drag_rot: nominal.drag_rot * factor(),
+        ..nominal
     }
 }
 
@@ -184,7 +115,7 @@ pub struct Plant {
 impl Plant {
     pub fn new(p: &Params, initial: QuadState) -> Self {
         let mut plant = Self {
-            params: VehicleParams::uncertain(p),
+            params: true_params(p),
             state: initial,
             disturbance: Disturbance::new(p),
             motor_fail: p.get("SIM_MOT_FAIL") as u32,
@@ -200,7 +131,7 @@ impl Plant {
 
     /// Re-reads every `SIM_*` parameter that may change in flight.
     pub fn apply_params(&mut self, p: &Params) {
-        self.params = VehicleParams::uncertain(p);
+        self.params = true_params(p);
         self.inertia_inv = self.params.inertia.map(|i| 1.0 / i);
         self.disturbance.apply_params(p);
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
@@ -392,12 +323,12 @@ mod tests {
     fn uncertainty_scales_mass_not_rotors() {
         let mut p = Params::default();
         p.set("SIM_UNC_PCT", 30.0).unwrap();
-        let vp = VehicleParams::uncertain(&p);
+        let vp = true_params(&p);
         assert!((vp.mass - 0.65 * 1.3).abs() < 1e-12);
         assert!((vp.inertia.z - 1.3e-2 * 1.3).abs() < 1e-12);
         assert_eq!(vp.kt, 3.13e-5);
         p.set("SIM_UNC_MODE", 1.0).unwrap();
-        let r = VehicleParams::uncertain(&p);
+        let r = true_params(&p);
         assert!(r.mass >= 0.65 * 0.7 && r.mass <= 0.65 * 1.3);
         assert_ne!(
             r.inertia.x, r.inertia.y,

@@ -36,8 +36,8 @@ use nalgebra::{DMatrix, Vector3};
 use crate::control::ControlError;
 use crate::math::filters::CommandFilter;
 use crate::math::wrap_pi;
+use crate::model::VehicleParams;
 use crate::params::Params;
-use crate::plant::VehicleParams;
 
 use raffo::RaffoAxis;
 use riccati::AreSolution;
