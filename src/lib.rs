@@ -13,11 +13,13 @@
 //!    └────────────── rotor speeds ◀── control::mixer
 //! ```
 //!
-//! Frames: world ENU, body FLU, ZYX Euler angles, SI units (see [`msg`]).
+//! Frames: world ENU, body FLU, ZYX Euler angles, SI units (see [`msg`]);
+//! every conversion to NED/FRD is in [`frames`].
 
 pub mod control;
 pub mod daemon;
 pub mod flight;
+pub mod frames;
 pub mod link;
 pub mod math;
 pub mod mission;

@@ -2,7 +2,8 @@
 //!
 //! Frames: world ENU (x east, y north, z up), body FLU (x forward, y left,
 //! z up), Euler angles ZYX (roll φ, pitch θ, yaw ψ) as in the paper. SI units,
-//! radians. MAVLink's NED/FRD appears only in the link layer.
+//! radians. NED/FRD (MAVLink, mission items, wind parameters) exists only at the
+//! edges, converted by [`crate::frames`].
 
 use nalgebra::Vector3;
 

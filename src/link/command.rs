@@ -29,9 +29,9 @@ use mavlink::dialects::common::{
 use mavlink::MessageData;
 use nalgebra::Vector3;
 
-use super::frames::{yaw_ned_to_enu, Geo};
 use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
 use crate::flight::{Command, Denied, FlightMode};
+use crate::frames::{yaw_ned_to_enu, Geo};
 use crate::mission::source::OrbitSource;
 use crate::mission::trajectory::{OrbitSpec, OrbitYaw};
 use crate::msg::Reference;

@@ -9,7 +9,8 @@
 //! version), [`mission`] (mission protocol server and execution events),
 //! [`offboard`] (SET_POSITION_TARGET_* streams), DO_ORBIT in [`command`],
 //! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
-//! table), [`frames`] (ENU/FLU ↔ NED/FRD, local tangent plane).
+//! table). Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
+//! [`crate::frames`].
 //!
 //! Clocks: HEARTBEAT (1 Hz), stream schedules and peer expiry run on the
 //! wall clock (`Instant` passed in by the daemon); message contents and
@@ -22,7 +23,6 @@
 
 pub mod codec;
 pub mod command;
-pub mod frames;
 pub mod identity;
 pub mod mission;
 pub mod offboard;
@@ -38,7 +38,7 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::common::{MavMessage, MavSeverity, STATUSTEXT_DATA};
 
 use crate::flight::{Severity, Vehicle};
-pub use frames::{Geo, Ltp};
+pub use crate::frames::{Geo, Ltp};
 pub use identity::{Autopilot, Identity};
 
 /// Why a link could not be configured.

@@ -21,9 +21,9 @@ use mavlink::dialects::common::{
 };
 use nalgebra::Vector3;
 
-use super::frames::{ned_to_enu, yaw_ned_to_enu, Geo};
 use super::{Ctx, Link, Sender};
 use crate::flight::offboard::{OffboardSource, Setpoint};
+use crate::frames::{ned_to_enu, yaw_ned_to_enu, yaw_rate_ned_to_enu, Geo};
 
 /// The stream counts as stopped after this much wall time without a sample.
 pub const STREAM_TIMEOUT: Duration = Duration::from_millis(500);
@@ -76,10 +76,9 @@ fn components(
         acc: if acc_ignored || force { None } else { v3(acc) },
         yaw: (!ignore(mask, M::POSITION_TARGET_TYPEMASK_YAW_IGNORE) && yaw.is_finite())
             .then(|| yaw_ned_to_enu(yaw as f64)),
-        // NED yaw rate (clockwise) is minus the ENU one.
         yaw_rate: (!ignore(mask, M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
             && yaw_rate.is_finite())
-        .then_some(-(yaw_rate as f64)),
+        .then(|| yaw_rate_ned_to_enu(yaw_rate as f64)),
     }
 }
 

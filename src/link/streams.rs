@@ -19,11 +19,12 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
 
-use super::frames::{
-    enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned, Geo,
-};
 use super::{identity, Link};
 use crate::flight::{LandedState, Vehicle};
+use crate::frames::{
+    enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned,
+    yaw_rate_enu_to_ned, Geo,
+};
 
 /// Message ids of the streamable messages with their default rates, Hz.
 pub const DEFAULT_RATES: &[(u32, f64)] = &[
@@ -422,7 +423,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 afy: a.y as f32,
                 afz: a.z as f32,
                 yaw: yaw_enu_to_ned(r.yaw) as f32,
-                yaw_rate: (-r.yaw_rate) as f32,
+                yaw_rate: yaw_rate_enu_to_ned(r.yaw_rate) as f32,
                 type_mask: PositionTargetTypemask::empty(),
                 coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
             })

@@ -33,6 +33,7 @@ use std::fmt;
 
 use nalgebra::{Vector2, Vector3};
 
+use crate::frames::{heading_deg_to_enu_yaw, ned_to_enu};
 use crate::math::geo::{Geodetic, LocalFrame};
 
 /// `x`/`y` value meaning "not set" (INT32_MAX, as COMMAND_INT uses).
@@ -405,8 +406,8 @@ fn local_position(
     let set = x.is_finite() && y.is_finite();
     match it.frame {
         frame::LOCAL_NED => {
-            let xy = set.then(|| Vector2::new(y, x));
-            Ok((xy, -z))
+            let enu = ned_to_enu(&Vector3::new(x, y, z));
+            Ok((set.then(|| enu.xy()), enu.z))
         }
         f if MissionItem::is_global_frame(f) => {
             let amsl = if matches!(f, frame::GLOBAL | frame::GLOBAL_INT) {
@@ -442,8 +443,7 @@ fn local_position(
 
 /// Yaw param (NED heading, degrees, NaN = unset) → ENU yaw, rad.
 fn yaw_from_deg(v: f32) -> Option<f64> {
-    v.is_finite()
-        .then(|| crate::math::wrap_pi(std::f64::consts::FRAC_PI_2 - (v as f64).to_radians()))
+    v.is_finite().then(|| heading_deg_to_enu_yaw(v as f64))
 }
 
 /// Validates `items` (seq 0..n) against `home` into a [`Mission`].

@@ -8,6 +8,7 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::frames::ned_to_enu;
 use crate::params::Params;
 
 /// Disturbance state and configuration.
@@ -70,12 +71,12 @@ impl Disturbance {
         );
         self.shove_t = p.get("SIM_SHOVE_T");
         self.shove_dur = p.get("SIM_SHOVE_DUR");
-        // NED parameters → ENU: x = east, y = north, z = −down.
-        self.wind_steady = Vector3::new(
-            p.get("SIM_WIND_E"),
+        // The wind parameters are NED, as PX4's.
+        self.wind_steady = ned_to_enu(&Vector3::new(
             p.get("SIM_WIND_N"),
-            -p.get("SIM_WIND_D"),
-        );
+            p.get("SIM_WIND_E"),
+            p.get("SIM_WIND_D"),
+        ));
         self.gust_sigma = p.get("SIM_WIND_GUST");
         self.wind = self.wind_steady + self.gust;
     }

@@ -1,12 +1,16 @@
-//! The one place where the paper's frames meet MAVLink's.
+//! The one place where the paper's frames meet the outside world's: every
+//! NED/ENU and FRD/FLU conversion of the crate (telemetry and commands of the
+//! link, mission items, NED-named `SIM_WIND_*` parameters) goes through here.
 //!
 //! Inside: world ENU (x east, y north, z up), body FLU, ZYX Euler angles.
-//! MAVLink: world NED, body FRD. Conversions (SPEC §4):
+//! MAVLink, missions and PX4-style parameters: world NED, body FRD.
+//! Conversions (SPEC §4):
 //!
 //! ```text
 //! N = y, E = x, D = −z                        positions, velocities, accelerations
 //! roll_frd = roll_flu, pitch_frd = −pitch_flu, yaw_ned = π/2 − yaw_enu
 //! p_frd = p_flu, q_frd = −q_flu, r_frd = −r_flu   body rates
+//! ṙ_ned = −ṙ_enu                               yaw rates (CW vs CCW)
 //! ```
 //!
 //! [`Ltp`] is the local tangent plane around `--home` on the WGS-84
@@ -40,6 +44,21 @@ pub fn yaw_enu_to_ned(yaw: f64) -> f64 {
 /// NED yaw → ENU yaw.
 pub fn yaw_ned_to_enu(yaw: f64) -> f64 {
     wrap_pi(FRAC_PI_2 - yaw)
+}
+
+/// NED heading in degrees (0 = north, CW; mission yaw params) → ENU yaw, rad.
+pub fn heading_deg_to_enu_yaw(deg: f64) -> f64 {
+    yaw_ned_to_enu(deg.to_radians())
+}
+
+/// ENU yaw rate (CCW positive) → NED yaw rate (CW positive), rad/s.
+pub fn yaw_rate_enu_to_ned(rate: f64) -> f64 {
+    -rate
+}
+
+/// NED yaw rate → ENU yaw rate, rad/s.
+pub fn yaw_rate_ned_to_enu(rate: f64) -> f64 {
+    -rate
 }
 
 /// ZYX Euler angles (roll, pitch, yaw) of body FLU in ENU → of body FRD in NED.
@@ -107,6 +126,12 @@ mod tests {
         assert!((yaw_enu_to_ned(0.0) - FRAC_PI_2).abs() < 1e-12);
         assert!(yaw_enu_to_ned(FRAC_PI_2).abs() < 1e-12);
         assert!((yaw_ned_to_enu(yaw_enu_to_ned(2.5)) - 2.5).abs() < 1e-12);
+        // Heading 45° (north-east) is ENU π/4; heading 270° (west) is ±π.
+        assert!((heading_deg_to_enu_yaw(45.0) - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        assert!((heading_deg_to_enu_yaw(270.0).abs() - std::f64::consts::PI).abs() < 1e-12);
+        // Turning left (CCW from above) is a negative NED yaw rate.
+        assert_eq!(yaw_rate_enu_to_ned(0.3), -0.3);
+        assert_eq!(yaw_rate_ned_to_enu(yaw_rate_enu_to_ned(0.3)), 0.3);
     }
 
     #[test]
