@@ -385,8 +385,8 @@ async fn main_loop(
         });
     }
     drop(tx);
-    let steps = vehicle.sim.steps;
-    let dt = vehicle.sim.dt;
+    let steps = vehicle.status().steps;
+    let dt = vehicle.dt();
     let records = log_dir.map(|d| records::Records::new(&d, ident.sysid));
     let mut st = State {
         records,
@@ -507,11 +507,11 @@ impl State {
     }
 
     fn physics(&mut self, now: Instant) {
-        let n = self.pacer.due(now, self.vehicle.sim.steps);
+        let n = self.pacer.due(now, self.vehicle.status().steps);
         if n == 0 {
             return;
         }
-        let loss = self.vehicle.sim.params.get("COM_DL_LOSS_T");
+        let loss = self.vehicle.params().get("COM_DL_LOSS_T");
         let link_ok = self.link.gcs_link_ok(now, loss);
         // Never hold the loop for longer than the step budget: clients must
         // be served even when the CPU cannot keep up with --speed (the lag
@@ -534,7 +534,7 @@ impl State {
             }
         }
         if let Some(r) = &mut self.records {
-            r.follow(self.vehicle.commander.armed());
+            r.follow(self.vehicle.status().armed);
         }
     }
 
@@ -618,15 +618,15 @@ impl State {
 
     fn publish(&self) {
         if let Ok(mut s) = self.status.lock() {
-            let c = &self.vehicle.commander;
+            let v = self.vehicle.status();
             *s = Status {
-                truth: *self.vehicle.truth(),
-                armed: c.armed(),
-                mode: Some(c.mode()),
-                in_air: c.in_air(),
-                sim_time: self.vehicle.sim.time(),
+                truth: v.truth,
+                armed: v.armed,
+                mode: Some(v.mode),
+                in_air: v.in_air,
+                sim_time: v.t,
                 overruns: self.pacer.overruns,
-                faults: self.vehicle.faults,
+                faults: v.faults,
                 stats: self.link.stats,
                 peers: self.endpoints.iter().map(|e| e.peers.len()).collect(),
             };

@@ -18,8 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use crate::flight::Vehicle;
-use crate::msg::Reference;
-use crate::sim::flight::{write_csv_row, CSV_HEADER};
+use crate::sim::flight::{write_row, CSV_HEADER};
 
 /// CSV rows every this many physics steps (50 Hz at 1 kHz).
 const CSV_EVERY: u64 = 20;
@@ -148,15 +147,11 @@ impl Records {
 
     /// Appends a CSV row after a physics step, every `CSV_EVERY` steps (50 Hz).
     pub fn step(&mut self, v: &Vehicle) {
-        if !v.sim.steps.is_multiple_of(CSV_EVERY) {
+        if !v.status().steps.is_multiple_of(CSV_EVERY) {
             return;
         }
         if let Some(o) = &mut self.open {
-            let r = v
-                .commander
-                .last_reference()
-                .unwrap_or_else(|| Reference::hold(v.truth().pos_enu, v.truth().euler.z));
-            if let Err(e) = write_csv_row(&mut o.csv, &v.sim, &r) {
+            if let Err(e) = write_row(&mut o.csv, &v.record_row()) {
                 tracing::warn!("csv: {e}; recording stopped");
                 self.open = None;
                 self.broken = true;

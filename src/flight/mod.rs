@@ -1,14 +1,17 @@
 //! The flight stack around the closed loop: [`commander`] (arming, modes,
 //! failsafes), [`setpoint`] (smooth reference generator) and [`Vehicle`],
-//! which steps commander and [`Sim`] together on the simulation clock.
+//! which steps commander and [`Sim`] together on the simulation clock and
+//! publishes a [`VehicleStatus`] snapshot after each step.
 //!
 //! Pure: no sockets, no wall clock. The daemon calls [`Vehicle::step`] at
 //! the physics rate and [`Vehicle::command`] / [`Vehicle::set_param`] when
 //! the link delivers something; the tests below do the same without sockets.
+//! Telemetry reads [`Vehicle::status`] only.
 
 pub mod commander;
 pub mod offboard;
 pub mod setpoint;
+pub mod status;
 
 use nalgebra::Vector3;
 
@@ -16,10 +19,12 @@ pub use commander::{
     Command, Commander, Denied, Event, FlightMode, Inputs, LandedState, SetpointSource, Severity,
     SourceTarget,
 };
+pub use status::VehicleStatus;
 
 use crate::control::ControllerKind;
-use crate::msg::QuadState;
+use crate::msg::{QuadState, Reference};
 use crate::params::{ParamError, Params};
+use crate::sim::flight::{loop_row, Row};
 use crate::sim::{SetupError, Sim};
 
 /// Parameters the flight stack reads; setting them never rebuilds the controller.
@@ -54,11 +59,15 @@ pub enum SetParamError {
 
 /// Plant + controller + flight stack.
 pub struct Vehicle {
-    pub sim: Sim,
+    /// Plant, sensors and controller: internals, read by nobody outside the
+    /// flight stack (telemetry reads [`Vehicle::status`]).
+    sim: Sim,
     pub commander: Commander,
     kind: ControllerKind,
     /// Plant faults since start.
     pub faults: u32,
+    /// The snapshot of the last [`Vehicle::publish`].
+    status: VehicleStatus,
 }
 
 impl Vehicle {
@@ -66,12 +75,86 @@ impl Vehicle {
     pub fn new(params: Params, kind: ControllerKind) -> Result<Self, SetupError> {
         let commander = Commander::new(&params, Vector3::zeros());
         let sim = Sim::new(params, kind, QuadState::default())?;
+        let status = Self::status_of(&sim, &commander, 0);
         Ok(Self {
             sim,
             commander,
             kind,
             faults: 0,
+            status,
         })
+    }
+
+    /// The published status (as of the last step, command or parameter change).
+    pub fn status(&self) -> &VehicleStatus {
+        &self.status
+    }
+
+    /// The parameter table (PARAM_* messages read and write it).
+    pub fn params(&self) -> &Params {
+        &self.sim.params
+    }
+
+    /// Physics step, s.
+    pub fn dt(&self) -> f64 {
+        self.sim.dt
+    }
+
+    /// The current loop state as one flight-record row (truth, measurement,
+    /// reference, controller outputs, injected disturbance; `sim::flight`'s
+    /// CSV columns). Without a reference, the row holds the true pose.
+    pub fn record_row(&self) -> Row {
+        let r = self
+            .commander
+            .last_reference()
+            .unwrap_or_else(|| Reference::hold(self.truth().pos_enu, self.truth().euler.z));
+        loop_row(&self.sim, &r)
+    }
+
+    /// Refreshes [`Vehicle::status`] from the sim and the commander. `step`,
+    /// `command` and `set_param` call it; a caller that changes the commander
+    /// directly (plugging setpoint sources in or out) calls it afterwards.
+    pub fn publish(&mut self) {
+        self.status = Self::status_of(&self.sim, &self.commander, self.faults);
+    }
+
+    fn status_of(sim: &Sim, c: &Commander, faults: u32) -> VehicleStatus {
+        let plant = &sim.plant;
+        let armed = c.armed();
+        // PREARM_CHECK health: only worth evaluating while disarmed.
+        let prearm_check = armed || {
+            let inp = Inputs {
+                t: sim.time(),
+                state: &sim.meas,
+                on_ground: plant.on_ground,
+                link_ok: true,
+            };
+            c.prearm(&inp).is_ok()
+        };
+        // Throttle as the collective thrust's share of the rotors' maximum.
+        let thrust_max = 4.0 * plant.params.kt * plant.params.rotor_max.powi(2);
+        VehicleStatus {
+            t: sim.time(),
+            time_us: sim.time_us(),
+            steps: sim.steps,
+            measured: sim.meas,
+            truth: plant.state,
+            armed,
+            mode: c.mode(),
+            in_air: c.in_air(),
+            landed: c.landed_state(),
+            home: c.home(),
+            target: c.target(),
+            reference: c.last_reference(),
+            fault: c.fault().is_some(),
+            link_lost: c.link_lost(),
+            prearm_check,
+            throttle: sim.out.wrench_sp.thrust / thrust_max,
+            rotor_speed: plant.rotor_applied,
+            rotor_max: plant.params.rotor_max,
+            dist_est: sim.out.dist_est,
+            faults,
+        }
     }
 
     /// Measured state (what telemetry reports).
@@ -113,6 +196,7 @@ impl Vehicle {
             self.commander.fault_stop(&reason, self.sim.time());
             self.reset_on_ground();
         }
+        self.publish();
     }
 
     fn reset_on_ground(&mut self) {
@@ -145,7 +229,9 @@ impl Vehicle {
             on_ground,
             link_ok,
         };
-        self.commander.handle(cmd, &inp)
+        let res = self.commander.handle(cmd, &inp);
+        self.publish();
+        res
     }
 
     /// Pre-arm check result now.
@@ -170,14 +256,18 @@ impl Vehicle {
         if is_flight_stack_param(name) {
             self.sim.params.set(name, value)?;
             self.commander.apply_params(&self.sim.params);
+            self.publish();
             return Ok(());
         }
         // Validate first so range errors come back typed.
         let mut probe = self.sim.params.clone();
         probe.set(name, value)?;
-        self.sim
+        let res = self
+            .sim
             .set_param(name, value)
-            .map_err(SetParamError::Refused)
+            .map_err(SetParamError::Refused);
+        self.publish();
+        res
     }
 }
 
@@ -207,6 +297,33 @@ mod tests {
         assert!(v.sim.plant.on_ground);
         assert!(!v.commander.armed());
         assert_eq!(v.faults, 0);
+    }
+
+    #[test]
+    fn the_status_is_published_after_each_step_and_command() {
+        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        assert_eq!(v.status().steps, 0);
+        assert!(!v.status().armed && v.status().prearm_check);
+        v.command(Command::Arm { force: false }, true).unwrap();
+        // A command shows at once, not only after the next step.
+        assert!(v.status().armed);
+        v.command(Command::Takeoff { alt_rel: Some(2.0) }, true)
+            .unwrap();
+        assert_eq!(v.status().mode, FlightMode::Takeoff);
+        fly(&mut v, 1.0);
+        let s = *v.status();
+        assert_eq!(s.steps, v.sim.steps);
+        assert_eq!(s.t, v.sim.time());
+        assert_eq!(s.time_us, v.sim.time_us());
+        assert_eq!(s.measured, v.sim.meas);
+        assert_eq!(s.truth, v.sim.plant.state);
+        assert_eq!(s.rotor_speed, v.sim.plant.rotor_applied);
+        assert_eq!(s.dist_est, v.sim.out.dist_est);
+        assert_eq!(s.reference, v.commander.last_reference());
+        assert!(s.in_air && s.throttle > 0.2 && s.throttle < 1.0, "{s:?}");
+        v.step(true);
+        assert_eq!(v.status().steps, s.steps + 1);
+        assert!(v.status().t > s.t);
     }
 
     #[test]

@@ -247,7 +247,7 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
 
 /// Home altitude AMSL, m.
 fn home_amsl(link: &Link, ctx: &Ctx) -> f64 {
-    link.ltp.origin.alt_m + ctx.vehicle.commander.home().z
+    link.ltp.origin.alt_m + ctx.vehicle.status().home.z
 }
 
 fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
@@ -273,7 +273,7 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
                 Reply::With(msgs)
             }
         }
-        _ => match streams::build(link, ctx.vehicle, id) {
+        _ => match streams::build(link, ctx.vehicle.status(), id) {
             Some(m) => Reply::With(vec![m]),
             // Answer at once: QGC stalls its connect sequence for 3 s per
             // unanswered request (COMPONENT_METADATA and friends).
@@ -283,7 +283,7 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
 }
 
 fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
-    let target = ctx.vehicle.commander.target();
+    let target = ctx.vehicle.status().target;
     let relative = matches!(
         a.frame,
         MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
@@ -329,7 +329,8 @@ fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
 
 fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     let v = &mut *ctx.vehicle;
-    if !(v.commander.armed() && v.commander.in_air()) {
+    let st = *v.status();
+    if !(st.armed && st.in_air) {
         return Reply::Denied("orbit denied: not flying".into());
     }
     let radius = match set(a.p1) {
@@ -345,7 +346,7 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
             "orbit denied: radius {radius:.1} m outside {rmin}..{rmax} m"
         ));
     }
-    let vmax = v.sim.params.get("MPC_XY_VEL_MAX");
+    let vmax = v.params().get("MPC_XY_VEL_MAX");
     let speed = set(a.p2)
         .map(|s| s.abs() as f64)
         .unwrap_or(ORBIT_SPEED_DEFAULT);
@@ -360,10 +361,9 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
         Some(_) => OrbitYaw::HoldInitial,
     };
     let total_angle = set(a.p4).filter(|x| *x != 0.0).map(|x| x.abs() as f64);
-    let here = v
-        .commander
-        .last_reference()
-        .unwrap_or_else(|| Reference::hold(v.measured().pos_enu, v.measured().euler.z));
+    let here = st
+        .reference
+        .unwrap_or_else(|| Reference::hold(st.measured.pos_enu, st.measured.euler.z));
     let origin_amsl = link.ltp.origin.alt_m;
     // z is AMSL in every frame (see the module docs).
     let z_amsl = set(a.z).map(|z| z as f64);
@@ -385,12 +385,12 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
             z_amsl.map_or(here.pos_enu.z, |z| z - origin_amsl),
         ),
     };
-    if centre.z > v.commander.home().z + ORBIT_HEIGHT_MAX {
+    if centre.z > st.home.z + ORBIT_HEIGHT_MAX {
         return Reply::Denied(format!(
             "orbit denied: centre more than {ORBIT_HEIGHT_MAX} m above home"
         ));
     }
-    if centre.z < v.commander.home().z + 0.5 {
+    if centre.z < st.home.z + 0.5 {
         return Reply::Denied(format!(
             "orbit denied: centre altitude {:.1} m AMSL is at or below the ground",
             centre.z + origin_amsl
@@ -407,17 +407,18 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
         total_angle,
         yaw,
     };
-    let replaced = v.commander.mode() == FlightMode::Orbit
+    let replaced = st.mode == FlightMode::Orbit
         && v.commander
             .orbit_source_mut()
             .and_then(|s| s.as_any_mut().downcast_mut::<OrbitSource>())
             .map(|s| s.replace(spec))
             .is_some();
     if !replaced {
-        let src = OrbitSource::new(&here, spec, &v.sim.params);
+        let src = OrbitSource::new(&here, spec, v.params());
         v.commander.set_orbit_source(Some(Box::new(src)));
         if let Err(Denied(why)) = v.command(Command::SetMode(FlightMode::Orbit), true) {
             v.commander.set_orbit_source(None);
+            v.publish();
             return Reply::Denied(why);
         }
     }

@@ -14,7 +14,7 @@ use mavlink::dialects::common::{
 };
 
 use super::Link;
-use crate::flight::{FlightMode, Vehicle};
+use crate::flight::{FlightMode, VehicleStatus};
 
 /// Firmware personality.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -107,13 +107,12 @@ pub fn mode_from_custom(custom: u32) -> Option<FlightMode> {
     mode_from_px4(((custom >> 16) & 0xFF) as u8, ((custom >> 24) & 0xFF) as u8)
 }
 
-pub fn heartbeat(link: &Link, v: &Vehicle) -> MavMessage {
-    let c = &v.commander;
+pub fn heartbeat(link: &Link, v: &VehicleStatus) -> MavMessage {
     let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if c.armed() {
+    if v.armed {
         base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    base |= match c.mode() {
+    base |= match v.mode {
         FlightMode::Position => {
             MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
@@ -127,15 +126,15 @@ pub fn heartbeat(link: &Link, v: &Vehicle) -> MavMessage {
                 | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
         }
     };
-    let status = if c.fault().is_some() || (c.link_lost() && c.armed()) {
+    let status = if v.fault || (v.link_lost && v.armed) {
         MavState::MAV_STATE_CRITICAL
-    } else if c.armed() {
+    } else if v.armed {
         MavState::MAV_STATE_ACTIVE
     } else {
         MavState::MAV_STATE_STANDBY
     };
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: px4_custom_mode(c.mode()),
+        custom_mode: px4_custom_mode(v.mode),
         mavtype: MavType::MAV_TYPE_QUADROTOR,
         autopilot: match link.ident.autopilot {
             Autopilot::Px4 => MavAutopilot::MAV_AUTOPILOT_PX4,
@@ -220,8 +219,8 @@ pub fn available_mode(index: usize) -> Option<MavMessage> {
     }))
 }
 
-pub fn current_mode(v: &Vehicle) -> MavMessage {
-    let m = v.commander.mode();
+pub fn current_mode(v: &VehicleStatus) -> MavMessage {
+    let m = v.mode;
     MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
         custom_mode: px4_custom_mode(m),
         intended_custom_mode: px4_custom_mode(m),

@@ -133,7 +133,7 @@ pub fn mission_current(v: &mut crate::flight::Vehicle) -> MavMessage {
         total,
         mission_state: state,
         // 1 = in mission mode, 2 = suspended (another mode flies).
-        mission_mode: if v.commander.mode() == FlightMode::Mission {
+        mission_mode: if v.status().mode == FlightMode::Mission {
             1
         } else {
             2
@@ -151,7 +151,7 @@ fn source(v: &mut crate::flight::Vehicle) -> Option<&mut MissionSource> {
 }
 
 fn progress(v: &mut crate::flight::Vehicle) -> (u16, u16, MissionState) {
-    let flying = v.commander.mode() == FlightMode::Mission;
+    let flying = v.status().mode == FlightMode::Mission;
     match source(v) {
         None => (0, 0, MissionState::MISSION_STATE_NO_MISSION),
         Some(s) => {
@@ -558,10 +558,11 @@ fn refuse(link: &mut Link, ctx: &mut Ctx, s: &Sender, kind: MavMissionType, e: &
 pub fn install(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>, m: mis::Mission) {
     link.mission.items = items;
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
-    let src = MissionSource::new(m, &ctx.vehicle.sim.params);
+    let src = MissionSource::new(m, ctx.vehicle.params());
     ctx.vehicle
         .commander
         .set_mission_source(Some(Box::new(src)));
+    ctx.vehicle.publish();
     send_current(link, ctx);
 }
 
@@ -569,6 +570,7 @@ fn clear(link: &mut Link, ctx: &mut Ctx) {
     link.mission.items.clear();
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
     ctx.vehicle.commander.set_mission_source(None);
+    ctx.vehicle.publish();
     send_current(link, ctx);
 }
 
@@ -700,7 +702,7 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             MissionEvent::CurrentChanged { .. } | MissionEvent::DisarmRequested => {}
         }
     }
-    link.mission.in_mission_mode = ctx.vehicle.commander.mode() == FlightMode::Mission;
+    link.mission.in_mission_mode = ctx.vehicle.status().mode == FlightMode::Mission;
     let msg = mission_current(ctx.vehicle);
     if let MavMessage::MISSION_CURRENT(d) = &msg {
         let now_c = (d.seq, d.total, d.mission_state as u8);

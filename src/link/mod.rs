@@ -326,33 +326,31 @@ impl Link {
             self.statustext(ctx, sev, &e.text);
         }
         if ctx.now >= self.next_heartbeat {
-            ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle));
+            ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle.status()));
             // Keep the 1 Hz grid but never burst after a stall.
             self.next_heartbeat += Duration::from_secs(1);
             if self.next_heartbeat <= ctx.now {
                 self.next_heartbeat = ctx.now + Duration::from_secs(1);
             }
         }
-        let mode = (
-            identity::px4_custom_mode(ctx.vehicle.commander.mode()),
-            ctx.vehicle.commander.armed(),
-        );
+        let st = ctx.vehicle.status();
+        let mode = (identity::px4_custom_mode(st.mode), st.armed);
         if self.last_mode != Some(mode) {
             if self.last_mode.is_some() {
                 // A mode or arming change: tell clients now, not at the next 1 Hz beat.
-                ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle));
-                ctx.send(Dest::All, identity::current_mode(ctx.vehicle));
+                ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle.status()));
+                ctx.send(Dest::All, identity::current_mode(ctx.vehicle.status()));
             }
             self.last_mode = Some(mode);
         }
         mission::tick(self, ctx);
         offboard::tick(self, ctx);
-        if ctx.vehicle.commander.mode() != crate::flight::FlightMode::Orbit {
+        if ctx.vehicle.status().mode != crate::flight::FlightMode::Orbit {
             self.orbit = None;
         }
         let now = ctx.now;
         for id in self.streams.due(now) {
-            if let Some(m) = streams::build(self, ctx.vehicle, id) {
+            if let Some(m) = streams::build(self, ctx.vehicle.status(), id) {
                 ctx.send(Dest::All, m);
             }
         }

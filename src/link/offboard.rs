@@ -102,7 +102,7 @@ pub fn handle_set_position_target_local_ned(
         match m.coordinate_frame {
             MavFrame::MAV_FRAME_LOCAL_NED => Some(ned_to_enu(&p)),
             MavFrame::MAV_FRAME_LOCAL_OFFSET_NED => {
-                Some(ctx.vehicle.measured().pos_enu + ned_to_enu(&p))
+                Some(ctx.vehicle.status().measured.pos_enu + ned_to_enu(&p))
             }
             f => return bad_frame(link, ctx, f),
         }
@@ -135,7 +135,7 @@ pub fn handle_set_position_target_global_int(
     let pos = if pos_ignored(m.type_mask) || !m.alt.is_finite() {
         None
     } else {
-        let home_amsl = link.ltp.origin.alt_m + ctx.vehicle.commander.home().z;
+        let home_amsl = link.ltp.origin.alt_m + ctx.vehicle.status().home.z;
         let g = Geo {
             lat_deg: m.lat_int as f64 * 1e-7,
             lon_deg: m.lon_int as f64 * 1e-7,
@@ -191,6 +191,7 @@ fn accept(link: &mut Link, ctx: &mut Ctx, sp: Setpoint) {
     ctx.vehicle
         .commander
         .set_offboard_source(Some(Box::new(src)));
+    ctx.vehicle.publish();
 }
 
 /// Drops the source when the stream stopped (the commander then holds).
@@ -199,6 +200,7 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
         if ctx.now.duration_since(t) >= STREAM_TIMEOUT {
             link.offboard.last_sample = None;
             ctx.vehicle.commander.set_offboard_source(None);
+            ctx.vehicle.publish();
         }
     }
 }

@@ -81,8 +81,8 @@ pub fn handle_param_request_list(
     s: &Sender,
     _m: &PARAM_REQUEST_LIST_DATA,
 ) {
-    for i in 0..ctx.vehicle.sim.params.count() {
-        if let Some(m) = value_msg(&ctx.vehicle.sim.params, i) {
+    for i in 0..ctx.vehicle.params().count() {
+        if let Some(m) = value_msg(ctx.vehicle.params(), i) {
             ctx.reply(s, m);
         }
     }
@@ -100,7 +100,7 @@ pub fn handle_param_request_read(
     } else {
         Params::index_of(name)
     };
-    match index.and_then(|i| value_msg(&ctx.vehicle.sim.params, i)) {
+    match index.and_then(|i| value_msg(ctx.vehicle.params(), i)) {
         Some(v) => ctx.reply(s, v),
         None => ctx.reply(
             s,
@@ -142,15 +142,15 @@ pub fn handle_param_set(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PARAM_SE
         });
     match result {
         Ok(()) => {
-            tracing::info!("param {name} = {}", ctx.vehicle.sim.params.get(&name));
-            if let Some(v) = value_msg(&ctx.vehicle.sim.params, index) {
+            tracing::info!("param {name} = {}", ctx.vehicle.params().get(&name));
+            if let Some(v) = value_msg(ctx.vehicle.params(), index) {
                 ctx.send(Dest::All, v);
             }
         }
         Err((code, why)) => {
             tracing::info!("param {name} refused: {why}");
             ctx.reply(s, error_msg(s, &name, index as i16, code));
-            if let Some(v) = value_msg(&ctx.vehicle.sim.params, index) {
+            if let Some(v) = value_msg(ctx.vehicle.params(), index) {
                 ctx.reply(s, v);
             }
             link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &why);

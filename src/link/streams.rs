@@ -20,7 +20,7 @@ use mavlink::dialects::common::*;
 use mavlink::MessageData;
 
 use super::{identity, Link};
-use crate::flight::{LandedState, Vehicle};
+use crate::flight::{FlightMode, LandedState, VehicleStatus};
 use crate::frames::{
     enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned,
     yaw_rate_enu_to_ned, Geo,
@@ -158,8 +158,8 @@ impl Streams {
     }
 }
 
-fn time_boot_ms(v: &Vehicle) -> u32 {
-    (v.sim.time_us() / 1000) as u32
+fn time_boot_ms(v: &VehicleStatus) -> u32 {
+    (v.time_us / 1000) as u32
 }
 
 /// Sensors every SYS_STATUS reports as present, enabled and healthy.
@@ -183,10 +183,10 @@ fn sensors() -> MavSysStatusSensor {
 const BATTERY_MV: u16 = 16_800;
 
 /// Geodetic position and height above home of the measured state.
-fn global(link: &Link, v: &Vehicle) -> (Geo, f64) {
-    let m = v.measured();
+fn global(link: &Link, v: &VehicleStatus) -> (Geo, f64) {
+    let m = &v.measured;
     let g = link.ltp.to_geo(&m.pos_enu);
-    (g, m.pos_enu.z - v.commander.home().z)
+    (g, m.pos_enu.z - v.home.z)
 }
 
 fn deg_e7(d: f64) -> i32 {
@@ -202,10 +202,11 @@ fn cm_s(v: f64) -> i16 {
     (v * 100.0).round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
 }
 
-/// Builds message `id` from the vehicle now; `None` if it is not buildable
-/// (or, for POSITION_TARGET_LOCAL_NED, while there is no setpoint).
-pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
-    let m = v.measured();
+/// Builds message `id` from the vehicle's published status; `None` if it is
+/// not buildable (or, for POSITION_TARGET_LOCAL_NED, while there is no
+/// setpoint).
+pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
+    let m = &v.measured;
     let t_ms = time_boot_ms(v);
     Some(match id {
         HEARTBEAT_DATA::ID => identity::heartbeat(link, v),
@@ -214,7 +215,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
             // claiming one is present; MAVProxy announces a breach otherwise.
             let mut health = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
             let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
-            if v.commander.armed() || v.prearm().is_ok() {
+            if v.prearm_check {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             }
             MavMessage::SYS_STATUS(SYS_STATUS_DATA {
@@ -238,7 +239,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
         }
         EXTENDED_SYS_STATE_DATA::ID => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
             vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-            landed_state: match v.commander.landed_state() {
+            landed_state: match v.landed {
                 LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
                 LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
                 LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
@@ -306,7 +307,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
             let vel = enu_to_ned(&m.vel_enu);
             let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
             MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 lat: deg_e7(g.lat_deg),
                 lon: deg_e7(g.lon_deg),
                 alt: (g.alt_m * 1000.0).round() as i32,
@@ -331,19 +332,17 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
         VFR_HUD_DATA::ID => {
             let (g, _) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
-            // Throttle as the collective thrust's share of the rotors' maximum.
-            let max = 4.0 * v.sim.plant.params.kt * v.sim.plant.params.rotor_max.powi(2);
             MavMessage::VFR_HUD(VFR_HUD_DATA {
                 airspeed: (vel.x * vel.x + vel.y * vel.y).sqrt() as f32,
                 groundspeed: (vel.x * vel.x + vel.y * vel.y).sqrt() as f32,
                 alt: g.alt_m as f32,
                 climb: (-vel.z) as f32,
                 heading: (cdeg_heading(yaw_enu_to_ned(m.euler.z)) / 100) as i16,
-                throttle: (v.sim.out.wrench_sp.thrust / max * 100.0).clamp(0.0, 100.0) as u16,
+                throttle: (v.throttle * 100.0).clamp(0.0, 100.0) as u16,
             })
         }
         HOME_POSITION_DATA::ID => {
-            let h = v.commander.home();
+            let h = v.home;
             let g = link.ltp.to_geo(&h);
             let n = enu_to_ned(&h);
             MavMessage::HOME_POSITION(HOME_POSITION_DATA {
@@ -357,7 +356,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 approach_x: 0.0,
                 approach_y: 0.0,
                 approach_z: 0.0,
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
             })
         }
         BATTERY_STATUS_DATA::ID => {
@@ -382,23 +381,23 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
         }
         ACTUATOR_OUTPUT_STATUS_DATA::ID => {
             let mut act = [0.0f32; 32];
-            for (k, w) in v.sim.plant.rotor_applied.iter().enumerate() {
+            for (k, w) in v.rotor_speed.iter().enumerate() {
                 act[k] = *w as f32;
             }
             MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 active: 4,
                 actuator: act,
             })
         }
         SERVO_OUTPUT_RAW_DATA::ID => {
-            let max = v.sim.plant.params.rotor_max;
+            let max = v.rotor_max;
             let pwm = |k: usize| {
-                let w = v.sim.plant.rotor_applied[k];
+                let w = v.rotor_speed[k];
                 (1000.0 + 1000.0 * (w / max).clamp(0.0, 1.0)).round() as u16
             };
             MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
-                time_usec: v.sim.time_us() as u32,
+                time_usec: v.time_us as u32,
                 servo1_raw: pwm(0),
                 servo2_raw: pwm(1),
                 servo3_raw: pwm(2),
@@ -407,7 +406,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
             })
         }
         POSITION_TARGET_LOCAL_NED_DATA::ID => {
-            let r = v.commander.last_reference()?;
+            let r = v.reference?;
             let p = enu_to_ned(&r.pos_enu);
             let vel = enu_to_ned(&r.vel_enu);
             let a = enu_to_ned(&r.acc_enu);
@@ -431,11 +430,11 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
         MISSION_CURRENT_DATA::ID => link.mission.mission_current(),
         ORBIT_EXECUTION_STATUS_DATA::ID => {
             let o = link.orbit?;
-            if v.commander.mode() != crate::flight::FlightMode::Orbit {
+            if v.mode != FlightMode::Orbit {
                 return None;
             }
             MavMessage::ORBIT_EXECUTION_STATUS(ORBIT_EXECUTION_STATUS_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 radius: o.radius,
                 frame: MavFrame::MAV_FRAME_GLOBAL,
                 x: o.lat_e7,
@@ -445,9 +444,9 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
         }
         CURRENT_MODE_DATA::ID => identity::current_mode(v),
         DEBUG_VECT_DATA::ID => {
-            let d = enu_to_ned(&v.sim.out.dist_est);
+            let d = enu_to_ned(&v.dist_est);
             MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 x: d.x as f32,
                 y: d.y as f32,
                 z: d.z as f32,

@@ -166,7 +166,12 @@ pub fn loop_row(sim: &Sim, r: &Reference) -> Row {
 
 /// Writes one CSV row of the current loop state.
 pub fn write_csv_row(w: &mut dyn Write, sim: &Sim, r: &Reference) -> std::io::Result<()> {
-    for (i, v) in loop_row(sim, r).iter().enumerate() {
+    write_row(w, &loop_row(sim, r))
+}
+
+/// Writes one CSV row.
+pub fn write_row(w: &mut dyn Write, row: &Row) -> std::io::Result<()> {
+    for (i, v) in row.iter().enumerate() {
         if i > 0 {
             w.write_all(b",")?;
         }
