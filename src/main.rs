@@ -298,8 +298,8 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         (Some(m), _) => {
             // Sample the mission flight at 100 Hz for the plot.
             let mut record = |v: &quadsitl::flight::Vehicle, r: &quadsitl::msg::Reference| {
-                if want_plot && v.sim.steps.is_multiple_of(10) {
-                    samples.push(loop_row(&v.sim, r));
+                if want_plot && v.sim().steps.is_multiple_of(10) {
+                    samples.push(loop_row(v.sim(), r));
                 }
             };
             fly_mission(&name, m, &opt, a.time_limit, csv, Some(&mut record))

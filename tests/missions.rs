@@ -58,8 +58,8 @@ fn every_mission_completes(kind: ControllerKind) {
         let mut worst = (0.0f64, 0.0f64);
         let mut obs = |v: &Vehicle, r: &Reference| {
             if let Some(q) = prev {
-                worst.0 = worst.0.max((r.pos_enu - q.pos_enu).norm() / v.sim.dt);
-                worst.1 = worst.1.max((r.vel_enu - q.vel_enu).norm() / v.sim.dt);
+                worst.0 = worst.0.max((r.pos_enu - q.pos_enu).norm() / v.sim().dt);
+                worst.1 = worst.1.max((r.vel_enu - q.vel_enu).norm() / v.sim().dt);
             }
             prev = Some(*r);
         };
@@ -201,7 +201,7 @@ fn hover_mission_holds_the_paper_set_point() {
     let mut samples = Vec::new();
     let mut obs = |v: &Vehicle, _: &Reference| {
         let seq = v.commander.mission().map(|m| m.exec.current_seq());
-        let t = v.sim.time();
+        let t = v.sim().time();
         if seq == Some(1) && t > 15.0 && t < 25.0 {
             samples.push((v.truth().pos_enu, v.truth().euler.z));
         }

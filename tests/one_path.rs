@@ -172,7 +172,7 @@ fn a_mission_headless_is_the_mission_the_daemon_flies() {
     );
     assert_eq!(v.commander.mode(), FlightMode::Mission);
     assert!(v.commander.armed());
-    assert_eq!(v.sim.steps, 0, "armed at the same sim time as headless");
+    assert_eq!(v.sim().steps, 0, "armed at the same sim time as headless");
 
     for (i, (p, r)) in headless.iter().enumerate() {
         let flown = v.step(true).expect("no fault");

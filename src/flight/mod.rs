@@ -1,41 +1,50 @@
 //! The flight stack around the closed loop: [`commander`] (arming,
 //! failsafes, dispatch), [`modes`] (the mode table and each mode's
 //! behaviour), [`source`] (mission, offboard, orbit and scenario setpoint
-//! sources), [`setpoint`] (smooth reference generator) and [`Vehicle`],
-//! which steps commander and [`Sim`] together on the simulation clock.
+//! sources) and [`Vehicle`], which steps commander and [`Sim`] together on
+//! the simulation clock and publishes a [`VehicleStatus`] snapshot after
+//! each step, command and parameter change.
 //!
 //! Pure: no sockets, no wall clock. The daemon and the headless runner
 //! (`crate::fly`) both call [`Vehicle::step`] at the physics rate (1 kHz)
 //! and [`Vehicle::command`] / [`Vehicle::set_param`] / [`Vehicle::load_mission`]
-//! when something arrives; only the pacing and the link differ.
+//! when something arrives; only the pacing and the link differ. Telemetry
+//! reads [`Vehicle::status`] only; the references flown come from
+//! [`crate::trajectory`].
 
 pub mod commander;
 pub mod modes;
-
 pub mod source;
+pub mod status;
 
 use nalgebra::Vector3;
 
 pub use commander::{Command, Commander, Denied, DenyKind, Event, Inputs, LandedState, Severity};
 pub use modes::FlightMode;
 pub use source::{Source, SourceKind, SourceTarget};
+pub use status::VehicleStatus;
 
 use crate::control::ControllerKind;
 use crate::mission::Mission;
-use crate::msg::QuadState;
+use crate::msg::{QuadState, Reference};
 use crate::params::Params;
 use crate::scenario::TrajectorySpec;
+use crate::sim::record::{loop_row, Row};
 pub use crate::sim::SetParamError;
 use crate::sim::{SetupError, Sim};
 use source::{MissionSource, ScenarioSource};
 
 /// Plant + controller + flight stack.
 pub struct Vehicle {
-    pub sim: Sim,
+    /// Plant, sensors and controller: internals, read by nobody outside the
+    /// flight stack (telemetry reads [`Vehicle::status`]).
+    sim: Sim,
     pub commander: Commander,
     kind: ControllerKind,
     /// Plant faults since start.
     pub faults: u32,
+    /// The snapshot of the last [`Vehicle::publish`].
+    status: VehicleStatus,
 }
 
 impl Vehicle {
@@ -53,12 +62,92 @@ impl Vehicle {
     ) -> Result<Self, SetupError> {
         let commander = Commander::new(&params, initial.pos_enu);
         let sim = Sim::new(params, kind, initial)?;
+        let status = Self::status_of(&sim, &commander, 0);
         Ok(Self {
             sim,
             commander,
             kind,
             faults: 0,
+            status,
         })
+    }
+
+    /// The published status (as of the last step, command or parameter change).
+    pub fn status(&self) -> &VehicleStatus {
+        &self.status
+    }
+
+    /// The parameter table (PARAM_* messages read and write it).
+    pub fn params(&self) -> &Params {
+        &self.sim.params
+    }
+
+    /// Physics step, s.
+    pub fn dt(&self) -> f64 {
+        self.sim.dt
+    }
+
+    /// The closed loop, read-only: for the headless runner's metrics and
+    /// records on the true state. Telemetry reads [`Vehicle::status`].
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    /// The current loop state as one flight-record row (truth, measurement,
+    /// reference, controller outputs, injected disturbance; the
+    /// [`crate::sim::record`] columns). Without a reference, the row holds the true pose.
+    pub fn record_row(&self) -> Row {
+        let r = self
+            .commander
+            .last_reference()
+            .unwrap_or_else(|| Reference::hold(self.truth().pos_enu, self.truth().euler.z));
+        loop_row(&self.sim, &r)
+    }
+
+    /// Refreshes [`Vehicle::status`] from the sim and the commander. `step`,
+    /// `command` and `set_param` call it; a caller that changes the commander
+    /// directly (plugging setpoint sources in or out) calls it afterwards.
+    pub fn publish(&mut self) {
+        self.status = Self::status_of(&self.sim, &self.commander, self.faults);
+    }
+
+    fn status_of(sim: &Sim, c: &Commander, faults: u32) -> VehicleStatus {
+        let plant = &sim.plant;
+        let armed = c.armed();
+        // PREARM_CHECK health: only worth evaluating while disarmed.
+        let prearm_check = armed || {
+            let inp = Inputs {
+                t: sim.time(),
+                state: &sim.meas,
+                on_ground: plant.on_ground,
+                link_ok: true,
+            };
+            c.prearm(&inp).is_ok()
+        };
+        // Throttle as the collective thrust's share of the rotors' maximum.
+        let thrust_max = 4.0 * plant.params.kt * plant.params.rotor_max.powi(2);
+        VehicleStatus {
+            t: sim.time(),
+            time_us: sim.time_us(),
+            steps: sim.steps,
+            measured: sim.meas,
+            truth: plant.state,
+            armed,
+            mode: c.mode(),
+            in_air: c.in_air(),
+            landed: c.landed_state(),
+            home: c.home(),
+            target: c.target(),
+            reference: c.last_reference(),
+            fault: c.fault().is_some(),
+            link_lost: c.link_lost(),
+            prearm_check,
+            throttle: sim.out.wrench_sp.thrust / thrust_max,
+            rotor_speed: plant.rotor_applied,
+            rotor_max: plant.params.rotor_max,
+            dist_est: sim.out.dist_est,
+            faults,
+        }
     }
 
     /// Measured state (what telemetry reports).
@@ -81,7 +170,7 @@ impl Vehicle {
     /// [`Sim::step`]) disarms, latches the reason for the ground station and
     /// puts the vehicle back on the ground where it was, so the daemon keeps
     /// running; the reason and the sim time are returned in `Err`.
-    pub fn step(&mut self, link_ok: bool) -> Result<Option<crate::msg::Reference>, StepFault> {
+    pub fn step(&mut self, link_ok: bool) -> Result<Option<Reference>, StepFault> {
         let (state, on_ground, t) = self.snapshot();
         let inp = Inputs {
             t,
@@ -98,8 +187,10 @@ impl Vehicle {
             self.faults += 1;
             self.commander.fault_stop(&fault.reason, fault.t);
             self.reset_on_ground();
+            self.publish();
             return Err(fault);
         }
+        self.publish();
         Ok(r)
     }
 
@@ -133,7 +224,23 @@ impl Vehicle {
             on_ground,
             link_ok,
         };
-        self.commander.handle(cmd, &inp)
+        let res = self.commander.handle(cmd, &inp);
+        self.publish();
+        res
+    }
+
+    /// Plugs a setpoint source into the commander, replacing one of the
+    /// same kind (the offboard stream, DO_ORBIT).
+    pub fn plug(&mut self, src: Source) {
+        self.commander.set_source(src);
+        self.publish();
+    }
+
+    /// Removes a setpoint source; the mode that followed it falls back to
+    /// Hold.
+    pub fn unplug(&mut self, kind: SourceKind) {
+        self.commander.remove_source(kind);
+        self.publish();
     }
 
     /// Installs a validated mission as Mission mode's source (replacing any
@@ -141,18 +248,17 @@ impl Vehicle {
     /// `quadsitl fly FILE.plan` does before arming.
     pub fn load_mission(&mut self, mission: Mission) {
         let src = MissionSource::new(mission, &self.sim.params);
-        self.commander.set_source(Source::Mission(src));
+        self.plug(Source::Mission(src));
     }
 
     /// Removes the mission (MISSION_CLEAR_ALL); Mission mode falls back to Hold.
     pub fn clear_mission(&mut self) {
-        self.commander.remove_source(SourceKind::Mission);
+        self.unplug(SourceKind::Mission);
     }
 
     /// Plugs a scenario reference in and selects Scenario mode (headless).
     pub fn load_scenario(&mut self, reference: TrajectorySpec) -> Result<(), Denied> {
-        self.commander
-            .set_source(Source::Scenario(ScenarioSource::new(reference)));
+        self.plug(Source::Scenario(ScenarioSource::new(reference)));
         self.command(Command::SetMode(FlightMode::Scenario), true)
     }
 
@@ -172,10 +278,12 @@ impl Vehicle {
     /// [`Sim::set_param`] stores it and reaches plant, sensors and controller;
     /// flight-stack rows then reach the commander.
     pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), SetParamError> {
-        if self.sim.set_param(name, value)?.flight_stack() {
+        let applied = self.sim.set_param(name, value);
+        if applied.as_ref().is_ok_and(|a| a.flight_stack()) {
             self.commander.apply_params(&self.sim.params);
         }
-        Ok(())
+        self.publish();
+        applied.map(|_| ())
     }
 }
 
@@ -212,6 +320,33 @@ mod tests {
         assert!(v.sim.plant.on_ground);
         assert!(!v.commander.armed());
         assert_eq!(v.faults, 0);
+    }
+
+    #[test]
+    fn the_status_is_published_after_each_step_and_command() {
+        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        assert_eq!(v.status().steps, 0);
+        assert!(!v.status().armed && v.status().prearm_check);
+        v.command(Command::Arm { force: false }, true).unwrap();
+        // A command shows at once, not only after the next step.
+        assert!(v.status().armed);
+        v.command(Command::Takeoff { alt_rel: Some(2.0) }, true)
+            .unwrap();
+        assert_eq!(v.status().mode, FlightMode::Takeoff);
+        fly(&mut v, 1.0);
+        let s = *v.status();
+        assert_eq!(s.steps, v.sim.steps);
+        assert_eq!(s.t, v.sim.time());
+        assert_eq!(s.time_us, v.sim.time_us());
+        assert_eq!(s.measured, v.sim.meas);
+        assert_eq!(s.truth, v.sim.plant.state);
+        assert_eq!(s.rotor_speed, v.sim.plant.rotor_applied);
+        assert_eq!(s.dist_est, v.sim.out.dist_est);
+        assert_eq!(s.reference, v.commander.last_reference());
+        assert!(s.in_air && s.throttle > 0.2 && s.throttle < 1.0, "{s:?}");
+        v.step(true).unwrap();
+        assert_eq!(v.status().steps, s.steps + 1);
+        assert!(v.status().t > s.t);
     }
 
     #[test]

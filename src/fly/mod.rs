@@ -115,26 +115,26 @@ pub fn fly_recorded(
         writeln!(w, "{CSV_HEADER}").map_err(|e| FlyError::Io(e.to_string()))?;
     }
 
-    let dt = v.sim.dt;
+    let dt = v.sim().dt;
     let steps = (sc.duration_s / dt).round() as u64;
-    let mut m = Metrics::for_scenario(sc, &v.sim);
+    let mut m = Metrics::for_scenario(sc, v.sim());
     let wall = std::time::Instant::now();
     let mut failure = None;
     // About 2,000 samples per flight keep the SVG small and still show a
     // 10 ms shock response (which lasts about a second).
     let plot_every = (steps / 2000).max(((0.01 / dt).round() as u64).max(1));
     for _ in 0..steps {
-        let control_tick = v.sim.is_control_tick();
+        let control_tick = v.sim().is_control_tick();
         if let Err(f) = v.step(true) {
             failure = Some((f.reason, f.t));
             break;
         }
         if control_tick {
-            m.control_tick(v.sim.out.saturated);
+            m.control_tick(v.sim().out.saturated);
         }
         // Metrics compare the state after the step with the reference at
         // that time, which is also the next step's input.
-        let sim = &v.sim;
+        let sim = v.sim();
         let r_after = sc.reference.at(sim.time());
         m.sample(sim, &r_after);
         if let Some(s) = samples.as_deref_mut() {
@@ -149,7 +149,7 @@ pub fn fly_recorded(
         }
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    Ok(m.report(&sc.name, &v.sim, wall_s, failure))
+    Ok(m.report(&sc.name, v.sim(), wall_s, failure))
 }
 
 /// Default sim-time limit of a headless mission flight, s.
@@ -194,15 +194,15 @@ pub fn fly_mission(
     if let Some(w) = csv.as_deref_mut() {
         writeln!(w, "{CSV_HEADER}").map_err(|e| FlyError::Io(e.to_string()))?;
     }
-    let mut m = Metrics::new(MISSION_TRANSIENT_S, None, time_limit_s, &v.sim);
+    let mut m = Metrics::new(MISSION_TRANSIENT_S, None, time_limit_s, v.sim());
     let (mut c_sum2, mut c_n, mut c_max) = (0.0, 0u64, 0.0f64);
-    let steps = (time_limit_s / v.sim.dt).round() as u64;
+    let steps = (time_limit_s / v.sim().dt).round() as u64;
     let wall = std::time::Instant::now();
     let mut failure = None;
     let mut done = false;
     let mut r = Reference::hold(v.truth().pos_enu, v.truth().euler.z);
     for _ in 0..steps {
-        let control_tick = v.sim.is_control_tick();
+        let control_tick = v.sim().is_control_tick();
         match v.step(true) {
             Ok(flown) => r = flown.unwrap_or(r),
             Err(f) => {
@@ -213,11 +213,11 @@ pub fn fly_mission(
         let exec = v.commander.mission().map(|s| &s.exec);
         done = exec.is_none_or(|e| e.is_complete());
         if control_tick {
-            m.control_tick(v.sim.out.saturated);
+            m.control_tick(v.sim().out.saturated);
         }
         let mut r_metric = r;
         r_metric.pos_enu.z = r_metric.pos_enu.z.max(0.0);
-        m.sample(&v.sim, &r_metric);
+        m.sample(v.sim(), &r_metric);
         if let Some((_, c)) = exec.and_then(|e| e.circle()) {
             let p = v.truth().pos_enu;
             let radial = (p.xy() - c.centre.xy()).norm() - c.radius;
@@ -230,8 +230,8 @@ pub fn fly_mission(
             obs(&v, &r);
         }
         if let Some(w) = csv.as_deref_mut() {
-            if v.sim.steps.is_multiple_of(opt.csv_every.max(1)) {
-                write_csv_row(w, &v.sim, &r).map_err(|e| FlyError::Io(e.to_string()))?;
+            if v.sim().steps.is_multiple_of(opt.csv_every.max(1)) {
+                write_csv_row(w, v.sim(), &r).map_err(|e| FlyError::Io(e.to_string()))?;
             }
         }
         if done {
@@ -245,11 +245,11 @@ pub fn fly_mission(
             .map_or((0, 0), |s| (s.exec.current_seq(), s.exec.total()));
         failure = Some((
             format!("mission not complete after {time_limit_s} s (item {seq} of {total})"),
-            v.sim.time(),
+            v.sim().time(),
         ));
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    let mut report = m.report(name, &v.sim, wall_s, failure);
+    let mut report = m.report(name, v.sim(), wall_s, failure);
     if c_n > 0 {
         report.circle_rms_m = Some((c_sum2 / c_n as f64).sqrt());
         report.circle_max_m = Some(c_max);

@@ -23,15 +23,16 @@
 //! while it orbits.
 
 use mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity, COMMAND_ACK_DATA,
-    COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity, AUTOPILOT_VERSION_DATA,
+    AVAILABLE_MODES_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
 };
+use mavlink::MessageData;
 use nalgebra::Vector3;
 
-use super::frames::{yaw_ned_to_enu, Geo};
 use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
 use crate::flight::source::{OrbitSource, Source, SourceKind};
 use crate::flight::{Command, Denied, DenyKind, FlightMode};
+use crate::frames::{yaw_ned_to_enu, Geo};
 use crate::msg::Reference;
 use crate::trajectory::{OrbitSpec, OrbitYaw};
 
@@ -247,7 +248,7 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
 
 /// Home altitude AMSL, m.
 fn home_amsl(link: &Link, ctx: &Ctx) -> f64 {
-    link.ltp.origin.alt_m + ctx.vehicle.commander.home().z
+    link.ltp.origin.alt_m + ctx.vehicle.status().home.z
 }
 
 fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
@@ -256,8 +257,8 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     }
     let id = a.p1 as u32;
     match id {
-        148 => Reply::With(vec![identity::autopilot_version(link)]),
-        435 => {
+        AUTOPILOT_VERSION_DATA::ID => Reply::With(vec![identity::autopilot_version(link)]),
+        AVAILABLE_MODES_DATA::ID => {
             // param2: 0 = all modes, else the one 1-based index.
             let idx = if a.p2.is_finite() { a.p2 as usize } else { 0 };
             let msgs: Vec<_> = if idx == 0 {
@@ -273,7 +274,7 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
                 Reply::With(msgs)
             }
         }
-        _ => match streams::build(link, ctx.vehicle, id) {
+        _ => match streams::build(link, ctx.vehicle.status(), id) {
             Some(m) => Reply::With(vec![m]),
             // Answer at once: QGC stalls its connect sequence for 3 s per
             // unanswered request (COMPONENT_METADATA and friends).
@@ -283,7 +284,7 @@ fn request_message(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
 }
 
 fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
-    let target = ctx.vehicle.commander.target();
+    let target = ctx.vehicle.status().target;
     let relative = matches!(
         a.frame,
         MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
@@ -329,7 +330,8 @@ fn reposition(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
 
 fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
     let v = &mut *ctx.vehicle;
-    if !(v.commander.armed() && v.commander.in_air()) {
+    let st = *v.status();
+    if !(st.armed && st.in_air) {
         return Reply::Denied("orbit denied: not flying".into());
     }
     let radius = match set(a.p1) {
@@ -345,7 +347,7 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
             "orbit denied: radius {radius:.1} m outside {rmin}..{rmax} m"
         ));
     }
-    let vmax = v.sim.params.get("MPC_XY_VEL_MAX");
+    let vmax = v.params().get("MPC_XY_VEL_MAX");
     let speed = set(a.p2)
         .map(|s| s.abs() as f64)
         .unwrap_or(ORBIT_SPEED_DEFAULT);
@@ -360,10 +362,9 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
         Some(_) => OrbitYaw::HoldInitial,
     };
     let total_angle = set(a.p4).filter(|x| *x != 0.0).map(|x| x.abs() as f64);
-    let here = v
-        .commander
-        .last_reference()
-        .unwrap_or_else(|| Reference::hold(v.measured().pos_enu, v.measured().euler.z));
+    let here = st
+        .reference
+        .unwrap_or_else(|| Reference::hold(st.measured.pos_enu, st.measured.euler.z));
     let origin_amsl = link.ltp.origin.alt_m;
     // z is AMSL in every frame (see the module docs).
     let z_amsl = set(a.z).map(|z| z as f64);
@@ -385,12 +386,12 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
             z_amsl.map_or(here.pos_enu.z, |z| z - origin_amsl),
         ),
     };
-    if centre.z > v.commander.home().z + ORBIT_HEIGHT_MAX {
+    if centre.z > st.home.z + ORBIT_HEIGHT_MAX {
         return Reply::Denied(format!(
             "orbit denied: centre more than {ORBIT_HEIGHT_MAX} m above home"
         ));
     }
-    if centre.z < v.commander.home().z + 0.5 {
+    if centre.z < st.home.z + 0.5 {
         return Reply::Denied(format!(
             "orbit denied: centre altitude {:.1} m AMSL is at or below the ground",
             centre.z + origin_amsl
@@ -407,13 +408,13 @@ fn orbit(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
         total_angle,
         yaw,
     };
-    let replaced = v.commander.mode() == FlightMode::Orbit
-        && v.commander.orbit_mut().map(|s| s.replace(spec)).is_some();
+    let replaced =
+        st.mode == FlightMode::Orbit && v.commander.orbit_mut().map(|s| s.replace(spec)).is_some();
     if !replaced {
-        let src = OrbitSource::new(&here, spec, &v.sim.params);
-        v.commander.set_source(Source::Orbit(src));
+        let src = OrbitSource::new(&here, spec, v.params());
+        v.plug(Source::Orbit(src));
         if let Err(d) = v.command(Command::SetMode(FlightMode::Orbit), true) {
-            v.commander.remove_source(SourceKind::Orbit);
+            v.unplug(SourceKind::Orbit);
             return Reply::Denied(d.text);
         }
     }

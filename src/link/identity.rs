@@ -14,7 +14,7 @@ use mavlink::dialects::common::{
 
 use super::Link;
 use crate::flight::modes::{ModeClass, PX4_MAIN_AUTO};
-use crate::flight::{FlightMode, Vehicle};
+use crate::flight::{FlightMode, VehicleStatus};
 
 /// Firmware personality (`--autopilot`, through clap's `ValueEnum`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -85,13 +85,12 @@ pub fn mode_from_custom(custom: u32) -> Option<FlightMode> {
     mode_from_px4(((custom >> 16) & 0xFF) as u8, ((custom >> 24) & 0xFF) as u8)
 }
 
-pub fn heartbeat(link: &Link, v: &Vehicle) -> MavMessage {
-    let c = &v.commander;
+pub fn heartbeat(link: &Link, v: &VehicleStatus) -> MavMessage {
     let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if c.armed() {
+    if v.armed {
         base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    base |= match c.mode().info().class {
+    base |= match v.mode.info().class {
         ModeClass::Manual => {
             MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
@@ -105,15 +104,15 @@ pub fn heartbeat(link: &Link, v: &Vehicle) -> MavMessage {
                 | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
         }
     };
-    let status = if c.fault().is_some() || (c.link_lost() && c.armed()) {
+    let status = if v.fault || (v.link_lost && v.armed) {
         MavState::MAV_STATE_CRITICAL
-    } else if c.armed() {
+    } else if v.armed {
         MavState::MAV_STATE_ACTIVE
     } else {
         MavState::MAV_STATE_STANDBY
     };
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: px4_custom_mode(c.mode()),
+        custom_mode: px4_custom_mode(v.mode),
         mavtype: MavType::MAV_TYPE_QUADROTOR,
         autopilot: match link.ident.autopilot {
             Autopilot::Px4 => MavAutopilot::MAV_AUTOPILOT_PX4,
@@ -190,8 +189,8 @@ pub fn available_mode(index: usize) -> Option<MavMessage> {
     }))
 }
 
-pub fn current_mode(v: &Vehicle) -> MavMessage {
-    let m = v.commander.mode();
+pub fn current_mode(v: &VehicleStatus) -> MavMessage {
+    let m = v.mode;
     MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
         custom_mode: px4_custom_mode(m),
         intended_custom_mode: px4_custom_mode(m),

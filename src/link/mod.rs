@@ -9,7 +9,8 @@
 //! version), [`mission`] (mission protocol server and execution events),
 //! [`offboard`] (SET_POSITION_TARGET_* streams), DO_ORBIT in [`command`],
 //! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
-//! table), [`frames`] (ENU/FLU ↔ NED/FRD, local tangent plane).
+//! table). Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
+//! [`crate::frames`].
 //!
 //! Clocks: HEARTBEAT (1 Hz), stream schedules and peer expiry run on the
 //! wall clock (`Instant` passed in by the daemon); message contents and
@@ -22,7 +23,6 @@
 
 pub mod codec;
 pub mod command;
-pub mod frames;
 pub mod identity;
 pub mod mission;
 pub mod offboard;
@@ -38,7 +38,7 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::common::{MavMessage, MavSeverity, STATUSTEXT_DATA};
 
 use crate::flight::{Severity, Vehicle};
-pub use frames::{Geo, Ltp};
+pub use crate::frames::{Geo, Ltp};
 pub use identity::{Autopilot, Identity};
 
 /// Why a link could not be configured.
@@ -361,33 +361,31 @@ impl Link {
             self.statustext(ctx, sev, &e.text);
         }
         if ctx.now >= self.next_heartbeat {
-            ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle));
+            ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle.status()));
             // Keep the 1 Hz grid but never burst after a stall.
             self.next_heartbeat += Duration::from_secs(1);
             if self.next_heartbeat <= ctx.now {
                 self.next_heartbeat = ctx.now + Duration::from_secs(1);
             }
         }
-        let mode = (
-            identity::px4_custom_mode(ctx.vehicle.commander.mode()),
-            ctx.vehicle.commander.armed(),
-        );
+        let st = ctx.vehicle.status();
+        let mode = (identity::px4_custom_mode(st.mode), st.armed);
         if self.last_mode != Some(mode) {
             if self.last_mode.is_some() {
                 // A mode or arming change: tell clients now, not at the next 1 Hz beat.
-                ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle));
-                ctx.send(Dest::All, identity::current_mode(ctx.vehicle));
+                ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle.status()));
+                ctx.send(Dest::All, identity::current_mode(ctx.vehicle.status()));
             }
             self.last_mode = Some(mode);
         }
         mission::tick(self, ctx);
         offboard::tick(self, ctx);
-        if ctx.vehicle.commander.mode() != crate::flight::FlightMode::Orbit {
+        if ctx.vehicle.status().mode != crate::flight::FlightMode::Orbit {
             self.orbit = None;
         }
         let now = ctx.now;
         for id in self.streams.due(now) {
-            if let Some(m) = streams::build(self, ctx.vehicle, id) {
+            if let Some(m) = streams::build(self, ctx.vehicle.status(), id) {
                 ctx.send(Dest::All, m);
             }
         }

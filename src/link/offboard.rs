@@ -21,9 +21,9 @@ use mavlink::dialects::common::{
 };
 use nalgebra::Vector3;
 
-use super::frames::{ned_to_enu, yaw_ned_to_enu, Geo};
 use super::{Ctx, Link, Sender};
 use crate::flight::source::{OffboardSource, Setpoint, Source, SourceKind};
+use crate::frames::{ned_to_enu, yaw_ned_to_enu, yaw_rate_ned_to_enu, Geo};
 
 /// The stream counts as stopped after this much wall time without a sample.
 pub const STREAM_TIMEOUT: Duration = Duration::from_millis(500);
@@ -76,10 +76,9 @@ fn components(
         acc: if acc_ignored || force { None } else { v3(acc) },
         yaw: (!ignore(mask, M::POSITION_TARGET_TYPEMASK_YAW_IGNORE) && yaw.is_finite())
             .then(|| yaw_ned_to_enu(yaw as f64)),
-        // NED yaw rate (clockwise) is minus the ENU one.
         yaw_rate: (!ignore(mask, M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
             && yaw_rate.is_finite())
-        .then_some(-(yaw_rate as f64)),
+        .then(|| yaw_rate_ned_to_enu(yaw_rate as f64)),
     }
 }
 
@@ -103,7 +102,7 @@ pub fn handle_set_position_target_local_ned(
         match m.coordinate_frame {
             MavFrame::MAV_FRAME_LOCAL_NED => Some(ned_to_enu(&p)),
             MavFrame::MAV_FRAME_LOCAL_OFFSET_NED => {
-                Some(ctx.vehicle.measured().pos_enu + ned_to_enu(&p))
+                Some(ctx.vehicle.status().measured.pos_enu + ned_to_enu(&p))
             }
             f => return bad_frame(link, ctx, f),
         }
@@ -136,7 +135,7 @@ pub fn handle_set_position_target_global_int(
     let pos = if pos_ignored(m.type_mask) || !m.alt.is_finite() {
         None
     } else {
-        let home_amsl = link.ltp.origin.alt_m + ctx.vehicle.commander.home().z;
+        let home_amsl = link.ltp.origin.alt_m + ctx.vehicle.status().home.z;
         let g = Geo {
             lat_deg: m.lat_int as f64 * 1e-7,
             lon_deg: m.lon_int as f64 * 1e-7,
@@ -186,7 +185,7 @@ fn accept(link: &mut Link, ctx: &mut Ctx, sp: Setpoint) {
     }
     let mut src = OffboardSource::from_state();
     src.set(sp);
-    ctx.vehicle.commander.set_source(Source::Offboard(src));
+    ctx.vehicle.plug(Source::Offboard(src));
 }
 
 /// Drops the source when the stream stopped (the commander then holds).
@@ -194,7 +193,7 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
     if let Some(t) = link.offboard.last_sample {
         if ctx.now.duration_since(t) >= STREAM_TIMEOUT {
             link.offboard.last_sample = None;
-            ctx.vehicle.commander.remove_source(SourceKind::Offboard);
+            ctx.vehicle.unplug(SourceKind::Offboard);
         }
     }
 }

@@ -17,32 +17,34 @@
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::*;
+use mavlink::MessageData;
 
-use super::frames::{
-    enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned, Geo,
-};
 use super::{identity, Link};
-use crate::flight::{LandedState, Vehicle};
+use crate::flight::{FlightMode, LandedState, VehicleStatus};
+use crate::frames::{
+    enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned,
+    yaw_rate_enu_to_ned, Geo,
+};
 
 /// Message ids of the streamable messages with their default rates, Hz.
 pub const DEFAULT_RATES: &[(u32, f64)] = &[
-    (1, 1.0),    // SYS_STATUS
-    (245, 1.0),  // EXTENDED_SYS_STATE
-    (30, 20.0),  // ATTITUDE
-    (31, 10.0),  // ATTITUDE_QUATERNION
-    (32, 10.0),  // LOCAL_POSITION_NED
-    (33, 10.0),  // GLOBAL_POSITION_INT
-    (24, 5.0),   // GPS_RAW_INT
-    (74, 4.0),   // VFR_HUD
-    (242, 0.5),  // HOME_POSITION
-    (147, 0.5),  // BATTERY_STATUS
-    (375, 10.0), // ACTUATOR_OUTPUT_STATUS
-    (36, 0.0),   // SERVO_OUTPUT_RAW
-    (85, 10.0),  // POSITION_TARGET_LOCAL_NED
-    (42, 1.0),   // MISSION_CURRENT
-    (436, 0.5),  // CURRENT_MODE
-    (250, 10.0), // DEBUG_VECT DIST_EST
-    (360, 2.0),  // ORBIT_EXECUTION_STATUS (only while orbiting)
+    (SYS_STATUS_DATA::ID, 1.0),
+    (EXTENDED_SYS_STATE_DATA::ID, 1.0),
+    (ATTITUDE_DATA::ID, 20.0),
+    (ATTITUDE_QUATERNION_DATA::ID, 10.0),
+    (LOCAL_POSITION_NED_DATA::ID, 10.0),
+    (GLOBAL_POSITION_INT_DATA::ID, 10.0),
+    (GPS_RAW_INT_DATA::ID, 5.0),
+    (VFR_HUD_DATA::ID, 4.0),
+    (HOME_POSITION_DATA::ID, 0.5),
+    (BATTERY_STATUS_DATA::ID, 0.5),
+    (ACTUATOR_OUTPUT_STATUS_DATA::ID, 10.0),
+    (SERVO_OUTPUT_RAW_DATA::ID, 0.0),
+    (POSITION_TARGET_LOCAL_NED_DATA::ID, 10.0),
+    (MISSION_CURRENT_DATA::ID, 1.0),
+    (CURRENT_MODE_DATA::ID, 0.5),
+    (DEBUG_VECT_DATA::ID, 10.0),            // "DIST_EST"
+    (ORBIT_EXECUTION_STATUS_DATA::ID, 2.0), // only while orbiting
 ];
 
 /// Name of the DEBUG_VECT carrying the SMDO disturbance estimate (NED, m/s²).
@@ -156,8 +158,8 @@ impl Streams {
     }
 }
 
-fn time_boot_ms(v: &Vehicle) -> u32 {
-    (v.sim.time_us() / 1000) as u32
+fn time_boot_ms(v: &VehicleStatus) -> u32 {
+    (v.time_us / 1000) as u32
 }
 
 /// Sensors every SYS_STATUS reports as present, enabled and healthy.
@@ -181,10 +183,10 @@ fn sensors() -> MavSysStatusSensor {
 const BATTERY_MV: u16 = 16_800;
 
 /// Geodetic position and height above home of the measured state.
-fn global(link: &Link, v: &Vehicle) -> (Geo, f64) {
-    let m = v.measured();
+fn global(link: &Link, v: &VehicleStatus) -> (Geo, f64) {
+    let m = &v.measured;
     let g = link.ltp.to_geo(&m.pos_enu);
-    (g, m.pos_enu.z - v.commander.home().z)
+    (g, m.pos_enu.z - v.home.z)
 }
 
 fn deg_e7(d: f64) -> i32 {
@@ -200,19 +202,20 @@ fn cm_s(v: f64) -> i16 {
     (v * 100.0).round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
 }
 
-/// Builds message `id` from the vehicle now; `None` if it is not buildable
-/// (or, for POSITION_TARGET_LOCAL_NED, while there is no setpoint).
-pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
-    let m = v.measured();
+/// Builds message `id` from the vehicle's published status; `None` if it is
+/// not buildable (or, for POSITION_TARGET_LOCAL_NED, while there is no
+/// setpoint).
+pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
+    let m = &v.measured;
     let t_ms = time_boot_ms(v);
     Some(match id {
-        0 => identity::heartbeat(link, v),
-        1 => {
+        HEARTBEAT_DATA::ID => identity::heartbeat(link, v),
+        SYS_STATUS_DATA::ID => {
             // No fence: report "not breached" (the health bit) without
             // claiming one is present; MAVProxy announces a breach otherwise.
             let mut health = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
             let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
-            if v.commander.armed() || v.prearm().is_ok() {
+            if v.prearm_check {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             }
             MavMessage::SYS_STATUS(SYS_STATUS_DATA {
@@ -234,16 +237,16 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
             })
         }
-        245 => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        EXTENDED_SYS_STATE_DATA::ID => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
             vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-            landed_state: match v.commander.landed_state() {
+            landed_state: match v.landed {
                 LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
                 LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
                 LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
                 LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
             },
         }),
-        30 => {
+        ATTITUDE_DATA::ID => {
             let e = euler_enu_to_ned(&m.euler);
             let w = rates_flu_to_frd(&m.omega_flu);
             MavMessage::ATTITUDE(ATTITUDE_DATA {
@@ -256,7 +259,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 yawspeed: w.z as f32,
             })
         }
-        31 => {
+        ATTITUDE_QUATERNION_DATA::ID => {
             let q = quat_ned_frd(&m.euler);
             let w = rates_flu_to_frd(&m.omega_flu);
             MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
@@ -271,7 +274,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 repr_offset_q: [0.0; 4],
             })
         }
-        32 => {
+        LOCAL_POSITION_NED_DATA::ID => {
             let p = enu_to_ned(&m.pos_enu);
             let vel = enu_to_ned(&m.vel_enu);
             MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
@@ -284,7 +287,7 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 vz: vel.z as f32,
             })
         }
-        33 => {
+        GLOBAL_POSITION_INT_DATA::ID => {
             let (g, rel) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
             MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
@@ -299,12 +302,12 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 hdg: cdeg_heading(yaw_enu_to_ned(m.euler.z)),
             })
         }
-        24 => {
+        GPS_RAW_INT_DATA::ID => {
             let (g, _) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
             let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
             MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 lat: deg_e7(g.lat_deg),
                 lon: deg_e7(g.lon_deg),
                 alt: (g.alt_m * 1000.0).round() as i32,
@@ -326,22 +329,20 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 yaw: 0,
             })
         }
-        74 => {
+        VFR_HUD_DATA::ID => {
             let (g, _) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);
-            // Throttle as the collective thrust's share of the rotors' maximum.
-            let max = 4.0 * v.sim.plant.params.kt * v.sim.plant.params.rotor_max.powi(2);
             MavMessage::VFR_HUD(VFR_HUD_DATA {
                 airspeed: (vel.x * vel.x + vel.y * vel.y).sqrt() as f32,
                 groundspeed: (vel.x * vel.x + vel.y * vel.y).sqrt() as f32,
                 alt: g.alt_m as f32,
                 climb: (-vel.z) as f32,
                 heading: (cdeg_heading(yaw_enu_to_ned(m.euler.z)) / 100) as i16,
-                throttle: (v.sim.out.wrench_sp.thrust / max * 100.0).clamp(0.0, 100.0) as u16,
+                throttle: (v.throttle * 100.0).clamp(0.0, 100.0) as u16,
             })
         }
-        242 => {
-            let h = v.commander.home();
+        HOME_POSITION_DATA::ID => {
+            let h = v.home;
             let g = link.ltp.to_geo(&h);
             let n = enu_to_ned(&h);
             MavMessage::HOME_POSITION(HOME_POSITION_DATA {
@@ -355,10 +356,10 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 approach_x: 0.0,
                 approach_y: 0.0,
                 approach_z: 0.0,
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
             })
         }
-        147 => {
+        BATTERY_STATUS_DATA::ID => {
             let mut cells = [u16::MAX; 10];
             cells[0] = BATTERY_MV;
             MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
@@ -378,25 +379,25 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 fault_bitmask: MavBatteryFault::empty(),
             })
         }
-        375 => {
+        ACTUATOR_OUTPUT_STATUS_DATA::ID => {
             let mut act = [0.0f32; 32];
-            for (k, w) in v.sim.plant.rotor_applied.iter().enumerate() {
+            for (k, w) in v.rotor_speed.iter().enumerate() {
                 act[k] = *w as f32;
             }
             MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 active: 4,
                 actuator: act,
             })
         }
-        36 => {
-            let max = v.sim.plant.params.rotor_max;
+        SERVO_OUTPUT_RAW_DATA::ID => {
+            let max = v.rotor_max;
             let pwm = |k: usize| {
-                let w = v.sim.plant.rotor_applied[k];
+                let w = v.rotor_speed[k];
                 (1000.0 + 1000.0 * (w / max).clamp(0.0, 1.0)).round() as u16
             };
             MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
-                time_usec: v.sim.time_us() as u32,
+                time_usec: v.time_us as u32,
                 servo1_raw: pwm(0),
                 servo2_raw: pwm(1),
                 servo3_raw: pwm(2),
@@ -404,8 +405,8 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 ..Default::default()
             })
         }
-        85 => {
-            let r = v.commander.last_reference()?;
+        POSITION_TARGET_LOCAL_NED_DATA::ID => {
+            let r = v.reference?;
             let p = enu_to_ned(&r.pos_enu);
             let vel = enu_to_ned(&r.vel_enu);
             let a = enu_to_ned(&r.acc_enu);
@@ -421,19 +422,19 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 afy: a.y as f32,
                 afz: a.z as f32,
                 yaw: yaw_enu_to_ned(r.yaw) as f32,
-                yaw_rate: (-r.yaw_rate) as f32,
+                yaw_rate: yaw_rate_enu_to_ned(r.yaw_rate) as f32,
                 type_mask: PositionTargetTypemask::empty(),
                 coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
             })
         }
-        42 => link.mission.mission_current(),
-        360 => {
+        MISSION_CURRENT_DATA::ID => link.mission.mission_current(),
+        ORBIT_EXECUTION_STATUS_DATA::ID => {
             let o = link.orbit?;
-            if v.commander.mode() != crate::flight::FlightMode::Orbit {
+            if v.mode != FlightMode::Orbit {
                 return None;
             }
             MavMessage::ORBIT_EXECUTION_STATUS(ORBIT_EXECUTION_STATUS_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 radius: o.radius,
                 frame: MavFrame::MAV_FRAME_GLOBAL,
                 x: o.lat_e7,
@@ -441,11 +442,11 @@ pub fn build(link: &Link, v: &Vehicle, id: u32) -> Option<MavMessage> {
                 z: o.alt_amsl,
             })
         }
-        436 => identity::current_mode(v),
-        250 => {
-            let d = enu_to_ned(&v.sim.out.dist_est);
+        CURRENT_MODE_DATA::ID => identity::current_mode(v),
+        DEBUG_VECT_DATA::ID => {
+            let d = enu_to_ned(&v.dist_est);
             MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
-                time_usec: v.sim.time_us(),
+                time_usec: v.time_us,
                 x: d.x as f32,
                 y: d.y as f32,
                 z: d.z as f32,
@@ -464,22 +465,32 @@ mod tests {
     fn intervals_follow_mavlink_semantics() {
         let t0 = Instant::now();
         let mut s = Streams::new(t0);
-        assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
-        s.set_interval(30, 1_000_000.0, t0).unwrap();
-        assert_eq!(s.interval(30), Some(Duration::from_secs(1)));
-        s.set_interval(30, -1.0, t0).unwrap();
-        assert_eq!(s.interval(30), None);
-        s.set_interval(30, 0.0, t0).unwrap();
-        assert_eq!(s.interval(30), Some(Duration::from_millis(50)));
+        assert_eq!(
+            s.interval(ATTITUDE_DATA::ID),
+            Some(Duration::from_millis(50))
+        );
+        s.set_interval(ATTITUDE_DATA::ID, 1_000_000.0, t0).unwrap();
+        assert_eq!(s.interval(ATTITUDE_DATA::ID), Some(Duration::from_secs(1)));
+        s.set_interval(ATTITUDE_DATA::ID, -1.0, t0).unwrap();
+        assert_eq!(s.interval(ATTITUDE_DATA::ID), None);
+        s.set_interval(ATTITUDE_DATA::ID, 0.0, t0).unwrap();
+        assert_eq!(
+            s.interval(ATTITUDE_DATA::ID),
+            Some(Duration::from_millis(50))
+        );
         assert!(s.set_interval(9999, 0.0, t0).is_err());
-        assert!(s.set_interval(30, -7.0, t0).is_err());
+        assert!(s.set_interval(ATTITUDE_DATA::ID, -7.0, t0).is_err());
         assert!(
-            s.set_interval(30, 3.0e38, t0).is_err(),
+            s.set_interval(ATTITUDE_DATA::ID, 3.0e38, t0).is_err(),
             "no Duration overflow"
         );
         // Due once, then not again until the interval passed.
-        assert!(s.due(t0).contains(&30));
-        assert!(!s.due(t0 + Duration::from_millis(10)).contains(&30));
-        assert!(s.due(t0 + Duration::from_millis(51)).contains(&30));
+        assert!(s.due(t0).contains(&ATTITUDE_DATA::ID));
+        assert!(!s
+            .due(t0 + Duration::from_millis(10))
+            .contains(&ATTITUDE_DATA::ID));
+        assert!(s
+            .due(t0 + Duration::from_millis(51))
+            .contains(&ATTITUDE_DATA::ID));
     }
 }
