@@ -147,6 +147,9 @@ impl Vehicle {
             rotor_max: plant.params.rotor_max,
             dist_est: sim.out.dist_est,
             faults,
+            mission: c
+                .mission()
+                .map(|m| m.progress(c.mode() == FlightMode::Mission)),
         }
     }
 
@@ -254,6 +257,17 @@ impl Vehicle {
     /// Removes the mission (MISSION_CLEAR_ALL); Mission mode falls back to Hold.
     pub fn clear_mission(&mut self) {
         self.unplug(SourceKind::Mission);
+    }
+
+    /// Makes item `seq` the mission's current one (MISSION_SET_CURRENT);
+    /// false when there is no mission or no such item.
+    pub fn set_mission_current(&mut self, seq: u16) -> bool {
+        let ok = self
+            .commander
+            .mission_mut()
+            .is_some_and(|m| m.exec.set_current(seq));
+        self.publish();
+        ok
     }
 
     /// Plugs a scenario reference in and selects Scenario mode (headless).

@@ -11,6 +11,7 @@
 use nalgebra::Vector3;
 
 use super::{FlightMode, LandedState};
+use crate::mission::executor::MissionState;
 use crate::msg::{QuadState, Reference};
 
 /// What the vehicle tells the outside world, as of sim time [`Self::t`].
@@ -54,4 +55,8 @@ pub struct VehicleStatus {
     pub dist_est: Vector3<f64>,
     /// Plant faults since start.
     pub faults: u32,
+    /// Mission progress (MISSION_CURRENT): current item, item count and
+    /// state; `None` without a mission. An active mission is reported
+    /// paused while another mode flies.
+    pub mission: Option<(u16, u16, MissionState)>,
 }

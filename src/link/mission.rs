@@ -126,7 +126,7 @@ impl MissionServer {
 }
 
 /// MISSION_CURRENT now.
-pub fn mission_current(v: &mut crate::flight::Vehicle) -> MavMessage {
+pub fn mission_current(v: &crate::flight::Vehicle) -> MavMessage {
     let (seq, total, state) = progress(v);
     MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
         seq,
@@ -148,12 +148,10 @@ fn source(v: &mut crate::flight::Vehicle) -> Option<&mut MissionSource> {
     v.commander.mission_mut()
 }
 
-fn progress(v: &mut crate::flight::Vehicle) -> (u16, u16, MissionState) {
-    let flying = v.status().mode == FlightMode::Mission;
-    match source(v) {
+fn progress(v: &crate::flight::Vehicle) -> (u16, u16, MissionState) {
+    match v.status().mission {
         None => (0, 0, MissionState::MISSION_STATE_NO_MISSION),
-        Some(s) => {
-            let (seq, total, st) = s.progress(flying);
+        Some((seq, total, st)) => {
             let st = match st {
                 executor::MissionState::NoMission => MissionState::MISSION_STATE_NO_MISSION,
                 executor::MissionState::NotStarted => MissionState::MISSION_STATE_NOT_STARTED,
@@ -611,7 +609,7 @@ pub fn handle_mission_set_current(
     s: &Sender,
     m: &MISSION_SET_CURRENT_DATA,
 ) {
-    let ok = source(ctx.vehicle).is_some_and(|src| src.exec.set_current(m.seq));
+    let ok = ctx.vehicle.set_mission_current(m.seq);
     if !ok {
         link.statustext(
             ctx,
