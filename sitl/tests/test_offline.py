@@ -9,7 +9,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import needs_binary, run_script
+from conftest import run_script
 
 from quadsitl_gcs import metrics, trajectory
 from quadsitl_gcs.daemon import Daemon, DaemonDied
@@ -31,7 +31,6 @@ def headless_csv(tmp_path_factory):
     return out
 
 
-@needs_binary
 @pytest.mark.parametrize("name", PAPER + ("sinusoid-lscaled", "circle-quiet"))
 def test_reference_matches_the_daemons(name, tmp_path):
     """Scripts and daemon read the same missions/*.toml: the reference the
@@ -75,7 +74,6 @@ def test_metrics():
     assert np.allclose(metrics.circle_error(pos, (0, 0), 4.0, 5.0), [0.0, 0.1, 0.1])
 
 
-@needs_binary
 def test_plot_csv(headless_csv, tmp_path):
     import plot
 
@@ -91,7 +89,6 @@ def test_plot_csv(headless_csv, tmp_path):
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@needs_binary
 def test_helper_raises_with_stderr_when_the_daemon_cannot_start():
     """A daemon that exits at start-up (here: an unknown parameter, SPEC §9
     exit 2) makes Daemon.start() raise DaemonDied carrying its stderr."""
@@ -104,8 +101,6 @@ def test_helper_raises_with_stderr_when_the_daemon_cannot_start():
     assert not d.alive()
 
 
-@pytest.mark.skipif(not __import__("conftest").RUN_AVAILABLE,
-                    reason="waits on issue 4: `quadsitl run` is not in this build")
 def test_helper_raises_with_stderr_when_the_daemon_dies_in_flight():
     """A daemon killed while a client waits on it: the wait raises DaemonDied
     (with whatever the daemon wrote to stderr), not a bare timeout, and the
@@ -126,8 +121,6 @@ def test_helper_raises_with_stderr_when_the_daemon_dies_in_flight():
     assert not d.alive()
 
 
-@pytest.mark.skipif(not __import__("conftest").RUN_AVAILABLE,
-                    reason="waits on issue 4: `quadsitl run` is not in this build")
 def test_a_script_killed_mid_flight_takes_its_daemon_along(tmp_path):
     """SIGTERM to fly_hover.py while it flies: its daemon is stopped too."""
     import signal

@@ -1,8 +1,8 @@
-"""Issue 6 end to end: each fly_*.py script starts its own daemon, flies the
-paper's trajectory and reports the tracking error it measured from telemetry
-(`--json`); the flight's records (SPEC §8) exist, the tlog parses and
-`plot.py` draws the figures from it. Issue 5's offboard-sinusoid and
-do_orbit tests are the sinusoid and orbit flights here.
+"""The paper's flights end to end: each fly_*.py script starts its own
+daemon, flies the paper's trajectory and reports the tracking error it
+measured from telemetry (`--json`); the flight's records (SPEC §8) exist, the
+tlog parses and `plot.py` draws the figures from it. The offboard sinusoid
+and the DO_ORBIT circle are flown here.
 
 Bounds: measured on this machine with `SITL_SPEED=4`, then given a margin;
 each says where its number came from.
@@ -14,12 +14,11 @@ import json
 import math
 
 import pytest
-from conftest import SPEED, needs_run, require, run_script
+from conftest import SPEED, run_script
 from pymavlink import mavutil
 
 from quadsitl_gcs.session import TELEMETRY_RATES
 
-pytestmark = needs_run
 # LOCAL_POSITION_NED rate the scripts request (wall Hz).
 TELEMETRY_HZ = TELEMETRY_RATES[32]
 
@@ -96,9 +95,7 @@ def test_ground_side_tlog_parses_and_plots(hover, tmp_path):
 def test_daemon_flight_records(hover, tmp_path):
     """SPEC §8: one .tlog + .csv pair per arm-to-disarm flight under --log-dir."""
     _, logs, _, _ = hover
-    if not logs.exists():
-        pytest.skip("waits on SPEC §8 flight records (issue 6 item 3): the daemon wrote nothing under "
-                    "--log-dir for a full arm-to-disarm flight")
+    assert logs.exists(), "the daemon wrote nothing under --log-dir for a full arm-to-disarm flight"
     tlogs = sorted(logs.rglob("*.tlog"))
     csvs = sorted(logs.rglob("*.csv"))
     assert len(tlogs) == 1 and len(csvs) == 1, sorted(logs.rglob("*"))
@@ -108,8 +105,7 @@ def test_daemon_flight_records(hover, tmp_path):
     assert len(plot.plot(csvs[0], tmp_path / "csv")) == 5
 
 
-def test_sinusoid_offboard_with_shock(tmp_path, features):
-    require(features, "offboard")
+def test_sinusoid_offboard_with_shock(tmp_path):
     res, _, _ = fly("fly_sinusoid.py", tmp_path)
     # 50 Hz wall over ~48 s of sim (the recovery excluded), at least half of them.
     assert res["samples"] > 0.5 * TELEMETRY_HZ / SPEED * 48, res
@@ -138,8 +134,7 @@ CIRCLE_NOISE_FLOOR_M = {"mission": math.sqrt(2e-3), "orbit": math.sqrt(2e-3), "o
 
 
 @pytest.mark.parametrize("method", ["mission", "orbit", "offboard"])
-def test_circle_with_noise_and_uncertainty(tmp_path, method, features):
-    require(features, {"mission": "mission_upload", "orbit": "orbit", "offboard": "offboard"}[method])
+def test_circle_with_noise_and_uncertainty(tmp_path, method):
     res, _, _ = fly("fly_circle.py", tmp_path, "--method", method)
     per_s = TELEMETRY_HZ / SPEED  # position samples per second of sim time
     assert res["samples"] > 0.5 * per_s * 50, res  # >= 50 s of circle after the transient

@@ -1,4 +1,4 @@
-"""Issue 5's Python tests with the real clients: MAVSDK Mission and
+"""Missions with the real clients: MAVSDK Mission and
 MissionRaw (.plan import), pymavlink's item-by-item upload of a .waypoints
 file, fly_mission.py, and MAVProxy (`wp load` + MISSION mode) headless.
 
@@ -19,20 +19,21 @@ import threading
 import time
 
 import pytest
-from conftest import SPEED, needs_run, require, run_script
+from conftest import SPEED, run_script
 
 from quadsitl_gcs import missionfile
 from quadsitl_gcs.link import Vehicle, mavlink, mavsdk_system
 from quadsitl_gcs.paths import MISSIONS_DIR
 from quadsitl_gcs.trajectory import ned_to_global
 
-pytestmark = needs_run
-
 PLANS = sorted(MISSIONS_DIR.glob("*.plan"))
 WAYPOINTS = sorted(MISSIONS_DIR.glob("*.waypoints"))
-needs_mission_files = pytest.mark.skipif(
-    not PLANS or not WAYPOINTS,
-    reason="waits on issue 5 (branch mission): no missions/*.plan / *.waypoints shipped yet")
+
+
+def test_missions_ship_in_both_formats():
+    """The upload tests below loop over these; an empty list would pass them vacuously."""
+    assert PLANS and WAYPOINTS, f"no *.plan or *.waypoints in {MISSIONS_DIR}"
+    assert {p.stem for p in PLANS} <= {w.stem for w in WAYPOINTS}
 
 
 def _pick(files, prefer=("hover", "circle")):
@@ -64,12 +65,11 @@ async def _takeoff(drone, alt=None):
         assert time.monotonic() < deadline, "takeoff: altitude not reached"
 
 
-async def test_mavsdk_mission_upload_start_progress(daemon, features):
+async def test_mavsdk_mission_upload_start_progress(daemon):
     """MissionAsync.upload_mission + start_mission + subscribe_mission_progress
     to the end, with a speed change on one item (MAVSDK adds a 178 item)."""
     from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 
-    require(features, "mission_upload")
     d = daemon()
     async with mavsdk_system(d.api_mavsdk) as drone:
         home = await _takeoff(drone, 3.0)
@@ -107,11 +107,9 @@ async def _round_trip_raw(drone, items):
     return mr
 
 
-@needs_mission_files
-async def test_mission_raw_imports_and_uploads_a_shipped_plan(daemon, features):
+async def test_mission_raw_imports_and_uploads_a_shipped_plan(daemon):
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 
-    require(features, "mission_upload")
     d = daemon()
     async with mavsdk_system(d.api_mavsdk) as drone:
         mr = MissionRawAsync(drone)
@@ -121,9 +119,7 @@ async def test_mission_raw_imports_and_uploads_a_shipped_plan(daemon, features):
             await _round_trip_raw(drone, list(data.mission_items))
 
 
-@needs_mission_files
-def test_pymavlink_uploads_waypoints_item_by_item(daemon, features):
-    require(features, "mission_upload")
+def test_pymavlink_uploads_waypoints_item_by_item(daemon):
     d = daemon()
     with Vehicle(d.gcs_pymavlink, daemon=d, speed_hint=SPEED) as v:
         v.wait_heartbeat()
@@ -148,10 +144,8 @@ def test_pymavlink_uploads_waypoints_item_by_item(daemon, features):
                    mavlink.MAV_MISSION_TYPE_MISSION)
 
 
-@needs_mission_files
 @pytest.mark.parametrize("uploader,kind", [("mavsdk", "plan"), ("pymavlink", "waypoints")])
-def test_fly_mission_script(tmp_path, uploader, kind, features):
-    require(features, "mission_upload")
+def test_fly_mission_script(tmp_path, uploader, kind):
     f = _pick(PLANS if kind == "plan" else WAYPOINTS)
     out = tmp_path / "r.json"
     r = run_script("fly_mission.py", f, "--uploader", uploader, "--speed", SPEED, "--json", out,
@@ -168,8 +162,7 @@ def test_fly_mission_script(tmp_path, uploader, kind, features):
     assert res["pos_max_m"] < 0.06, res
 
 
-@needs_mission_files
-def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path, features):
+def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
     """MAVProxy, a real GCS, headless: `wp load FILE`, AUTO.MISSION, arm; the
     mission runs to completion (MISSION_CURRENT COMPLETED, landed, disarmed).
 
@@ -183,7 +176,6 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path, features):
       with `long DO_SET_MODE 1 4 4`, the command MAVSDK sends.
     MAVProxy uploads the file's home row as item 0 (ArduPilot style); the
     daemon takes it as a waypoint at home."""
-    require(features, "mission_upload")
     wp = _pick(WAYPOINTS)
     items, _ = missionfile.read_waypoints(wp)
     d = daemon()

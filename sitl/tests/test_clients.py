@@ -1,5 +1,6 @@
-"""Issue 4's Python tests: pymavlink and MAVSDK-Python 4.x against the
-built daemon, as their users write them (no helper in between, except the
+"""The client libraries against the built daemon: pymavlink and
+MAVSDK-Python 4.x connect, arm, take off, switch modes, go to a point,
+return and land, as their users write it (no helper in between, except the
 daemon start/stop)."""
 
 from __future__ import annotations
@@ -9,14 +10,13 @@ import math
 import time
 
 import pytest
-from conftest import SPEED, needs_run
+from conftest import SPEED
 from pymavlink import mavutil
 
 from quadsitl_gcs.link import mavsdk_system
 from quadsitl_gcs.trajectory import global_to_ned, ned_to_global
 
 mavlink = mavutil.mavlink
-pytestmark = needs_run
 
 
 def _recv(m, mtype, timeout=5.0, cond=None):
@@ -51,14 +51,21 @@ def test_pymavlink_heartbeat_arm_takeoff_modes_land(daemon):
         assert m.mode_mapping() is not None and "MISSION" in m.mode_mapping()
         _gcs_heartbeat(m)
 
-        # HEARTBEAT is on the wall clock (MAVLINK.md §4): ~1 Hz whatever --speed.
+        # HEARTBEAT is on the wall clock (MAVLINK.md §4): 1 Hz whatever --speed.
+        # Measured as the mean interval from the first to the last beat of a
+        # 4.5 s window, not as a count: on a loaded machine a beat delayed
+        # across the window's edge changes a count by one, while a delay only
+        # moves the mean by delay / intervals. Beats that stop (fewer than 3),
+        # or follow the sim clock (SPEED Hz), or come at 2 Hz still fail.
+        stamps = []
         t0 = time.monotonic()
-        n = 0
-        while time.monotonic() - t0 < 3.0:
-            if m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None and \
-                    m.messages["HEARTBEAT"].get_srcComponent() == 1:
-                n += 1
-        assert 2 <= n <= 4, f"{n} heartbeats in 3 s wall at --speed {SPEED}"
+        while time.monotonic() - t0 < 4.5:
+            hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if hb is not None and hb.get_srcComponent() == 1:
+                stamps.append(time.monotonic())
+        assert len(stamps) >= 3, f"{len(stamps)} heartbeats in 4.5 s wall at --speed {SPEED}"
+        period = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
+        assert 1 / 1.2 < period < 1 / 0.8, f"heartbeat every {period:.3f} s wall at --speed {SPEED}"
 
         # Arm through pymavlink's own helper (a COMMAND_LONG 400, p1 = 1).
         deadline = time.monotonic() + 10
