@@ -666,11 +666,13 @@ fn offboard_stream_enters_tracks_and_times_out_to_hold() {
     let mut entered = false;
     let end = Instant::now() + Duration::from_secs(14);
     let mut next = Instant::now();
+    let mut last_sent = next;
     while Instant::now() < end {
         if Instant::now() >= next {
             next += Duration::from_millis(50);
             let s = h.status();
             let (p, v, a) = sine(s.sim_time - t_start);
+            last_sent = Instant::now();
             c.send(&local_sp(0xC00, p, v, a));
             if !entered {
                 assert_eq!(set_mode(&mut c, 6, 0), MavResult::MAV_RESULT_ACCEPTED);
@@ -707,14 +709,19 @@ fn offboard_stream_enters_tracks_and_times_out_to_hold() {
         (last.z + alt as f32).abs() < 0.05 && last.y.abs() < 0.05,
         "{last:?}"
     );
-    // Stop streaming: Hold within 0.5 s of wall time (plus a tick).
-    let t0 = Instant::now();
+    // Stop streaming: Hold STREAM_TIMEOUT of wall time after the last
+    // setpoint, never earlier (the daemon heard it no earlier than it left).
+    // Timed from that setpoint, not from the end of the loop as before (up to
+    // 55 ms later), so the lower bound is the timeout itself. The upper one
+    // leaves the 450 ms it left before for this thread's 50 ms polling and
+    // the wake-up of a daemon on a loaded machine.
     assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| {
         s.mode == Some(FlightMode::Hold)
     }));
-    let dt = t0.elapsed();
+    let dt = last_sent.elapsed();
+    let timeout = quadsitl::link::offboard::STREAM_TIMEOUT;
     assert!(
-        dt >= Duration::from_millis(400) && dt < Duration::from_millis(900),
+        dt >= timeout && dt < timeout + Duration::from_millis(450),
         "{dt:?}"
     );
     c.pump(Duration::from_millis(300));

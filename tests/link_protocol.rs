@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use mavlink::dialects::common::*;
+use quadsitl::daemon::clock;
 
 #[test]
 fn connect_and_heartbeat_rate_on_the_wall_clock() {
@@ -27,12 +28,9 @@ fn connect_and_heartbeat_rate_on_the_wall_clock() {
     assert_eq!(hb.custom_mode, 4 << 16 | 3 << 24, "AUTO.LOITER");
     assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
     let t0 = Instant::now();
-    let msgs = c.pump(Duration::from_millis(3100));
-    let n = msgs
-        .iter()
-        .filter(|m| matches!(m, MavMessage::HEARTBEAT(_)))
-        .count();
-    assert!((3..=4).contains(&n), "{n} heartbeats in {:?}", t0.elapsed());
+    let msgs = c.pump(Duration::from_millis(4500));
+    let beats = c.arrivals(t0, |m| matches!(m, MavMessage::HEARTBEAT(_)));
+    assert_period(&beats, Duration::from_secs(1), "HEARTBEAT at --speed 5");
     // Streams flow, with the sender's identity sysid 1 / compid 1.
     assert!(msgs.iter().any(|m| matches!(m, MavMessage::ATTITUDE(_))));
     assert!(msgs
@@ -173,11 +171,7 @@ fn request_message_and_intervals() {
     let (_h, addr) = start(2.0);
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
-    let a = c.command_long(
-        MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
-    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(c.request_message(148), MavResult::MAV_RESULT_ACCEPTED);
     let v = c
         .wait(Duration::from_secs(2), |m| match m {
             MavMessage::AUTOPILOT_VERSION(v) => Some(v.clone()),
@@ -192,11 +186,7 @@ fn request_message_and_intervals() {
     assert!(v.flight_sw_version >= (1 << 24 | 4 << 16 | 1 << 8));
     assert_ne!(v.uid, 0);
     // AVAILABLE_MODES: all of them with param2 = 0.
-    let a = c.command_long(
-        MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        [435.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
-    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(c.request_message(435), MavResult::MAV_RESULT_ACCEPTED);
     let msgs = c.pump(Duration::from_millis(300));
     let modes: Vec<_> = msgs
         .iter()
@@ -219,15 +209,20 @@ fn request_message_and_intervals() {
             .filter(|m| matches!(m, MavMessage::ATTITUDE(_)))
             .count()
     };
-    let n = count(&mut c, 1000);
-    assert!((16..=24).contains(&n), "default {n}/s");
+    let attitude_every = |c: &mut Client, pump_ms: u64, nominal_ms: u64, what: &str| {
+        let t0 = Instant::now();
+        c.pump(Duration::from_millis(pump_ms));
+        let got = c.arrivals(t0, |m| matches!(m, MavMessage::ATTITUDE(_)));
+        assert_period(&got, Duration::from_millis(nominal_ms), what);
+    };
+    attitude_every(&mut c, 1000, 50, "default ATTITUDE");
     let a = c.command_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [30.0, 500_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    let n = count(&mut c, 2000);
-    assert!((3..=5).contains(&n), "2 Hz gave {n} in 2 s");
+    c.pump(Duration::from_millis(100)); // 20 Hz ones still in flight
+    attitude_every(&mut c, 2000, 500, "ATTITUDE at 2 Hz");
     c.command_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -238,8 +233,7 @@ fn request_message_and_intervals() {
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [30.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
-    let n = count(&mut c, 1000);
-    assert!(n >= 16, "back to default: {n}");
+    attitude_every(&mut c, 1000, 50, "ATTITUDE back to default");
     // A message that is not a stream: DENIED.
     let a = c.command_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -503,7 +497,8 @@ fn a_speed_the_cpu_cannot_reach_counts_overruns_and_still_serves() {
     // Flying (a grounded, disarmed vehicle is cheap enough to keep up).
     let mut p = quadsitl::params::Params::default();
     p.set("COM_DISARM_PRFLT", 0.0).unwrap();
-    let (h, addr) = start_with(10_000.0, p);
+    const SPEED: f64 = 10_000.0;
+    let (h, addr) = start_with(SPEED, p);
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     let a = c.command_long(
@@ -516,24 +511,48 @@ fn a_speed_the_cpu_cannot_reach_counts_overruns_and_still_serves() {
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    // Commands are answered quickly (MAVSDK gives up after 0.5 s).
+    // Commands are answered between physics batches (MAVSDK gives up after
+    // 0.5 s of wall time), not once the loop has run every step it owes.
+    // Bounded on the simulation clock: the requested SERVO_OUTPUT_RAW (not a
+    // default stream) carries the sim time at which the daemon handled the
+    // request, and the status it publishes after every loop the sim time just
+    // before the request left. In between it runs a few STEP_BUDGETs of
+    // physics: at most 30 s of sim measured here under a load of 8 on 2
+    // cores (about 1000x); on a CPU that keeps up, BATCH at --speed (50 s).
+    // A daemon that ran all it owes before reading its sockets climbs to
+    // MAX_LAG at --speed (1000 s) between overruns; measured with the budget
+    // removed: the largest of ten 1020-1160 s in three runs. Load shortens
+    // only what the daemon gets done, where the former 300 ms wall bound
+    // flaked. The maximum, not a median: request after request lands right
+    // after an overrun's reset, on the rising ladder of catch-up batches, so
+    // only the largest of ten sees its top.
+    let bound = 2.0 * clock::BATCH.as_secs_f64() * SPEED;
+    let mut lags: Vec<f64> = (0..10)
+        .map(|_| {
+            let s0 = h.status().sim_time;
+            assert_eq!(c.request_message(36), MavResult::MAV_RESULT_ACCEPTED);
+            let t_us = c
+                .wait(Duration::from_secs(2), |m| match m {
+                    MavMessage::SERVO_OUTPUT_RAW(s) => Some(s.time_usec),
+                    _ => None,
+                })
+                .expect("the requested SERVO_OUTPUT_RAW");
+            // time_usec is the sim time in µs modulo 2^32 (71 min of sim).
+            let s0_us = (s0 * 1e6).round() as u64 as u32;
+            t_us.wrapping_sub(s0_us) as f64 * 1e-6
+        })
+        .collect();
+    lags.sort_by(f64::total_cmp);
+    println!("sim time from request to answer, s: {lags:?}");
+    assert!(lags[9] < bound, "{lags:?} s of sim, bound {bound} s");
     let t0 = Instant::now();
-    let a = c.command_long(
-        MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    c.pump(Duration::from_millis(3500));
+    let beats = c.arrivals(t0, |m| matches!(m, MavMessage::HEARTBEAT(_)));
+    assert_period(
+        &beats,
+        Duration::from_secs(1),
+        "HEARTBEAT while overrunning",
     );
-    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    assert!(
-        t0.elapsed() < Duration::from_millis(300),
-        "{:?}",
-        t0.elapsed()
-    );
-    let msgs = c.pump(Duration::from_millis(2500));
-    let beats = msgs
-        .iter()
-        .filter(|m| matches!(m, MavMessage::HEARTBEAT(_)))
-        .count();
-    assert!(beats >= 2, "heartbeats keep their wall-clock rate: {beats}");
     assert!(h.status().overruns > 0);
     assert!(
         c.texts().iter().any(|t| t.starts_with("Sim overrun")),

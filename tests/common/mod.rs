@@ -170,12 +170,30 @@ impl Client {
         .unwrap_or_else(|| panic!("no COMMAND_ACK for {cmd:?}"))
     }
 
+    /// MAV_CMD_REQUEST_MESSAGE for message `id`: the ACK's result.
+    pub fn request_message(&mut self, id: u32) -> MavResult {
+        self.command_long(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [id as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .result
+    }
+
     pub fn heartbeat_of_vehicle(&mut self) -> HEARTBEAT_DATA {
         self.wait(Duration::from_secs(3), |m| match m {
             MavMessage::HEARTBEAT(h) => Some(h.clone()),
             _ => None,
         })
         .expect("vehicle heartbeat")
+    }
+
+    /// Arrival times of the logged messages since `since` that match `f`.
+    pub fn arrivals(&self, since: Instant, f: impl Fn(&MavMessage) -> bool) -> Vec<Instant> {
+        self.log
+            .iter()
+            .filter(|(t, _, m)| *t >= since && f(m))
+            .map(|(t, _, _)| *t)
+            .collect()
     }
 
     /// Texts of STATUSTEXTs received so far, chunks (same non-zero id) joined.
@@ -195,6 +213,28 @@ impl Client {
 }
 
 pub const NAN: f32 = f32::NAN;
+
+/// Asserts that `stamps` (arrival times, in order) come every `nominal` of
+/// wall time, within ±20 % in rate, over at least three of them.
+///
+/// The mean interval from the first to the last arrival, not a count in a
+/// window: on a loaded machine one late message crosses a window's edge and
+/// changes a count by one, while a delay only moves the mean by
+/// delay / intervals. A stream that stops (fewer than three) or runs at
+/// another rate still fails.
+pub fn assert_period(stamps: &[Instant], nominal: Duration, what: &str) {
+    assert!(stamps.len() >= 3, "{what}: {} arrivals", stamps.len());
+    let span = stamps[stamps.len() - 1].duration_since(stamps[0]);
+    let period = span.as_secs_f64() / (stamps.len() - 1) as f64;
+    let want = nominal.as_secs_f64();
+    assert!(
+        want / 1.2 < period && period < want / 0.8,
+        "{what}: every {:.1} ms, nominal {:.1} ms ({} arrivals)",
+        period * 1e3,
+        want * 1e3,
+        stamps.len()
+    );
+}
 
 /// Polls `f` on the daemon status until it holds or `timeout` passes.
 pub fn wait_status(
