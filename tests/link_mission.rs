@@ -14,29 +14,10 @@ use std::time::{Duration, Instant};
 use common::*;
 use mavlink::dialects::common::*;
 use nalgebra::Vector3;
-use num_traits::FromPrimitive;
 use quadsitl::flight::FlightMode;
 use quadsitl::mission::{MissionFile, MissionItem};
 
-fn wire(it: &MissionItem) -> MISSION_ITEM_INT_DATA {
-    MISSION_ITEM_INT_DATA {
-        param1: it.param1,
-        param2: it.param2,
-        param3: it.param3,
-        param4: it.param4,
-        x: it.x,
-        y: it.y,
-        z: it.z,
-        seq: it.seq,
-        command: MavCmd::from_u16(it.command).expect("known command"),
-        target_system: 1,
-        target_component: 1,
-        frame: MavFrame::from_u8(it.frame).expect("known frame"),
-        current: it.current,
-        autocontinue: it.autocontinue,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    }
-}
+use common::mission_item_wire as wire;
 
 fn count(n: u16) -> MavMessage {
     MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {

@@ -8,10 +8,9 @@ use std::net::SocketAddr;
 use std::path::Path;
 use std::time::Instant;
 
-use mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavMissionType, COMMAND_LONG_DATA, MISSION_COUNT_DATA,
-    MISSION_ITEM_INT_DATA,
-};
+mod common;
+
+use mavlink::dialects::common::{MavCmd, MavMessage, MavMissionType, MISSION_COUNT_DATA};
 use mavlink::MavHeader;
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
@@ -35,39 +34,7 @@ fn frame(seq: &mut u8, msg: &MavMessage) -> Vec<u8> {
 }
 
 fn item(it: &MissionItem) -> MavMessage {
-    MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
-        param1: it.param1,
-        param2: it.param2,
-        param3: it.param3,
-        param4: it.param4,
-        x: it.x,
-        y: it.y,
-        z: it.z,
-        seq: it.seq,
-        command: num_traits::FromPrimitive::from_u16(it.command).expect("known command"),
-        target_system: 1,
-        target_component: 1,
-        frame: num_traits::FromPrimitive::from_u8(it.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL),
-        current: it.current,
-        autocontinue: it.autocontinue,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    })
-}
-
-fn command(cmd: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        command: cmd,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
+    MavMessage::MISSION_ITEM_INT(common::mission_item_wire(it))
 }
 
 /// Uploads `file` over the link's mission protocol, selects Mission mode and
@@ -109,12 +76,12 @@ fn upload_and_arm(link: &mut Link, v: &mut Vehicle, file: &MissionFile) -> Vec<M
         seen.extend(msg);
     }
     // PX4 AUTO.MISSION, then arm.
-    let mode = command(
+    let mode = common::command_long_msg(
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
     );
     send(link, v, &mut out, &mode);
-    let arm = command(
+    let arm = common::command_long_msg(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );

@@ -150,19 +150,7 @@ impl Client {
     }
 
     pub fn command_long(&mut self, cmd: MavCmd, p: [f32; 7]) -> COMMAND_ACK_DATA {
-        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command: cmd,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        }));
+        self.send(&command_long_msg(cmd, p));
         self.wait(Duration::from_secs(2), |m| match m {
             MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.clone()),
             _ => None,
@@ -251,4 +239,43 @@ pub fn wait_status(
         c.pump(Duration::from_millis(50));
     }
     false
+}
+
+/// COMMAND_LONG to the vehicle (system 1, component 1).
+pub fn command_long_msg(cmd: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+/// A mission item as MISSION_ITEM_INT to the vehicle.
+pub fn mission_item_wire(it: &quadsitl::mission::MissionItem) -> MISSION_ITEM_INT_DATA {
+    use num_traits::FromPrimitive;
+    MISSION_ITEM_INT_DATA {
+        param1: it.param1,
+        param2: it.param2,
+        param3: it.param3,
+        param4: it.param4,
+        x: it.x,
+        y: it.y,
+        z: it.z,
+        seq: it.seq,
+        command: MavCmd::from_u16(it.command).expect("known command"),
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::from_u8(it.frame).expect("known frame"),
+        current: it.current,
+        autocontinue: it.autocontinue,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }
 }
