@@ -17,6 +17,7 @@
 
 pub mod control;
 pub mod daemon;
+pub mod estimator;
 pub mod flight;
 pub mod link;
 pub mod math;

@@ -4,6 +4,12 @@
 //! (xoshiro256++, rand's `SmallRng`: fast, and bit-stable on one platform), so
 //! the same seed gives the same flight bit for bit.
 
+pub mod baro;
+pub mod gps;
+pub mod imu;
+pub mod mag;
+pub mod noise;
+
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 

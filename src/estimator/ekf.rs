@@ -1,0 +1,380 @@
+//! Error-state extended Kalman filter core: nominal navigation state,
+//! 15-state error covariance, IMU-driven prediction on accumulated delta
+//! angle / delta velocity, and scalar measurement updates with innovation
+//! gating.
+//!
+//! Nominal state x = (p, v, q, b_g, b_a): position and velocity in world
+//! ENU (m, m/s), attitude q body FLU → world ENU, gyro bias (rad/s) and
+//! accelerometer bias (m/s²). Error state δx = (δp, δv, δθ, δb_g, δb_a) with
+//! the attitude error in the **world** frame, R_true = exp([δθ]×) R̂, so δθ_z is
+//! the heading error.
+//!
+//! Prediction over one EKF interval Δt with body-frame increments Δθ, Δv
+//! (Δv expressed in the body frame at the start of the interval):
+//!
+//! ```text
+//! Δθ' = Δθ − b_g Δt,   Δv' = Δv − b_a Δt,   Δv_w = R̂ Δv'
+//! v⁺ = v + Δv_w + g Δt,  p⁺ = p + v Δt + ½ (Δv_w + g Δt) Δt,  q⁺ = q ⊗ exp(Δθ')
+//! F = I + [δp: I Δt (δv), −½Δt[Δv_w]× (δθ), −½Δt² R̂ (δb_a);
+//!          δv: −[Δv_w]× (δθ), −R̂ Δt (δb_a);  δθ: −R̂⁺ J_r(Δθ') Δt (δb_g)]
+//! P⁺ = F P Fᵀ + Q,  Q = diag(0, σ_a² Δt, σ_g² Δt, σ_bg² Δt, σ_ba² Δt)
+//! ```
+//!
+//! F is sparse (identity plus five 3×3 blocks), so F P Fᵀ is computed as two
+//! applications of the same row operation (`F (F P)ᵀ`, P symmetric) on 3×15
+//! blocks: about a sixth of a dense 15×15 product.
+
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// Number of error states.
+pub const N: usize = 15;
+/// Error covariance.
+pub type Cov = SMatrix<f64, N, N>;
+/// Error-state vector.
+pub type ErrVec = SVector<f64, N>;
+
+/// Offsets of the error-state blocks.
+pub const IP: usize = 0;
+pub const IV: usize = 3;
+pub const ITH: usize = 6;
+pub const IBG: usize = 9;
+pub const IBA: usize = 12;
+
+/// Gravity in world ENU, m/s² (same magnitude as the plant's).
+pub fn gravity_enu() -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, -crate::plant::G)
+}
+
+/// Nominal navigation state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavState {
+    /// Position, world ENU, m.
+    pub pos: Vector3<f64>,
+    /// Velocity, world ENU, m/s.
+    pub vel: Vector3<f64>,
+    /// Attitude, body FLU → world ENU.
+    pub q: UnitQuaternion<f64>,
+    /// Gyro bias, body FLU, rad/s.
+    pub bg: Vector3<f64>,
+    /// Accelerometer bias, body FLU, m/s².
+    pub ba: Vector3<f64>,
+}
+
+/// The five non-identity 3×3 blocks of F for one prediction.
+#[derive(Debug, Clone, Copy)]
+struct Blocks {
+    dt: f64,
+    /// ∂δv/∂δθ = −[Δv_w]×.
+    v_th: Matrix3<f64>,
+    /// ∂δv/∂δb_a = −R̂ Δt.
+    v_ba: Matrix3<f64>,
+    /// ∂δθ/∂δb_g = −R̂⁺ J_r Δt.
+    th_bg: Matrix3<f64>,
+}
+
+/// Right Jacobian of SO(3), J_r(φ) = I − (1−cos θ)/θ² [φ]× + (θ−sin θ)/θ³ [φ]×².
+fn right_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let th2 = phi.norm_squared();
+    let k = phi.cross_matrix();
+    let (a, b) = if th2 < 1e-8 {
+        // Series: the closed form loses all digits for tiny angles.
+        (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0)
+    } else {
+        let th = th2.sqrt();
+        ((1.0 - th.cos()) / th2, (th - th.sin()) / (th2 * th))
+    };
+    Matrix3::identity() - k * a + k * k * b
+}
+
+impl NavState {
+    /// Nominal prediction over `dt` with increments `dtheta` (rad) and
+    /// `dvel` (m/s, body frame at the start of the interval).
+    pub fn predict(&self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) -> NavState {
+        self.predict_with_blocks(dtheta, dvel, dt).0
+    }
+
+    fn predict_with_blocks(
+        &self,
+        dtheta: &Vector3<f64>,
+        dvel: &Vector3<f64>,
+        dt: f64,
+    ) -> (NavState, Blocks) {
+        let dth = dtheta - self.bg * dt;
+        let dv = dvel - self.ba * dt;
+        let r0 = self.q.to_rotation_matrix().into_inner();
+        let dvw = r0 * dv;
+        let gdt = gravity_enu() * dt;
+        let q1 = self.q * UnitQuaternion::from_scaled_axis(dth);
+        let next = NavState {
+            pos: self.pos + self.vel * dt + (dvw + gdt) * (0.5 * dt),
+            vel: self.vel + dvw + gdt,
+            q: q1,
+            bg: self.bg,
+            ba: self.ba,
+        };
+        let r1 = q1.to_rotation_matrix().into_inner();
+        let blocks = Blocks {
+            dt,
+            v_th: -dvw.cross_matrix(),
+            v_ba: -r0 * dt,
+            th_bg: -(r1 * right_jacobian(&dth)) * dt,
+        };
+        (next, blocks)
+    }
+
+    /// x ⊕ δx.
+    pub fn inject(&self, dx: &ErrVec) -> NavState {
+        let dth: Vector3<f64> = dx.fixed_rows::<3>(ITH).into();
+        NavState {
+            pos: self.pos + dx.fixed_rows::<3>(IP),
+            vel: self.vel + dx.fixed_rows::<3>(IV),
+            q: UnitQuaternion::from_scaled_axis(dth) * self.q,
+            bg: self.bg + dx.fixed_rows::<3>(IBG),
+            ba: self.ba + dx.fixed_rows::<3>(IBA),
+        }
+    }
+
+    /// self ⊖ other: the error state that takes `other` to `self`.
+    pub fn minus(&self, other: &NavState) -> ErrVec {
+        let mut d = ErrVec::zeros();
+        d.fixed_rows_mut::<3>(IP).copy_from(&(self.pos - other.pos));
+        d.fixed_rows_mut::<3>(IV).copy_from(&(self.vel - other.vel));
+        d.fixed_rows_mut::<3>(ITH)
+            .copy_from(&(self.q * other.q.inverse()).scaled_axis());
+        d.fixed_rows_mut::<3>(IBG).copy_from(&(self.bg - other.bg));
+        d.fixed_rows_mut::<3>(IBA).copy_from(&(self.ba - other.ba));
+        d
+    }
+}
+
+impl Blocks {
+    /// F M for a 15×15 M, block row by block row.
+    fn apply(&self, m: &Cov) -> Cov {
+        let dt = self.dt;
+        let w_v = self.v_th * m.fixed_rows::<3>(ITH) + self.v_ba * m.fixed_rows::<3>(IBA);
+        let mut out = *m;
+        out.fixed_rows_mut::<3>(IP)
+            .copy_from(&(m.fixed_rows::<3>(IP) + m.fixed_rows::<3>(IV) * dt + w_v * (0.5 * dt)));
+        out.fixed_rows_mut::<3>(IV)
+            .copy_from(&(m.fixed_rows::<3>(IV) + w_v));
+        out.fixed_rows_mut::<3>(ITH)
+            .copy_from(&(m.fixed_rows::<3>(ITH) + self.th_bg * m.fixed_rows::<3>(IBG)));
+        out
+    }
+
+    /// The dense F (for tests and diagnostics).
+    fn dense(&self) -> Cov {
+        self.apply(&Cov::identity())
+    }
+}
+
+/// Dense state-transition matrix of one prediction (the Jacobian of
+/// x⁺ ⊖ x̂⁺ with respect to x ⊖ x̂).
+pub fn transition(x: &NavState, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) -> Cov {
+    x.predict_with_blocks(dtheta, dvel, dt).1.dense()
+}
+
+/// Continuous-time noise densities of the filter's process model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessNoise {
+    /// Gyro white noise, rad/s/√Hz.
+    pub gyro: f64,
+    /// Accelerometer white noise, m/s²/√Hz.
+    pub accel: f64,
+    /// Gyro bias random walk, rad/s/√s.
+    pub gyro_bias: f64,
+    /// Accelerometer bias random walk, m/s²/√s.
+    pub accel_bias: f64,
+}
+
+/// Result of one gated measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gated {
+    /// Innovation test ratio y² / (gate² S): above 1 means rejected.
+    pub test_ratio: f64,
+    pub accepted: bool,
+}
+
+/// Filter state and covariance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ekf {
+    pub x: NavState,
+    pub p: Cov,
+    pub noise: ProcessNoise,
+}
+
+impl Ekf {
+    pub fn new(x: NavState, p: Cov, noise: ProcessNoise) -> Self {
+        Self { x, p, noise }
+    }
+
+    /// Propagates state and covariance over one EKF interval.
+    pub fn predict(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
+        let (next, f) = self.x.predict_with_blocks(dtheta, dvel, dt);
+        self.x = next;
+        // F P Fᵀ = F (F P)ᵀ for symmetric P.
+        let fp = f.apply(&self.p);
+        let mut p = f.apply(&fp.transpose());
+        let n = &self.noise;
+        for (i0, q) in [
+            (IV, n.accel * n.accel * dt),
+            (ITH, n.gyro * n.gyro * dt),
+            (IBG, n.gyro_bias * n.gyro_bias * dt),
+            (IBA, n.accel_bias * n.accel_bias * dt),
+        ] {
+            for i in i0..i0 + 3 {
+                p[(i, i)] += q;
+            }
+        }
+        self.p = p;
+    }
+
+    /// Innovation variance of a measurement of error state `i` with noise variance `r`.
+    pub fn innovation_var(&self, i: usize, r: f64) -> f64 {
+        self.p[(i, i)] + r
+    }
+
+    /// Test ratio y² / (gate² S) of innovation `y` on state `i`.
+    pub fn test_ratio(&self, i: usize, y: f64, r: f64, gate: f64) -> f64 {
+        y * y / (gate * gate * self.innovation_var(i, r))
+    }
+
+    /// Fuses a direct measurement of error state `i` (H = e_iᵀ) with
+    /// innovation `y` and noise variance `r` (no gating: callers gate whole
+    /// vector measurements first).
+    pub fn fuse(&mut self, i: usize, y: f64, r: f64) {
+        let s = self.innovation_var(i, r);
+        let pc: ErrVec = self.p.column(i).into();
+        let k = pc / s;
+        self.x = self.x.inject(&(k * y));
+        // P − K H P, with H P = row i of P (= column i, P symmetric).
+        self.p -= k * pc.transpose();
+        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+
+    /// Gated scalar fusion.
+    pub fn fuse_gated(&mut self, i: usize, y: f64, r: f64, gate: f64) -> Gated {
+        let test_ratio = self.test_ratio(i, y, r, gate);
+        let accepted = test_ratio <= 1.0;
+        if accepted {
+            self.fuse(i, y, r);
+        }
+        Gated {
+            test_ratio,
+            accepted,
+        }
+    }
+
+    /// Resets the 3 error states at `i0` to `value` variances, clearing their
+    /// correlations (used when a state is re-initialised from a measurement).
+    pub fn reset_block(&mut self, i0: usize, var: Vector3<f64>) {
+        for i in i0..i0 + 3 {
+            for j in 0..N {
+                self.p[(i, j)] = 0.0;
+                self.p[(j, i)] = 0.0;
+            }
+            self.p[(i, i)] = var[i - i0];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_state() -> NavState {
+        NavState {
+            pos: Vector3::new(1.0, -2.0, 5.0),
+            vel: Vector3::new(0.4, 0.3, -0.2),
+            q: UnitQuaternion::from_euler_angles(0.2, -0.15, 1.1),
+            bg: Vector3::new(0.01, -0.02, 0.005),
+            ba: Vector3::new(0.05, -0.03, 0.08),
+        }
+    }
+
+    #[test]
+    fn transition_matches_finite_differences() {
+        // Given a tilted, moving state and one 10 ms interval of fast motion.
+        let x = sample_state();
+        let dt = 0.01;
+        let dth = Vector3::new(0.8, -0.5, 1.2) * dt;
+        let dv = Vector3::new(1.5, -0.7, 9.81) * dt;
+        let f = transition(&x, &dth, &dv, dt);
+        let x1 = x.predict(&dth, &dv, dt);
+        // When each error state is perturbed by ±ε (central differences).
+        let eps = 1e-6;
+        let mut fd = Cov::zeros();
+        for j in 0..N {
+            let mut d = ErrVec::zeros();
+            d[j] = eps;
+            let plus = x.inject(&d).predict(&dth, &dv, dt).minus(&x1);
+            let minus = x.inject(&(-d)).predict(&dth, &dv, dt).minus(&x1);
+            fd.set_column(j, &((plus - minus) / (2.0 * eps)));
+        }
+        // Then the analytic F agrees to the differencing error.
+        let err = (f - fd).amax();
+        assert!(err < 1e-7, "max |F − F_fd| = {err}\n{f}\n{fd}");
+        // And it is not trivially the identity.
+        assert!((f - Cov::identity()).amax() > 1e-3);
+    }
+
+    #[test]
+    fn sparse_propagation_equals_dense() {
+        let x = sample_state();
+        let dt = 0.01;
+        let dth = Vector3::new(0.3, 0.1, -0.2) * dt;
+        let dv = Vector3::new(0.2, 0.1, 9.7) * dt;
+        let noise = ProcessNoise {
+            gyro: 1e-3,
+            accel: 1e-2,
+            gyro_bias: 1e-4,
+            accel_bias: 1e-3,
+        };
+        // A full, symmetric, positive-definite P.
+        let a = Cov::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 11) as f64 * 0.01 + if i == j { 1.0 } else { 0.0 }
+        });
+        let p0 = a * a.transpose();
+        let mut ekf = Ekf::new(x, p0, noise);
+        ekf.predict(&dth, &dv, dt);
+        let f = transition(&x, &dth, &dv, dt);
+        let mut dense = f * p0 * f.transpose();
+        for i in IV..N {
+            let q = match i {
+                IV..=5 => noise.accel.powi(2),
+                ITH..=8 => noise.gyro.powi(2),
+                IBG..=11 => noise.gyro_bias.powi(2),
+                _ => noise.accel_bias.powi(2),
+            };
+            dense[(i, i)] += q * dt;
+        }
+        assert!((ekf.p - dense).amax() < 1e-12);
+    }
+
+    #[test]
+    fn inject_and_minus_are_inverse() {
+        let x = sample_state();
+        let d = ErrVec::from_fn(|i, _| 0.01 * (i as f64 - 7.0));
+        let back = x.inject(&d).minus(&x);
+        assert!((back - d).amax() < 1e-12);
+    }
+
+    #[test]
+    fn gate_rejects_and_fusion_shrinks_variance() {
+        let noise = ProcessNoise {
+            gyro: 0.0,
+            accel: 0.0,
+            gyro_bias: 0.0,
+            accel_bias: 0.0,
+        };
+        let mut ekf = Ekf::new(sample_state(), Cov::identity(), noise);
+        // S = 1 + 1 = 2; a 5σ gate passes |y| ≤ 5 √2.
+        let out = ekf.fuse_gated(IP, 7.5, 1.0, 5.0);
+        assert!(!out.accepted && out.test_ratio > 1.0);
+        assert_eq!(ekf.x, sample_state());
+        let ok = ekf.fuse_gated(IP, 1.0, 1.0, 5.0);
+        assert!(ok.accepted);
+        assert!((ekf.p[(IP, IP)] - 0.5).abs() < 1e-12);
+        assert!((ekf.x.pos.x - 1.5).abs() < 1e-12);
+    }
+}

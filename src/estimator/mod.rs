@@ -1,0 +1,691 @@
+//! State estimator: an error-state EKF (see [`ekf`]) over position,
+//! velocity, attitude, gyro bias and accelerometer bias, in the style of
+//! PX4's EKF2.
+//!
+//! * **Rates.** IMU samples (1 kHz) are summed into delta angle / delta
+//!   velocity over [`EkfConfig::ekf_rate_hz`] (100 Hz); the filter predicts
+//!   once per such interval.
+//! * **Delayed horizon.** The filter runs `gps_delay_s` behind the newest IMU
+//!   sample, so a GPS fix (delivered late by the receiver) is fused at its time
+//!   of validity; baro and magnetometer samples wait in short buffers until the
+//!   horizon reaches them.
+//! * **Output predictor.** Every IMU sample also advances an output state
+//!   (q, v, p) at the current time with the bias-corrected IMU; each filter
+//!   step compares the filter with the output state stored for the same time
+//!   and pulls the output towards it with time constants `tau_*` (a
+//!   complementary filter), so controllers get a smooth current-time
+//!   estimate without the filter's steps.
+//! * **Fusion.** GPS horizontal position and 3D velocity, baro height and
+//!   magnetometer heading, each gated: a measurement whose test ratio
+//!   y²/(gate² S) exceeds 1 is rejected (`EKF2_GPS_P_GATE`, `EKF2_GPS_V_GATE`,
+//!   `EKF2_BARO_GATE`, `EKF2_MAG_GATE`, in standard deviations).
+//! * **Alignment.** Roll and pitch from the mean specific force, yaw from the
+//!   tilt-compensated magnetometer, gyro bias from the mean rate, over
+//!   `align_time_s` at rest.
+//! * **GPS start / loss.** The first usable fix, or the first after
+//!   `gps_reset_timeout_s` without an accepted fix, resets horizontal
+//!   position and velocity to it; without accepted fixes for
+//!   `gps_timeout_s` the status reports GPS lost and the filter coasts on
+//!   IMU + baro.
+//!
+//! Frames and units: world ENU, body FLU, SI, radians, time µs. The baro is
+//! taken as height above home (its offset zeroed at boot, as PX4 does).
+
+pub mod ekf;
+
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+use crate::msg::QuadState;
+use crate::sensors::baro::BaroSample;
+use crate::sensors::gps::{FixType, GpsSample};
+use crate::sensors::imu::{ImuConfig, ImuSample};
+use crate::sensors::mag::{home_field_enu, MagSample};
+
+use ekf::{gravity_enu, Cov, Ekf, NavState, ProcessNoise, IBA, IBG, IP, ITH, IV};
+
+/// Estimator parameters (PX4 EKF2 names where one exists). Process noise
+/// defaults are the datasheet figures of the default sensor models
+/// ([`ImuConfig`]); measurement noises are the sensor figures with margin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfConfig {
+    /// Filter prediction rate, Hz (EKF2 runs at about 100 Hz).
+    pub ekf_rate_hz: f64,
+    /// Gyro noise density, rad/s/√Hz (EKF2_GYR_NOISE plays this role).
+    pub gyro_noise: f64,
+    /// Accelerometer noise density, m/s²/√Hz (EKF2_ACC_NOISE).
+    pub accel_noise: f64,
+    /// Gyro bias random walk, rad/s/√s (EKF2_GYR_B_NOISE).
+    pub gyro_bias_noise: f64,
+    /// Accelerometer bias random walk, m/s²/√s (EKF2_ACC_B_NOISE).
+    pub accel_bias_noise: f64,
+    /// GPS horizontal position noise, 1σ, m (EKF2_GPS_P_NOISE).
+    pub gps_pos_noise: f64,
+    /// GPS velocity noise, 1σ, m/s (EKF2_GPS_V_NOISE).
+    pub gps_vel_noise: f64,
+    /// Baro height noise, 1σ, m (EKF2_BARO_NOISE).
+    pub baro_noise: f64,
+    /// Magnetic heading noise, 1σ, rad (EKF2_HEAD_NOISE).
+    pub mag_heading_noise: f64,
+    /// Gates, standard deviations (EKF2_GPS_P_GATE, EKF2_GPS_V_GATE,
+    /// EKF2_BARO_GATE, EKF2_MAG_GATE; PX4 defaults 5, 5, 5, 3).
+    pub gps_p_gate: f64,
+    pub gps_v_gate: f64,
+    pub baro_gate: f64,
+    pub mag_gate: f64,
+    /// GPS time of validity before delivery, s (EKF2_GPS_DELAY); also the
+    /// filter's delayed-horizon lag.
+    pub gps_delay_s: f64,
+    /// Minimum satellites to use a fix (EKF2_REQ_NSATS).
+    pub gps_min_sats: u8,
+    /// No accepted fix for this long → GPS lost, s.
+    pub gps_timeout_s: f64,
+    /// No accepted fix for this long → the next fix resets position and
+    /// velocity, s.
+    pub gps_reset_timeout_s: f64,
+    /// Baro / mag samples older than this → not fusing, s.
+    pub sensor_timeout_s: f64,
+    /// Static alignment time, s.
+    pub align_time_s: f64,
+    /// Earth field at home, world ENU, µT (only its direction is used).
+    pub earth_field_enu: Vector3<f64>,
+    /// Initial 1σ uncertainties: velocity (m/s), gyro bias (rad/s),
+    /// accelerometer bias (m/s²), horizontal position before GPS (m).
+    pub init_vel_sigma: f64,
+    pub init_gyro_bias_sigma: f64,
+    pub init_accel_bias_sigma: f64,
+    pub init_pos_sigma: f64,
+    /// Output predictor time constants, s (EKF2_TAU_VEL, EKF2_TAU_POS; the
+    /// attitude one has no EKF2 parameter).
+    pub tau_att_s: f64,
+    pub tau_vel_s: f64,
+    pub tau_pos_s: f64,
+}
+
+impl Default for EkfConfig {
+    fn default() -> Self {
+        let imu = ImuConfig::default();
+        Self {
+            ekf_rate_hz: 100.0,
+            gyro_noise: imu.gyro_noise_density,
+            accel_noise: imu.accel_noise_density,
+            gyro_bias_noise: imu.gyro_bias_walk,
+            accel_bias_noise: imu.accel_bias_walk,
+            gps_pos_noise: 1.5,
+            gps_vel_noise: 0.07,
+            baro_noise: 0.6,
+            mag_heading_noise: 0.03,
+            gps_p_gate: 5.0,
+            gps_v_gate: 5.0,
+            baro_gate: 5.0,
+            mag_gate: 3.0,
+            gps_delay_s: 0.11,
+            gps_min_sats: 6,
+            gps_timeout_s: 1.0,
+            gps_reset_timeout_s: 5.0,
+            sensor_timeout_s: 0.5,
+            align_time_s: 1.0,
+            earth_field_enu: home_field_enu(),
+            init_vel_sigma: 0.5,
+            init_gyro_bias_sigma: 2e-3,
+            init_accel_bias_sigma: 0.03,
+            init_pos_sigma: 10.0,
+            tau_att_s: 0.25,
+            tau_vel_s: 0.25,
+            tau_pos_s: 0.25,
+        }
+    }
+}
+
+/// The estimate controllers, commander and telemetry use: the output
+/// predictor at the newest IMU time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Time of the newest IMU sample, µs.
+    pub t_us: u64,
+    /// Position, world ENU, m.
+    pub pos_enu: Vector3<f64>,
+    /// Velocity, world ENU, m/s.
+    pub vel_enu: Vector3<f64>,
+    /// Attitude, body FLU → world ENU.
+    pub q_enu_flu: UnitQuaternion<f64>,
+    /// Euler angles ZYX (φ, θ, ψ), rad.
+    pub euler: Vector3<f64>,
+    /// Bias-corrected gyro, body FLU, rad/s.
+    pub omega_flu: Vector3<f64>,
+    /// Gyro bias, rad/s, and accelerometer bias, m/s² (body FLU).
+    pub gyro_bias: Vector3<f64>,
+    pub accel_bias: Vector3<f64>,
+    /// Variances of position (m²), velocity (m²/s²) and attitude error about
+    /// the world axes (rad²; z is heading), from the filter.
+    pub pos_var: Vector3<f64>,
+    pub vel_var: Vector3<f64>,
+    pub att_var: Vector3<f64>,
+}
+
+impl Estimate {
+    /// The estimate in the form the controllers take.
+    pub fn as_state(&self) -> QuadState {
+        QuadState {
+            pos_enu: self.pos_enu,
+            vel_enu: self.vel_enu,
+            euler: self.euler,
+            omega_flu: self.omega_flu,
+        }
+    }
+}
+
+/// Status flags (for the commander's checks and ESTIMATOR_STATUS).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Status {
+    pub tilt_aligned: bool,
+    pub yaw_aligned: bool,
+    pub gps_fusing: bool,
+    /// Aligned, but no accepted GPS fix for `gps_timeout_s`.
+    pub gps_lost: bool,
+    pub baro_fusing: bool,
+    pub mag_fusing: bool,
+    /// Attitude and velocity variances below their converged thresholds.
+    pub converged: bool,
+}
+
+/// Latest innovation test ratios y²/(gate² S) (> 1: rejected).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TestRatios {
+    pub gps_vel: f64,
+    pub gps_pos_h: f64,
+    pub baro: f64,
+    pub mag: f64,
+}
+
+/// Number of measurements each gate has rejected since start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Rejections {
+    pub gps_vel: u32,
+    pub gps_pos_h: u32,
+    pub baro: u32,
+    pub mag: u32,
+}
+
+/// Output-predictor state at one time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OutState {
+    q: UnitQuaternion<f64>,
+    vel: Vector3<f64>,
+    pos: Vector3<f64>,
+}
+
+/// One EKF interval of summed IMU data, with the output state at its end.
+#[derive(Debug, Clone, Copy)]
+struct Chunk {
+    t_end_us: u64,
+    dtheta: Vector3<f64>,
+    dvel: Vector3<f64>,
+    dt: f64,
+    out: OutState,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Alignment {
+    start_us: Option<u64>,
+    acc: Vector3<f64>,
+    gyro: Vector3<f64>,
+    n_imu: u32,
+    mag: Vector3<f64>,
+    n_mag: u32,
+    baro: f64,
+    n_baro: u32,
+}
+
+/// Roll and pitch (ZYX) from a specific force at rest, body FLU:
+/// f = g (−sθ, sφ cθ, cφ cθ).
+pub fn tilt_from_accel(f: &Vector3<f64>) -> (f64, f64) {
+    (f.y.atan2(f.z), (-f.x).atan2((f.y * f.y + f.z * f.z).sqrt()))
+}
+
+/// Yaw (ENU, from east) from a body field and roll/pitch, given the Earth
+/// field: levels the field with the tilt and compares its horizontal angle
+/// with the Earth field's.
+pub fn yaw_from_mag(field_flu: &Vector3<f64>, roll: f64, pitch: f64, earth: &Vector3<f64>) -> f64 {
+    let level = UnitQuaternion::from_euler_angles(roll, pitch, 0.0) * field_flu;
+    crate::math::wrap_pi(earth.y.atan2(earth.x) - level.y.atan2(level.x))
+}
+
+/// The estimator: alignment, delayed-horizon EKF, output predictor.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    cfg: EkfConfig,
+    ekf: Option<Ekf>,
+    align: Alignment,
+    ekf_period_s: f64,
+    delay_us: u64,
+    /// IMU sums of the interval being built.
+    acc_dtheta: Vector3<f64>,
+    acc_dvel: Vector3<f64>,
+    acc_dt: f64,
+    chunks: VecDeque<Chunk>,
+    gps_buf: VecDeque<(u64, GpsSample)>,
+    baro_buf: VecDeque<BaroSample>,
+    mag_buf: VecDeque<MagSample>,
+    out: OutState,
+    omega: Vector3<f64>,
+    now_us: u64,
+    horizon_us: u64,
+    last_gps_us: Option<u64>,
+    last_baro_us: Option<u64>,
+    last_mag_us: Option<u64>,
+    ratios: TestRatios,
+    rejected: Rejections,
+}
+
+/// Bounded push: drop the oldest rather than grow (no allocation after `new`).
+fn push_bounded<T>(q: &mut VecDeque<T>, v: T) {
+    if q.len() == q.capacity() {
+        q.pop_front();
+    }
+    q.push_back(v);
+}
+
+impl Estimator {
+    pub fn new(cfg: EkfConfig) -> Self {
+        let ekf_period_s = 1.0 / cfg.ekf_rate_hz;
+        let delay_us = (cfg.gps_delay_s * 1e6).round() as u64;
+        let depth = (cfg.gps_delay_s / ekf_period_s).ceil() as usize + 8;
+        Self {
+            ekf: None,
+            align: Alignment::default(),
+            ekf_period_s,
+            delay_us,
+            acc_dtheta: Vector3::zeros(),
+            acc_dvel: Vector3::zeros(),
+            acc_dt: 0.0,
+            chunks: VecDeque::with_capacity(depth),
+            gps_buf: VecDeque::with_capacity(8),
+            baro_buf: VecDeque::with_capacity(depth * 2),
+            mag_buf: VecDeque::with_capacity(depth * 2),
+            out: OutState {
+                q: UnitQuaternion::identity(),
+                vel: Vector3::zeros(),
+                pos: Vector3::zeros(),
+            },
+            omega: Vector3::zeros(),
+            now_us: 0,
+            horizon_us: 0,
+            last_gps_us: None,
+            last_baro_us: None,
+            last_mag_us: None,
+            ratios: TestRatios::default(),
+            rejected: Rejections::default(),
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &EkfConfig {
+        &self.cfg
+    }
+
+    /// The filter (at the delayed horizon) once aligned: state, covariance
+    /// and its time (µs). For consistency checks and logs.
+    pub fn filter(&self) -> Option<(&NavState, &Cov, u64)> {
+        self.ekf.as_ref().map(|e| (&e.x, &e.p, self.horizon_us))
+    }
+
+    pub fn test_ratios(&self) -> TestRatios {
+        self.ratios
+    }
+
+    pub fn rejections(&self) -> Rejections {
+        self.rejected
+    }
+
+    /// The current-time estimate (None until aligned).
+    pub fn estimate(&self) -> Option<Estimate> {
+        let e = self.ekf.as_ref()?;
+        let (r, p, y) = self.out.q.euler_angles();
+        let d = e.p.diagonal();
+        Some(Estimate {
+            t_us: self.now_us,
+            pos_enu: self.out.pos,
+            vel_enu: self.out.vel,
+            q_enu_flu: self.out.q,
+            euler: Vector3::new(r, p, y),
+            omega_flu: self.omega,
+            gyro_bias: e.x.bg,
+            accel_bias: e.x.ba,
+            pos_var: d.fixed_rows::<3>(IP).into(),
+            vel_var: d.fixed_rows::<3>(IV).into(),
+            att_var: d.fixed_rows::<3>(ITH).into(),
+        })
+    }
+
+    pub fn status(&self) -> Status {
+        let Some(e) = self.ekf.as_ref() else {
+            return Status::default();
+        };
+        let recent = |last: Option<u64>, timeout: f64| {
+            last.is_some_and(|t| self.horizon_us.saturating_sub(t) as f64 * 1e-6 <= timeout)
+        };
+        let gps_fusing = recent(self.last_gps_us, self.cfg.gps_timeout_s);
+        let d = e.p.diagonal();
+        let tilt_var = d[ITH].max(d[ITH + 1]);
+        let converged = tilt_var < 1.0_f64.to_radians().powi(2)
+            && d[ITH + 2] < 3.0_f64.to_radians().powi(2)
+            && d.fixed_rows::<3>(IV).max() < 0.25;
+        Status {
+            tilt_aligned: true,
+            yaw_aligned: true,
+            gps_fusing,
+            gps_lost: !gps_fusing,
+            baro_fusing: recent(self.last_baro_us, self.cfg.sensor_timeout_s),
+            mag_fusing: recent(self.last_mag_us, self.cfg.sensor_timeout_s),
+            converged,
+        }
+    }
+
+    pub fn push_gps(&mut self, s: &GpsSample) {
+        if self.ekf.is_some() {
+            let t_meas = s.t_us.saturating_sub(self.delay_us);
+            push_bounded(&mut self.gps_buf, (t_meas, *s));
+        }
+    }
+
+    pub fn push_baro(&mut self, s: &BaroSample) {
+        if self.ekf.is_some() {
+            push_bounded(&mut self.baro_buf, *s);
+        } else {
+            self.align.baro += s.alt_m;
+            self.align.n_baro += 1;
+        }
+    }
+
+    pub fn push_mag(&mut self, s: &MagSample) {
+        if self.ekf.is_some() {
+            push_bounded(&mut self.mag_buf, *s);
+        } else {
+            self.align.mag += s.field_flu;
+            self.align.n_mag += 1;
+        }
+    }
+
+    /// Feeds one IMU sample: alignment until done, then the output
+    /// predictor, the interval sums and every filter step now due.
+    pub fn push_imu(&mut self, s: &ImuSample) {
+        self.now_us = s.t_us;
+        if self.ekf.is_none() {
+            self.accumulate_alignment(s);
+            return;
+        }
+        let Some(ekf) = self.ekf.as_ref() else { return };
+        let (bg, ba) = (ekf.x.bg, ekf.x.ba);
+        let dt = s.dt;
+        self.omega = s.gyro_flu - bg;
+
+        // Output predictor: first-order quaternion step (exact to O(|ω dt|³),
+        // 1e-9 rad at 1 kHz and 1 rad/s), velocity with the mid-step attitude.
+        let h = self.omega * (0.5 * dt);
+        let dq = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(1.0, h.x, h.y, h.z));
+        let q_mid = self.out.q
+            * UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                1.0,
+                0.5 * h.x,
+                0.5 * h.y,
+                0.5 * h.z,
+            ));
+        let dv_w = q_mid * ((s.accel_flu - ba) * dt) + gravity_enu() * dt;
+        self.out.pos += (self.out.vel + dv_w * 0.5) * dt;
+        self.out.vel += dv_w;
+        self.out.q *= dq;
+
+        // Interval sums: Δv rotated into the body frame at the interval start
+        // (first order in the interval's rotation, ≤ 0.05 rad at 5 rad/s).
+        let half = s.gyro_flu * (0.5 * dt);
+        self.acc_dvel += (s.accel_flu + (self.acc_dtheta + half).cross(&s.accel_flu)) * dt;
+        self.acc_dtheta += s.gyro_flu * dt;
+        self.acc_dt += dt;
+        if self.acc_dt >= self.ekf_period_s - 0.5 * dt {
+            let c = Chunk {
+                t_end_us: s.t_us,
+                dtheta: self.acc_dtheta,
+                dvel: self.acc_dvel,
+                dt: self.acc_dt,
+                out: self.out,
+            };
+            push_bounded(&mut self.chunks, c);
+            self.acc_dtheta = Vector3::zeros();
+            self.acc_dvel = Vector3::zeros();
+            self.acc_dt = 0.0;
+        }
+        while let Some(c) = self.chunks.front().copied() {
+            if c.t_end_us + self.delay_us > s.t_us {
+                break;
+            }
+            self.chunks.pop_front();
+            self.filter_step(&c);
+        }
+    }
+
+    fn accumulate_alignment(&mut self, s: &ImuSample) {
+        let a = &mut self.align;
+        let start = *a.start_us.get_or_insert(s.t_us);
+        a.acc += s.accel_flu;
+        a.gyro += s.gyro_flu;
+        a.n_imu += 1;
+        if (s.t_us - start) as f64 * 1e-6 < self.cfg.align_time_s || a.n_mag == 0 {
+            return;
+        }
+        let n = a.n_imu as f64;
+        let f = a.acc / n;
+        let (roll, pitch) = tilt_from_accel(&f);
+        let yaw = yaw_from_mag(
+            &(a.mag / a.n_mag as f64),
+            roll,
+            pitch,
+            &self.cfg.earth_field_enu,
+        );
+        let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        let z = if a.n_baro > 0 {
+            a.baro / a.n_baro as f64
+        } else {
+            0.0
+        };
+        let x = NavState {
+            pos: Vector3::new(0.0, 0.0, z),
+            vel: Vector3::zeros(),
+            q,
+            bg: a.gyro / n,
+            ba: Vector3::zeros(),
+        };
+        let c = &self.cfg;
+        let mut p = Cov::zeros();
+        let sba = c.init_accel_bias_sigma;
+        let pba = Matrix3::from_diagonal_element(sba * sba);
+        // The tilt error of an accelerometer levelling is set by the
+        // accelerometer bias: δθ × (g e₃) = R̂ δb_a, so δθ = M δb_a with
+        // M = [[0,−1,0],[1,0,0],[0,0,0]] R̂ / g; P keeps that correlation.
+        let m = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            * q.to_rotation_matrix().into_inner()
+            / crate::plant::G;
+        let pth = m * pba * m.transpose();
+        p.fixed_view_mut::<3, 3>(ITH, ITH).copy_from(&pth);
+        p.fixed_view_mut::<3, 3>(ITH, IBA).copy_from(&(m * pba));
+        p.fixed_view_mut::<3, 3>(IBA, ITH)
+            .copy_from(&(pba * m.transpose()));
+        p.fixed_view_mut::<3, 3>(IBA, IBA).copy_from(&pba);
+        // Gyro noise over the averaging adds a little to the tilt and heading.
+        let sg = c.gyro_noise.powi(2) / c.align_time_s;
+        p[(ITH, ITH)] += sg;
+        p[(ITH + 1, ITH + 1)] += sg;
+        p[(ITH + 2, ITH + 2)] += c.mag_heading_noise.powi(2);
+        for i in 0..2 {
+            p[(IP + i, IP + i)] = c.init_pos_sigma.powi(2);
+        }
+        p[(IP + 2, IP + 2)] = c.baro_noise.powi(2);
+        for i in 0..3 {
+            p[(IV + i, IV + i)] = c.init_vel_sigma.powi(2);
+            p[(IBG + i, IBG + i)] = c.init_gyro_bias_sigma.powi(2);
+        }
+        let noise = ProcessNoise {
+            gyro: c.gyro_noise,
+            accel: c.accel_noise,
+            gyro_bias: c.gyro_bias_noise,
+            accel_bias: c.accel_bias_noise,
+        };
+        self.ekf = Some(Ekf::new(x, p, noise));
+        self.out = OutState {
+            q,
+            vel: x.vel,
+            pos: x.pos,
+        };
+        self.horizon_us = s.t_us;
+        self.omega = s.gyro_flu - x.bg;
+    }
+
+    /// One filter step at the delayed horizon: predict over the interval,
+    /// fuse the measurements that fall in it, correct the output predictor.
+    fn filter_step(&mut self, c: &Chunk) {
+        let Some(ekf) = self.ekf.as_mut() else { return };
+        ekf.predict(&c.dtheta, &c.dvel, c.dt);
+        self.horizon_us = c.t_end_us;
+        while let Some(b) = self.baro_buf.front().copied() {
+            if b.t_us > c.t_end_us {
+                break;
+            }
+            self.baro_buf.pop_front();
+            self.fuse_baro(&b);
+        }
+        while let Some(m) = self.mag_buf.front().copied() {
+            if m.t_us > c.t_end_us {
+                break;
+            }
+            self.mag_buf.pop_front();
+            self.fuse_mag(&m);
+        }
+        while let Some((t, g)) = self.gps_buf.front().copied() {
+            if t > c.t_end_us {
+                break;
+            }
+            self.gps_buf.pop_front();
+            self.fuse_gps(t, &g);
+        }
+        self.correct_output(c);
+    }
+
+    fn fuse_baro(&mut self, b: &BaroSample) {
+        let Some(e) = self.ekf.as_mut() else { return };
+        let y = b.alt_m - e.x.pos.z;
+        let g = e.fuse_gated(IP + 2, y, self.cfg.baro_noise.powi(2), self.cfg.baro_gate);
+        self.ratios.baro = g.test_ratio;
+        if g.accepted {
+            self.last_baro_us = Some(self.horizon_us);
+        } else {
+            self.rejected.baro += 1;
+        }
+    }
+
+    fn fuse_mag(&mut self, m: &MagSample) {
+        let Some(e) = self.ekf.as_mut() else { return };
+        // Heading only: the innovation is the angle between the Earth field's
+        // horizontal direction and the measured field rotated to the world
+        // with the estimate; y ≈ δθ_z − (m_z/h²)(m_x δθ_x + m_y δθ_y). The
+        // tilt terms are not fused (a disturbed field must not tilt the
+        // estimate, as in EKF2); their variance is added to R instead.
+        let mw = e.x.q * m.field_flu;
+        let earth = &self.cfg.earth_field_enu;
+        let y = crate::math::wrap_pi(earth.y.atan2(earth.x) - mw.y.atan2(mw.x));
+        let h2 = earth.x * earth.x + earth.y * earth.y;
+        let t = Vector3::new(earth.x, earth.y, 0.0) * (-earth.z / h2);
+        let ptilt = e.p.fixed_view::<3, 3>(ITH, ITH);
+        let r = self.cfg.mag_heading_noise.powi(2) + (t.transpose() * ptilt * t)[0];
+        let g = e.fuse_gated(ITH + 2, y, r, self.cfg.mag_gate);
+        self.ratios.mag = g.test_ratio;
+        if g.accepted {
+            self.last_mag_us = Some(self.horizon_us);
+        } else {
+            self.rejected.mag += 1;
+        }
+    }
+
+    fn fuse_gps(&mut self, t_meas: u64, s: &GpsSample) {
+        let cfg = self.cfg;
+        if s.fix < FixType::Fix3d || s.satellites < cfg.gps_min_sats {
+            return;
+        }
+        let Some(e) = self.ekf.as_mut() else { return };
+        let stale = self
+            .last_gps_us
+            .is_none_or(|t| t_meas.saturating_sub(t) as f64 * 1e-6 > cfg.gps_reset_timeout_s);
+        let rp = cfg.gps_pos_noise.powi(2);
+        let rv = cfg.gps_vel_noise.powi(2);
+        if stale {
+            // (Re)start of GPS aiding: take position and velocity from the fix.
+            e.x.pos.x = s.pos_enu.x;
+            e.x.pos.y = s.pos_enu.y;
+            e.x.vel = s.vel_enu;
+            e.reset_block(IV, Vector3::repeat(rv));
+            let pz = e.p[(IP + 2, IP + 2)];
+            e.reset_block(IP, Vector3::new(rp, rp, pz));
+            self.last_gps_us = Some(t_meas);
+            return;
+        }
+        let yv = s.vel_enu - e.x.vel;
+        let vr = (0..3)
+            .map(|i| e.test_ratio(IV + i, yv[i], rv, cfg.gps_v_gate))
+            .fold(0.0, f64::max);
+        self.ratios.gps_vel = vr;
+        let mut accepted = false;
+        if vr <= 1.0 {
+            for i in 0..3 {
+                let y = s.vel_enu[i] - e.x.vel[i];
+                e.fuse(IV + i, y, rv);
+            }
+            accepted = true;
+        } else {
+            self.rejected.gps_vel += 1;
+        }
+        let yp = s.pos_enu - e.x.pos;
+        let pr = (0..2)
+            .map(|i| e.test_ratio(IP + i, yp[i], rp, cfg.gps_p_gate))
+            .fold(0.0, f64::max);
+        self.ratios.gps_pos_h = pr;
+        if pr <= 1.0 {
+            for i in 0..2 {
+                let y = s.pos_enu[i] - e.x.pos[i];
+                e.fuse(IP + i, y, rp);
+            }
+            accepted = true;
+        } else {
+            self.rejected.gps_pos_h += 1;
+        }
+        if accepted {
+            self.last_gps_us = Some(t_meas);
+        }
+    }
+
+    /// Complementary correction of the output predictor towards the filter
+    /// at the horizon, applied to the current output and to the stored
+    /// output states still ahead of the horizon (so they stay comparable).
+    fn correct_output(&mut self, c: &Chunk) {
+        let Some(e) = self.ekf.as_ref() else { return };
+        let dth = (e.x.q * c.out.q.inverse()).scaled_axis();
+        let dv = e.x.vel - c.out.vel;
+        let dp = e.x.pos - c.out.pos;
+        let ka = (c.dt / self.cfg.tau_att_s).min(1.0);
+        let kv = (c.dt / self.cfg.tau_vel_s).min(1.0);
+        let kp = (c.dt / self.cfg.tau_pos_s).min(1.0);
+        let rot = UnitQuaternion::from_scaled_axis(dth * ka);
+        let (dv, dp) = (dv * kv, dp * kp);
+        let apply = |o: &mut OutState| {
+            o.q = rot * o.q;
+            o.vel += dv;
+            o.pos += dp;
+        };
+        apply(&mut self.out);
+        for ch in self.chunks.iter_mut() {
+            apply(&mut ch.out);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
