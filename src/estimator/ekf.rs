@@ -20,9 +20,9 @@
 //! P⁺ = F P Fᵀ + Q,  Q = diag(0, σ_a² Δt, σ_g² Δt, σ_bg² Δt, σ_ba² Δt)
 //! ```
 //!
-//! F is sparse (identity plus five 3×3 blocks), so F P Fᵀ is computed as two
-//! applications of the same row operation (`F (F P)ᵀ`, P symmetric) on 3×15
-//! blocks: about a sixth of a dense 15×15 product.
+//! F is sparse (identity plus five 3×3 blocks), so F P Fᵀ is computed in
+//! place as block-row then block-column operations on 3×15 slices: about a
+//! sixth of the work of two dense 15×15 products.
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -76,8 +76,10 @@ struct Blocks {
 fn right_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
     let th2 = phi.norm_squared();
     let k = phi.cross_matrix();
-    let (a, b) = if th2 < 1e-8 {
-        // Series: the closed form loses all digits for tiny angles.
+    let (a, b) = if th2 < 1e-2 {
+        // Series (the closed form loses all digits for tiny angles): below
+        // 0.1 rad, every normal EKF step, the next terms θ⁴/720 and θ⁴/5040
+        // are below 2e-7 of the leading ones, and no sin/cos is spent.
         (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0)
     } else {
         let th = th2.sqrt();
@@ -148,23 +150,40 @@ impl NavState {
 }
 
 impl Blocks {
-    /// F M for a 15×15 M, block row by block row.
-    fn apply(&self, m: &Cov) -> Cov {
+    /// M ← F M, in place, block row by block row (F = I + five 3×3 blocks).
+    fn apply_left(&self, m: &mut Cov) {
         let dt = self.dt;
         let w_v = self.v_th * m.fixed_rows::<3>(ITH) + self.v_ba * m.fixed_rows::<3>(IBA);
-        let mut out = *m;
-        out.fixed_rows_mut::<3>(IP)
-            .copy_from(&(m.fixed_rows::<3>(IP) + m.fixed_rows::<3>(IV) * dt + w_v * (0.5 * dt)));
-        out.fixed_rows_mut::<3>(IV)
-            .copy_from(&(m.fixed_rows::<3>(IV) + w_v));
-        out.fixed_rows_mut::<3>(ITH)
-            .copy_from(&(m.fixed_rows::<3>(ITH) + self.th_bg * m.fixed_rows::<3>(IBG)));
-        out
+        let th = self.th_bg * m.fixed_rows::<3>(IBG);
+        let v = m.fixed_rows::<3>(IV).into_owned();
+        let mut rp = m.fixed_rows_mut::<3>(IP);
+        rp += v * dt + w_v * (0.5 * dt);
+        let mut rv = m.fixed_rows_mut::<3>(IV);
+        rv += w_v;
+        let mut rt = m.fixed_rows_mut::<3>(ITH);
+        rt += th;
+    }
+
+    /// M ← M Fᵀ, in place, block column by block column.
+    fn apply_right(&self, m: &mut Cov) {
+        let dt = self.dt;
+        let w_v = m.fixed_columns::<3>(ITH) * self.v_th.transpose()
+            + m.fixed_columns::<3>(IBA) * self.v_ba.transpose();
+        let th = m.fixed_columns::<3>(IBG) * self.th_bg.transpose();
+        let v = m.fixed_columns::<3>(IV).into_owned();
+        let mut cp = m.fixed_columns_mut::<3>(IP);
+        cp += v * dt + w_v * (0.5 * dt);
+        let mut cv = m.fixed_columns_mut::<3>(IV);
+        cv += w_v;
+        let mut ct = m.fixed_columns_mut::<3>(ITH);
+        ct += th;
     }
 
     /// The dense F (for tests and diagnostics).
     fn dense(&self) -> Cov {
-        self.apply(&Cov::identity())
+        let mut f = Cov::identity();
+        self.apply_left(&mut f);
+        f
     }
 }
 
@@ -185,6 +204,11 @@ pub struct ProcessNoise {
     pub gyro_bias: f64,
     /// Accelerometer bias random walk, m/s²/√s.
     pub accel_bias: f64,
+    /// Position random walk, horizontal and vertical, m/√s: not motion, but
+    /// the slow wander of the position references (GPS Gauss–Markov error,
+    /// baro drift) that the filter's position follows.
+    pub pos_h: f64,
+    pub pos_v: f64,
 }
 
 /// Result of one gated measurement.
@@ -212,10 +236,17 @@ impl Ekf {
     pub fn predict(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
         let (next, f) = self.x.predict_with_blocks(dtheta, dvel, dt);
         self.x = next;
-        // F P Fᵀ = F (F P)ᵀ for symmetric P.
-        let fp = f.apply(&self.p);
-        let mut p = f.apply(&fp.transpose());
+        // F P Fᵀ without forming F: F is the identity but for five blocks.
+        let p = &mut self.p;
+        f.apply_left(p);
+        f.apply_right(p);
+        // Rounding (and the fusions since the last step) leave P slightly
+        // asymmetric; mirroring once per step keeps that from growing.
+        p.fill_lower_triangle_with_upper_triangle();
         let n = &self.noise;
+        p[(IP, IP)] += n.pos_h * n.pos_h * dt;
+        p[(IP + 1, IP + 1)] += n.pos_h * n.pos_h * dt;
+        p[(IP + 2, IP + 2)] += n.pos_v * n.pos_v * dt;
         for (i0, q) in [
             (IV, n.accel * n.accel * dt),
             (ITH, n.gyro * n.gyro * dt),
@@ -226,7 +257,6 @@ impl Ekf {
                 p[(i, i)] += q;
             }
         }
-        self.p = p;
     }
 
     /// Innovation variance of a measurement of error state `i` with noise variance `r`.
@@ -249,7 +279,24 @@ impl Ekf {
         self.x = self.x.inject(&(k * y));
         // P − K H P, with H P = row i of P (= column i, P symmetric).
         self.p -= k * pc.transpose();
-        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+
+    /// Gated fusion of a scalar measurement with Jacobian row `h`
+    /// (y ≈ h·δx + noise of variance `r`).
+    pub fn fuse_row_gated(&mut self, h: &ErrVec, y: f64, r: f64, gate: f64) -> Gated {
+        let ph = self.p * h;
+        let s = h.dot(&ph) + r;
+        let test_ratio = y * y / (gate * gate * s);
+        let accepted = test_ratio <= 1.0;
+        if accepted {
+            let k = ph / s;
+            self.x = self.x.inject(&(k * y));
+            self.p -= k * ph.transpose();
+        }
+        Gated {
+            test_ratio,
+            accepted,
+        }
     }
 
     /// Gated scalar fusion.
@@ -329,6 +376,8 @@ mod tests {
             accel: 1e-2,
             gyro_bias: 1e-4,
             accel_bias: 1e-3,
+            pos_h: 0.2,
+            pos_v: 0.05,
         };
         // A full, symmetric, positive-definite P.
         let a = Cov::from_fn(|i, j| {
@@ -339,8 +388,10 @@ mod tests {
         ekf.predict(&dth, &dv, dt);
         let f = transition(&x, &dth, &dv, dt);
         let mut dense = f * p0 * f.transpose();
-        for i in IV..N {
+        for i in 0..N {
             let q = match i {
+                0 | 1 => noise.pos_h.powi(2),
+                2 => noise.pos_v.powi(2),
                 IV..=5 => noise.accel.powi(2),
                 ITH..=8 => noise.gyro.powi(2),
                 IBG..=11 => noise.gyro_bias.powi(2),
@@ -366,6 +417,8 @@ mod tests {
             accel: 0.0,
             gyro_bias: 0.0,
             accel_bias: 0.0,
+            pos_h: 0.0,
+            pos_v: 0.0,
         };
         let mut ekf = Ekf::new(sample_state(), Cov::identity(), noise);
         // S = 1 + 1 = 2; a 5σ gate passes |y| ≤ 5 √2.

@@ -38,10 +38,11 @@ use std::collections::VecDeque;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::msg::QuadState;
-use crate::sensors::baro::BaroSample;
-use crate::sensors::gps::{FixType, GpsSample};
+use crate::sensors::baro::{BaroConfig, BaroSample};
+use crate::sensors::gps::{FixType, GpsConfig, GpsSample};
 use crate::sensors::imu::{ImuConfig, ImuSample};
 use crate::sensors::mag::{home_field_enu, MagSample};
+use crate::sensors::suite::Readings;
 
 use ekf::{gravity_enu, Cov, Ekf, NavState, ProcessNoise, IBA, IBG, IP, ITH, IV};
 
@@ -60,7 +61,15 @@ pub struct EkfConfig {
     pub gyro_bias_noise: f64,
     /// Accelerometer bias random walk, m/s²/√s (EKF2_ACC_B_NOISE).
     pub accel_bias_noise: f64,
-    /// GPS horizontal position noise, 1σ, m (EKF2_GPS_P_NOISE).
+    /// Horizontal position random walk, m/√s: the drift rate σ √(2/τ) of the
+    /// GPS's Gauss–Markov error, so the filter follows it instead of
+    /// reading it as acceleration (which would tilt the estimate). No EKF2
+    /// counterpart.
+    pub pos_drift_h: f64,
+    /// Vertical position random walk, m/√s: the baro drift rate, likewise.
+    pub pos_drift_v: f64,
+    /// GPS horizontal position noise, 1σ, m (EKF2_GPS_P_NOISE; the white
+    /// part of the GPS error, the slow part being `pos_drift_h`).
     pub gps_pos_noise: f64,
     /// GPS velocity noise, 1σ, m/s (EKF2_GPS_V_NOISE).
     pub gps_vel_noise: f64,
@@ -106,13 +115,18 @@ pub struct EkfConfig {
 impl Default for EkfConfig {
     fn default() -> Self {
         let imu = ImuConfig::default();
+        let gps = GpsConfig::default();
+        let baro = BaroConfig::default();
+        let gm_rate = |sigma: f64, tau: f64| sigma * (2.0 / tau).sqrt();
         Self {
             ekf_rate_hz: 100.0,
+            pos_drift_h: gm_rate(gps.pos_sigma_h, gps.pos_tau_s),
+            pos_drift_v: gm_rate(baro.drift_sigma_m, baro.drift_tau_s),
             gyro_noise: imu.gyro_noise_density,
             accel_noise: imu.accel_noise_density,
             gyro_bias_noise: imu.gyro_bias_walk,
             accel_bias_noise: imu.accel_bias_walk,
-            gps_pos_noise: 1.5,
+            gps_pos_noise: 0.5,
             gps_vel_noise: 0.07,
             baro_noise: 0.6,
             mag_heading_noise: 0.03,
@@ -252,6 +266,16 @@ pub fn yaw_from_mag(field_flu: &Vector3<f64>, roll: f64, pitch: f64, earth: &Vec
     crate::math::wrap_pi(earth.y.atan2(earth.x) - level.y.atan2(level.x))
 }
 
+/// ZYX Euler angles (φ, θ, ψ) of a body → world quaternion, from its
+/// components directly (no rotation matrix: this runs at the IMU rate).
+pub fn euler_zyx(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+    (roll, pitch, yaw)
+}
+
 /// The estimator: alignment, delayed-horizon EKF, output predictor.
 #[derive(Debug, Clone)]
 pub struct Estimator {
@@ -342,7 +366,7 @@ impl Estimator {
     /// The current-time estimate (None until aligned).
     pub fn estimate(&self) -> Option<Estimate> {
         let e = self.ekf.as_ref()?;
-        let (r, p, y) = self.out.q.euler_angles();
+        let (r, p, y) = euler_zyx(&self.out.q);
         let d = e.p.diagonal();
         Some(Estimate {
             t_us: self.now_us,
@@ -380,6 +404,24 @@ impl Estimator {
             baro_fusing: recent(self.last_baro_us, self.cfg.sensor_timeout_s),
             mag_fusing: recent(self.last_mag_us, self.cfg.sensor_timeout_s),
             converged,
+        }
+    }
+
+    /// Feeds everything the sensors produced at one time (aiding sensors
+    /// first, so a sample taken with the IMU sample is buffered before the
+    /// filter steps that sample triggers).
+    pub fn update(&mut self, r: &Readings) {
+        if let Some(g) = &r.gps {
+            self.push_gps(g);
+        }
+        if let Some(b) = &r.baro {
+            self.push_baro(b);
+        }
+        if let Some(m) = &r.mag {
+            self.push_mag(m);
+        }
+        if let Some(s) = &r.imu {
+            self.push_imu(s);
         }
     }
 
@@ -422,17 +464,13 @@ impl Estimator {
         self.omega = s.gyro_flu - bg;
 
         // Output predictor: first-order quaternion step (exact to O(|ω dt|³),
-        // 1e-9 rad at 1 kHz and 1 rad/s), velocity with the mid-step attitude.
-        let h = self.omega * (0.5 * dt);
+        // 1e-9 rad at 1 kHz and 1 rad/s); the specific force is taken to the
+        // mid-step attitude to first order before rotating with the old one.
+        let wdt = self.omega * dt;
+        let h = wdt * 0.5;
         let dq = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(1.0, h.x, h.y, h.z));
-        let q_mid = self.out.q
-            * UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
-                1.0,
-                0.5 * h.x,
-                0.5 * h.y,
-                0.5 * h.z,
-            ));
-        let dv_w = q_mid * ((s.accel_flu - ba) * dt) + gravity_enu() * dt;
+        let f_dt = (s.accel_flu - ba) * dt;
+        let dv_w = self.out.q * (f_dt + h.cross(&f_dt)) + gravity_enu() * dt;
         self.out.pos += (self.out.vel + dv_w * 0.5) * dt;
         self.out.vel += dv_w;
         self.out.q *= dq;
@@ -530,6 +568,8 @@ impl Estimator {
             accel: c.accel_noise,
             gyro_bias: c.gyro_bias_noise,
             accel_bias: c.accel_bias_noise,
+            pos_h: c.pos_drift_h,
+            pos_v: c.pos_drift_v,
         };
         self.ekf = Some(Ekf::new(x, p, noise));
         self.out = OutState {
@@ -585,19 +625,22 @@ impl Estimator {
 
     fn fuse_mag(&mut self, m: &MagSample) {
         let Some(e) = self.ekf.as_mut() else { return };
-        // Heading only: the innovation is the angle between the Earth field's
-        // horizontal direction and the measured field rotated to the world
-        // with the estimate; y ≈ δθ_z − (m_z/h²)(m_x δθ_x + m_y δθ_y). The
-        // tilt terms are not fused (a disturbed field must not tilt the
-        // estimate, as in EKF2); their variance is added to R instead.
+        // Heading: the angle between the Earth field's horizontal direction
+        // and the measured field rotated to the world with the estimate,
+        // y ≈ δθ_z − (m_z/h²)(m_x δθ_x + m_y δθ_y). The tilt terms are part of
+        // the Jacobian: with the field's inclination (63° at home) a tilt
+        // error moves the measured heading twice as much, and treating that
+        // as white noise makes the heading overconfident.
         let mw = e.x.q * m.field_flu;
         let earth = &self.cfg.earth_field_enu;
         let y = crate::math::wrap_pi(earth.y.atan2(earth.x) - mw.y.atan2(mw.x));
         let h2 = earth.x * earth.x + earth.y * earth.y;
-        let t = Vector3::new(earth.x, earth.y, 0.0) * (-earth.z / h2);
-        let ptilt = e.p.fixed_view::<3, 3>(ITH, ITH);
-        let r = self.cfg.mag_heading_noise.powi(2) + (t.transpose() * ptilt * t)[0];
-        let g = e.fuse_gated(ITH + 2, y, r, self.cfg.mag_gate);
+        let mut h = ekf::ErrVec::zeros();
+        h[ITH] = -earth.z * earth.x / h2;
+        h[ITH + 1] = -earth.z * earth.y / h2;
+        h[ITH + 2] = 1.0;
+        let r = self.cfg.mag_heading_noise.powi(2);
+        let g = e.fuse_row_gated(&h, y, r, self.cfg.mag_gate);
         self.ratios.mag = g.test_ratio;
         if g.accepted {
             self.last_mag_us = Some(self.horizon_us);

@@ -75,6 +75,15 @@ fn quaternion_euler_convention_matches_the_plant() {
     assert!((q.to_rotation_matrix().into_inner() - rot_zyx(&e)).amax() < 1e-12);
     let (r, p, y) = q.euler_angles();
     assert!((Vector3::new(r, p, y) - e).amax() < 1e-12);
+    for e in [
+        e,
+        Vector3::new(-2.5, 1.2, -3.0),
+        Vector3::new(0.0, -1.5, 0.4),
+    ] {
+        let q = UnitQuaternion::from_euler_angles(e.x, e.y, e.z);
+        let (r, p, y) = euler_zyx(&q);
+        assert!((Vector3::new(r, p, y) - e).amax() < 1e-9, "{e}");
+    }
 }
 
 #[test]

@@ -18,6 +18,9 @@ use rand::rngs::SmallRng;
 
 use super::noise::{gauss3, sensor_rng, RandomWalk3, SampleClock, STREAM_IMU};
 
+/// Interval of the bias random-walk updates, s.
+const BIAS_WALK_STEP_S: f64 = 0.01;
+
 /// What the IMU would read if it were perfect; computed by the caller from
 /// the plant (ω from the state, f from the force sum divided by the mass).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,6 +101,8 @@ pub struct Imu {
     accel_walk: RandomWalk3,
     /// Fault: added to the gyro bias from the moment it is set.
     gyro_step: Vector3<f64>,
+    /// Time not yet applied to the bias walks, s.
+    walk_dt: f64,
     last_us: Option<u64>,
 }
 
@@ -120,6 +125,7 @@ impl Imu {
                 sigma: cfg.accel_bias_walk,
             },
             gyro_step: Vector3::zeros(),
+            walk_dt: 0.0,
             last_us: None,
             cfg,
         }
@@ -154,8 +160,15 @@ impl Imu {
             None => self.clock.period_s(),
         };
         self.last_us = Some(t_us);
-        self.gyro_walk.step(&mut self.rng, dt);
-        self.accel_walk.step(&mut self.rng, dt);
+        // The biases walk in 10 ms steps (exact samples of the walk, held in
+        // between): a tenth of the draws at 1 kHz, and far faster than any
+        // bias dynamics an estimator resolves.
+        self.walk_dt += dt;
+        if self.walk_dt >= BIAS_WALK_STEP_S - 0.5 * dt {
+            self.gyro_walk.step(&mut self.rng, self.walk_dt);
+            self.accel_walk.step(&mut self.rng, self.walk_dt);
+            self.walk_dt = 0.0;
+        }
         let rate = 1.0 / dt;
         let sg = self.cfg.gyro_noise_density * rate.sqrt();
         let sa = self.cfg.accel_noise_density * rate.sqrt();

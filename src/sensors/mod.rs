@@ -9,6 +9,8 @@ pub mod gps;
 pub mod imu;
 pub mod mag;
 pub mod noise;
+pub mod suite;
+pub mod synthetic;
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};

@@ -1,0 +1,157 @@
+//! End-to-end test of the sensor models and the EKF on an analytic flight:
+//! the paper's circle (missions/circle.toml: radius 4 m at 5 m, 0.1 rad/s)
+//! with tilt and heading wobble, default sensors, and GPS off for 10 s.
+//! Checks the targets of the estimator issue: roll/pitch RMS ≤ 0.5°, yaw
+//! ≤ 2°, velocity ≤ 0.1 m/s, horizontal position no worse than the GPS's own
+//! error, NEES inside its 95 % χ² bound ≥ 85 % of the time, GPS loss
+//! reported and recovered.
+
+use nalgebra::UnitQuaternion;
+
+use quadsitl::estimator::{EkfConfig, Estimator};
+use quadsitl::math::wrap_pi;
+use quadsitl::sensors::suite::{SensorSuite, SuiteConfig};
+use quadsitl::sensors::synthetic::CircleFlight;
+
+/// χ²(6) 95 % quantile (NEES over velocity and attitude).
+const CHI2_6_95: f64 = 12.592;
+
+#[derive(Default)]
+struct Rms {
+    sum: f64,
+    n: f64,
+}
+
+impl Rms {
+    fn add(&mut self, x: f64) {
+        self.sum += x * x;
+        self.n += 1.0;
+    }
+    fn get(&self) -> f64 {
+        (self.sum / self.n).sqrt()
+    }
+}
+
+#[test]
+fn circle_with_gps_outage_meets_the_targets() {
+    for seed in [2024, 7, 99, 12345] {
+        fly_circle(seed);
+    }
+}
+
+fn fly_circle(seed: u64) {
+    let flight = CircleFlight::paper();
+    let mut sensors = SensorSuite::new(&SuiteConfig::default(), seed);
+    let mut est = Estimator::new(EkfConfig::default());
+    let (gps_off, gps_on, end) = (42.0, 52.0, 85.0);
+    // Scored after the 10 s transient, outside the outage and the minute
+    // after it (the GPS position reset and its settling).
+    let scored = |t: f64| (12.0..gps_off).contains(&t) || t >= gps_on + 5.0;
+    let (mut roll, mut pitch, mut yaw, mut vel) = (
+        Rms::default(),
+        Rms::default(),
+        Rms::default(),
+        Rms::default(),
+    );
+    let (mut pos_h, mut gps_h) = (Rms::default(), Rms::default());
+    let (mut nees_in, mut nees_n, mut nees_sum) = (0u32, 0u32, 0.0);
+    let mut last_horizon = 0;
+    let mut max_outage_drift: f64 = 0.0;
+    let mut outage_sigma: f64 = 0.0;
+    let mut err_at_loss = None;
+    let (mut lost_seen, mut lost_after_return) = (false, false);
+    let steps = (end * 1000.0) as u64;
+    for k in 0..steps {
+        let t_us = k * 1000;
+        let t = t_us as f64 * 1e-6;
+        sensors.gps.set_off((gps_off..gps_on).contains(&t));
+        let (truth, imu_truth) = flight.at(t);
+        let r = sensors.sample(t_us, &truth, &imu_truth);
+        if let Some(g) = &r.gps {
+            if g.fix >= quadsitl::sensors::gps::FixType::Fix3d && scored(t) {
+                // The fix's error at its time of validity.
+                let t_valid = (g.t_us - 110_000) as f64 * 1e-6;
+                gps_h.add((g.pos_enu - flight.at(t_valid).0.pos_enu).xy().norm());
+            }
+        }
+        est.update(&r);
+        let Some(e) = est.estimate() else {
+            assert!(t < 1.1, "not aligned at {t}");
+            continue;
+        };
+        let st = est.status();
+        let err_h = (e.pos_enu - truth.pos_enu).xy();
+        if t >= gps_off && err_at_loss.is_none() {
+            err_at_loss = Some(err_h);
+        }
+        if (gps_off + 1.5..gps_on).contains(&t) {
+            lost_seen |= st.gps_lost && !st.gps_fusing;
+            let drift = (err_h - err_at_loss.unwrap_or(err_h)).norm();
+            max_outage_drift = max_outage_drift.max(drift);
+            outage_sigma = (e.pos_var.x + e.pos_var.y).sqrt();
+            assert!(st.baro_fusing && st.mag_fusing, "{t}: {st:?}");
+        }
+        if t > gps_on + 1.0 {
+            lost_after_return |= st.gps_lost || !st.gps_fusing;
+        }
+        if scored(t) {
+            roll.add(wrap_pi(e.euler.x - truth.euler.x).to_degrees());
+            pitch.add(wrap_pi(e.euler.y - truth.euler.y).to_degrees());
+            yaw.add(wrap_pi(e.euler.z - truth.euler.z).to_degrees());
+            vel.add((e.vel_enu - truth.vel_enu).norm());
+            pos_h.add((e.pos_enu - truth.pos_enu).xy().norm());
+        }
+        // NEES of the filter at its (delayed) horizon, once per filter step.
+        let (x, p, t_h) = est.filter().expect("aligned");
+        if t_h != last_horizon && t >= 12.0 {
+            last_horizon = t_h;
+            let (th, _) = flight.at(t_h as f64 * 1e-6);
+            let q_true = UnitQuaternion::from_euler_angles(th.euler.x, th.euler.y, th.euler.z);
+            let mut d = nalgebra::SVector::<f64, 6>::zeros();
+            d.fixed_rows_mut::<3>(0).copy_from(&(th.vel_enu - x.vel));
+            d.fixed_rows_mut::<3>(3)
+                .copy_from(&(q_true * x.q.inverse()).scaled_axis());
+            let s = p.fixed_view::<6, 6>(3, 3).into_owned();
+            let inv = s.try_inverse().expect("covariance invertible");
+            let nees = (d.transpose() * inv * d)[0];
+            nees_n += 1;
+            nees_sum += nees;
+            if nees <= CHI2_6_95 {
+                nees_in += 1;
+            }
+        }
+    }
+    let nees_frac = nees_in as f64 / nees_n as f64;
+    let nees_mean = nees_sum / nees_n as f64;
+    println!(
+        "seed {seed}: roll {:.3}° pitch {:.3}° yaw {:.3}° vel {:.4} m/s pos_h {:.3} m (GPS {:.3} m) \
+         NEES in bound {:.1} % (mean {:.2}) outage drift {:.2} m (σ {:.2} m), rejections {:?}",
+        roll.get(),
+        pitch.get(),
+        yaw.get(),
+        vel.get(),
+        pos_h.get(),
+        gps_h.get(),
+        100.0 * nees_frac,
+        nees_mean,
+        max_outage_drift,
+        outage_sigma,
+        est.rejections()
+    );
+    assert!(roll.get() <= 0.5 && pitch.get() <= 0.5, "tilt RMS");
+    assert!(yaw.get() <= 2.0, "yaw RMS");
+    assert!(vel.get() <= 0.1, "velocity RMS");
+    assert!(pos_h.get() <= gps_h.get(), "horizontal position RMS");
+    assert!(nees_frac >= 0.85, "NEES consistency");
+    // And the filter is not consistent merely by being pessimistic: the
+    // mean NEES of a consistent filter is the dimension, 6.
+    assert!(nees_mean > 1.5, "covariance far too large");
+    assert!(lost_seen, "GPS loss not reported");
+    assert!(!lost_after_return, "GPS not recovered");
+    // Ten seconds on IMU + baro drift by less than the GPS's own 95 %
+    // horizontal error radius (2.45 σ_h = 3.1 m), and within 3σ of what the
+    // filter claims at the end of the outage.
+    let r95 = 2.45 * SuiteConfig::default().gps.pos_sigma_h;
+    assert!(max_outage_drift < r95, "outage drift {max_outage_drift}");
+    assert!(max_outage_drift < 3.0 * outage_sigma, "drift {max_outage_drift} vs σ {outage_sigma}");
+}
