@@ -6,10 +6,11 @@
 //! error, NEES inside its 95 % χ² bound ≥ 85 % of the time, GPS loss
 //! reported and recovered.
 
-use nalgebra::UnitQuaternion;
+use nalgebra::{UnitQuaternion, Vector3};
 
-use quadsitl::estimator::{EkfConfig, Estimator};
+use quadsitl::estimator::{EkfConfig, Estimate, Estimator, Rejections};
 use quadsitl::math::wrap_pi;
+use quadsitl::msg::QuadState;
 use quadsitl::sensors::suite::{SensorSuite, SuiteConfig};
 use quadsitl::sensors::synthetic::CircleFlight;
 
@@ -153,5 +154,103 @@ fn fly_circle(seed: u64) {
     // filter claims at the end of the outage.
     let r95 = 2.45 * SuiteConfig::default().gps.pos_sigma_h;
     assert!(max_outage_drift < r95, "outage drift {max_outage_drift}");
-    assert!(max_outage_drift < 3.0 * outage_sigma, "drift {max_outage_drift} vs σ {outage_sigma}");
+    assert!(
+        max_outage_drift < 3.0 * outage_sigma,
+        "drift {max_outage_drift} vs σ {outage_sigma}"
+    );
+}
+
+/// Flies the circle for `steps` ms with a fault schedule, calling `check`
+/// with the time, estimate, truth and estimator after every step from `from_s`.
+fn fly_with_fault(
+    seed: u64,
+    steps: u64,
+    from_s: f64,
+    fault: &mut dyn FnMut(u64, &mut SensorSuite),
+    check: &mut dyn FnMut(f64, &Estimate, &QuadState, &Estimator),
+) -> SensorSuite {
+    let flight = CircleFlight::paper();
+    let mut sensors = SensorSuite::new(&SuiteConfig::default(), seed);
+    let mut est = Estimator::new(EkfConfig::default());
+    for k in 0..steps {
+        let t_us = k * 1000;
+        let t = t_us as f64 * 1e-6;
+        fault(k, &mut sensors);
+        let (truth, imu_truth) = flight.at(t);
+        est.update(&sensors.sample(t_us, &truth, &imu_truth));
+        if t >= from_s {
+            let e = est.estimate().expect("aligned");
+            check(t, &e, &truth, &est);
+        }
+    }
+    sensors
+}
+
+fn tilt_and_yaw_err_deg(e: &Estimate, truth: &QuadState) -> (f64, f64) {
+    let d = |a: f64, b: f64| wrap_pi(a - b).to_degrees().abs();
+    let tilt = d(e.euler.x, truth.euler.x).max(d(e.euler.y, truth.euler.y));
+    (tilt, d(e.euler.z, truth.euler.z))
+}
+
+#[test]
+fn gyro_bias_step_is_absorbed() {
+    // Given the circle flight, and at 30 s a gyro bias step of 0.3 °/s on
+    // roll and yaw (the sensor fault).
+    let step = Vector3::new(0.3, 0.0, -0.3).map(f64::to_radians);
+    let (mut yaw_max, mut tilt_max, mut bias_err_end): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    let mut rejected = Rejections::default();
+    let mut fault = |k: u64, s: &mut SensorSuite| {
+        if k == 30_000 {
+            s.imu.add_gyro_bias_step(step);
+        }
+    };
+    let mut est_bias = Vector3::zeros();
+    let sensors = fly_with_fault(5, 70_000, 30.0, &mut fault, &mut |_, e, truth, est| {
+        let (tilt, yaw) = tilt_and_yaw_err_deg(e, truth);
+        yaw_max = yaw_max.max(yaw);
+        tilt_max = tilt_max.max(tilt);
+        est_bias = e.gyro_bias;
+        rejected = est.rejections();
+    });
+    bias_err_end = bias_err_end.max((est_bias - sensors.imu.gyro_bias()).amax().to_degrees());
+    println!(
+        "bias step: max yaw err {yaw_max:.2}°, max tilt err {tilt_max:.2}°, \
+         bias err at end {bias_err_end:.3} °/s, {rejected:?}"
+    );
+    // Then the attitude error stays within a degree while the filter learns
+    // the new bias, and 40 s later the bias is known to 0.05 °/s.
+    assert!(yaw_max < 1.0 && tilt_max < 1.0);
+    assert!(bias_err_end < 0.05);
+}
+
+#[test]
+fn magnetometer_disturbance_is_gated_out() {
+    // Given the circle flight, and from 30 s to 40 s a 15 µT field along
+    // body x (facing east, so across the 21.6 µT northward horizontal field:
+    // about 35° of heading if it were believed).
+    let mut fault = |k: u64, s: &mut SensorSuite| match k {
+        30_000 => s.mag.set_disturbance(Vector3::new(15.0, 0.0, 0.0)),
+        40_000 => s.mag.set_disturbance(Vector3::zeros()),
+        _ => {}
+    };
+    let (mut yaw_max, mut tilt_max): (f64, f64) = (0.0, 0.0);
+    let (mut off_seen, mut back) = (false, false);
+    let mut rejected = Rejections::default();
+    fly_with_fault(6, 55_000, 30.0, &mut fault, &mut |t, e, truth, est| {
+        let (tilt, yaw) = tilt_and_yaw_err_deg(e, truth);
+        yaw_max = yaw_max.max(yaw);
+        tilt_max = tilt_max.max(tilt);
+        let st = est.status();
+        if (31.0..40.0).contains(&t) {
+            off_seen |= !st.mag_fusing;
+        }
+        back = st.mag_fusing;
+        rejected = est.rejections();
+    });
+    println!("mag disturbance: max yaw err {yaw_max:.2}°, tilt {tilt_max:.2}°, {rejected:?}");
+    // Then the heading gate rejects it, the status shows mag fusion stopped,
+    // the heading holds on the gyro, and fusion resumes afterwards.
+    assert!(rejected.mag > 100, "{rejected:?}");
+    assert!(off_seen && back);
+    assert!(yaw_max < 1.0 && tilt_max < 0.5);
 }

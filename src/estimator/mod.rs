@@ -57,7 +57,8 @@ pub struct EkfConfig {
     pub gyro_noise: f64,
     /// Accelerometer noise density, m/s²/√Hz (EKF2_ACC_NOISE).
     pub accel_noise: f64,
-    /// Gyro bias random walk, rad/s/√s (EKF2_GYR_B_NOISE).
+    /// Gyro bias random walk, rad/s/√s (EKF2_GYR_B_NOISE): three times the
+    /// sensor's, so a bias step (a fault) is learned in seconds, not minutes.
     pub gyro_bias_noise: f64,
     /// Accelerometer bias random walk, m/s²/√s (EKF2_ACC_B_NOISE).
     pub accel_bias_noise: f64,
@@ -124,7 +125,7 @@ impl Default for EkfConfig {
             pos_drift_v: gm_rate(baro.drift_sigma_m, baro.drift_tau_s),
             gyro_noise: imu.gyro_noise_density,
             accel_noise: imu.accel_noise_density,
-            gyro_bias_noise: imu.gyro_bias_walk,
+            gyro_bias_noise: 3.0 * imu.gyro_bias_walk,
             accel_bias_noise: imu.accel_bias_walk,
             gps_pos_noise: 0.5,
             gps_vel_noise: 0.07,
