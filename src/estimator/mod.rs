@@ -21,7 +21,8 @@
 //!   `EKF2_BARO_GATE`, `EKF2_MAG_GATE`, in standard deviations).
 //! * **Alignment.** Roll and pitch from the mean specific force, yaw from the
 //!   tilt-compensated magnetometer, gyro bias from the mean rate, over
-//!   `align_time_s` at rest.
+//!   `align_time_s` at rest (restarted by any sample that shows motion; at
+//!   least one magnetometer sample is needed).
 //! * **GPS start / loss.** The first usable fix, or the first after
 //!   `gps_reset_timeout_s` without an accepted fix, resets horizontal
 //!   position and velocity to it; without accepted fixes for
@@ -98,6 +99,12 @@ pub struct EkfConfig {
     pub sensor_timeout_s: f64,
     /// Static alignment time, s.
     pub align_time_s: f64,
+    /// The alignment restarts when a sample shows motion: a rate above
+    /// `align_max_rate` (rad/s) or a specific force further than
+    /// `align_max_accel_err` (m/s²) from g. Defaults: 10× the noise and
+    /// turn-on bias of the default IMU.
+    pub align_max_rate: f64,
+    pub align_max_accel_err: f64,
     /// Earth field at home, world ENU, µT (only its direction is used).
     pub earth_field_enu: Vector3<f64>,
     /// Initial 1σ uncertainties: velocity (m/s), gyro bias (rad/s),
@@ -141,6 +148,8 @@ impl Default for EkfConfig {
             gps_reset_timeout_s: 5.0,
             sensor_timeout_s: 0.5,
             align_time_s: 1.0,
+            align_max_rate: 0.1,
+            align_max_accel_err: 0.5,
             earth_field_enu: home_field_enu(),
             init_vel_sigma: 0.5,
             init_gyro_bias_sigma: 2e-3,
@@ -505,6 +514,12 @@ impl Estimator {
     }
 
     fn accumulate_alignment(&mut self, s: &ImuSample) {
+        let moving = s.gyro_flu.norm() > self.cfg.align_max_rate
+            || (s.accel_flu.norm() - crate::plant::G).abs() > self.cfg.align_max_accel_err;
+        if moving {
+            self.align = Alignment::default();
+            return;
+        }
         let a = &mut self.align;
         let start = *a.start_us.get_or_insert(s.t_us);
         a.acc += s.accel_flu;

@@ -131,6 +131,23 @@ fn no_estimate_before_alignment() {
 }
 
 #[test]
+fn alignment_waits_for_rest() {
+    // Given a vehicle turning at 0.5 rad/s for the first 2 s, then at rest.
+    let mut rig = Rig::at_rest(Vector3::new(0.1, 0.0, 0.5), 2);
+    let mut est = Estimator::new(EkfConfig::default());
+    rig.imu_truth.omega_flu = Vector3::new(0.0, 0.0, 0.5);
+    rig.run(&mut est, 0, 2000, &mut |_| {});
+    // Then it has not aligned while moving.
+    assert!(est.estimate().is_none());
+    // And aligns one alignment time after coming to rest.
+    rig.imu_truth.omega_flu = Vector3::zeros();
+    rig.run(&mut est, 2000, 990, &mut |_| {});
+    assert!(est.estimate().is_none());
+    rig.run(&mut est, 2990, 20, &mut |_| {});
+    assert!(est.estimate().is_some());
+}
+
+#[test]
 fn gate_rejects_an_injected_gps_outlier() {
     // Given an aligned estimator at rest fusing GPS for 20 s.
     let mut rig = Rig::at_rest(Vector3::new(0.05, -0.03, 0.7), 7);
