@@ -36,14 +36,60 @@ impl Rms {
 #[test]
 fn circle_with_gps_outage_meets_the_targets() {
     for seed in [2024, 7, 99, 12345] {
-        fly_circle(seed);
+        fly_circle(seed, &CircleFlight::paper(), &EkfConfig::default());
     }
 }
 
-fn fly_circle(seed: u64) {
-    let flight = CircleFlight::paper();
+#[test]
+fn fast_circle_meets_the_targets() {
+    // The same at 0.5 rad/s (2 m/s, 1 m/s² centripetal).
+    for seed in [3, 4] {
+        fly_circle(seed, &fast_circle(), &EkfConfig::default());
+    }
+}
+
+fn fast_circle() -> CircleFlight {
+    CircleFlight {
+        omega: 0.5,
+        ..CircleFlight::paper()
+    }
+}
+
+#[test]
+fn gps_latency_is_compensated() {
+    // Given the fast circle, where 110 ms of GPS latency is 0.11 m/s of
+    // velocity lag (twice the GPS's velocity noise).
+    let flight = fast_circle();
+    let vel_rms = |cfg: &EkfConfig| {
+        let mut sensors = SensorSuite::new(&SuiteConfig::default(), 8);
+        let mut est = Estimator::new(*cfg);
+        let mut vel = Rms::default();
+        for k in 0..40_000u64 {
+            let t = k as f64 * 1e-3;
+            let (truth, imu_truth) = flight.at(t);
+            est.update(&sensors.sample(k * 1000, &truth, &imu_truth));
+            if t > 12.0 {
+                let e = est.estimate().expect("aligned");
+                vel.add((e.vel_enu - truth.vel_enu).norm());
+            }
+        }
+        vel.get()
+    };
+    let matched = vel_rms(&EkfConfig::default());
+    // When the filter assumes the fixes have no latency.
+    let unmatched = vel_rms(&EkfConfig {
+        gps_delay_s: 0.0,
+        ..Default::default()
+    });
+    println!("velocity RMS: delayed horizon {matched:.4} m/s, no delay {unmatched:.4} m/s");
+    // Then fusing at the time of validity is clearly better.
+    assert!(matched < 0.7 * unmatched);
+}
+
+fn fly_circle(seed: u64, flight: &CircleFlight, cfg: &EkfConfig) {
+    let flight = *flight;
     let mut sensors = SensorSuite::new(&SuiteConfig::default(), seed);
-    let mut est = Estimator::new(EkfConfig::default());
+    let mut est = Estimator::new(*cfg);
     let (gps_off, gps_on, end) = (42.0, 52.0, 85.0);
     // Scored after the 10 s transient, outside the outage and the minute
     // after it (the GPS position reset and its settling).
@@ -71,7 +117,8 @@ fn fly_circle(seed: u64) {
         if let Some(g) = &r.gps {
             if g.fix >= quadsitl::sensors::gps::FixType::Fix3d && scored(t) {
                 // The fix's error at its time of validity.
-                let t_valid = (g.t_us - 110_000) as f64 * 1e-6;
+                let latency = SuiteConfig::default().gps.latency_s;
+                let t_valid = g.t_us as f64 * 1e-6 - latency;
                 gps_h.add((g.pos_enu - flight.at(t_valid).0.pos_enu).xy().norm());
             }
         }

@@ -6,7 +6,7 @@
 //! Nominal state x = (p, v, q, b_g, b_a): position and velocity in world
 //! ENU (m, m/s), attitude q body FLU → world ENU, gyro bias (rad/s) and
 //! accelerometer bias (m/s²). Error state δx = (δp, δv, δθ, δb_g, δb_a) with
-//! the attitude error in the **world** frame, R_true = exp([δθ]×) R̂, so δθ_z is
+//! the attitude error in the **world** frame, `R_true = exp([δθ]×) R̂`, so δθ_z is
 //! the heading error.
 //!
 //! Prediction over one EKF interval Δt with body-frame increments Δθ, Δv
@@ -17,7 +17,7 @@
 //! v⁺ = v + Δv_w + g Δt,  p⁺ = p + v Δt + ½ (Δv_w + g Δt) Δt,  q⁺ = q ⊗ exp(Δθ')
 //! F = I + [δp: I Δt (δv), −½Δt[Δv_w]× (δθ), −½Δt² R̂ (δb_a);
 //!          δv: −[Δv_w]× (δθ), −R̂ Δt (δb_a);  δθ: −R̂⁺ J_r(Δθ') Δt (δb_g)]
-//! P⁺ = F P Fᵀ + Q,  Q = diag(0, σ_a² Δt, σ_g² Δt, σ_bg² Δt, σ_ba² Δt)
+//! P⁺ = F P Fᵀ + Q,  Q = diag(σ_p² Δt, σ_a² Δt, σ_g² Δt, σ_bg² Δt, σ_ba² Δt)
 //! ```
 //!
 //! F is sparse (identity plus five 3×3 blocks), so F P Fᵀ is computed in

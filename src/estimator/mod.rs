@@ -48,8 +48,10 @@ use crate::sensors::suite::Readings;
 use ekf::{gravity_enu, Cov, Ekf, NavState, ProcessNoise, IBA, IBG, IP, ITH, IV};
 
 /// Estimator parameters (PX4 EKF2 names where one exists). Process noise
-/// defaults are the datasheet figures of the default sensor models
-/// ([`ImuConfig`]); measurement noises are the sensor figures with margin.
+/// defaults come from the default sensor models ([`ImuConfig`], and the
+/// Gauss–Markov drifts of [`GpsConfig`] and [`BaroConfig`]); measurement
+/// noises are the sensor figures with margin. Not yet rows of the parameter
+/// table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EkfConfig {
     /// Filter prediction rate, Hz (EKF2 runs at about 100 Hz).
