@@ -18,6 +18,7 @@
 
 pub mod control;
 pub mod daemon;
+pub mod estimator;
 pub mod flight;
 pub mod fly;
 pub mod frames;

@@ -4,6 +4,14 @@
 //! (xoshiro256++, rand's `SmallRng`: fast, and bit-stable on one platform), so
 //! the same seed gives the same flight bit for bit.
 
+pub mod baro;
+pub mod gps;
+pub mod imu;
+pub mod mag;
+pub mod noise;
+pub mod suite;
+pub mod synthetic;
+
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
