@@ -42,7 +42,7 @@ pub const IBA: usize = 12;
 
 /// Gravity in world ENU, m/s² (same magnitude as the plant's).
 pub fn gravity_enu() -> Vector3<f64> {
-    Vector3::new(0.0, 0.0, -crate::plant::G)
+    Vector3::new(0.0, 0.0, -crate::model::G)
 }
 
 /// Nominal navigation state.

@@ -517,7 +517,7 @@ impl Estimator {
 
     fn accumulate_alignment(&mut self, s: &ImuSample) {
         let moving = s.gyro_flu.norm() > self.cfg.align_max_rate
-            || (s.accel_flu.norm() - crate::plant::G).abs() > self.cfg.align_max_accel_err;
+            || (s.accel_flu.norm() - crate::model::G).abs() > self.cfg.align_max_accel_err;
         if moving {
             self.align = Alignment::default();
             return;
@@ -561,7 +561,7 @@ impl Estimator {
         // M = [[0,−1,0],[1,0,0],[0,0,0]] R̂ / g; P keeps that correlation.
         let m = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             * q.to_rotation_matrix().into_inner()
-            / crate::plant::G;
+            / crate::model::G;
         let pth = m * pba * m.transpose();
         p.fixed_view_mut::<3, 3>(ITH, ITH).copy_from(&pth);
         p.fixed_view_mut::<3, 3>(ITH, IBA).copy_from(&(m * pba));

@@ -25,7 +25,7 @@ impl Rig {
             euler,
             ..Default::default()
         };
-        let up = Vector3::new(0.0, 0.0, crate::plant::G);
+        let up = Vector3::new(0.0, 0.0, crate::model::G);
         Self {
             imu: Imu::new(ImuConfig::default(), seed),
             gps: Gps::new(GpsConfig::default(), seed),

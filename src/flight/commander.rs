@@ -135,6 +135,9 @@ pub struct Inputs<'a> {
     /// False once no GCS heartbeat arrived for `COM_DL_LOSS_T` (wall clock,
     /// judged by the daemon).
     pub link_ok: bool,
+    /// The state estimate is usable: the estimator has converged (always
+    /// true with the paper's measurement, which needs no estimator).
+    pub nav_ok: bool,
 }
 
 /// Flight-stack parameters, read once per change.
@@ -384,6 +387,9 @@ impl Commander {
         }
         if !inp.on_ground {
             return deny("arming denied: not landed");
+        }
+        if !inp.nav_ok {
+            return deny("arming denied: estimator not converged (EKF aligning)");
         }
         if tilt(&inp.state.euler) > ARM_TILT_MAX {
             return deny("arming denied: vehicle tilted");
@@ -731,6 +737,7 @@ mod tests {
                 state: &s,
                 on_ground: self.on_ground,
                 link_ok: self.link_ok,
+                nav_ok: true,
             };
             self.c.handle(c, &inp)
         }
@@ -742,6 +749,7 @@ mod tests {
                     state: &s,
                     on_ground: self.on_ground,
                     link_ok: self.link_ok,
+                    nav_ok: true,
                 };
                 if let Some(r) = self.c.update(&inp, DT) {
                     self.s.pos_enu = r.pos_enu;

@@ -121,6 +121,7 @@ impl Vehicle {
                 state: &sim.meas,
                 on_ground: plant.on_ground,
                 link_ok: true,
+                nav_ok: nav_ok(sim),
             };
             c.prearm(&inp).is_ok()
         };
@@ -168,6 +169,12 @@ impl Vehicle {
         (self.sim.meas, self.sim.plant.on_ground, self.sim.time())
     }
 
+    /// True when the state estimate is usable (always with the paper's
+    /// measurement; with the estimator once it has converged).
+    pub fn nav_ok(&self) -> bool {
+        nav_ok(&self.sim)
+    }
+
     /// One physics step; returns the reference flown during it (`None`:
     /// motors off). A fault (plant, controller or divergence, judged by
     /// [`Sim::step`]) disarms, latches the reason for the ground station and
@@ -180,6 +187,7 @@ impl Vehicle {
             state: &state,
             on_ground,
             link_ok,
+            nav_ok: nav_ok(&self.sim),
         };
         let r = self.commander.update(&inp, self.sim.dt);
         if let Err(e) = self.sim.step(r.as_ref()) {
@@ -226,6 +234,7 @@ impl Vehicle {
             state: &state,
             on_ground,
             link_ok,
+            nav_ok: nav_ok(&self.sim),
         };
         let res = self.commander.handle(cmd, &inp);
         self.publish();
@@ -284,6 +293,7 @@ impl Vehicle {
             state: &state,
             on_ground,
             link_ok: true,
+            nav_ok: nav_ok(&self.sim),
         };
         self.commander.prearm(&inp)
     }
@@ -299,6 +309,11 @@ impl Vehicle {
         self.publish();
         applied.map(|_| ())
     }
+}
+
+/// Whether the loop's state estimate is usable.
+fn nav_ok(sim: &Sim) -> bool {
+    sim.nav.as_ref().is_none_or(|n| n.status().converged)
 }
 
 /// A fault that stopped the vehicle: why, and the sim time, s.

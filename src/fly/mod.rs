@@ -110,7 +110,9 @@ pub fn fly_recorded(
         Vehicle::with_state(params, opt.controller, sc.initial.state()).map_err(FlyError::Setup)?;
     v.load_scenario(sc.reference)
         .map_err(|e| FlyError::Input(e.to_string()))?;
-    arm(&mut v, true)?;
+    // With the estimator the vehicle waits on the ground until it has
+    // converged, as a ground station waits for the pre-arm checks.
+    let mut armed = false;
     if let Some(w) = csv.as_deref_mut() {
         writeln!(w, "{CSV_HEADER}").map_err(|e| FlyError::Io(e.to_string()))?;
     }
@@ -124,6 +126,10 @@ pub fn fly_recorded(
     // 10 ms shock response (which lasts about a second).
     let plot_every = (steps / 2000).max(((0.01 / dt).round() as u64).max(1));
     for _ in 0..steps {
+        if !armed && v.nav_ok() {
+            arm(&mut v, true)?;
+            armed = true;
+        }
         let control_tick = v.sim().is_control_tick();
         if let Err(f) = v.step(true) {
             failure = Some((f.reason, f.t));
@@ -190,7 +196,7 @@ pub fn fly_mission(
     v.load_mission(mission.clone());
     v.command(Command::SetMode(FlightMode::Mission), true)
         .map_err(|e| FlyError::Input(e.to_string()))?;
-    arm(&mut v, false)?;
+    let mut armed = false;
     if let Some(w) = csv.as_deref_mut() {
         writeln!(w, "{CSV_HEADER}").map_err(|e| FlyError::Io(e.to_string()))?;
     }
@@ -202,6 +208,10 @@ pub fn fly_mission(
     let mut done = false;
     let mut r = Reference::hold(v.truth().pos_enu, v.truth().euler.z);
     for _ in 0..steps {
+        if !armed && v.nav_ok() {
+            arm(&mut v, false)?;
+            armed = true;
+        }
         let control_tick = v.sim().is_control_tick();
         match v.step(true) {
             Ok(flown) => r = flown.unwrap_or(r),

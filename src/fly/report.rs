@@ -47,6 +47,13 @@ pub struct FlightReport {
     pub rotor_max_rad_s: f64,
     pub saturated_frac: f64,
     pub tilt_max_deg: f64,
+    /// With the estimator (`SIM_SENSORS=1`): RMS of the estimate's error
+    /// against the truth after the transient: position (m), velocity (m/s)
+    /// and attitude (the angle of the rotation between estimated and true
+    /// attitude, deg). Null with the paper's measurement.
+    pub est_pos_rms_m: Option<f64>,
+    pub est_vel_rms_mps: Option<f64>,
+    pub est_att_rms_deg: Option<f64>,
     pub ok: bool,
     /// Why the flight failed (null when ok).
     pub failure: Option<String>,
@@ -80,6 +87,10 @@ pub(super) struct Metrics {
     rotor_max: f64,
     /// Smallest cos(tilt) seen; acos only once at the end.
     tilt_cos_min: f64,
+    /// Squared estimate errors summed after the transient (position m²,
+    /// velocity m²/s², attitude rad²) and their count.
+    est_sum: [f64; 3],
+    est_n: u64,
     ticks: u64,
     sat_ticks: u64,
 }
@@ -119,6 +130,8 @@ impl Metrics {
             shock_last_out: None,
             rotor_max: 0.0,
             tilt_cos_min: 1.0,
+            est_sum: [0.0; 3],
+            est_n: 0,
             ticks: 0,
             sat_ticks: 0,
         }
@@ -142,6 +155,17 @@ impl Metrics {
             .iter()
             .fold(self.rotor_max, |a, b| a.max(*b));
         self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
+        if t >= self.transient - 1e-9 {
+            if let Some(e) = sim.nav.as_ref().and_then(|n| n.estimate()) {
+                let q_true =
+                    nalgebra::UnitQuaternion::from_euler_angles(s.euler.x, s.euler.y, s.euler.z);
+                let att = e.q_enu_flu.angle_to(&q_true);
+                self.est_sum[0] += (e.pos_enu - s.pos_enu).norm_squared();
+                self.est_sum[1] += (e.vel_enu - s.vel_enu).norm_squared();
+                self.est_sum[2] += att * att;
+                self.est_n += 1;
+            }
+        }
         if t >= self.transient - 1e-9 {
             self.sum_e2 += en2;
             self.sum_yaw2 += eyaw * eyaw;
@@ -189,6 +213,9 @@ impl Metrics {
         });
         let ok = failure.is_none();
         let shock_seen = self.shock_t.filter(|ts| sim_s > *ts);
+        let est = |i: usize, scale: f64| {
+            (self.est_n > 0).then(|| (self.est_sum[i] / self.est_n as f64).sqrt() * scale)
+        };
         FlightReport {
             scenario: name.to_string(),
             controller: sim.kind.to_string(),
@@ -222,6 +249,9 @@ impl Metrics {
                 0.0
             },
             tilt_max_deg: self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees(),
+            est_pos_rms_m: est(0, 1.0),
+            est_vel_rms_mps: est(1, 1.0),
+            est_att_rms_deg: est(2, 180.0 / std::f64::consts::PI),
             ok,
             failure_t: failure.as_ref().map(|f| f.1),
             failure: failure.map(|f| f.0),

@@ -284,4 +284,12 @@ pub static PARAMS: &[ParamDef] = &[
     i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAV", NextStart, "MAVLink system id (1 + --instance unless set)"),
     // ---- Flight stack, added with the daemon (issue 4) ----
     f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", FlightStack, "Auto-disarm when armed on the ground without taking off; 0 disables"),
+    // ---- Sensors, estimator and motors (SPEC §10) ----
+    i("SIM_SENSORS", 0.0, 0.0, 1.0, "", "SIM", StartUp, "Measurement: 0 = true state plus SIM_NOISE_VAR white noise (the paper), 1 = IMU, GPS, baro and mag models fused by the EKF"),
+    f("SIM_MOT_TAU", 0.0, 0.0, 0.5, "s", "SIM", Plant, "Motor time constant: rotor speed follows its command through a first-order lag (0 = instant, as the paper)"),
+    i("SIM_GPS_OFF", 0.0, 0.0, 1.0, "", "SIM", Sensors, "GPS fault: 1 = the receiver delivers no fix"),
+    f("EKF2_GPS_P_GATE", 5.0, 1.0, 100.0, "SD", "EKF2", StartUp, "GPS position innovation gate (normalised innovation above it is rejected)"),
+    f("EKF2_GPS_V_GATE", 5.0, 1.0, 100.0, "SD", "EKF2", StartUp, "GPS velocity innovation gate"),
+    f("EKF2_BARO_GATE", 5.0, 1.0, 100.0, "SD", "EKF2", StartUp, "Barometer height innovation gate"),
+    f("EKF2_MAG_GATE", 3.0, 1.0, 100.0, "SD", "EKF2", StartUp, "Magnetometer heading innovation gate"),
 ];

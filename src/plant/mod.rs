@@ -100,8 +100,15 @@ pub struct Plant {
     pub disturbance: Disturbance,
     /// Motor failure mask (bit i: rotor i+1 gives no thrust).
     pub motor_fail: u32,
-    /// Rotor speeds actually applied in the last step (after limits and failures), rad/s.
+    /// Rotor speeds actually applied in the last step (after limits,
+    /// failures and the motor lag), rad/s.
     pub rotor_applied: [f64; 4],
+    /// Motor time constant `SIM_MOT_TAU`, s (0: rotors reach their command
+    /// in one step, as in the paper).
+    mot_tau: f64,
+    /// Thrust, disturbance force and wind of the last step: what the
+    /// accelerometer measures besides gravity.
+    last_force: (f64, Vector3<f64>, Vector3<f64>),
     /// True while the ground holds the vehicle.
     pub on_ground: bool,
     /// (sin, cos) of the current Euler angles, kept with the state so each
@@ -120,6 +127,8 @@ impl Plant {
             disturbance: Disturbance::new(p),
             motor_fail: p.get("SIM_MOT_FAIL") as u32,
             rotor_applied: [0.0; 4],
+            mot_tau: p.get("SIM_MOT_TAU"),
+            last_force: (0.0, Vector3::zeros(), Vector3::zeros()),
             on_ground: false,
             trig: euler_trig(&initial.euler),
             inertia_inv: Vector3::zeros(),
@@ -135,6 +144,22 @@ impl Plant {
         self.inertia_inv = self.params.inertia.map(|i| 1.0 / i);
         self.disturbance.apply_params(p);
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
+        self.mot_tau = p.get("SIM_MOT_TAU");
+    }
+
+    /// Specific force (non-gravitational acceleration) of the current state,
+    /// body FLU, m/s²: what a perfect accelerometer reads, (0, 0, +g) at rest
+    /// on level ground.
+    pub fn specific_force_flu(&self) -> Vector3<f64> {
+        if self.on_ground {
+            // The ground carries the weight of a level vehicle.
+            return Vector3::new(0.0, 0.0, G);
+        }
+        let (u1, force, wind) = self.last_force;
+        let vp = &self.params;
+        let other = (force - vp.drag.component_mul(&(self.state.vel_enu - wind))) / vp.mass;
+        let r = crate::math::rot_zyx(&self.state.euler);
+        Vector3::new(0.0, 0.0, u1 / vp.mass) + r.transpose() * other
     }
 
     /// State derivative; `trig` holds (sin, cos) of the three Euler angles of `s`.
@@ -172,21 +197,28 @@ impl Plant {
     /// commands `rotor_cmd` (clipped to [0, Ω_max], failed rotors at 0).
     pub fn step(&mut self, t: f64, dt: f64, rotor_cmd: &[f64; 4]) -> Result<(), PlantFault> {
         let mut omega = [0.0; 4];
+        // Exact discretisation of the first-order motor lag over one step.
+        let lag = (self.mot_tau > 0.0).then(|| 1.0 - (-dt / self.mot_tau).exp());
         for (k, w) in omega.iter_mut().enumerate() {
             let cmd = if rotor_cmd[k].is_finite() {
                 rotor_cmd[k]
             } else {
                 0.0
             };
-            *w = if self.motor_fail & (1 << k) != 0 {
+            let target = if self.motor_fail & (1 << k) != 0 {
                 0.0
             } else {
                 cmd.clamp(0.0, self.params.rotor_max)
+            };
+            *w = match lag {
+                Some(a) => self.rotor_applied[k] + (target - self.rotor_applied[k]) * a,
+                None => target,
             };
         }
         self.rotor_applied = omega;
         let (u1, tau) = self.params.wrench(&omega);
         let (force, torque) = self.disturbance.at(t, dt);
+        self.last_force = (u1, force, self.disturbance.wind);
         let input = StepInput {
             u1,
             tau,

@@ -194,6 +194,12 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "circle-quiet",
         include_str!("../../missions/circle-quiet.toml"),
     ),
+    ("hover-ekf", include_str!("../../missions/hover-ekf.toml")),
+    (
+        "sinusoid-ekf",
+        include_str!("../../missions/sinusoid-ekf.toml"),
+    ),
+    ("circle-ekf", include_str!("../../missions/circle-ekf.toml")),
 ];
 
 impl Scenario {

@@ -83,7 +83,7 @@ impl CircleFlight {
             a.z * k.z * (k.z * u).cos(),
         ) * moving;
         let omega = body_rates(&euler, &euler_d);
-        let g = Vector3::new(0.0, 0.0, crate::plant::G);
+        let g = Vector3::new(0.0, 0.0, crate::model::G);
         let f = rot_zyx(&euler).transpose() * (acc + g);
         (
             QuadState {
@@ -118,13 +118,13 @@ mod tests {
             assert!((v_fd - x.vel_enu).amax() < 1e-6);
             let acc_fd = (b.vel_enu - a.vel_enu) / (2.0 * h);
             let acc = rot_zyx(&x.euler) * imu.specific_force_flu
-                - Vector3::new(0.0, 0.0, crate::plant::G);
+                - Vector3::new(0.0, 0.0, crate::model::G);
             assert!((acc_fd - acc).amax() < 1e-6, "{t}");
         }
         // At rest the accelerometer truth is +g along body z (level here
         // apart from the heading).
         let (_, rest) = fl.at(1.0);
-        assert!((rest.specific_force_flu - Vector3::new(0.0, 0.0, crate::plant::G)).amax() < 1e-12);
+        assert!((rest.specific_force_flu - Vector3::new(0.0, 0.0, crate::model::G)).amax() < 1e-12);
         assert_eq!(rest.omega_flu, Vector3::zeros());
     }
 }

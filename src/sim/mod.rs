@@ -9,12 +9,14 @@
 //! is not finite, or a tracking error beyond [`DIVERGED_M`] ends the step with
 //! a [`Fault`]. [`record`] is the one CSV schema of the loop.
 
+pub mod nav;
 pub mod record;
 
 use crate::control::{self, ControlInput, Controller, ControllerKind};
 use crate::msg::{ControlOutput, QuadState, Reference};
 use crate::params::{Apply, ParamError, Params};
 use crate::plant::{Plant, PlantFault};
+use crate::sensors::imu::ImuTruth;
 use crate::sensors::Sensors;
 
 /// Why a simulation could not be set up.
@@ -60,6 +62,9 @@ pub struct Sim {
     pub params: Params,
     pub plant: Plant,
     pub sensors: Sensors,
+    /// Sensor models and estimator (`SIM_SENSORS=1`); `None` for the
+    /// paper's measurement (truth plus white noise).
+    pub nav: Option<Box<nav::Nav>>,
     pub controller: Box<dyn Controller>,
     pub kind: ControllerKind,
     /// Physics steps taken.
@@ -93,6 +98,7 @@ impl Sim {
         Ok(Self {
             plant: Plant::new(&params, initial),
             sensors: Sensors::new(&params),
+            nav: (params.get("SIM_SENSORS") != 0.0).then(|| Box::new(nav::Nav::new(&params))),
             controller,
             kind,
             steps: 0,
@@ -125,8 +131,21 @@ impl Sim {
     /// reference after one without resets the controller.
     pub fn step(&mut self, reference: Option<&Reference>) -> Result<(), Fault> {
         let t = self.time();
+        let t_us = self.time_us();
+        if let Some(n) = &mut self.nav {
+            let imu_truth = ImuTruth {
+                omega_flu: self.plant.state.omega_flu,
+                specific_force_flu: self.plant.specific_force_flu(),
+            };
+            n.step(t_us, &self.plant.state, &imu_truth);
+        }
         if self.is_control_tick() {
-            self.meas = self.sensors.measure(&self.plant.state);
+            self.meas = match &self.nav {
+                // Until the filter is aligned the last estimate stands (the
+                // commander refuses to arm before it has converged).
+                Some(n) => n.estimate().map_or(self.meas, |e| e.as_state()),
+                None => self.sensors.measure(&self.plant.state),
+            };
             match reference {
                 Some(r) => {
                     if !self.active {
@@ -195,6 +214,9 @@ impl Sim {
         }
         if apply.sensors() {
             self.sensors.apply_params(&self.params);
+            if let Some(n) = &mut self.nav {
+                n.apply_params(&self.params);
+            }
         }
         Ok(apply)
     }

@@ -1,0 +1,87 @@
+//! The sensor suite and the estimator inside the loop (`SIM_SENSORS=1`):
+//! every physics step the sensor models sample the true state at their own
+//! rates (IMU, GPS, barometer, magnetometer; `crate::sensors`), the EKF
+//! (`crate::estimator`) fuses what arrived, and at control ticks the
+//! controllers read the estimate (position, velocity, attitude, bias-
+//! corrected body rate) instead of the truth. Sim time in µs, world ENU,
+//! body FLU, SI units.
+
+use crate::estimator::{EkfConfig, Estimate, Estimator, Status, TestRatios};
+use crate::msg::QuadState;
+use crate::params::Params;
+use crate::sensors::baro::BaroSample;
+use crate::sensors::gps::GpsSample;
+use crate::sensors::imu::{ImuSample, ImuTruth};
+use crate::sensors::mag::MagSample;
+use crate::sensors::suite::{SensorSuite, SuiteConfig};
+
+/// Sensors, estimator and the newest sample of each sensor (telemetry
+/// streams the raw sensors: HIGHRES_IMU, GPS_RAW_INT, SCALED_PRESSURE).
+#[derive(Debug, Clone)]
+pub struct Nav {
+    pub suite: SensorSuite,
+    pub est: Estimator,
+    pub imu: Option<ImuSample>,
+    pub gps: Option<GpsSample>,
+    pub baro: Option<BaroSample>,
+    pub mag: Option<MagSample>,
+}
+
+/// The estimator's configuration from the parameter table.
+fn ekf_config(p: &Params) -> EkfConfig {
+    EkfConfig {
+        gps_p_gate: p.get("EKF2_GPS_P_GATE"),
+        gps_v_gate: p.get("EKF2_GPS_V_GATE"),
+        baro_gate: p.get("EKF2_BARO_GATE"),
+        mag_gate: p.get("EKF2_MAG_GATE"),
+        ..EkfConfig::default()
+    }
+}
+
+impl Nav {
+    pub fn new(p: &Params) -> Self {
+        let mut suite = SensorSuite::new(&SuiteConfig::default(), p.get("SIM_SEED") as u64);
+        suite.gps.set_off(p.get("SIM_GPS_OFF") != 0.0);
+        Self {
+            suite,
+            est: Estimator::new(ekf_config(p)),
+            imu: None,
+            gps: None,
+            baro: None,
+            mag: None,
+        }
+    }
+
+    /// Re-reads the fault switches (live PARAM_SET). The gates are read at
+    /// start-up: the filter is built with them.
+    pub fn apply_params(&mut self, p: &Params) {
+        self.suite.gps.set_off(p.get("SIM_GPS_OFF") != 0.0);
+    }
+
+    /// One physics step at sim time `t_us`: sample the sensors on the true
+    /// state and fuse what arrived.
+    pub fn step(&mut self, t_us: u64, truth: &QuadState, imu_truth: &ImuTruth) {
+        let r = self.suite.sample(t_us, truth, imu_truth);
+        if r.imu.is_none() && r.gps.is_none() && r.baro.is_none() && r.mag.is_none() {
+            return;
+        }
+        self.est.update(&r);
+        self.imu = r.imu.or(self.imu);
+        self.gps = r.gps.or(self.gps);
+        self.baro = r.baro.or(self.baro);
+        self.mag = r.mag.or(self.mag);
+    }
+
+    /// The estimate, once the filter is aligned.
+    pub fn estimate(&self) -> Option<Estimate> {
+        self.est.estimate()
+    }
+
+    pub fn status(&self) -> Status {
+        self.est.status()
+    }
+
+    pub fn test_ratios(&self) -> TestRatios {
+        self.est.test_ratios()
+    }
+}
