@@ -110,7 +110,7 @@ fn bad_scenario_files_exit_2_naming_file_and_field() {
     let badparam = tmp("badparam.toml");
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/missions/hover.toml"))
         .unwrap()
-        + "\n[params]\nSIM_UNC_PCT = 500.0\n";
+        + "SIM_UNC_PCT = 500.0\n";
     std::fs::write(&badparam, text).unwrap();
     expect_bad_input(
         &["fly", badparam.to_str().unwrap()],

@@ -8,6 +8,15 @@ use quadsitl::msg::QuadState;
 use quadsitl::params::Params;
 use quadsitl::plant::Plant;
 
+/// The default vehicle without translational drag (the paper's model).
+fn no_drag() -> Params {
+    let mut p = Params::default();
+    for n in ["SIM_DRAG_X", "SIM_DRAG_Y", "SIM_DRAG_Z"] {
+        p.set(n, 0.0).unwrap();
+    }
+    p
+}
+
 fn at_altitude(z: f64) -> QuadState {
     QuadState {
         pos_enu: Vector3::new(0.0, 0.0, z),
@@ -25,7 +34,7 @@ fn run(plant: &mut Plant, seconds: f64, dt: f64, rotors: [f64; 4]) {
 #[test]
 fn free_fall_accelerates_at_g() {
     // Given an airborne vehicle with its motors off and no drag,
-    let mut plant = Plant::new(&Params::default(), at_altitude(100.0));
+    let mut plant = Plant::new(&no_drag(), at_altitude(100.0));
     // when it falls for 2 s,
     run(&mut plant, 2.0, 0.001, [0.0; 4]);
     // then v = −g t and z = z0 − g t²/2 (RK4 is exact for constant acceleration).
@@ -72,7 +81,8 @@ fn pure_roll_torque_gives_expected_angular_acceleration() {
     let dt = 1e-4;
     plant.step(0.0, dt, &rotors).unwrap();
     // then ṗ = l b (Ω2² − Ω4²)/I_xx; the other axes move only through the
-    // rotor gyroscopic coupling J_r p Ω_r / I_yy, second order in dt.
+    // rotor gyroscopic coupling: q̇ = −J_r p Ω_r / I_yy (the +J_r ω×Ω_r e3
+    // term, CONTROL.md §2), second order in dt.
     let w = plant.state.omega_flu;
     assert!(
         (w.x / dt - expected).abs() < 1e-6 * expected,
@@ -83,12 +93,49 @@ fn pure_roll_torque_gives_expected_angular_acceleration() {
     let omega_r = -rotors[0] + rotors[1] - rotors[2] + rotors[3];
     let gyro_y = v.jr * (w.x / 2.0) * omega_r / v.inertia.y * dt;
     assert!(
-        (w.y - gyro_y).abs() < 1e-3 * gyro_y.abs() + 1e-15,
+        (w.y + gyro_y).abs() < 1e-3 * gyro_y.abs() + 1e-15,
         "{} vs {}",
         w.y,
         gyro_y
     );
     assert!(w.z.abs() < 1e-9 * w.x.abs(), "{}", w.z);
+}
+
+/// With no external torque the total angular momentum (body plus spinning
+/// rotors) is constant in the world frame: L = R (J ω − J_r Ω_r e3), where
+/// rotors 1 and 3 spin about +z and 2 and 4 about −z (the yaw row of the
+/// mixer). A wrong sign of the gyroscopic term breaks this at once.
+#[test]
+fn total_angular_momentum_is_conserved_with_spinning_rotors() {
+    let p = Params::default();
+    let mut plant = Plant::new(&p, at_altitude(1000.0));
+    // Rotors spin but make no thrust or torque, and nothing damps the body:
+    // only the rigid-body and gyroscopic terms act.
+    plant.params.kt = 0.0;
+    plant.params.kd = 0.0;
+    plant.params.drag_rot = 0.0;
+    plant.state.omega_flu = nalgebra::Vector3::new(1.0, -0.6, 0.4);
+    let rotors = [250.0, 300.0, 260.0, 320.0];
+    let omega_r = -rotors[0] + rotors[1] - rotors[2] + rotors[3];
+    let l_world = |pl: &Plant| {
+        let s = &pl.state;
+        let v = &pl.params;
+        let h_body = v.inertia.component_mul(&s.omega_flu)
+            - nalgebra::Vector3::new(0.0, 0.0, v.jr * omega_r);
+        quadsitl::math::rot_zyx(&s.euler) * h_body
+    };
+    let l0 = l_world(&plant);
+    let dt = 1e-3;
+    let mut worst: f64 = 0.0;
+    for k in 0..2000 {
+        plant.step(k as f64 * dt, dt, &rotors).unwrap();
+        worst = worst.max((l_world(&plant) - l0).norm());
+    }
+    // RK4 at 1 kHz over 2 s: conserved to far better than the gyroscopic
+    // term itself (J_r Ω_r |ω| ≈ 9e-3 N m s here), which a sign error would
+    // show within one step.
+    assert!(worst < 1e-8, "drift {worst:e} of |L0| = {:e}", l0.norm());
+    assert!(l0.norm() > 1e-3);
 }
 
 fn energy(plant: &Plant) -> f64 {
@@ -102,7 +149,7 @@ fn energy(plant: &Plant) -> f64 {
 #[test]
 fn energy_is_conserved_without_drag_and_input() {
     // Given a tumbling, translating vehicle with no drag and no rotor input,
-    let mut plant = Plant::new(&Params::default(), at_altitude(500.0));
+    let mut plant = Plant::new(&no_drag(), at_altitude(500.0));
     plant.state.vel_enu = Vector3::new(3.0, -2.0, 5.0);
     plant.state.omega_flu = Vector3::new(0.3, -0.2, 2.0);
     let e0 = energy(&plant);
@@ -183,4 +230,42 @@ fn rk4_converges_at_fourth_order() {
         (12.0..20.0).contains(&ratio),
         "error ratio {ratio} ({e1:e} / {e2:e})"
     );
+}
+
+#[test]
+fn motors_lag_their_command_and_a_weak_motor_spins_slower() {
+    // Given a 30 ms motor time constant and motor 1 at 64 % efficiency,
+    let mut p = no_drag();
+    p.set("SIM_MOT_TAU", 0.03).unwrap();
+    p.set("SIM_MOT_EFF1", 0.64).unwrap();
+    let mut plant = Plant::new(&p, at_altitude(50.0));
+    // when the rotors are commanded from rest to 300 rad/s for one τ,
+    run(&mut plant, 0.03, 0.001, [300.0; 4]);
+    // then they have covered 1 − 1/e of the way (the exact first-order step
+    // response), and motor 1 reaches √0.64 = 0.8 of it (64 % of the thrust).
+    let expect = 300.0 * (1.0 - (-1.0f64).exp());
+    let w = plant.rotor_applied;
+    // (Parameters are stored as MAVLink REAL32: τ = 0.03 becomes
+    // 0.029999999, which moves the result by 2.4e-6 rad/s.)
+    assert!((w[1] - expect).abs() < 1e-4, "{w:?} vs {expect}");
+    assert!((w[0] - 0.8 * expect).abs() < 1e-4, "{w:?}");
+    // Without a time constant the rotors follow at once (the paper).
+    let mut instant = Plant::new(&no_drag(), at_altitude(50.0));
+    instant.step(0.0, 0.001, &[300.0; 4]).unwrap();
+    assert_eq!(instant.rotor_applied, [300.0; 4]);
+}
+
+#[test]
+fn uncertainty_mode_2_also_scales_the_rotor_coefficients() {
+    let mut p = Params::default();
+    p.set("SIM_UNC_PCT", 20.0).unwrap();
+    let nominal = VehicleParams::nominal(&p);
+    p.set("SIM_UNC_MODE", 1.0).unwrap();
+    let one = quadsitl::plant::true_params(&p);
+    assert_eq!((one.kt, one.kd), (nominal.kt, nominal.kd));
+    p.set("SIM_UNC_MODE", 2.0).unwrap();
+    let two = quadsitl::plant::true_params(&p);
+    for (t, n) in [(two.kt, nominal.kt), (two.kd, nominal.kd)] {
+        assert!(t != n && (t / n - 1.0).abs() <= 0.2 + 1e-12, "{t} vs {n}");
+    }
 }

@@ -59,8 +59,16 @@ pub fn true_params(p: &Params) -> VehicleParams {
         jr: nominal.jr * factor(),
         drag: nominal.drag * factor(),
         drag_rot: nominal.drag_rot * factor(),
+        // Mode 2 also scales the rotor coefficients b and d.
+        kt: if mode == 2 { nominal.kt * factor() } else { nominal.kt },
+        kd: if mode == 2 { nominal.kd * factor() } else { nominal.kd },
         ..nominal
     }
+}
+
+/// √(efficiency) of each motor (`SIM_MOT_EFF1..4`).
+fn mot_speed_scale(p: &Params) -> [f64; 4] {
+    ["SIM_MOT_EFF1", "SIM_MOT_EFF2", "SIM_MOT_EFF3", "SIM_MOT_EFF4"].map(|n| p.get(n).sqrt())
 }
 
 /// Why the plant stopped being a flyable vehicle.
@@ -100,6 +108,10 @@ pub struct Plant {
     pub disturbance: Disturbance,
     /// Motor failure mask (bit i: rotor i+1 gives no thrust).
     pub motor_fail: u32,
+    /// Motor efficiency per rotor (`SIM_MOT_EFF1..4`): a motor at efficiency
+    /// e reaches √e of its commanded speed, so it gives e of the thrust and
+    /// drag torque; 1 = healthy.
+    mot_speed_scale: [f64; 4],
     /// Rotor speeds actually applied in the last step (after limits,
     /// failures and the motor lag), rad/s.
     pub rotor_applied: [f64; 4],
@@ -126,6 +138,7 @@ impl Plant {
             state: initial,
             disturbance: Disturbance::new(p),
             motor_fail: p.get("SIM_MOT_FAIL") as u32,
+            mot_speed_scale: mot_speed_scale(p),
             rotor_applied: [0.0; 4],
             mot_tau: p.get("SIM_MOT_TAU"),
             last_force: (0.0, Vector3::zeros(), Vector3::zeros()),
@@ -145,6 +158,7 @@ impl Plant {
         self.disturbance.apply_params(p);
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
         self.mot_tau = p.get("SIM_MOT_TAU");
+        self.mot_speed_scale = mot_speed_scale(p);
     }
 
     /// Specific force (non-gravitational acceleration) of the current state,
@@ -183,8 +197,13 @@ impl Plant {
         );
         let j = vp.inertia;
         let jw = j.component_mul(&w);
+        // Rotors 1 and 3 spin about +z, 2 and 4 about −z (the yaw row of
+        // the mixer: their drag turns the body the other way), so the rotors
+        // carry h_r = −J_r Ω_r e3 and d(Jω + h_r)/dt = τ − ω×(Jω + h_r) gives
+        // +J_r ω×(0, 0, Ω_r) (CONTROL.md §2; total angular momentum is
+        // conserved, see tests/plant_invariants.rs).
         let gyro = vp.jr * w.cross(&Vector3::new(0.0, 0.0, u.omega_r));
-        let torque = -w.cross(&jw) - gyro - vp.drag_rot * w + u.tau + u.torque;
+        let torque = -w.cross(&jw) + gyro - vp.drag_rot * w + u.tau + u.torque;
         QuadState {
             pos_enu: s.vel_enu,
             vel_enu: acc,
@@ -208,7 +227,7 @@ impl Plant {
             let target = if self.motor_fail & (1 << k) != 0 {
                 0.0
             } else {
-                cmd.clamp(0.0, self.params.rotor_max)
+                cmd.clamp(0.0, self.params.rotor_max) * self.mot_speed_scale[k]
             };
             *w = match lag {
                 Some(a) => self.rotor_applied[k] + (target - self.rotor_applied[k]) * a,
