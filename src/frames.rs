@@ -66,9 +66,14 @@ pub fn euler_enu_to_ned(e: &Vector3<f64>) -> Vector3<f64> {
     Vector3::new(e.x, -e.y, yaw_enu_to_ned(e.z))
 }
 
-/// Body rates FLU → FRD.
+/// A body vector FLU → FRD (specific force, magnetic field, rates).
+pub fn flu_to_frd(v: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v.x, -v.y, -v.z)
+}
+
+/// Body rates FLU → FRD (a body vector like any other: [`flu_to_frd`]).
 pub fn rates_flu_to_frd(w: &Vector3<f64>) -> Vector3<f64> {
-    Vector3::new(w.x, -w.y, -w.z)
+    flu_to_frd(w)
 }
 
 /// Attitude quaternion (w, x, y, z) of body FRD in NED from ENU/FLU Euler angles.

@@ -170,7 +170,8 @@ fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
             cfg.instance
         ))
     })?;
-    let vehicle = Vehicle::new(params, cfg.controller)?;
+    let mut vehicle = Vehicle::new(params, cfg.controller)?;
+    vehicle.set_home_amsl(cfg.home.alt_m);
     Ok((vehicle, Identity::new(sysid as u8, cfg.autopilot)))
 }
 

@@ -151,6 +151,20 @@ impl Vehicle {
             mission: c
                 .mission()
                 .map(|m| m.progress(c.mode() == FlightMode::Mission)),
+            nav: sim.nav.as_ref().map(|n| {
+                let e = n.estimate();
+                status::NavStatus {
+                    imu: n.imu,
+                    gps: n.gps,
+                    baro: n.baro,
+                    mag: n.mag,
+                    est: n.status(),
+                    ratios: n.test_ratios(),
+                    pos_var: e.map_or(Vector3::repeat(1e4), |e| e.pos_var),
+                    vel_var: e.map_or(Vector3::repeat(1e2), |e| e.vel_var),
+                    gps_off: sim.params.get("SIM_GPS_OFF") != 0.0,
+                }
+            }),
         }
     }
 
@@ -239,6 +253,14 @@ impl Vehicle {
         let res = self.commander.handle(cmd, &inp);
         self.publish();
         res
+    }
+
+    /// The home altitude AMSL, m, for the barometer model (the daemon's
+    /// `--home`; headless flights keep sea level).
+    pub fn set_home_amsl(&mut self, amsl_m: f64) {
+        if let Some(n) = &mut self.sim.nav {
+            n.suite.baro.set_home_amsl(amsl_m);
+        }
     }
 
     /// Plugs a setpoint source into the commander, replacing one of the

@@ -11,8 +11,13 @@
 use nalgebra::Vector3;
 
 use super::{FlightMode, LandedState};
+use crate::estimator;
 use crate::mission::executor::MissionState;
 use crate::msg::{QuadState, Reference};
+use crate::sensors::baro::BaroSample;
+use crate::sensors::gps::GpsSample;
+use crate::sensors::imu::ImuSample;
+use crate::sensors::mag::MagSample;
 
 /// What the vehicle tells the outside world, as of sim time [`Self::t`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,4 +64,23 @@ pub struct VehicleStatus {
     /// state; `None` without a mission. An active mission is reported
     /// paused while another mode flies.
     pub mission: Option<(u16, u16, MissionState)>,
+    /// The sensor suite and the estimator (`SIM_SENSORS=1`); `None` with the
+    /// paper's measurement.
+    pub nav: Option<NavStatus>,
+}
+
+/// What the sensors last delivered and how the estimator is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavStatus {
+    pub imu: Option<ImuSample>,
+    pub gps: Option<GpsSample>,
+    pub baro: Option<BaroSample>,
+    pub mag: Option<MagSample>,
+    pub est: estimator::Status,
+    pub ratios: estimator::TestRatios,
+    /// Position and velocity variances of the estimate, m², m²/s² (ENU).
+    pub pos_var: Vector3<f64>,
+    pub vel_var: Vector3<f64>,
+    /// The GPS receiver is switched off (`SIM_GPS_OFF`).
+    pub gps_off: bool,
 }

@@ -11,8 +11,11 @@
 //! SERVO_OUTPUT_RAW off, POSITION_TARGET_LOCAL_NED 10, MISSION_CURRENT 1,
 //! CURRENT_MODE 0.5, DEBUG_VECT "DIST_EST" 10 (the SMDO disturbance
 //! estimate), ORBIT_EXECUTION_STATUS 2 (while in Orbit; QGC takes a 3 s
-//! silence as the end of the orbit). SET_MESSAGE_INTERVAL changes any of them (0 µs = default,
-//! −1 = off); REQUEST_MESSAGE sends any of them once.
+//! silence as the end of the orbit); with the sensor suite (`SIM_SENSORS=1`)
+//! HIGHRES_IMU 10, SCALED_PRESSURE 1 and ESTIMATOR_STATUS 1 from the raw
+//! sensors and the EKF, and GPS_RAW_INT from the GPS model.
+//! SET_MESSAGE_INTERVAL changes any of them (0 µs = default, −1 = off);
+//! REQUEST_MESSAGE sends any of them once.
 
 use std::time::{Duration, Instant};
 
@@ -22,7 +25,7 @@ use mavlink::MessageData;
 use super::{identity, Link};
 use crate::flight::{FlightMode, LandedState, VehicleStatus};
 use crate::frames::{
-    enu_to_ned, euler_enu_to_ned, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned,
+    enu_to_ned, euler_enu_to_ned, flu_to_frd, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned,
     yaw_rate_enu_to_ned, Geo,
 };
 
@@ -45,6 +48,10 @@ pub const DEFAULT_RATES: &[(u32, f64)] = &[
     (CURRENT_MODE_DATA::ID, 0.5),
     (DEBUG_VECT_DATA::ID, 10.0),            // "DIST_EST"
     (ORBIT_EXECUTION_STATUS_DATA::ID, 2.0), // only while orbiting
+    // The sensor suite and the estimator (SIM_SENSORS=1 only).
+    (HIGHRES_IMU_DATA::ID, 10.0),
+    (SCALED_PRESSURE_DATA::ID, 1.0),
+    (ESTIMATOR_STATUS_DATA::ID, 1.0),
 ];
 
 /// Name of the DEBUG_VECT carrying the SMDO disturbance estimate (NED, m/s²).
@@ -189,6 +196,144 @@ fn global(link: &Link, v: &VehicleStatus) -> (Geo, f64) {
     (g, m.pos_enu.z - v.home.z)
 }
 
+/// Temperature the simulated sensors report, c°C.
+const SENSOR_TEMP_CDEG: i16 = 2500;
+
+/// The SYS_STATUS sensors the estimator's state calls unhealthy: a GPS that
+/// is off or not fused, a magnetometer or barometer not fused, an AHRS that
+/// has not converged.
+fn nav_unhealthy(v: &VehicleStatus) -> MavSysStatusSensor {
+    let Some(n) = &v.nav else {
+        return MavSysStatusSensor::empty();
+    };
+    let mut bad = MavSysStatusSensor::empty();
+    if n.gps_off || !n.est.gps_fusing {
+        bad |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
+    }
+    if !n.est.mag_fusing {
+        bad |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG;
+    }
+    if !n.est.baro_fusing {
+        bad |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE;
+    }
+    if !n.est.converged {
+        bad |= MavSysStatusSensor::MAV_SYS_STATUS_AHRS;
+    }
+    bad
+}
+
+/// HIGHRES_IMU from the newest IMU, magnetometer and barometer samples
+/// (body FRD; the accelerometer reads the specific force, −g on z at rest).
+fn highres_imu(link: &Link, v: &VehicleStatus) -> Option<MavMessage> {
+    let n = v.nav.as_ref()?;
+    let imu = n.imu?;
+    let a = flu_to_frd(&imu.accel_flu);
+    let w = rates_flu_to_frd(&imu.gyro_flu);
+    // µT → gauss.
+    let m = n.mag.map_or(nalgebra::Vector3::zeros(), |m| {
+        flu_to_frd(&m.field_flu) / 100.0
+    });
+    let (press, alt) = n.baro.map_or((0.0, 0.0), |b| {
+        (b.pressure_pa / 100.0, b.alt_m + link.ltp.origin.alt_m)
+    });
+    Some(MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
+        time_usec: imu.t_us,
+        xacc: a.x as f32,
+        yacc: a.y as f32,
+        zacc: a.z as f32,
+        xgyro: w.x as f32,
+        ygyro: w.y as f32,
+        zgyro: w.z as f32,
+        xmag: m.x as f32,
+        ymag: m.y as f32,
+        zmag: m.z as f32,
+        abs_pressure: press as f32,
+        diff_pressure: 0.0,
+        pressure_alt: alt as f32,
+        temperature: SENSOR_TEMP_CDEG as f32 / 100.0,
+        fields_updated: HighresImuUpdatedFlags::all(),
+        id: 0,
+    }))
+}
+
+/// GPS_RAW_INT from the GPS model's newest fix.
+fn gps_raw(
+    link: &Link,
+    v: &VehicleStatus,
+    g: &crate::sensors::gps::GpsSample,
+    off: bool,
+) -> MavMessage {
+    use crate::sensors::gps::FixType;
+    let geo = link.ltp.to_geo(&g.pos_enu);
+    let vel = enu_to_ned(&g.vel_enu);
+    let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
+    let fix = match g.fix {
+        _ if off => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+        FixType::NoFix => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+        FixType::Fix2d => GpsFixType::GPS_FIX_TYPE_2D_FIX,
+        FixType::Fix3d => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+    };
+    let cm = |m: f64| (m * 100.0).round().clamp(0.0, 65_534.0) as u16;
+    let mm = |m: f64| (m * 1000.0).round().clamp(0.0, u32::MAX as f64) as u32;
+    MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+        time_usec: v.time_us,
+        lat: deg_e7(geo.lat_deg),
+        lon: deg_e7(geo.lon_deg),
+        alt: (geo.alt_m * 1000.0).round() as i32,
+        eph: cm(g.eph),
+        epv: cm(g.epv),
+        vel: cm(gs),
+        cog: if gs > 0.2 {
+            cdeg_heading(vel.y.atan2(vel.x))
+        } else {
+            u16::MAX
+        },
+        fix_type: fix,
+        satellites_visible: if off { 0 } else { g.satellites },
+        alt_ellipsoid: (geo.alt_m * 1000.0).round() as i32,
+        h_acc: mm(g.eph),
+        v_acc: mm(g.epv),
+        vel_acc: mm(g.sacc),
+        hdg_acc: 0,
+        yaw: 0,
+    })
+}
+
+/// ESTIMATOR_STATUS: what the EKF fuses and its innovation test ratios.
+fn estimator_status(v: &VehicleStatus) -> Option<MavMessage> {
+    let n = v.nav.as_ref()?;
+    let e = &n.est;
+    let mut flags = EstimatorStatusFlags::empty();
+    if e.converged {
+        flags |= EstimatorStatusFlags::ESTIMATOR_ATTITUDE
+            | EstimatorStatusFlags::ESTIMATOR_VELOCITY_VERT
+            | EstimatorStatusFlags::ESTIMATOR_POS_VERT_ABS;
+    }
+    if e.converged && e.gps_fusing {
+        flags |= EstimatorStatusFlags::ESTIMATOR_VELOCITY_HORIZ
+            | EstimatorStatusFlags::ESTIMATOR_POS_HORIZ_REL
+            | EstimatorStatusFlags::ESTIMATOR_POS_HORIZ_ABS
+            | EstimatorStatusFlags::ESTIMATOR_PRED_POS_HORIZ_REL
+            | EstimatorStatusFlags::ESTIMATOR_PRED_POS_HORIZ_ABS;
+    }
+    if e.gps_lost {
+        flags |= EstimatorStatusFlags::ESTIMATOR_GPS_GLITCH;
+    }
+    let r = &n.ratios;
+    Some(MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+        time_usec: v.time_us,
+        vel_ratio: r.gps_vel as f32,
+        pos_horiz_ratio: r.gps_pos_h as f32,
+        pos_vert_ratio: r.baro as f32,
+        mag_ratio: r.mag as f32,
+        hagl_ratio: 0.0,
+        tas_ratio: 0.0,
+        pos_horiz_accuracy: (n.pos_var.x + n.pos_var.y).sqrt() as f32,
+        pos_vert_accuracy: n.pos_var.z.sqrt() as f32,
+        flags,
+    }))
+}
+
 fn deg_e7(d: f64) -> i32 {
     (d * 1e7).round() as i32
 }
@@ -210,10 +355,23 @@ pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
     let t_ms = time_boot_ms(v);
     Some(match id {
         HEARTBEAT_DATA::ID => identity::heartbeat(link, v),
+        HIGHRES_IMU_DATA::ID => highres_imu(link, v)?,
+        SCALED_PRESSURE_DATA::ID => {
+            let b = v.nav.as_ref()?.baro?;
+            MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA {
+                time_boot_ms: t_ms,
+                press_abs: (b.pressure_pa / 100.0) as f32,
+                press_diff: 0.0,
+                temperature: SENSOR_TEMP_CDEG,
+                temperature_press_diff: 0,
+            })
+        }
+        ESTIMATOR_STATUS_DATA::ID => estimator_status(v)?,
         SYS_STATUS_DATA::ID => {
             // No fence: report "not breached" (the health bit) without
             // claiming one is present; MAVProxy announces a breach otherwise.
-            let mut health = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+            let mut health =
+                (sensors() & !nav_unhealthy(v)) | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
             let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             if v.prearm_check {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
@@ -302,33 +460,36 @@ pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
                 hdg: cdeg_heading(yaw_enu_to_ned(m.euler.z)),
             })
         }
-        GPS_RAW_INT_DATA::ID => {
-            let (g, _) = global(link, v);
-            let vel = enu_to_ned(&m.vel_enu);
-            let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
-            MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-                time_usec: v.time_us,
-                lat: deg_e7(g.lat_deg),
-                lon: deg_e7(g.lon_deg),
-                alt: (g.alt_m * 1000.0).round() as i32,
-                eph: 80,
-                epv: 120,
-                vel: (gs * 100.0).round().min(65_534.0) as u16,
-                cog: if gs > 0.2 {
-                    cdeg_heading(vel.y.atan2(vel.x))
-                } else {
-                    u16::MAX
-                },
-                fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
-                satellites_visible: 14,
-                alt_ellipsoid: (g.alt_m * 1000.0).round() as i32,
-                h_acc: 500,
-                v_acc: 800,
-                vel_acc: 200,
-                hdg_acc: 0,
-                yaw: 0,
-            })
-        }
+        GPS_RAW_INT_DATA::ID => match v.nav.as_ref().and_then(|n| n.gps.map(|g| (n, g))) {
+            Some((n, g)) => gps_raw(link, v, &g, n.gps_off),
+            None => {
+                let (g, _) = global(link, v);
+                let vel = enu_to_ned(&m.vel_enu);
+                let gs = (vel.x * vel.x + vel.y * vel.y).sqrt();
+                MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                    time_usec: v.time_us,
+                    lat: deg_e7(g.lat_deg),
+                    lon: deg_e7(g.lon_deg),
+                    alt: (g.alt_m * 1000.0).round() as i32,
+                    eph: 80,
+                    epv: 120,
+                    vel: (gs * 100.0).round().min(65_534.0) as u16,
+                    cog: if gs > 0.2 {
+                        cdeg_heading(vel.y.atan2(vel.x))
+                    } else {
+                        u16::MAX
+                    },
+                    fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                    satellites_visible: 14,
+                    alt_ellipsoid: (g.alt_m * 1000.0).round() as i32,
+                    h_acc: 500,
+                    v_acc: 800,
+                    vel_acc: 200,
+                    hdg_acc: 0,
+                    yaw: 0,
+                })
+            }
+        },
         VFR_HUD_DATA::ID => {
             let (g, _) = global(link, v);
             let vel = enu_to_ned(&m.vel_enu);

@@ -60,15 +60,29 @@ pub fn true_params(p: &Params) -> VehicleParams {
         drag: nominal.drag * factor(),
         drag_rot: nominal.drag_rot * factor(),
         // Mode 2 also scales the rotor coefficients b and d.
-        kt: if mode == 2 { nominal.kt * factor() } else { nominal.kt },
-        kd: if mode == 2 { nominal.kd * factor() } else { nominal.kd },
+        kt: if mode == 2 {
+            nominal.kt * factor()
+        } else {
+            nominal.kt
+        },
+        kd: if mode == 2 {
+            nominal.kd * factor()
+        } else {
+            nominal.kd
+        },
         ..nominal
     }
 }
 
 /// √(efficiency) of each motor (`SIM_MOT_EFF1..4`).
 fn mot_speed_scale(p: &Params) -> [f64; 4] {
-    ["SIM_MOT_EFF1", "SIM_MOT_EFF2", "SIM_MOT_EFF3", "SIM_MOT_EFF4"].map(|n| p.get(n).sqrt())
+    [
+        "SIM_MOT_EFF1",
+        "SIM_MOT_EFF2",
+        "SIM_MOT_EFF3",
+        "SIM_MOT_EFF4",
+    ]
+    .map(|n| p.get(n).sqrt())
 }
 
 /// Why the plant stopped being a flyable vehicle.

@@ -86,6 +86,12 @@ impl Baro {
         }
     }
 
+    /// Sets the home altitude AMSL, m (the daemon's `--home`): the pressure
+    /// reported is the ISA pressure there plus the height above it.
+    pub fn set_home_amsl(&mut self, amsl_m: f64) {
+        self.cfg.home_amsl_m = amsl_m;
+    }
+
     pub fn config(&self) -> &BaroConfig {
         &self.cfg
     }

@@ -69,6 +69,12 @@ pub struct GpsConfig {
     /// Gauss–Markov correlation time, s. Not a datasheet figure; 60 s, the
     /// order of satellite-geometry and multipath change.
     pub pos_tau_s: f64,
+    /// Smoothing time of the slow error, s: the Gauss–Markov error is passed
+    /// through a first-order lag, as a receiver's carrier-smoothed solution
+    /// wanders smoothly rather than in the white steps of a first-order
+    /// process (whose increments, σ√(2Δt/τ), would move the fix by 20 cm
+    /// every second). Not a datasheet figure; 0 = no smoothing.
+    pub pos_smooth_s: f64,
     /// Velocity noise, 1σ per axis, m/s. NEO-M9N Table "Performance",
     /// velocity accuracy 0.05 m/s.
     pub vel_sigma: f64,
@@ -86,6 +92,7 @@ impl Default for GpsConfig {
             pos_sigma_v: 2.5,
             pos_white_share: 0.1,
             pos_tau_s: 60.0,
+            pos_smooth_s: 10.0,
             vel_sigma: 0.05,
             satellites: 16,
         }
@@ -99,6 +106,8 @@ pub struct Gps {
     clock: SampleClock,
     rng: SmallRng,
     gm: GaussMarkov3,
+    /// The smoothed slow error, m (the part a fix carries).
+    slow: Vector3<f64>,
     sigma_white: Vector3<f64>,
     latency_us: u64,
     /// Fixes taken but not yet delivered (bounded by latency / period + 1).
@@ -111,13 +120,21 @@ impl Gps {
         let mut rng = sensor_rng(seed, STREAM_GPS);
         let total = Vector3::new(cfg.pos_sigma_h, cfg.pos_sigma_h, cfg.pos_sigma_v);
         let w = cfg.pos_white_share.clamp(0.0, 1.0);
-        let gm = GaussMarkov3::new(&mut rng, total * (1.0 - w).sqrt(), cfg.pos_tau_s);
+        // A lag of time constant τ_s on a Gauss–Markov process of time
+        // constant τ leaves the variance σ² τ / (τ + τ_s): the process is
+        // scaled up so that the smoothed error keeps the datasheet σ.
+        let ts = cfg.pos_smooth_s.max(0.0);
+        let gain = ((cfg.pos_tau_s + ts) / cfg.pos_tau_s).sqrt();
+        let gm = GaussMarkov3::new(&mut rng, total * ((1.0 - w).sqrt() * gain), cfg.pos_tau_s);
+        // Start the lag on the stationary draw of the smoothed error.
+        let slow = gm.value / gain;
         let latency_us = (cfg.latency_s * 1e6).round() as u64;
         let depth = (cfg.latency_s * cfg.rate_hz).ceil() as usize + 2;
         Self {
             clock: SampleClock::new(cfg.rate_hz),
             rng,
             gm,
+            slow,
             sigma_white: total * w.sqrt(),
             latency_us,
             pending: VecDeque::with_capacity(depth),
@@ -137,15 +154,23 @@ impl Gps {
 
     /// The current Gauss–Markov position error (truth, for tests and logs), m.
     pub fn slow_error(&self) -> Vector3<f64> {
-        self.gm.value
+        self.slow
     }
 
     /// Takes a fix of `truth` when one is due at `t_us` and returns the fix
     /// whose latency has elapsed, if any.
     pub fn sample(&mut self, t_us: u64, truth: &QuadState) -> Option<GpsSample> {
         if self.clock.due(t_us) {
-            self.gm.step(&mut self.rng, self.clock.period_s());
-            let pos_err = self.gm.value + gauss3(&mut self.rng).component_mul(&self.sigma_white);
+            let dt = self.clock.period_s();
+            self.gm.step(&mut self.rng, dt);
+            let ts = self.cfg.pos_smooth_s;
+            self.slow = if ts > 0.0 {
+                let a = (-dt / ts).exp();
+                self.slow * a + self.gm.value * (1.0 - a)
+            } else {
+                self.gm.value
+            };
+            let pos_err = self.slow + gauss3(&mut self.rng).component_mul(&self.sigma_white);
             let vel_err = gauss3(&mut self.rng) * self.cfg.vel_sigma;
             let s = if self.off {
                 GpsSample {

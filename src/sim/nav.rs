@@ -25,6 +25,9 @@ pub struct Nav {
     pub gps: Option<GpsSample>,
     pub baro: Option<BaroSample>,
     pub mag: Option<MagSample>,
+    /// The estimate after the last fusion (one per sensor sample, not per
+    /// reader: the quaternion-to-Euler conversion is not free).
+    last: Option<Estimate>,
 }
 
 /// The estimator's configuration from the parameter table.
@@ -49,6 +52,7 @@ impl Nav {
             gps: None,
             baro: None,
             mag: None,
+            last: None,
         }
     }
 
@@ -70,11 +74,12 @@ impl Nav {
         self.gps = r.gps.or(self.gps);
         self.baro = r.baro.or(self.baro);
         self.mag = r.mag.or(self.mag);
+        self.last = self.est.estimate();
     }
 
     /// The estimate, once the filter is aligned.
     pub fn estimate(&self) -> Option<Estimate> {
-        self.est.estimate()
+        self.last
     }
 
     pub fn status(&self) -> Status {
