@@ -69,3 +69,58 @@ fn sinusoid_with_shock_on_the_estimator_over_20_seeds_and_both_signs() {
 fn circle_on_the_estimator_over_20_seeds_and_both_signs() {
     check("circle-ekf", 20.0);
 }
+
+/// GPS off for 10 s in a hover: the estimator reports the loss, the
+/// commander's failsafe lands on baro height and dead reckoning (no crash),
+/// and the estimator fuses GPS again once it returns.
+#[test]
+fn gps_off_for_10_s_in_a_hover_lands_and_the_estimator_recovers() {
+    use quadsitl::flight::{Command, FlightMode, Vehicle};
+    use quadsitl::params::Params;
+    let mut p = Params::default();
+    p.set("SIM_SENSORS", 1.0).unwrap();
+    let mut v = Vehicle::new(p, ControllerKind::DEFAULT).unwrap();
+    let fly = |v: &mut Vehicle, secs: f64| {
+        for _ in 0..(secs / v.dt()).round() as usize {
+            v.step(true).expect("no fault");
+        }
+    };
+    let mut waited = 0.0;
+    while !v.nav_ok() {
+        fly(&mut v, 0.1);
+        waited += 0.1;
+        assert!(waited < 10.0, "estimator never converged");
+    }
+    v.command(Command::Arm { force: false }, true).unwrap();
+    v.command(Command::Takeoff { alt_rel: Some(3.0) }, true)
+        .unwrap();
+    fly(&mut v, 10.0);
+    assert_eq!(v.status().mode, FlightMode::Hold);
+    let t_off = v.status().t;
+    v.set_param("SIM_GPS_OFF", 1.0).unwrap();
+    // The loss is reported within the estimator's 1 s timeout (plus the
+    // 0.1 s latency of the last fix) and the failsafe lands.
+    let mut fired = None;
+    for _ in 0..100 {
+        fly(&mut v, 0.02);
+        if v.status().mode == FlightMode::Land {
+            fired = Some(v.status().t - t_off);
+            break;
+        }
+    }
+    let fired = fired.expect("no GPS-loss failsafe");
+    println!("GPS-loss failsafe {fired:.2} s after the GPS went off");
+    assert!(fired <= 1.5, "failsafe after {fired:.2} s");
+    let texts: Vec<_> = v.commander.take_events().into_iter().map(|e| e.text).collect();
+    assert!(texts.iter().any(|t| t.contains("GPS lost")), "{texts:?}");
+    fly(&mut v, 10.0 - fired);
+    assert!(v.status().nav.unwrap().est.gps_lost);
+    // Down without a crash (a crash would have faulted the step above).
+    assert!(!v.status().in_air, "still flying after 10 s without GPS");
+    assert!(v.truth().pos_enu.z.abs() < 1e-9);
+    v.set_param("SIM_GPS_OFF", 0.0).unwrap();
+    fly(&mut v, 5.0);
+    let n = v.status().nav.unwrap();
+    assert!(n.est.gps_fusing && !n.est.gps_lost, "{:?}", n.est);
+    assert_eq!(v.faults, 0);
+}

@@ -138,6 +138,9 @@ pub struct Inputs<'a> {
     /// The state estimate is usable: the estimator has converged (always
     /// true with the paper's measurement, which needs no estimator).
     pub nav_ok: bool,
+    /// The estimator has had no GPS fix for its timeout: the horizontal
+    /// position estimate is dead reckoning and drifts.
+    pub gps_lost: bool,
 }
 
 /// Flight-stack parameters, read once per change.
@@ -212,6 +215,8 @@ pub struct Commander {
     pub(super) takeoff_target: Vector3<f64>,
     pub(super) sources: Sources,
     link_lost: bool,
+    /// True while the GPS-loss failsafe has fired (until GPS returns).
+    gps_lost: bool,
     /// Latched fault and the sim time it happened.
     fault: Option<(String, f64)>,
     last_ref: Option<Reference>,
@@ -237,6 +242,7 @@ impl Commander {
             takeoff_target: home,
             sources: Sources::default(),
             link_lost: false,
+            gps_lost: false,
             fault: None,
             last_ref: None,
             events: Vec::new(),
@@ -626,6 +632,7 @@ impl Commander {
             }
         }
         self.link_failsafe(inp);
+        self.gps_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {
@@ -633,6 +640,39 @@ impl Commander {
         };
         self.last_ref = r;
         r
+    }
+
+    /// GPS lost in flight in a mode that needs a position: land, as PX4
+    /// does when the position estimate is gone and no pilot can take over
+    /// (`COM_POSCTL_NAVL`: land). Height still comes from the barometer, so
+    /// the descent is controlled; the horizontal estimate drifts slowly on
+    /// the IMU. A returning GPS ends the warning, not the landing.
+    fn gps_failsafe(&mut self, inp: &Inputs) {
+        if !inp.gps_lost {
+            if self.gps_lost {
+                self.gps_lost = false;
+                self.event(Severity::Info, "GPS regained");
+            }
+            return;
+        }
+        if self.gps_lost {
+            return;
+        }
+        self.gps_lost = true;
+        if !(self.armed && self.in_air) {
+            return;
+        }
+        let info = self.mode.info();
+        if !info.needs_position || self.mode == FlightMode::Land {
+            return;
+        }
+        self.event(Severity::Critical, "Failsafe: GPS lost, Land");
+        self.enter(FlightMode::Land);
+    }
+
+    /// True while the GPS-loss failsafe holds (SYS_STATUS, STATUSTEXT).
+    pub fn gps_lost(&self) -> bool {
+        self.gps_lost
     }
 
     fn link_failsafe(&mut self, inp: &Inputs) {
@@ -738,6 +778,7 @@ mod tests {
                 on_ground: self.on_ground,
                 link_ok: self.link_ok,
                 nav_ok: true,
+                gps_lost: false,
             };
             self.c.handle(c, &inp)
         }
@@ -750,6 +791,7 @@ mod tests {
                     on_ground: self.on_ground,
                     link_ok: self.link_ok,
                     nav_ok: true,
+                    gps_lost: false,
                 };
                 if let Some(r) = self.c.update(&inp, DT) {
                     self.s.pos_enu = r.pos_enu;

@@ -122,6 +122,7 @@ impl Vehicle {
                 on_ground: plant.on_ground,
                 link_ok: true,
                 nav_ok: nav_ok(sim),
+                gps_lost: gps_lost(sim),
             };
             c.prearm(&inp).is_ok()
         };
@@ -202,6 +203,7 @@ impl Vehicle {
             on_ground,
             link_ok,
             nav_ok: nav_ok(&self.sim),
+            gps_lost: gps_lost(&self.sim),
         };
         let r = self.commander.update(&inp, self.sim.dt);
         if let Err(e) = self.sim.step(r.as_ref()) {
@@ -249,6 +251,7 @@ impl Vehicle {
             on_ground,
             link_ok,
             nav_ok: nav_ok(&self.sim),
+            gps_lost: gps_lost(&self.sim),
         };
         let res = self.commander.handle(cmd, &inp);
         self.publish();
@@ -316,6 +319,7 @@ impl Vehicle {
             on_ground,
             link_ok: true,
             nav_ok: nav_ok(&self.sim),
+            gps_lost: gps_lost(&self.sim),
         };
         self.commander.prearm(&inp)
     }
@@ -336,6 +340,11 @@ impl Vehicle {
 /// Whether the loop's state estimate is usable.
 fn nav_ok(sim: &Sim) -> bool {
     sim.nav.as_ref().is_none_or(|n| n.status().converged)
+}
+
+/// Whether the estimator has lost GPS.
+fn gps_lost(sim: &Sim) -> bool {
+    sim.nav.as_ref().is_some_and(|n| n.status().gps_lost)
 }
 
 /// A fault that stopped the vehicle: why, and the sim time, s.
