@@ -111,7 +111,12 @@ fn gps_off_for_10_s_in_a_hover_lands_and_the_estimator_recovers() {
     let fired = fired.expect("no GPS-loss failsafe");
     println!("GPS-loss failsafe {fired:.2} s after the GPS went off");
     assert!(fired <= 1.5, "failsafe after {fired:.2} s");
-    let texts: Vec<_> = v.commander.take_events().into_iter().map(|e| e.text).collect();
+    let texts: Vec<_> = v
+        .commander
+        .take_events()
+        .into_iter()
+        .map(|e| e.text)
+        .collect();
     assert!(texts.iter().any(|t| t.contains("GPS lost")), "{texts:?}");
     fly(&mut v, 10.0 - fired);
     assert!(v.status().nav.unwrap().est.gps_lost);

@@ -56,9 +56,9 @@ fn every_refusal_path_answers_with_a_reason() {
     let (_h, addr) = start(5.0);
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
-    // Takeoff while disarmed: DENIED and a STATUSTEXT that says why.
+    // Land on the ground: DENIED and a STATUSTEXT that says why.
     let a = c.command_long(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        MavCmd::MAV_CMD_NAV_LAND,
         [0.0, 0.0, 0.0, NAN, NAN, NAN, NAN],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_DENIED);
@@ -67,7 +67,7 @@ fn every_refusal_path_answers_with_a_reason() {
         MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
         _ => None,
     });
-    assert_eq!(why.as_deref(), Some("takeoff denied: not armed"));
+    assert_eq!(why.as_deref(), Some("land denied: not flying"));
     // A command in the dialect that is not implemented: UNSUPPORTED.
     let a = c.command_long(
         MavCmd::MAV_CMD_DO_SET_SERVO,
@@ -558,5 +558,38 @@ fn a_speed_the_cpu_cannot_reach_counts_overruns_and_still_serves() {
         c.texts().iter().any(|t| t.starts_with("Sim overrun")),
         "{:?}",
         c.texts()
+    );
+}
+
+/// QGC's PX4 plugin: one click on Takeoff sends NAV_TAKEOFF while disarmed
+/// and arms only once that is ACCEPTED; the vehicle then climbs to the
+/// commanded altitude (PX4 behaviour; the first version refused it).
+#[test]
+fn qgc_one_click_takeoff_from_disarmed() {
+    let (h, addr) = start(5.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    // param7: altitude AMSL; NaN lets the vehicle use MIS_TAKEOFF_ALT.
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [-1.0, 0.0, 0.0, NAN, NAN, NAN, NAN],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(h.status().mode, Some(quadsitl::flight::FlightMode::Takeoff));
+    assert!(!h.status().armed);
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let alt = quadsitl::params::Params::default().get("MIS_TAKEOFF_ALT");
+    assert!(
+        wait_status(&h, &mut c, Duration::from_secs(10), |s| (s.truth.pos_enu.z
+            - alt)
+            .abs()
+            < 0.15
+            && s.mode == Some(quadsitl::flight::FlightMode::Hold)),
+        "{:?}",
+        h.status().truth
     );
 }

@@ -213,6 +213,8 @@ pub struct Commander {
     speed_override: Option<f64>,
     pub(super) goto_speed: Option<f64>,
     pub(super) takeoff_target: Vector3<f64>,
+    /// Altitude of a NAV_TAKEOFF accepted while disarmed, m above home.
+    takeoff_alt: Option<f64>,
     pub(super) sources: Sources,
     link_lost: bool,
     /// True while the GPS-loss failsafe has fired (until GPS returns).
@@ -240,6 +242,7 @@ impl Commander {
             speed_override: None,
             goto_speed: None,
             takeoff_target: home,
+            takeoff_alt: None,
             sources: Sources::default(),
             link_lost: false,
             gps_lost: false,
@@ -521,7 +524,8 @@ impl Commander {
             .reset(inp.state.pos_enu, inp.state.vel_enu, inp.state.euler.z);
         self.event(Severity::Info, "Armed");
         if self.mode == FlightMode::Takeoff {
-            self.start_takeoff(self.cfg.takeoff_alt, inp);
+            let alt = self.takeoff_alt.take().unwrap_or(self.cfg.takeoff_alt);
+            self.start_takeoff(alt, inp);
         }
         Ok(())
     }
@@ -551,16 +555,25 @@ impl Commander {
         self.event(Severity::Info, why);
     }
 
+    /// NAV_TAKEOFF. Disarmed, it is a mode switch to Takeoff that keeps the
+    /// altitude, and the next arm takes off, as PX4 does: QGC's one-click
+    /// Takeoff sends NAV_TAKEOFF first and arms only once it is accepted.
     fn takeoff(&mut self, alt_rel: Option<f64>, inp: &Inputs) -> Result<(), Denied> {
-        if !self.armed {
-            return deny("takeoff denied: not armed");
-        }
         if self.in_air {
             return deny("takeoff denied: already flying");
         }
         let alt = alt_rel.unwrap_or(self.cfg.takeoff_alt);
         if !(alt.is_finite() && alt > 0.0 && alt <= TAKEOFF_MAX) {
             return deny_arg(format!("takeoff denied: altitude {alt:.1} m out of range"));
+        }
+        if !self.armed {
+            self.takeoff_alt = Some(alt);
+            self.enter(FlightMode::Takeoff);
+            self.event(
+                Severity::Info,
+                format!("Takeoff to {alt:.1} m: ready, arm to take off"),
+            );
+            return Ok(());
         }
         self.start_takeoff(alt, inp);
         Ok(())
@@ -606,6 +619,9 @@ impl Commander {
     /// Switches mode and lets the mode set the generator up.
     pub(super) fn enter(&mut self, m: FlightMode) {
         let was = self.mode;
+        if m != FlightMode::Takeoff {
+            self.takeoff_alt = None;
+        }
         self.mode = m;
         self.goto_speed = None;
         self.rtl = RtlPhase::Climb;
@@ -813,10 +829,21 @@ mod tests {
     #[test]
     fn arm_takeoff_hold_land_autodisarm() {
         let mut w = World::new();
-        // Given a disarmed vehicle, takeoff is refused with a reason
-        let e = w.cmd(Command::Takeoff { alt_rel: None }).unwrap_err();
-        assert!(e.text.contains("not armed"), "{e}");
-        assert_eq!(e.kind, DenyKind::State);
+        // Given a disarmed vehicle, takeoff is refused with a reason when
+        // the altitude is out of range, and otherwise only selects Takeoff
+        // (PX4: QGC's one-click Takeoff arms after this is accepted)
+        let e = w
+            .cmd(Command::Takeoff {
+                alt_rel: Some(-1.0),
+            })
+            .unwrap_err();
+        assert_eq!(e.kind, DenyKind::Argument);
+        w.cmd(Command::Takeoff { alt_rel: None }).unwrap();
+        assert_eq!(w.c.mode(), FlightMode::Takeoff);
+        assert!(!w.c.armed() && !w.c.in_air());
+        w.run(1.0);
+        assert_eq!(w.s.pos_enu.z, 0.0, "no takeoff before arming");
+        w.cmd(Command::SetMode(FlightMode::Hold)).unwrap();
         // When armed and told to take off (NaN altitude → MIS_TAKEOFF_ALT)
         w.cmd(Command::Arm { force: false }).unwrap();
         assert!(w.c.armed());
@@ -851,6 +878,17 @@ mod tests {
         assert!(!w.c.armed());
         let texts: Vec<_> = w.c.take_events().into_iter().map(|e| e.text).collect();
         assert!(texts.iter().any(|t| t == "Landed, disarmed"), "{texts:?}");
+    }
+
+    #[test]
+    fn a_takeoff_accepted_while_disarmed_flies_its_altitude_on_arming() {
+        let mut w = World::new();
+        w.cmd(Command::Takeoff { alt_rel: Some(4.0) }).unwrap();
+        w.cmd(Command::Arm { force: false }).unwrap();
+        assert_eq!(w.c.mode(), FlightMode::Takeoff);
+        w.run(10.0);
+        assert_eq!(w.c.mode(), FlightMode::Hold);
+        assert!((w.s.pos_enu.z - 4.0).abs() < 0.1, "z {}", w.s.pos_enu.z);
     }
 
     #[test]
