@@ -109,16 +109,30 @@ def test_pymavlink_heartbeat_arm_takeoff_modes_land(daemon):
         m.close()
 
 
-def test_pymavlink_takeoff_denied_when_disarmed(daemon):
+def test_qgc_one_click_takeoff_from_disarmed(daemon):
+    """QGC's PX4 plugin: NAV_TAKEOFF while disarmed, then arm once it is
+    ACCEPTED (PX4 takes it as a switch to Takeoff mode); the vehicle climbs
+    to MIS_TAKEOFF_ALT. A refused command still says why."""
     d = daemon()
     m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     try:
         m.wait_heartbeat(timeout=10)
-        m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
-                                math.nan, 0, 0, math.nan, math.nan, math.nan, math.nan)
-        assert _ack(m, mavlink.MAV_CMD_NAV_TAKEOFF).result == mavlink.MAV_RESULT_DENIED
+        m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_NAV_LAND, 0,
+                                0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        assert _ack(m, mavlink.MAV_CMD_NAV_LAND).result == mavlink.MAV_RESULT_DENIED
         st = _recv(m, "STATUSTEXT", 3)
         assert st.text, "a DENIED command comes with a STATUSTEXT saying why"
+
+        m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
+                                math.nan, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        assert _ack(m, mavlink.MAV_CMD_NAV_TAKEOFF).result == mavlink.MAV_RESULT_ACCEPTED
+        # PX4 AUTO.TAKEOFF: main 4, sub 2, still disarmed.
+        _recv(m, "HEARTBEAT", 5, lambda h: h.custom_mode == (4 << 16 | 2 << 24)
+              and not h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                1, 0, 0, 0, 0, 0, 0)
+        assert _ack(m, mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == mavlink.MAV_RESULT_ACCEPTED
+        _recv(m, "LOCAL_POSITION_NED", 20 / SPEED + 10, lambda p: abs(-p.z - 2.5) < 0.15)
     finally:
         m.close()
 
