@@ -116,6 +116,30 @@ fn parse_home(s: &str) -> Result<quadsitl::link::Geo, String> {
     }
 }
 
+/// `PX4_HOME_LAT`, `PX4_HOME_LON`, `PX4_HOME_ALT` from the environment over
+/// `home`, as PX4 SITL reads them; each is optional, a bad one is an error.
+fn px4_home_env(mut home: quadsitl::link::Geo) -> Result<quadsitl::link::Geo, String> {
+    let read = |name: &str, lo: f64, hi: f64| -> Result<Option<f64>, String> {
+        match std::env::var(name) {
+            Err(_) => Ok(None),
+            Ok(v) => match v.trim().parse::<f64>() {
+                Ok(x) if x.is_finite() && (lo..=hi).contains(&x) => Ok(Some(x)),
+                _ => Err(format!("{name}='{v}': expected a number in {lo}..{hi}")),
+            },
+        }
+    };
+    if let Some(x) = read("PX4_HOME_LAT", -90.0, 90.0)? {
+        home.lat_deg = x;
+    }
+    if let Some(x) = read("PX4_HOME_LON", -180.0, 180.0)? {
+        home.lon_deg = x;
+    }
+    if let Some(x) = read("PX4_HOME_ALT", -1000.0, 10_000.0)? {
+        home.alt_m = x;
+    }
+    Ok(home)
+}
+
 fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     let controller = a.controller.unwrap_or(ControllerKind::DEFAULT);
     let mut params = Params::default();
@@ -134,6 +158,8 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     cfg.autopilot = a.autopilot;
     if let Some(h) = &a.home {
         cfg.home = parse_home(h)?;
+    } else {
+        cfg.home = px4_home_env(cfg.home)?;
     }
     cfg.links = a
         .links

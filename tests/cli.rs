@@ -131,6 +131,18 @@ fn bad_usage_exits_2() {
 
 #[test]
 fn bad_run_options_exit_2_before_anything_binds() {
+    // PX4 SITL's home variables are checked like --home.
+    let out = quadsitl()
+        .args(["run", "--speed", "max"])
+        .env("PX4_HOME_LAT", "north")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("PX4_HOME_LAT") && err.contains("north"),
+        "{err}"
+    );
     expect_bad_input(&["run", "--speed", "fast"], &["--speed", "fast", "max"]);
     expect_bad_input(&["run", "--speed", "0"], &["--speed", "(0, 10000]"]);
     expect_bad_input(

@@ -105,10 +105,11 @@ fn goto_and_return_to_launch_with_command_int() {
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
-    // QGC style: takeoff to an AMSL altitude (home is 400 m).
+    // QGC style: takeoff to an AMSL altitude, 4 m above home.
+    let amsl = quadsitl::daemon::DEFAULT_HOME.alt_m as f32 + 4.0;
     let a = c.command_long(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [-1.0, 0.0, 0.0, NAN, NAN, NAN, 404.0],
+        [-1.0, 0.0, 0.0, NAN, NAN, NAN, amsl],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| {

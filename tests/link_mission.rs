@@ -19,6 +19,18 @@ use quadsitl::mission::{MissionFile, MissionItem};
 
 use common::mission_item_wire as wire;
 
+/// The daemon's default home altitude AMSL, m.
+const HOME_ALT: f32 = quadsitl::daemon::DEFAULT_HOME.alt_m as f32;
+
+/// The default home's latitude and longitude, degE7.
+fn home_e7() -> (i32, i32) {
+    let h = quadsitl::daemon::DEFAULT_HOME;
+    (
+        (h.lat_deg * 1e7).round() as i32,
+        (h.lon_deg * 1e7).round() as i32,
+    )
+}
+
 fn count(n: u16) -> MavMessage {
     MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
         count: n,
@@ -506,10 +518,10 @@ fn do_orbit_flies_the_papers_circle_with_status() {
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
-    // QGC's takeoff: p7 AMSL (home 400 m).
+    // QGC's takeoff: p7 AMSL (5 m above home).
     let a = c.command_long(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [NAN, NAN, NAN, NAN, NAN, NAN, 405.0],
+        [NAN, NAN, NAN, NAN, NAN, NAN, HOME_ALT + 5.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| {
@@ -522,9 +534,9 @@ fn do_orbit_flies_the_papers_circle_with_status() {
             param2: 0.4,
             param3: 0.0,
             param4: NAN,
-            x: 465_191_000,
-            y: 65_668_000,
-            z: 405.0,
+            x: home_e7().0,
+            y: home_e7().1,
+            z: HOME_ALT + 5.0,
             command: MavCmd::MAV_CMD_DO_ORBIT,
             target_system: 1,
             target_component: 1,
@@ -548,8 +560,8 @@ fn do_orbit_flies_the_papers_circle_with_status() {
         })
         .expect("ORBIT_EXECUTION_STATUS while orbiting");
     assert_eq!(st.radius, -4.0);
-    assert_eq!((st.x, st.y), (465_191_000, 65_668_000));
-    assert!((st.z - 405.0).abs() < 0.01);
+    assert_eq!((st.x, st.y), home_e7());
+    assert!((st.z - (HOME_ALT + 5.0)).abs() < 0.01);
     let hb = c.heartbeat_of_vehicle();
     assert_eq!(hb.custom_mode, 3 << 16 | 1 << 24, "POSCTL.ORBIT");
     // One and a half laps (about 95 s of sim time).
@@ -616,7 +628,7 @@ fn offboard_stream_enters_tracks_and_times_out_to_hold() {
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
     let a = c.command_long(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [NAN, NAN, NAN, NAN, NAN, NAN, 403.0],
+        [NAN, NAN, NAN, NAN, NAN, NAN, HOME_ALT + 3.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(10), |s| {
@@ -915,7 +927,7 @@ fn offboard_global_int_positions_use_the_same_tangent_plane() {
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
     let a = c.command_long(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [NAN, NAN, NAN, NAN, NAN, NAN, 403.0],
+        [NAN, NAN, NAN, NAN, NAN, NAN, HOME_ALT + 3.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(10), |s| {

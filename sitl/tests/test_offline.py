@@ -56,7 +56,7 @@ def test_frames_round_trip():
     assert math.isclose(float(trajectory.yaw_enu_to_ned(math.pi / 4)), math.pi / 4)
     assert math.isclose(float(trajectory.yaw_enu_to_ned(math.pi / 3)), math.pi / 6)
     assert math.isclose(float(trajectory.yaw_enu_to_ned(0.0)), math.pi / 2)
-    home = (46.5191, 6.5668, 400.0)
+    home = (47.397742, 8.545594, 488.0)
     lat, lon, alt = trajectory.ned_to_global(1.0, 4.0, -5.0, home)
     n, e, dn = trajectory.global_to_ned(lat, lon, alt, home)
     assert abs(n - 1.0) < 1e-9 and abs(e - 4.0) < 1e-9 and abs(dn + 5.0) < 1e-9

@@ -67,11 +67,12 @@ impl Config {
     }
 }
 
-/// EPFL, where OS4 flew (SPEC §3).
+/// PX4 SITL's home (Zurich), so scripts written for PX4 SITL find their
+/// coordinates (SPEC §3; `PX4_HOME_LAT`/`_LON`/`_ALT` override it as for PX4).
 pub const DEFAULT_HOME: Geo = Geo {
-    lat_deg: 46.5191,
-    lon_deg: 6.5668,
-    alt_m: 400.0,
+    lat_deg: 47.397742,
+    lon_deg: 8.545594,
+    alt_m: 488.0,
 };
 
 /// Why the daemon could not start.
