@@ -98,6 +98,15 @@ fn deny_arg<T>(why: impl Into<String>) -> Result<T, Denied> {
     Err(Denied::argument(why))
 }
 
+/// Battery levels of PX4's battery failsafe, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum BatteryLevel {
+    Ok,
+    Low,
+    Critical,
+    Emergency,
+}
+
 /// MAVLink-style landed state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LandedState {
@@ -141,6 +150,8 @@ pub struct Inputs<'a> {
     /// The estimator has had no GPS fix for its timeout: the horizontal
     /// position estimate is dead reckoning and drifts.
     pub gps_lost: bool,
+    /// Remaining battery charge, 0..1, as the power module reports it.
+    pub battery: f64,
 }
 
 /// Flight-stack parameters, read once per change.
@@ -155,6 +166,10 @@ pub(super) struct Config {
     pub(super) rtl_alt: f64,
     pub(super) acc_rad: f64,
     dll_act: u8,
+    bat_low: f64,
+    bat_crit: f64,
+    bat_emergency: f64,
+    bat_act: u8,
     disarm_land: f64,
     disarm_prflt: f64,
 }
@@ -170,6 +185,10 @@ impl Config {
             rtl_alt: p.get("RTL_RETURN_ALT"),
             acc_rad: p.get("NAV_ACC_RAD"),
             dll_act: p.get("NAV_DLL_ACT") as u8,
+            bat_low: p.get("BAT_LOW_THR"),
+            bat_crit: p.get("BAT_CRIT_THR"),
+            bat_emergency: p.get("BAT_EMERGEN_THR"),
+            bat_act: p.get("COM_LOW_BAT_ACT") as u8,
             disarm_land: p.get("COM_DISARM_LAND"),
             disarm_prflt: p.get("COM_DISARM_PRFLT"),
         }
@@ -219,6 +238,8 @@ pub struct Commander {
     link_lost: bool,
     /// True while the GPS-loss failsafe has fired (until GPS returns).
     gps_lost: bool,
+    /// Battery level reached so far (levels only go down in one flight).
+    bat_level: BatteryLevel,
     /// Latched fault and the sim time it happened.
     fault: Option<(String, f64)>,
     last_ref: Option<Reference>,
@@ -246,6 +267,7 @@ impl Commander {
             sources: Sources::default(),
             link_lost: false,
             gps_lost: false,
+            bat_level: BatteryLevel::Ok,
             fault: None,
             last_ref: None,
             events: Vec::new(),
@@ -649,6 +671,7 @@ impl Commander {
         }
         self.link_failsafe(inp);
         self.gps_failsafe(inp);
+        self.battery_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {
@@ -684,6 +707,56 @@ impl Commander {
         }
         self.event(Severity::Critical, "Failsafe: GPS lost, Land");
         self.enter(FlightMode::Land);
+    }
+
+    /// PX4's battery failsafe: a warning below `BAT_LOW_THR`; below
+    /// `BAT_CRIT_THR` the `COM_LOW_BAT_ACT` action (2: land, 3: return);
+    /// below `BAT_EMERGEN_THR` land (actions 2 and 3). Each level fires once.
+    fn battery_failsafe(&mut self, inp: &Inputs) {
+        let c = self.cfg;
+        let level = if inp.battery < c.bat_emergency {
+            BatteryLevel::Emergency
+        } else if inp.battery < c.bat_crit {
+            BatteryLevel::Critical
+        } else if inp.battery < c.bat_low {
+            BatteryLevel::Low
+        } else {
+            BatteryLevel::Ok
+        };
+        if level <= self.bat_level {
+            return;
+        }
+        self.bat_level = level;
+        let pct = (inp.battery * 100.0).round();
+        let flying = self.armed && self.in_air;
+        let action = match (level, c.bat_act) {
+            (BatteryLevel::Critical, 2) | (BatteryLevel::Emergency, 2 | 3) => {
+                Some(FlightMode::Land)
+            }
+            (BatteryLevel::Critical, 3) => Some(FlightMode::Rtl),
+            _ => None,
+        };
+        let what = match level {
+            BatteryLevel::Low => "Low battery",
+            BatteryLevel::Critical => "Critical battery",
+            BatteryLevel::Emergency => "Emergency battery",
+            BatteryLevel::Ok => return,
+        };
+        match action.filter(|m| flying && self.mode != *m && self.mode != FlightMode::Land) {
+            Some(m) => {
+                self.event(
+                    Severity::Critical,
+                    format!("Failsafe: {what} ({pct}% left), {}", m.name()),
+                );
+                self.enter(m);
+            }
+            None => self.event(Severity::Warning, format!("{what}: {pct}% left")),
+        }
+    }
+
+    /// The battery level the failsafe has reached.
+    pub fn battery_level(&self) -> BatteryLevel {
+        self.bat_level
     }
 
     /// True while the GPS-loss failsafe holds (SYS_STATUS, STATUSTEXT).
@@ -795,6 +868,7 @@ mod tests {
                 link_ok: self.link_ok,
                 nav_ok: true,
                 gps_lost: false,
+                battery: 1.0,
             };
             self.c.handle(c, &inp)
         }
@@ -808,6 +882,7 @@ mod tests {
                     link_ok: self.link_ok,
                     nav_ok: true,
                     gps_lost: false,
+                    battery: 1.0,
                 };
                 if let Some(r) = self.c.update(&inp, DT) {
                     self.s.pos_enu = r.pos_enu;

@@ -19,7 +19,9 @@ pub mod status;
 
 use nalgebra::Vector3;
 
-pub use commander::{Command, Commander, Denied, DenyKind, Event, Inputs, LandedState, Severity};
+pub use commander::{
+    BatteryLevel, Command, Commander, Denied, DenyKind, Event, Inputs, LandedState, Severity,
+};
 pub use modes::FlightMode;
 pub use source::{Source, SourceKind, SourceTarget};
 pub use status::VehicleStatus;
@@ -123,6 +125,7 @@ impl Vehicle {
                 link_ok: true,
                 nav_ok: nav_ok(sim),
                 gps_lost: gps_lost(sim),
+                battery: sim.plant.battery.remaining(),
             };
             c.prearm(&inp).is_ok()
         };
@@ -152,6 +155,18 @@ impl Vehicle {
             mission: c
                 .mission()
                 .map(|m| m.progress(c.mode() == FlightMode::Mission)),
+            battery: {
+                let b = &plant.battery;
+                status::BatteryStatus {
+                    voltage: b.voltage,
+                    current: b.current,
+                    remaining: b.remaining(),
+                    drawn_mah: b.drawn_c / 3.6,
+                    cells: sim.params.get("SIM_BAT_CELLS") as u8,
+                    finite: b.finite(),
+                    level: c.battery_level(),
+                }
+            },
             nav: sim.nav.as_ref().map(|n| {
                 let e = n.estimate();
                 status::NavStatus {
@@ -204,6 +219,7 @@ impl Vehicle {
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
+            battery: self.sim.plant.battery.remaining(),
         };
         let r = self.commander.update(&inp, self.sim.dt);
         if let Err(e) = self.sim.step(r.as_ref()) {
@@ -252,6 +268,7 @@ impl Vehicle {
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
+            battery: self.sim.plant.battery.remaining(),
         };
         let res = self.commander.handle(cmd, &inp);
         self.publish();
@@ -320,6 +337,7 @@ impl Vehicle {
             link_ok: true,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
+            battery: self.sim.plant.battery.remaining(),
         };
         self.commander.prearm(&inp)
     }

@@ -67,6 +67,24 @@ pub struct VehicleStatus {
     /// The sensor suite and the estimator (`SIM_SENSORS=1`); `None` with the
     /// paper's measurement.
     pub nav: Option<NavStatus>,
+    pub battery: BatteryStatus,
+}
+
+/// What the power module reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatteryStatus {
+    /// Terminal voltage, V, and current, A.
+    pub voltage: f64,
+    pub current: f64,
+    /// Remaining charge, 0..1 (1 for the infinite battery).
+    pub remaining: f64,
+    /// Charge drawn since start, mAh.
+    pub drawn_mah: f64,
+    pub cells: u8,
+    /// False for the paper's infinite battery.
+    pub finite: bool,
+    /// The failsafe level reached.
+    pub level: super::BatteryLevel,
 }
 
 /// What the sensors last delivered and how the estimator is doing.

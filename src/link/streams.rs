@@ -23,7 +23,8 @@ use mavlink::dialects::common::*;
 use mavlink::MessageData;
 
 use super::{identity, Link};
-use crate::flight::{FlightMode, LandedState, VehicleStatus};
+use crate::flight::status::BatteryStatus;
+use crate::flight::{BatteryLevel, FlightMode, LandedState, VehicleStatus};
 use crate::frames::{
     enu_to_ned, euler_enu_to_ned, flu_to_frd, quat_ned_frd, rates_flu_to_frd, yaw_enu_to_ned,
     yaw_rate_enu_to_ned, Geo,
@@ -186,9 +187,6 @@ fn sensors() -> MavSysStatusSensor {
         | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY
 }
 
-/// Nominal pack voltage reported (4S LiPo, full), mV; the battery is not simulated.
-const BATTERY_MV: u16 = 16_800;
-
 /// Geodetic position and height above home of the measured state.
 fn global(link: &Link, v: &VehicleStatus) -> (Geo, f64) {
     let m = &v.measured;
@@ -220,6 +218,15 @@ fn nav_unhealthy(v: &VehicleStatus) -> MavSysStatusSensor {
         bad |= MavSysStatusSensor::MAV_SYS_STATUS_AHRS;
     }
     bad
+}
+
+/// The battery is unhealthy from the critical level on.
+fn battery_unhealthy(v: &VehicleStatus) -> MavSysStatusSensor {
+    if v.battery.level >= BatteryLevel::Critical {
+        MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY
+    } else {
+        MavSysStatusSensor::empty()
+    }
 }
 
 /// HIGHRES_IMU from the newest IMU, magnetometer and barometer samples
@@ -334,6 +341,11 @@ fn estimator_status(v: &VehicleStatus) -> Option<MavMessage> {
     }))
 }
 
+/// Remaining charge in percent for SYS_STATUS and BATTERY_STATUS.
+fn battery_pct(b: &BatteryStatus) -> i8 {
+    (b.remaining * 100.0).round().clamp(0.0, 100.0) as i8
+}
+
 fn deg_e7(d: f64) -> i32 {
     (d * 1e7).round() as i32
 }
@@ -370,8 +382,8 @@ pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
         SYS_STATUS_DATA::ID => {
             // No fence: report "not breached" (the health bit) without
             // claiming one is present; MAVProxy announces a breach otherwise.
-            let mut health =
-                (sensors() & !nav_unhealthy(v)) | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+            let mut health = (sensors() & !nav_unhealthy(v) & !battery_unhealthy(v))
+                | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
             let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             if v.prearm_check {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
@@ -381,15 +393,17 @@ pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
                 onboard_control_sensors_enabled: present,
                 onboard_control_sensors_health: health,
                 load: 0,
-                voltage_battery: BATTERY_MV,
-                current_battery: -1,
+                voltage_battery: (v.battery.voltage * 1000.0).round().clamp(0.0, 65_534.0) as u16,
+                current_battery: (v.battery.current * 100.0)
+                    .round()
+                    .clamp(-1.0, i16::MAX as f64) as i16,
                 drop_rate_comm: 0,
                 errors_comm: link.stats.bad_frames.min(u16::MAX as u64) as u16,
                 errors_count1: link.stats.dropped_bytes.min(u16::MAX as u64) as u16,
                 errors_count2: 0,
                 errors_count3: 0,
                 errors_count4: 0,
-                battery_remaining: 100,
+                battery_remaining: battery_pct(&v.battery),
                 onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
                 onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
                 onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
@@ -521,20 +535,33 @@ pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
             })
         }
         BATTERY_STATUS_DATA::ID => {
+            let b = &v.battery;
+            // Per-cell voltages, mV; unused cells UINT16_MAX.
             let mut cells = [u16::MAX; 10];
-            cells[0] = BATTERY_MV;
+            let n = (b.cells as usize).clamp(1, cells.len());
+            let cell_mv = (b.voltage * 1000.0 / n as f64).round().clamp(0.0, 65_534.0) as u16;
+            cells[..n].fill(cell_mv);
             MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
-                current_consumed: -1,
+                current_consumed: b.drawn_mah.round().min(i32::MAX as f64) as i32,
                 energy_consumed: -1,
                 temperature: i16::MAX,
                 voltages: cells,
-                current_battery: -1,
+                current_battery: (b.current * 100.0).round().clamp(-1.0, i16::MAX as f64) as i16,
                 id: 0,
                 battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
                 mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
-                battery_remaining: 100,
+                battery_remaining: battery_pct(b),
                 time_remaining: 0,
-                charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+                charge_state: match b.level {
+                    BatteryLevel::Ok => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+                    BatteryLevel::Low => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW,
+                    BatteryLevel::Critical => {
+                        MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL
+                    }
+                    BatteryLevel::Emergency => {
+                        MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY
+                    }
+                },
                 voltages_ext: [0; 4],
                 mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
                 fault_bitmask: MavBatteryFault::empty(),

@@ -296,4 +296,14 @@ pub static PARAMS: &[ParamDef] = &[
     f("SIM_MOT_EFF2", 1.0, 0.0, 1.0, "", "SIM", Plant, "Motor 2 efficiency (see SIM_MOT_EFF1)"),
     f("SIM_MOT_EFF3", 1.0, 0.0, 1.0, "", "SIM", Plant, "Motor 3 efficiency (see SIM_MOT_EFF1)"),
     f("SIM_MOT_EFF4", 1.0, 0.0, 1.0, "", "SIM", Plant, "Motor 4 efficiency (see SIM_MOT_EFF1)"),
+    // ---- Battery (SPEC §10; PX4 names for the flight stack's thresholds) ----
+    f("SIM_BAT_CAP_MAH", 2200.0, 0.0, 100000.0, "mAh", "SIM", Plant, "Battery capacity; 0 = infinite (the paper's scenarios)"),
+    i("SIM_BAT_CELLS", 3.0, 1.0, 14.0, "", "SIM", Plant, "LiPo cells in series (4.2 V full, 3.3 V empty each)"),
+    f("SIM_BAT_R_OHM", 0.03, 0.0, 1.0, "Ohm", "SIM", Plant, "Pack internal resistance (voltage sag under load)"),
+    f("SIM_BAT_EFF", 0.7, 0.1, 1.0, "", "SIM", Plant, "Motor and ESC efficiency: electrical power = rotor drag power / efficiency"),
+    f("SIM_BAT_AVION_W", 3.0, 0.0, 100.0, "W", "SIM", Plant, "Power of the avionics, drawn whenever the vehicle is on"),
+    f("BAT_LOW_THR", 0.15, 0.12, 0.5, "", "BAT", FlightStack, "Low battery: remaining charge below it warns"),
+    f("BAT_CRIT_THR", 0.07, 0.05, 0.5, "", "BAT", FlightStack, "Critical battery: remaining charge below it triggers COM_LOW_BAT_ACT"),
+    f("BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", "BAT", FlightStack, "Emergency battery: remaining charge below it lands"),
+    i("COM_LOW_BAT_ACT", 0.0, 0.0, 3.0, "", "COM", FlightStack, "Battery failsafe: 0 warning, 2 land at critical, 3 return at critical and land at emergency (PX4; 1 is unused)"),
 ];

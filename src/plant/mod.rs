@@ -17,6 +17,7 @@
 //! of `SIM_UNC_PCT`, [`true_params`]); controllers only get the nominal
 //! model of [`crate::model`].
 
+pub mod battery;
 pub mod disturbance;
 
 use nalgebra::Vector3;
@@ -137,6 +138,8 @@ pub struct Plant {
     last_force: (f64, Vector3<f64>, Vector3<f64>),
     /// True while the ground holds the vehicle.
     pub on_ground: bool,
+    /// The flight battery, drained by the rotors.
+    pub battery: battery::Battery,
     /// (sin, cos) of the current Euler angles, kept with the state so each
     /// step (and anyone reading the attitude) pays for the trigonometry once.
     trig: [(f64, f64); 3],
@@ -157,6 +160,7 @@ impl Plant {
             mot_tau: p.get("SIM_MOT_TAU"),
             last_force: (0.0, Vector3::zeros(), Vector3::zeros()),
             on_ground: false,
+            battery: battery::Battery::new(p),
             trig: euler_trig(&initial.euler),
             inertia_inv: Vector3::zeros(),
         };
@@ -173,6 +177,7 @@ impl Plant {
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
         self.mot_tau = p.get("SIM_MOT_TAU");
         self.mot_speed_scale = mot_speed_scale(p);
+        self.battery.apply_params(p);
     }
 
     /// Specific force (non-gravitational acceleration) of the current state,
@@ -249,6 +254,11 @@ impl Plant {
             };
         }
         self.rotor_applied = omega;
+        // The infinite battery of the paper's scenarios costs nothing.
+        if self.battery.finite() {
+            let power = self.battery.power(self.params.kd, &omega);
+            self.battery.step(power, dt);
+        }
         let (u1, tau) = self.params.wrench(&omega);
         let (force, torque) = self.disturbance.at(t, dt);
         self.last_force = (u1, force, self.disturbance.wind);
