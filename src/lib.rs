@@ -16,6 +16,7 @@
 //! Frames: world ENU, body FLU, ZYX Euler angles, SI units (see [`msg`]);
 //! every conversion to NED/FRD is in [`frames`].
 
+pub mod campaign;
 pub mod control;
 pub mod daemon;
 pub mod flight;

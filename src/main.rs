@@ -1,5 +1,5 @@
 //! The `quadsitl` command line (SPEC §3): `run` (the daemon, default),
-//! `fly`, `bench`, `params`.
+//! `fly`, `bench`, `params`, and `campaign` (SPEC §10).
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -37,6 +37,9 @@ enum Cmd {
     Run(RunArgs),
     /// Fly a scenario headless (no sockets, as fast as the CPU allows).
     Fly(FlyArgs),
+    /// Fly a campaign file (scenario × controllers × seeds × varied
+    /// parameters) on every core, or `campaign merge DIR... --out DIR`.
+    Campaign(CampaignArgs),
     /// Measure the step cost and real-time factor of the full loop.
     Bench(BenchArgs),
     /// Print the parameter table.
@@ -215,6 +218,22 @@ struct FlyArgs {
 }
 
 #[derive(clap::Args)]
+struct CampaignArgs {
+    /// FILE.toml, or `merge DIR...` to join shard directories.
+    #[arg(required = true, value_name = "FILE.toml | merge DIR...")]
+    args: Vec<String>,
+    /// Worker threads (default: every core).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Fly only slice K of N (1-based).
+    #[arg(long, value_name = "K/N", value_parser = quadsitl::campaign::parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// Output directory (default campaigns/<file stem>/; required for merge).
+    #[arg(long, value_name = "DIR")]
+    out: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
 struct BenchArgs {
     /// Controller.
     #[arg(long, value_enum, default_value_t = ControllerKind::DEFAULT)]
@@ -342,6 +361,79 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
     }
 }
 
+fn cmd_campaign(a: CampaignArgs) -> ExitCode {
+    use quadsitl::campaign;
+    let fail = |e: campaign::CampaignError| {
+        eprintln!("quadsitl campaign: {e}");
+        ExitCode::from(e.exit_code())
+    };
+    let bad = |msg: String| fail(campaign::CampaignError::Input(msg));
+    if a.args[0] == "merge" {
+        if a.jobs.is_some() || a.shard.is_some() {
+            return bad("merge takes no --jobs or --shard".into());
+        }
+        let Some(out) = &a.out else {
+            return bad("merge: --out DIR is required".into());
+        };
+        let dirs: Vec<_> = a.args[1..].iter().map(std::path::PathBuf::from).collect();
+        return match campaign::merge(&dirs, out) {
+            Ok(n) => {
+                eprintln!(
+                    "quadsitl campaign: merged {n} flights into {}",
+                    out.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        };
+    }
+    if a.args.len() != 1 {
+        return bad(format!(
+            "expected one campaign file, found {} arguments",
+            a.args.len()
+        ));
+    }
+    let path = std::path::Path::new(&a.args[0]);
+    let c = match campaign::Campaign::load(path) {
+        Ok(c) => c,
+        Err(e) => return bad(e),
+    };
+    if a.jobs == Some(0) {
+        return bad("--jobs: expected at least 1".into());
+    }
+    let jobs = a.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = path
+            .file_stem()
+            .map_or("campaign".into(), |s| s.to_string_lossy());
+        std::path::Path::new("campaigns").join(stem.as_ref())
+    });
+    let opt = campaign::RunOptions {
+        jobs,
+        shard: a.shard.unwrap_or((1, 1)),
+        out: out.clone(),
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
+    let wall = std::time::Instant::now();
+    match campaign::run(&c, &opt) {
+        Ok(o) => {
+            eprintln!(
+                "quadsitl campaign: {} flights ({} resumed, {} flown, {} failed) in {:.2} s wall with {jobs} jobs: {}",
+                o.flights,
+                o.resumed,
+                o.flown,
+                o.failed,
+                wall.elapsed().as_secs_f64(),
+                out.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
+}
+
 fn cmd_bench(a: BenchArgs) -> ExitCode {
     let controller = a.controller;
     let sc = match Scenario::load(&a.scenario) {
@@ -398,6 +490,7 @@ fn main() -> ExitCode {
         Some(Cmd::Run(a)) => cmd_run(a),
         Some(Cmd::Fly(a)) => cmd_fly(a),
         Some(Cmd::Bench(a)) => cmd_bench(a),
+        Some(Cmd::Campaign(a)) => cmd_campaign(a),
         Some(Cmd::Params { markdown }) => {
             if markdown {
                 print!("{}", Params::table_markdown());
