@@ -156,6 +156,14 @@ fn rows_equal_fly_json_and_do_not_depend_on_jobs() {
         assert!(s1[c].get("wall_s").is_none());
     }
     assert!(s1["smdo-hinf"]["diff"]["pid"]["pos_rms_m"]["ci95"].is_array());
+    // One block per grid cell, in flight order, with the cell's value.
+    let cells = s1["pid"]["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 2);
+    for (cell, wind) in cells.iter().zip([0.0, 1.0]) {
+        assert_eq!(cell["SIM_WIND_N"], wind);
+        assert_eq!(cell["flights"], 3);
+        assert!(cell["pos_rms_m"]["mean"].is_f64());
+    }
 }
 
 #[test]

@@ -74,6 +74,8 @@ pub struct Manifest {
     pub end: usize,
     pub controllers: Vec<String>,
     pub varied: Vec<String>,
+    /// Those of `varied` that are grids (`summary.json` has their cells).
+    pub grid: Vec<String>,
 }
 
 /// `K/N` (1 <= K <= N).
@@ -204,7 +206,7 @@ fn read_manifest(dir: &Path) -> Result<Option<Manifest>, CampaignError> {
 fn write_results(dir: &Path, m: &Manifest, rows: &[Row]) -> Result<(), CampaignError> {
     let cols = table::columns(rows);
     write_atomic(&dir.join(FLIGHTS_CSV), &table::to_csv(rows))?;
-    let s = stats::summary(rows, &cols, &m.varied, &m.controllers);
+    let s = stats::summary(rows, &cols, &m.varied, &m.grid, &m.controllers);
     let text = serde_json::to_string_pretty(&s).expect("a summary serialises") + "\n";
     write_atomic(&dir.join(SUMMARY), &text)
 }
@@ -231,6 +233,12 @@ pub fn run(c: &Campaign, o: &RunOptions) -> Result<Outcome, CampaignError> {
         end: range.end,
         controllers: c.controllers.iter().map(|k| k.to_string()).collect(),
         varied: c.vary.iter().map(|(n, _)| n.clone()).collect(),
+        grid: c
+            .vary
+            .iter()
+            .filter(|(_, d)| matches!(d, Draw::Grid(_)))
+            .map(|(n, _)| n.clone())
+            .collect(),
     };
     std::fs::create_dir_all(&o.out).map_err(|e| io(&o.out, e))?;
     match read_manifest(&o.out)? {
@@ -343,9 +351,19 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<usize, CampaignError> {
             ))
         })?;
         if let Some(f) = &first {
-            if (&f.fingerprint, f.flights, &f.controllers, &f.varied)
-                != (&m.fingerprint, m.flights, &m.controllers, &m.varied)
-            {
+            if (
+                &f.fingerprint,
+                f.flights,
+                &f.controllers,
+                &f.varied,
+                &f.grid,
+            ) != (
+                &m.fingerprint,
+                m.flights,
+                &m.controllers,
+                &m.varied,
+                &m.grid,
+            ) {
                 return Err(CampaignError::Input(format!(
                     "{}: another campaign (fingerprint {}, expected {})",
                     d.display(),

@@ -1,7 +1,9 @@
 //! `summary.json` (SPEC §10): per controller the flight counts and, per
 //! metric, mean, p50, p95, max and a 95 % bootstrap confidence interval of
 //! the mean; under `diff`, the same for each pairwise difference
-//! (this controller minus a later one in the file) over paired flights.
+//! (this controller minus a later one in the file) over paired flights;
+//! with grid parameters, under `cells`, the same per grid cell (a mean
+//! over +30 % and −30 % uncertainty together says little).
 //!
 //! Metrics are the numeric report fields of the *ok* flights (a failed
 //! flight's numbers describe a partial flight; failures are counted
@@ -60,12 +62,38 @@ fn value(row: &Row, col: &str) -> Option<f64> {
         .and_then(|(_, c)| c.num())
 }
 
+/// `flights`, `ok`, `failed` and the statistics of every metric over the
+/// ok flights of `rows`; bootstrap seeds derive from `key` and the metric.
+fn block(rows: &[&Row], metrics: &[&String], key: &str) -> Map<String, Value> {
+    let ok = rows.iter().filter(|r| is_ok(r)).count();
+    let mut o = Map::new();
+    o.insert("flights".into(), json!(rows.len()));
+    o.insert("ok".into(), json!(ok));
+    o.insert("failed".into(), json!(rows.len() - ok));
+    for m in metrics {
+        let xs: Vec<f64> = rows
+            .iter()
+            .filter(|r| is_ok(r))
+            .filter_map(|r| value(r, m))
+            .collect();
+        if !xs.is_empty() {
+            let seed = fnv1a(format!("{key}\0{m}").as_bytes());
+            o.insert(m.to_string(), describe(&xs, seed));
+        }
+    }
+    o
+}
+
 /// The summary of `rows` (flight order); `varied` are the varied parameter
-/// columns (inputs, not metrics); `controllers` in the file's order.
+/// columns (inputs, not metrics), `grid` those of them that are grids;
+/// `controllers` in the file's order. With a grid, each controller also
+/// has `cells`: one block per grid cell, in flight order, with the cell's
+/// grid values.
 pub fn summary(
     rows: &[Row],
     columns: &[String],
     varied: &[String],
+    grid: &[String],
     controllers: &[String],
 ) -> Value {
     let metrics: Vec<&String> = columns
@@ -81,24 +109,7 @@ pub fn summary(
     let mut out = Map::new();
     for (i, c) in controllers.iter().enumerate() {
         let mine = of(c);
-        let ok = mine.iter().filter(|r| is_ok(r)).count();
-        let mut o = Map::new();
-        o.insert("flights".into(), json!(mine.len()));
-        o.insert("ok".into(), json!(ok));
-        o.insert("failed".into(), json!(mine.len() - ok));
-        for m in &metrics {
-            let xs: Vec<f64> = mine
-                .iter()
-                .filter(|r| is_ok(r))
-                .filter_map(|r| value(r, m))
-                .collect();
-            if !xs.is_empty() {
-                o.insert(
-                    m.to_string(),
-                    describe(&xs, fnv1a(format!("{c}\0{m}").as_bytes())),
-                );
-            }
-        }
+        let mut o = block(&mine, &metrics, c);
         let mut diff = Map::new();
         for other in &controllers[i + 1..] {
             let theirs = of(other);
@@ -120,6 +131,31 @@ pub fn summary(
         }
         if !diff.is_empty() {
             o.insert("diff".into(), Value::Object(diff));
+        }
+        if !grid.is_empty() {
+            let cell_of =
+                |r: &Row| -> Vec<Option<f64>> { grid.iter().map(|g| value(r, g)).collect() };
+            let mut keys: Vec<Vec<Option<f64>>> = Vec::new();
+            for r in &mine {
+                let k = cell_of(r);
+                if !keys.contains(&k) {
+                    keys.push(k);
+                }
+            }
+            let cells: Vec<Value> = keys
+                .iter()
+                .map(|k| {
+                    let these: Vec<&Row> =
+                        mine.iter().copied().filter(|r| cell_of(r) == *k).collect();
+                    let label: Vec<String> = k.iter().map(|v| format!("{v:?}")).collect();
+                    let mut b = block(&these, &metrics, &format!("{c}\0{}", label.join(",")));
+                    for (g, v) in grid.iter().zip(k) {
+                        b.insert(g.clone(), json!(v));
+                    }
+                    Value::Object(b)
+                })
+                .collect();
+            o.insert("cells".into(), Value::Array(cells));
         }
         out.insert(c.clone(), Value::Object(o));
     }
