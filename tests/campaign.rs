@@ -313,3 +313,67 @@ fn a_bad_file_exits_2_naming_the_field() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("another campaign"));
 }
+
+/// Splits one CSV line, honouring RFC 4180 quotes.
+fn split_csv(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    let mut chars = line.chars().peekable();
+    while let Some(ch) = chars.next() {
+        match (ch, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(ch),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+#[test]
+fn failed_flights_are_rows_with_their_failure() {
+    let d = dir("failed");
+    campaign(&d, 3.0, 1);
+    let file = d.join("f.toml");
+    // Draws above 100 % are out of SIM_UNC_PCT's range: those flights cannot
+    // start and must still be rows, with the reason.
+    std::fs::write(
+        &file,
+        "scenario = \"short-hover.toml\"\ncontrollers = [\"pid\"]\nseeds = 8\n[vary]\nSIM_UNC_PCT = { normal = [95, 10] }\n",
+    )
+    .unwrap();
+    let out = d.join("o");
+    let res = run(&["campaign", s(&file), "--out", s(&out)]);
+    let text = std::fs::read_to_string(out.join("flights.csv")).unwrap();
+    let rows: Vec<Vec<String>> = text.lines().map(split_csv).collect();
+    let h = &rows[0];
+    let col = |name: &str| h.iter().position(|c| c == name).expect(name);
+    let (unc, ok, failure) = (col("SIM_UNC_PCT"), col("ok"), col("failure"));
+    assert_eq!(rows.len(), 9, "every flight is a row");
+    let mut failed = 0;
+    for r in &rows[1..] {
+        assert_eq!(r.len(), h.len(), "{r:?}");
+        let too_big = r[unc].parse::<f64>().unwrap() > 100.0;
+        assert_eq!(r[ok] == "false", too_big, "{r:?}");
+        if too_big {
+            failed += 1;
+            assert!(
+                r[failure].contains("SIM_UNC_PCT") && r[failure].contains("out of range"),
+                "{r:?}"
+            );
+        } else {
+            assert!(r[failure].is_empty());
+        }
+    }
+    assert!(
+        failed > 0 && failed < 8,
+        "the seeds give both kinds: {failed} failed"
+    );
+    assert!(String::from_utf8_lossy(&res.stderr).contains(&format!("{failed} failed")));
+    let sum = summary(&out);
+    assert_eq!(sum["pid"]["failed"], failed);
+    assert_eq!(sum["pid"]["ok"], 8 - failed);
+}
