@@ -214,10 +214,13 @@ fn write_results(dir: &Path, m: &Manifest, rows: &[Row]) -> Result<(), CampaignE
 /// What [`run`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
-    /// Flights of the shard, already in the journal at the start, flown now.
+    /// Flights of the shard.
     pub flights: usize,
+    /// Already in the journal at the start.
     pub resumed: usize,
+    /// Flown by this run.
     pub flown: usize,
+    /// Rows with `ok` false (of all the shard's flights).
     pub failed: usize,
 }
 

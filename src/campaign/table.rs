@@ -6,7 +6,8 @@
 //!
 //! Numbers are kept as the text `fly --json` prints (the shortest text that
 //! reads back to the same `f64`), so the CSV round-trips exactly and every
-//! statistic is computed from exactly what the file says.
+//! statistic is computed from exactly what the file says. Units are the
+//! report's (SI: s, m, rad, rad/s; `tilt_max_deg` in degrees).
 
 use serde::de::{IgnoredAny, MapAccess, Visitor};
 use serde::{Deserialize, Serialize};
