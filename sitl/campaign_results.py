@@ -5,6 +5,7 @@ CI over the seeds; noise-free cells fly one seed, since every seed flies the
 same flight there).
 
     cargo build --release && python3 sitl/campaign_results.py > /tmp/tables.md
+    cargo build --release && python3 sitl/campaign_results.py --update-docs   # rewrites docs/results.md
 
 Each campaign runs into campaigns/<stem>/ (resumable: a second call reuses
 finished campaigns and completes interrupted ones); about 2,600 flights,
@@ -14,7 +15,9 @@ a minute or two on two cores. `--jobs N` is passed on to quadsitl.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import io
 import json
 import subprocess
 import sys
@@ -89,13 +92,39 @@ def ok(cell, out: Path | None = None) -> str:
     return text
 
 
+DOC = REPO_DIR / "docs" / "results.md"
+# The generated part of docs/results.md: from this heading to the next kept one.
+BEGIN, END = "## Generated tables\n", "### Loop cost"
+
+
+def update_docs(tables: str, doc: Path = DOC) -> None:
+    """Replaces the generated tables of docs/results.md with `tables`."""
+    text = doc.read_text()
+    a, b = text.index(BEGIN), text.index(END)
+    intro = ("\nThe campaigns of `missions/campaigns/` (issue 15), printed by `python3 sitl/campaign_results.py` and "
+             "pasted verbatim; deterministic (seeded draws and bootstrap). The noisy cells are 100 seeds each.\n\n")
+    doc.write_text(text[:a] + BEGIN + intro + tables.rstrip("\n") + "\n\n" + text[b:])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", default=str(quadsitl_bin()))
     ap.add_argument("--out", type=Path, default=REPO_DIR / "campaigns",
                     help="campaign directories (default campaigns/)")
     ap.add_argument("--jobs", type=int)
+    ap.add_argument("--update-docs", action="store_true",
+                    help="write the tables into docs/results.md instead of printing them")
     a = ap.parse_args(argv)
+    if not a.update_docs:
+        return tables(a)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        tables(a)
+    update_docs(buf.getvalue())
+    return 0
+
+
+def tables(a) -> int:
 
     def get(stem):
         return run_campaign(a.bin, stem, a.out, a.jobs)
