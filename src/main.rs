@@ -209,6 +209,9 @@ struct FlyArgs {
     /// Draw the paper's figures (position, attitude, rotors, disturbance) to this SVG file.
     #[arg(long, value_name = "FILE")]
     plot: Option<std::path::PathBuf>,
+    /// A flight that ends farther than M metres from the reference is not ok.
+    #[arg(long, default_value_t = quadsitl::fly::DEFAULT_MAX_ERROR_M, value_name = "M")]
+    max_error: f64,
     /// Missions: sim-time limit, s (not complete by then = failed).
     #[arg(long, default_value_t = quadsitl::fly::MISSION_TIME_LIMIT_S, value_name = "S")]
     time_limit: f64,
@@ -278,11 +281,18 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
             a.time_limit
         ));
     }
+    if !(a.max_error.is_finite() && a.max_error > 0.0) {
+        return bad(format!(
+            "--max-error: expected a positive distance in metres, found {}",
+            a.max_error
+        ));
+    }
     let opt = FlyOptions {
         controller,
         overrides,
         seed: a.seed,
         csv_every: a.csv_every,
+        max_error_m: a.max_error,
     };
     let mut file = match &a.csv {
         Some(path) => match std::fs::File::create(path) {

@@ -39,13 +39,50 @@ fn fly_json_has_the_spec_fields() {
         "recovery_s",
         "rotor_max_rad_s",
         "saturated_frac",
+        "rotor_hf_rms_rad_s",
+        "rotor_tv_rad_s2",
+        "airborne",
         "ok",
     ] {
         assert!(v.get(f).is_some(), "missing field {f} in {v}");
     }
     assert_eq!(v["ok"], true);
+    assert_eq!(v["airborne"], true);
+    assert!(v["rotor_hf_rms_rad_s"].as_f64().unwrap() >= 0.0, "{v}");
     assert_eq!(v["scenario"], "hover");
     assert!(v["shock_peak_m"].is_null(), "no shock in hover");
+}
+
+#[test]
+fn max_error_fails_a_flight_that_ends_too_far_from_the_reference() {
+    // PID's hover ends within micrometres of the set point, not within a
+    // nanometre: with that bound the same flight is not ok, with 2 m it is.
+    let fly = |max: &str| {
+        quadsitl()
+            .args([
+                "fly",
+                "hover",
+                "--controller",
+                "pid",
+                "--json",
+                "--max-error",
+                max,
+            ])
+            .output()
+            .unwrap()
+    };
+    let out = fly("0.000000001");
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["ok"], false);
+    assert!(
+        v["failure"].as_str().unwrap().contains("--max-error"),
+        "{v}"
+    );
+    assert!(fly("2").status.success());
+    let bad = fly("0");
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--max-error"));
 }
 
 #[test]

@@ -14,7 +14,7 @@ fn options(kind: ControllerKind, overrides: &[(&str, f64)], seed: Option<u64>) -
         controller: kind,
         overrides: overrides.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
         seed,
-        csv_every: 10,
+        ..Default::default()
     }
 }
 

@@ -15,7 +15,8 @@
 //!   within 5 cm (null if it never does);
 //! - `rotor_max_rad_s`, `saturated_frac` (fraction of control ticks in
 //!   which the allocator cut something), `tilt_max_deg` (true tilt), all
-//!   over the whole flight.
+//!   over the whole flight;
+//! - control effort and `ok`: see [`report`].
 
 pub mod plot;
 pub mod report;
@@ -24,7 +25,7 @@ pub mod svg;
 use std::io::Write;
 
 pub use plot::plot_svg;
-pub use report::{FlightReport, RECOVERY_BAND_M, SETTLE_FRAC};
+pub use report::{FlightReport, AIRBORNE_M, DEFAULT_MAX_ERROR_M, RECOVERY_BAND_M, SETTLE_FRAC};
 
 use crate::control::ControllerKind;
 use crate::flight::{Command, FlightMode, Vehicle};
@@ -45,6 +46,9 @@ pub struct FlyOptions {
     pub seed: Option<u64>,
     /// Write every n-th physics step to the CSV (1 = every step).
     pub csv_every: u64,
+    /// `--max-error`: a flight that ends farther than this from the
+    /// reference is not `ok`, m.
+    pub max_error_m: f64,
 }
 
 impl Default for FlyOptions {
@@ -54,6 +58,7 @@ impl Default for FlyOptions {
             overrides: Vec::new(),
             seed: None,
             csv_every: 10,
+            max_error_m: DEFAULT_MAX_ERROR_M,
         }
     }
 }
@@ -149,7 +154,7 @@ pub fn fly_recorded(
         }
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    Ok(m.report(&sc.name, v.sim(), wall_s, failure))
+    Ok(m.report(&sc.name, v.sim(), wall_s, failure, opt.max_error_m))
 }
 
 /// Default sim-time limit of a headless mission flight, s.
@@ -249,7 +254,7 @@ pub fn fly_mission(
         ));
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    let mut report = m.report(name, v.sim(), wall_s, failure);
+    let mut report = m.report(name, v.sim(), wall_s, failure, opt.max_error_m);
     if c_n > 0 {
         report.circle_rms_m = Some((c_sum2 / c_n as f64).sqrt());
         report.circle_max_m = Some(c_max);

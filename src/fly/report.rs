@@ -13,7 +13,20 @@
 //!   within 5 cm (null if it never does);
 //! - `rotor_max_rad_s`, `saturated_frac` (fraction of control ticks in
 //!   which the allocator cut something), `tilt_max_deg` (true tilt), all
-//!   over the whole flight.
+//!   over the whole flight;
+//! - control effort after the transient (SPEC §10): `rotor_hf_rms_rad_s`,
+//!   the RMS over the window and the four rotors of the rotor command minus
+//!   its centred 0.1 s moving average (chatter), and `rotor_tv_rad_s2`, the
+//!   total variation Σ|Δω| of the rotor commands per second of window,
+//!   averaged over the four rotors (rad/s per s);
+//! - `airborne`: the vehicle was off the ground and at least
+//!   [`AIRBORNE_M`] up at some time.
+//!
+//! `ok` means it flew (SPEC §10): false when the loop failed (crash,
+//! divergence, plant fault), when the vehicle flipped (true tilt beyond
+//! 90°), when it never left the ground although the reference asked it to
+//! climb above [`AIRBORNE_M`], or when it ended farther than `--max-error`
+//! (default [`DEFAULT_MAX_ERROR_M`]) from the reference.
 
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -27,6 +40,13 @@ use crate::sim::Sim;
 pub const RECOVERY_BAND_M: f64 = 0.05;
 /// Settling band as a fraction of the step.
 pub const SETTLE_FRAC: f64 = 0.02;
+/// Height above the ground that counts as flying, m.
+pub const AIRBORNE_M: f64 = 0.1;
+/// Default of `--max-error`: the largest final distance from the reference
+/// that still counts as `ok`, m.
+pub const DEFAULT_MAX_ERROR_M: f64 = 2.0;
+/// Length of the centred moving average that `rotor_hf_rms_rad_s` removes, s.
+pub const HF_WINDOW_S: f64 = 0.1;
 
 /// The JSON summary of SPEC §3 (fields that do not apply are null).
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -47,6 +67,17 @@ pub struct FlightReport {
     pub rotor_max_rad_s: f64,
     pub saturated_frac: f64,
     pub tilt_max_deg: f64,
+    /// Chatter: rotor command minus its centred 0.1 s moving average, RMS
+    /// over the window and the four rotors, rad/s (null if the window is
+    /// shorter than 0.1 s).
+    pub rotor_hf_rms_rad_s: Option<f64>,
+    /// Total variation of the rotor commands per second of window, mean
+    /// over the four rotors, rad/s².
+    pub rotor_tv_rad_s2: Option<f64>,
+    /// The vehicle left the ground (at least [`AIRBORNE_M`] up).
+    pub airborne: bool,
+    /// Distance from the reference at the end of the flight, m.
+    pub final_error_m: f64,
     pub ok: bool,
     /// Why the flight failed (null when ok).
     pub failure: Option<String>,
@@ -82,6 +113,95 @@ pub(super) struct Metrics {
     tilt_cos_min: f64,
     ticks: u64,
     sat_ticks: u64,
+    /// First time the true tilt passed 90°, s.
+    flip_t: Option<f64>,
+    airborne: bool,
+    /// The reference asked for more than [`AIRBORNE_M`] of height.
+    asked_to_fly: bool,
+    /// Squared distance from the reference at the last sample, m².
+    last_e2: f64,
+    hf: RotorEffort,
+}
+
+/// Running control-effort metrics of the rotor commands, sampled once per
+/// physics step: the high-pass residual about a centred moving average
+/// (a ring of 2h + 1 samples, the centre one compared with the ring's mean)
+/// and the total variation.
+struct RotorEffort {
+    transient: f64,
+    half: usize,
+    ring: std::collections::VecDeque<(f64, [f64; 4])>,
+    sum: [f64; 4],
+    hf_sum2: f64,
+    hf_n: u64,
+    tv: f64,
+    tv_t0: Option<f64>,
+    tv_t1: f64,
+    last: Option<[f64; 4]>,
+}
+
+impl RotorEffort {
+    fn new(transient: f64, dt: f64) -> Self {
+        let half = ((HF_WINDOW_S / 2.0) / dt).round().max(1.0) as usize;
+        Self {
+            transient,
+            half,
+            ring: std::collections::VecDeque::with_capacity(2 * half + 1),
+            sum: [0.0; 4],
+            hf_sum2: 0.0,
+            hf_n: 0,
+            tv: 0.0,
+            tv_t0: None,
+            tv_t1: 0.0,
+            last: None,
+        }
+    }
+
+    fn sample(&mut self, t: f64, w: &[f64; 4]) {
+        let in_window = t >= self.transient - 1e-9;
+        if in_window {
+            if let Some(last) = self.last {
+                self.tv += w.iter().zip(&last).map(|(a, b)| (a - b).abs()).sum::<f64>() / 4.0;
+                self.tv_t1 = t;
+            } else {
+                self.tv_t0 = Some(t);
+            }
+            self.last = Some(*w);
+        }
+        self.ring.push_back((t, *w));
+        for (s, x) in self.sum.iter_mut().zip(w) {
+            *s += x;
+        }
+        if self.ring.len() > 2 * self.half + 1 {
+            if let Some((_, old)) = self.ring.pop_front() {
+                for (s, x) in self.sum.iter_mut().zip(&old) {
+                    *s -= x;
+                }
+            }
+        }
+        if self.ring.len() == 2 * self.half + 1 {
+            let (tc, c) = self.ring[self.half];
+            if tc >= self.transient - 1e-9 {
+                let n = self.ring.len() as f64;
+                self.hf_sum2 += c
+                    .iter()
+                    .zip(&self.sum)
+                    .map(|(x, s)| (x - s / n).powi(2))
+                    .sum::<f64>();
+                self.hf_n += 4;
+            }
+        }
+    }
+
+    fn hf_rms(&self) -> Option<f64> {
+        (self.hf_n > 0).then(|| (self.hf_sum2 / self.hf_n as f64).sqrt())
+    }
+
+    fn tv_per_s(&self) -> Option<f64> {
+        self.tv_t0
+            .filter(|t0| self.tv_t1 > *t0)
+            .map(|t0| self.tv / (self.tv_t1 - t0))
+    }
 }
 
 impl Metrics {
@@ -121,6 +241,11 @@ impl Metrics {
             tilt_cos_min: 1.0,
             ticks: 0,
             sat_ticks: 0,
+            flip_t: None,
+            airborne: false,
+            asked_to_fly: false,
+            last_e2: 0.0,
+            hf: RotorEffort::new(transient, sim.dt),
         }
     }
 
@@ -141,7 +266,15 @@ impl Metrics {
             .rotor_cmd
             .iter()
             .fold(self.rotor_max, |a, b| a.max(*b));
-        self.tilt_cos_min = self.tilt_cos_min.min(sim.plant.cos_tilt());
+        let cos_tilt = sim.plant.cos_tilt();
+        self.tilt_cos_min = self.tilt_cos_min.min(cos_tilt);
+        if cos_tilt < 0.0 && self.flip_t.is_none() {
+            self.flip_t = Some(t);
+        }
+        self.airborne |= !sim.plant.on_ground && s.pos_enu.z >= AIRBORNE_M;
+        self.asked_to_fly |= r.pos_enu.z >= AIRBORNE_M;
+        self.last_e2 = en2;
+        self.hf.sample(t, &sim.out.rotor_cmd);
         if t >= self.transient - 1e-9 {
             self.sum_e2 += en2;
             self.sum_yaw2 += eyaw * eyaw;
@@ -172,14 +305,20 @@ impl Metrics {
         }
     }
 
+    /// The flight's report. `failure` is the loop's own (crash, divergence,
+    /// fault); the checks of `ok` that look at the whole flight (flip, never
+    /// airborne, final error beyond `max_error_m`) are added here.
     pub(super) fn report(
         &self,
         name: &str,
         sim: &Sim,
         wall_s: f64,
         failure: Option<(String, f64)>,
+        max_error_m: f64,
     ) -> FlightReport {
         let sim_s = sim.time();
+        let final_error = self.last_e2.sqrt();
+        let failure = failure.or_else(|| self.flight_failure(sim_s, final_error, max_error_m));
         let measured = self.n > 0;
         let settle = self.step.map(|(step, _)| {
             (0..3)
@@ -222,12 +361,43 @@ impl Metrics {
                 0.0
             },
             tilt_max_deg: self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees(),
+            rotor_hf_rms_rad_s: self.hf.hf_rms(),
+            rotor_tv_rad_s2: self.hf.tv_per_s(),
+            airborne: self.airborne,
+            final_error_m: final_error,
             ok,
             failure_t: failure.as_ref().map(|f| f.1),
             failure: failure.map(|f| f.0),
             circle_rms_m: None,
             circle_max_m: None,
         }
+    }
+}
+
+impl Metrics {
+    /// Why a flight that the loop completed still did not fly.
+    fn flight_failure(
+        &self,
+        sim_s: f64,
+        final_error: f64,
+        max_error_m: f64,
+    ) -> Option<(String, f64)> {
+        if let Some(t) = self.flip_t {
+            let deg = self.tilt_cos_min.clamp(-1.0, 1.0).acos().to_degrees();
+            return Some((format!("flipped: tilt beyond 90 deg (max {deg:.0} deg)"), t));
+        }
+        if self.asked_to_fly && !self.airborne {
+            return Some(("never left the ground".to_string(), sim_s));
+        }
+        if final_error > max_error_m {
+            return Some((
+                format!(
+                    "ended {final_error:.2} m from the reference (--max-error {max_error_m} m)"
+                ),
+                sim_s,
+            ));
+        }
+        None
     }
 }
 
@@ -286,11 +456,51 @@ impl FlightReport {
             );
         }
         s += &format!(
-            "  rotors: max {:.1} rad/s, saturated {:.2} % of ticks; max tilt {:.1} deg",
+            "  rotors: max {:.1} rad/s, saturated {:.2} % of ticks; max tilt {:.1} deg\n",
             self.rotor_max_rad_s,
             self.saturated_frac * 100.0,
             self.tilt_max_deg
         );
+        s += &format!(
+            "  effort after transient: chatter (hf rms) {}, total variation {}\n",
+            f(self.rotor_hf_rms_rad_s, "rad/s", 1.0),
+            f(self.rotor_tv_rad_s2, "rad/s^2", 1.0)
+        );
+        s += &format!(
+            "  airborne: {}; final error {:.4} m",
+            if self.airborne { "yes" } else { "no" },
+            self.final_error_m
+        );
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn effort_of_a_known_signal() {
+        // Given rotors at 300 rad/s plus a 50 Hz square wave of ±2 rad/s
+        // (period 20 ms, inside the 0.1 s average), sampled at 1 kHz after
+        // the transient: the residual RMS is the wave's, 2 rad/s, and the
+        // total variation is 4 rad/s per half period, 400 rad/s².
+        let dt = 0.001;
+        let mut e = RotorEffort::new(1.0, dt);
+        for k in 0..5000 {
+            let t = k as f64 * dt;
+            let a = if (k / 10) % 2 == 0 { 2.0 } else { -2.0 };
+            e.sample(t, &[300.0 + a; 4]);
+        }
+        let hf = e.hf_rms().unwrap();
+        assert!((hf - 2.0).abs() < 0.05, "hf {hf}");
+        let tv = e.tv_per_s().unwrap();
+        assert!((tv - 400.0).abs() < 5.0, "tv {tv}");
+        // A constant command has neither.
+        let mut c = RotorEffort::new(0.0, dt);
+        for k in 0..500 {
+            c.sample(k as f64 * dt, &[250.0; 4]);
+        }
+        assert!(c.hf_rms().unwrap() < 1e-9 && c.tv_per_s().unwrap() < 1e-9);
     }
 }
