@@ -8,9 +8,22 @@
 //! Ψ0 = r̈ + c ė − f̂(v),  f̂(v) = −(K_t/m̂) v (nominal drag)
 //! u  = Ψ0 + v̂ + K0 σ                   (SMC_K0)
 //! s  = σ + z,   ż = (u_applied − Ψ0) − v_sw,   z(0) = −σ(0)
-//! v_sw = (ρ + L) sign(s)               (SMC_RHO, SMC_L_XY, SMC_L_Z)
+//! v_sw = (ρ + L) sw(s)                 (SMC_RHO, SMC_L_XY, SMC_L_Z)
 //! v̂  = v_sw / (τ s + 1)²               (SMC_TAU, exact two-stage discretisation)
 //! ```
+//!
+//! The switching function sw is `SMC_SW`: 0 is the paper's sign(s); 1 (the
+//! default) the boundary layer sat(s/φ), φ = `SMC_PHI` m/s. At 1 kHz the
+//! discrete sign() cannot hold s = 0: it locks into multi-tick switching
+//! runs that the 10 ms filter passes into u, a self-sustained 16–22 rad/s
+//! rotor limit cycle in hover (issue 11). Inside the layer ṡ = −d − (ρ+L)s/φ
+//! is a first-order loop of bandwidth (ρ+L)/φ (10 rad/s horizontal, 18 rad/s
+//! vertical with the default φ = 0.5 m/s), whose equivalent control is
+//! reached continuously; outside it the law is the sign() law and keeps its
+//! reaching condition for |d| < ρ + L. The width was chosen by measurement
+//! (docs/results.md): narrower layers (0.05 m/s) let more of the velocity
+//! noise through as chatter, wider ones (1 m/s) slow the estimate with
+//! little gain.
 //!
 //! On s = 0 the equivalent value of v_sw is ΔΨ = −d, so v̂ is the disturbance
 //! estimate with the sign of the e = r − p convention (it is what
@@ -31,9 +44,47 @@ use crate::model::VehicleParams;
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
 
+/// The switching function of the observer (`SMC_SW`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Switching {
+    /// sign(s), the paper's (sign(0) = 0).
+    Sign,
+    /// sat(s/φ), φ in m/s.
+    BoundaryLayer { phi: f64 },
+}
+
+impl Switching {
+    pub fn from_params(p: &Params) -> Self {
+        match p.get("SMC_SW") as i64 {
+            0 => Switching::Sign,
+            _ => Switching::BoundaryLayer {
+                phi: p.get("SMC_PHI"),
+            },
+        }
+    }
+
+    /// sw(s) in [−1, 1].
+    #[inline]
+    pub fn eval(self, s: f64) -> f64 {
+        match self {
+            Switching::Sign => {
+                if s > 0.0 {
+                    1.0
+                } else if s < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            }
+            Switching::BoundaryLayer { phi } => (s / phi).clamp(-1.0, 1.0),
+        }
+    }
+}
+
 /// The SMDO and its sliding-mode control law, three axes.
 #[derive(Debug, Clone)]
 pub struct Smdo {
+    switching: Switching,
     c: f64,
     k0: f64,
     /// ρ + L per axis, m/s².
@@ -54,6 +105,7 @@ impl Smdo {
         let rho = p.get("SMC_RHO");
         let tau = p.get("SMC_TAU");
         Self {
+            switching: Switching::from_params(p),
             c: p.get("SMC_C"),
             k0: p.get("SMC_K0"),
             gain_sw: Vector3::new(
@@ -104,15 +156,8 @@ impl Smdo {
         let (sigma, psi0) = self.sliding(m, r);
         let s = sigma + self.z;
         for k in 0..3 {
-            // sign(0) = 0: s(0) = 0 exactly at reset.
-            let sg = if s[k] > 0.0 {
-                1.0
-            } else if s[k] < 0.0 {
-                -1.0
-            } else {
-                0.0
-            };
-            self.v_sw[k] = self.gain_sw[k] * sg;
+            // sw(0) = 0: s(0) = 0 exactly at reset.
+            self.v_sw[k] = self.gain_sw[k] * self.switching.eval(s[k]);
             self.filt[k].update(self.v_sw[k]);
         }
         self.sigma = sigma;
@@ -138,12 +183,13 @@ impl Smdo {
 mod tests {
     use super::*;
 
-    #[test]
-    fn estimate_converges_to_a_constant_disturbance() {
-        // Given a point mass p̈ = u_applied + d with d = (0.8, −1.5, 3.0) m/s²
-        // and the SMDO law closing the loop at 1 kHz (u_applied = u), when it
-        // holds the origin, then v̂ → −d within 0.5 s.
-        let p = Params::default();
+    /// A point mass p̈ = u_applied + d, d = (0.8, −1.5, 3.0) m/s², held at
+    /// the origin by the SMDO law at 1 kHz (u_applied = u) with `SMC_SW` =
+    /// `law` for 1 s. Returns the worst |v̂ + d| after 0.5 s, the largest
+    /// tick-to-tick jump of v_sw over the same time, and the final position.
+    fn hold_against_disturbance(law: f64) -> (f64, f64, Vector3<f64>, Vector3<f64>) {
+        let mut p = Params::default();
+        p.set("SMC_SW", law).unwrap();
         let v = VehicleParams::nominal(&p);
         let dt = 0.001;
         let mut smdo = Smdo::new(&p, &v, dt);
@@ -151,7 +197,8 @@ mod tests {
         let r = Reference::hold(Vector3::zeros(), 0.0);
         let mut m = QuadState::default();
         smdo.reset(&m, &r);
-        let mut worst_after = 0.0f64;
+        let (mut worst, mut jump) = (0.0f64, 0.0f64);
+        let mut last = Vector3::zeros();
         for k in 0..1000 {
             let u = smdo.control(&m, &r);
             smdo.observe(&u);
@@ -159,13 +206,41 @@ mod tests {
             m.pos_enu += m.vel_enu * dt + acc * (0.5 * dt * dt);
             m.vel_enu += acc * dt;
             if k as f64 * dt >= 0.5 {
-                worst_after = worst_after.max((smdo.estimate() + d).norm());
+                worst = worst.max((smdo.estimate() + d).norm());
+                jump = jump.max((smdo.v_sw - last).amax());
             }
+            last = smdo.v_sw;
         }
-        // The chattering of v_sw leaves a ripple of (ρ+L)·Δt/τ-order after the
-        // second-order filter; 5 % of |d| is the convergence band.
-        assert!(worst_after < 0.05 * d.norm(), "|v̂ + d| = {worst_after}");
-        assert!(m.pos_enu.norm() < 0.05, "{:?}", m.pos_enu);
+        (worst, jump, m.pos_enu, d)
+    }
+
+    #[test]
+    fn estimate_converges_to_a_constant_disturbance() {
+        // Both laws: v̂ → −d within 0.5 s. The chattering of sign() leaves a
+        // ripple of (ρ+L)·Δt/τ-order after the second-order filter; 5 % of
+        // |d| is the convergence band. Inside the boundary layer the
+        // switching term is continuous: after convergence it moves by
+        // little per tick, where sign() keeps jumping by up to 2(ρ+L).
+        for (law, jump_max) in [(0.0, f64::INFINITY), (1.0, 0.05)] {
+            let (worst, jump, pos, d) = hold_against_disturbance(law);
+            assert!(worst < 0.05 * d.norm(), "law {law}: |v̂ + d| = {worst}");
+            assert!(pos.norm() < 0.05, "law {law}: {pos:?}");
+            assert!(
+                jump <= jump_max,
+                "law {law}: v_sw jumps {jump} m/s² per tick"
+            );
+        }
+        let (_, sign_jump, _, _) = hold_against_disturbance(0.0);
+        assert!(sign_jump > 1.0, "sign() stopped switching: {sign_jump}");
+    }
+
+    #[test]
+    fn switching_functions() {
+        assert_eq!(Switching::Sign.eval(1e-12), 1.0);
+        assert_eq!(Switching::Sign.eval(0.0), 0.0);
+        let bl = Switching::BoundaryLayer { phi: 0.5 };
+        assert_eq!(bl.eval(0.25), 0.5);
+        assert_eq!(bl.eval(-3.0), -1.0);
     }
 
     #[test]

@@ -16,7 +16,8 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::smdo::Smdo;
 use super::{ControlError, ControlInput, Controller};
-use crate::math::EulerTrig;
+use crate::math::filters::LowPass1;
+use crate::math::{wrap_pi, EulerTrig};
 use crate::model::{VehicleParams, G};
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
@@ -32,6 +33,9 @@ pub struct SmdoHinf {
     vp: VehicleParams,
     /// `HINF_AW`: clamp the attitude integrators under saturation.
     anti_windup: bool,
+    /// Low pass on the measured angles and Euler rates the attitude law
+    /// sees (`HINF_MEAS_TAU`; 0 = none).
+    meas_lp: [LowPass1; 6],
 }
 
 impl SmdoHinf {
@@ -59,6 +63,7 @@ impl SmdoHinf {
             mixer,
             vp: v,
             anti_windup: p.get("HINF_AW") != 0.0,
+            meas_lp: [LowPass1::new(p.get("HINF_MEAS_TAU"), dt); 6],
         })
     }
 }
@@ -71,6 +76,10 @@ impl Controller for SmdoHinf {
     fn reset(&mut self, meas: &QuadState, reference: &Reference) {
         self.smdo.reset(meas, reference);
         self.att.reset(&meas.euler);
+        for k in 0..3 {
+            self.meas_lp[k].y = meas.euler[k];
+            self.meas_lp[k + 3].y = 0.0;
+        }
     }
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
@@ -82,7 +91,15 @@ impl Controller for SmdoHinf {
         let ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
         let rates = trig.euler_rates(&m.omega_flu);
-        let torque = self.att.update(&cmd, &m.euler, &rates);
+        let mut eta = m.euler;
+        let mut eta_d = rates;
+        for k in 0..3 {
+            // Yaw is filtered as the wrapped step from the filter's value.
+            let prev = self.meas_lp[k].y;
+            eta[k] = self.meas_lp[k].update(prev + wrap_pi(m.euler[k] - prev));
+            eta_d[k] = self.meas_lp[k + 3].update(rates[k]);
+        }
+        let torque = self.att.update(&cmd, &eta, &eta_d);
         let wrench = Wrench {
             thrust: ta.thrust,
             torque_flu: torque,

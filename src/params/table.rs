@@ -284,4 +284,9 @@ pub static PARAMS: &[ParamDef] = &[
     i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAV", NextStart, "MAVLink system id (1 + --instance unless set)"),
     // ---- Flight stack, added with the daemon (issue 4) ----
     f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", FlightStack, "Auto-disarm when armed on the ground without taking off; 0 disables"),
+    // ---- Controller, added with the chatter fix (issue 11) ----
+    i("SMC_SW", 1.0, 0.0, 1.0, "", "SMC", Controller, "SMDO switching law: 0 sign(s) (the paper's); 1 boundary layer sat(s/SMC_PHI) (default: no limit cycle)"),
+    f("SMC_PHI", 0.5, 0.0001, 10.0, "m/s", "SMC", Controller, "SMDO boundary-layer width phi on s (SMC_SW = 1)"),
+    f("CTL_CF_FF_TAU", 0.05, 0.0, 1.0, "s", "CTL", Controller, "Time constant of the low pass on the command filter's second derivative before the torque feed-forward; 0: unfiltered (the paper's)"),
+    f("HINF_MEAS_TAU", 0.003, 0.0, 0.1, "s", "HINF", Controller, "Time constant of a first-order low pass on the measured angles and rates the attitude law sees; 0: none (the paper's); default about PX4's gyro low pass"),
 ];

@@ -6,7 +6,12 @@
 //!
 //! 1. The commands pass through the second-order command filter (CONTROL.md
 //!    §4; ω = `CTL_CF_W_RP` for roll/pitch, `CTL_CF_W_Y` for yaw, ζ = 1),
-//!    giving η_f, η̇_f, η̈_f.
+//!    giving η_f, η̇_f, η̈_f. The feed-forward uses η̈_f through a first-order
+//!    low pass (`CTL_CF_FF_TAU`; 0 = unfiltered, the paper's): η̈_f =
+//!    ω²(η_c − η_f) − 2ωη̇_f has the command itself in it with gain ω², so
+//!    any ripple of η_c (observer chatter, noise) reached the torque with
+//!    gain J ω² ≈ 3 N·m/rad undamped; through the low pass that path rolls
+//!    off above 1/τ_ff instead of staying flat.
 //! 2. The error state (9) x = [∫e_φ, e_φ, ė_φ, ∫e_θ, e_θ, ė_θ, ∫e_ψ, e_ψ, ė_ψ],
 //!    e = η − η_f (e_ψ wrapped), ė = η̇ − η̇_f; the ∫e states realise the
 //!    paper's dynamic weight z1 = (1/s)(k1 e + k2 ė) = k1∫e + k2 e.
@@ -34,7 +39,7 @@ pub mod taylor;
 use nalgebra::{DMatrix, Vector3};
 
 use crate::control::ControlError;
-use crate::math::filters::CommandFilter;
+use crate::math::filters::{CommandFilter, LowPass1};
 use crate::math::wrap_pi;
 use crate::model::VehicleParams;
 use crate::params::Params;
@@ -198,6 +203,8 @@ pub struct HinfAttitude {
     inertia: Vector3<f64>,
     coriolis: [f64; 3],
     cf: [CommandFilter; 3],
+    /// Low pass on η̈_f before the feed-forward (`CTL_CF_FF_TAU`).
+    ff: [LowPass1; 3],
     e_int: Vector3<f64>,
     /// ∫e before the last update (restored per axis by anti-windup).
     e_int_prev: Vector3<f64>,
@@ -237,6 +244,7 @@ impl HinfAttitude {
                 CommandFilter::new(w_rp, dt),
                 CommandFilter::new(w_y, dt),
             ],
+            ff: [LowPass1::new(p.get("CTL_CF_FF_TAU"), dt); 3],
             e_int: Vector3::zeros(),
             e_int_prev: Vector3::zeros(),
             dt,
@@ -248,6 +256,7 @@ impl HinfAttitude {
     pub fn reset(&mut self, euler: &Vector3<f64>) {
         for k in 0..3 {
             self.cf[k].reset(euler[k]);
+            self.ff[k].y = 0.0;
         }
         self.e_int = Vector3::zeros();
         self.e_int_prev = Vector3::zeros();
@@ -286,7 +295,7 @@ impl HinfAttitude {
             e[k] = if k == 2 { wrap_near(diff) } else { diff };
             ed[k] = euler_rate[k] - self.cf[k].xd;
             rd[k] = self.cf[k].xd;
-            rdd[k] = self.cf[k].xdd;
+            rdd[k] = self.ff[k].update(self.cf[k].xdd);
         }
         let e_int = self.e_int + e * self.dt;
         let x = [e_int.x, e.x, ed.x, e_int.y, e.y, ed.y, e_int.z, e.z, ed.z];

@@ -221,3 +221,39 @@ fn anti_windup_undoes_only_the_winding_increment() {
     assert_eq!(c.e_int.y, before.y, "unwinding increment kept");
     assert_eq!(c.e_int.z, before.z);
 }
+
+#[test]
+fn filtered_feed_forward_does_not_pass_command_ripple_to_the_torque() {
+    // Given the vehicle held level and a roll command with a 50 Hz ±0.01 rad
+    // square ripple (what observer chatter puts on φ_c), the torque ripple
+    // with the default CTL_CF_FF_TAU is a small fraction of the unfiltered
+    // feed-forward's (whose J ω² gain passes the ripple flat).
+    let ripple = |ff_tau: f64| {
+        let mut p = Params::default();
+        p.set("CTL_CF_FF_TAU", ff_tau).unwrap();
+        let v = VehicleParams::nominal(&p);
+        let mut att = HinfAttitude::new(&p, &v, 1e-3).unwrap();
+        att.reset(&Vector3::zeros());
+        let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+        for k in 0..2000 {
+            let c = if (k / 10) % 2 == 0 { 0.01 } else { -0.01 };
+            let tau = att.update(
+                &Vector3::new(c, 0.0, 0.0),
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+            );
+            if k >= 1000 {
+                lo = lo.min(tau.x);
+                hi = hi.max(tau.x);
+            }
+        }
+        hi - lo
+    };
+    let raw = ripple(0.0);
+    let filtered = ripple(Params::default().get("CTL_CF_FF_TAU"));
+    assert!(raw > 0.0);
+    assert!(
+        filtered < 0.5 * raw,
+        "ripple {filtered} N·m vs unfiltered {raw} N·m"
+    );
+}
