@@ -4,7 +4,7 @@
 //! equations, not from RotorPy's code.
 //!
 //! ```text
-//! F_des = m̂ (−k_p e_x − k_d e_v + ẍ_d + g e3)          e_x = p − p_d, e_v = v − v_d
+//! F_des = m̂ (−k_p e_x − k_d e_v − k_i ∫e_x + ẍ_d + g e3)   e_x = p − p_d, e_v = v − v_d
 //! b3_d = F_des/‖F_des‖,  b2_d = b3_d × b1_c/‖·‖,  b1_d = b2_d × b3_d,  b1_c = (cψ_d, sψ_d, 0)
 //! U1 = F_des · R e3
 //! e_R = ½ (R_dᵀR − RᵀR_d)^∨,   e_ω = ω − (0, 0, ψ̇_d)
@@ -13,8 +13,17 @@
 //!
 //! RotorPy's gains are per unit mass and per unit inertia, so they transfer
 //! to OS4 through m̂ and Ĵ: k_p = (6.5, 6.5, 15) 1/s², k_d = (4, 4, 9) 1/s,
-//! k_R = 310 1/s², k_ω = 57 1/s (attitude ω_n ≈ 17.6 rad/s). No integral
-//! action, as published (a steady error under mass mismatch is expected).
+//! k_R = 310 1/s², k_ω = 57 1/s (attitude ω_n ≈ 17.6 rad/s).
+//!
+//! Integral action (issue 11; Lee's 2010 paper has none, the later
+//! formulations and PX4's position loop carry one): k_i = `SE3_KI_XY`,
+//! `SE3_KI_Z` (1/s³) on ∫e_x, its contribution clamped to `SE3_INT_LIM`
+//! m/s² per axis and frozen on the ticks the allocator saturates, so a mass
+//! mismatch no longer leaves a steady 130–260 mm offset. With k_i = 0 the
+//! law is the published one. Routh on s³ + k_d s² + k_p s + k_i needs
+//! k_i < k_p k_d (26 and 135 1/s³); the defaults (3, 10) keep the integral
+//! pole slow (≈ 0.5 and 0.7 rad/s) below the PD pair.
+//!
 //! For a fair comparison F_des/m̂ passes through the shared [`Inversion`]
 //! limits (tilt ≤ `CTL_TILT_MAX`, thrust limits) and the torque through the
 //! shared [`Mixer`]. Runs at the control rate.
@@ -38,25 +47,56 @@ const KP_ATT: f64 = 310.0;
 /// RotorPy body-rate gain per unit inertia, 1/s.
 const KD_ATT: f64 = 57.0;
 
-/// The geometric controller (stateless apart from its design).
+/// The geometric controller.
 #[derive(Debug, Clone)]
 pub struct Se3Controller {
     inertia: Vector3<f64>,
     inv: Inversion,
     mixer: Mixer,
     mass: f64,
+    /// k_i per axis, 1/s³.
+    ki: Vector3<f64>,
+    /// Limit of |k_i ∫e_x| per axis, m/s².
+    int_lim: f64,
+    /// ∫e_x, m·s.
+    e_int: Vector3<f64>,
+    /// The last tick saturated (freezes the integrator).
+    saturated: bool,
+    dt: f64,
 }
 
 impl Se3Controller {
-    pub fn new(p: &Params, _dt: f64) -> Self {
+    pub fn new(p: &Params, dt: f64) -> Self {
         let v = VehicleParams::nominal(p);
         let mixer = Mixer::new(&v);
+        let (kxy, kz) = (p.get("SE3_KI_XY"), p.get("SE3_KI_Z"));
         Self {
             inertia: v.inertia,
             inv: Inversion::new(p, v.mass, mixer.thrust_max()),
             mixer,
             mass: v.mass,
+            ki: Vector3::new(kxy, kxy, kz),
+            int_lim: p.get("SE3_INT_LIM"),
+            e_int: Vector3::zeros(),
+            saturated: false,
+            dt,
         }
+    }
+
+    /// The integral term −k_i ∫e_x after this tick's update, m/s².
+    fn integral(&mut self, ex: &Vector3<f64>) -> Vector3<f64> {
+        if !self.saturated {
+            self.e_int += ex * self.dt;
+        }
+        for k in 0..3 {
+            if self.ki[k] > 0.0 {
+                let lim = self.int_lim / self.ki[k];
+                self.e_int[k] = self.e_int[k].clamp(-lim, lim);
+            } else {
+                self.e_int[k] = 0.0;
+            }
+        }
+        -self.ki.component_mul(&self.e_int)
     }
 }
 
@@ -69,7 +109,10 @@ impl Controller for Se3Controller {
         "se3"
     }
 
-    fn reset(&mut self, _meas: &QuadState, _reference: &Reference) {}
+    fn reset(&mut self, _meas: &QuadState, _reference: &Reference) {
+        self.e_int = Vector3::zeros();
+        self.saturated = false;
+    }
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
         let (m, r) = (input.meas, input.reference);
@@ -77,7 +120,7 @@ impl Controller for Se3Controller {
         let ev = m.vel_enu - r.vel_enu;
         let kp = Vector3::from(KP_POS);
         let kd = Vector3::from(KD_POS);
-        let u = -kp.component_mul(&ex) - kd.component_mul(&ev) + r.acc_enu;
+        let u = -kp.component_mul(&ex) - kd.component_mul(&ev) + self.integral(&ex) + r.acc_enu;
         // The shared limits; the yaw argument only affects φ_c/θ_c, unused here.
         let ta = self.inv.invert(&u, m.euler.z);
         let b3d = ta.acc / ta.acc.norm();
@@ -100,6 +143,7 @@ impl Controller for Se3Controller {
             torque_flu: torque,
         };
         let alloc = self.mixer.allocate(&wrench);
+        self.saturated = alloc.saturated;
         let att_ref = Vector3::new(
             rd[(2, 1)].atan2(rd[(2, 2)]),
             (-rd[(2, 0)]).clamp(-1.0, 1.0).asin(),
@@ -142,6 +186,47 @@ mod tests {
         assert!((out.wrench_sp.thrust - 0.65 * G).abs() < 1e-9);
         assert!(out.wrench_sp.torque_flu.norm() < 1e-12);
         assert!((out.att_ref - m.euler).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_integrator_removes_a_steady_offset_and_is_bounded() {
+        // Held 0.1 m below the reference for 10 s: the integral asks for
+        // more acceleration than the PD alone, up to SE3_INT_LIM and no more.
+        let p = Params::default();
+        let mut c = Se3Controller::new(&p, 0.001);
+        let r = Reference::hold(Vector3::new(0.0, 0.0, 3.0), 0.0);
+        let m = QuadState {
+            pos_enu: Vector3::new(0.0, 0.0, 2.9),
+            ..Default::default()
+        };
+        c.reset(&m, &r);
+        let step = |c: &mut Se3Controller| {
+            c.update(&ControlInput {
+                t: 0.0,
+                dt: 0.001,
+                meas: &m,
+                reference: &r,
+            })
+            .wrench_sp
+            .thrust
+        };
+        let first = step(&mut c);
+        let mut last = first;
+        for _ in 0..10_000 {
+            last = step(&mut c);
+        }
+        let lim = p.get("SE3_INT_LIM");
+        assert!(last > first, "{last} vs {first}");
+        assert!(last - first <= 0.65 * lim + 1e-9, "{last} vs {first}");
+        // k_i = 0 is the published law: no integral at all.
+        let mut q = p.clone();
+        q.set("SE3_KI_Z", 0.0).unwrap();
+        let mut c0 = Se3Controller::new(&q, 0.001);
+        let a = step(&mut c0);
+        for _ in 0..1000 {
+            step(&mut c0);
+        }
+        assert_eq!(step(&mut c0), a);
     }
 
     #[test]

@@ -289,4 +289,7 @@ pub static PARAMS: &[ParamDef] = &[
     f("SMC_PHI", 0.5, 0.0001, 10.0, "m/s", "SMC", Controller, "SMDO boundary-layer width phi on s (SMC_SW = 1)"),
     f("CTL_CF_FF_TAU", 0.05, 0.0, 1.0, "s", "CTL", Controller, "Time constant of the low pass on the command filter's second derivative before the torque feed-forward; 0: unfiltered (the paper's)"),
     f("HINF_MEAS_TAU", 0.003, 0.0, 0.1, "s", "HINF", Controller, "Time constant of a first-order low pass on the measured angles and rates the attitude law sees; 0: none (the paper's); default about PX4's gyro low pass"),
+    f("SE3_KI_XY", 3.0, 0.0, 25.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the horizontal position error (0: Lee 2010 as published)"),
+    f("SE3_KI_Z", 10.0, 0.0, 130.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the vertical position error"),
+    f("SE3_INT_LIM", 5.0, 0.0, 20.0, "m/s^2", "SE3", Controller, "SE(3) baseline: limit of the integral term per axis"),
 ];
