@@ -9,7 +9,12 @@
 //!   → rate PID (normalised torque × OS4 torque authority) → [shared mixer]
 //! ```
 //!
-//! Gains are the `MPC_*`/`MC_*` parameters with PX4's defaults. PX4's rate
+//! Gains are the `MPC_*`/`MC_*` parameters: PX4's defaults, then tuned once
+//! by the coordinate search of `sitl/tune_pid.py` (issue 11; training
+//! flights disjoint from the evaluation seeds, chatter capped at 1.25× the
+//! start): MPC_XY_P 0.95 → 1.425, MPC_XY_VEL_I_ACC 0.4 → 0.6,
+//! MPC_XY_VEL_D_ACC 0.2 → 0.0889, MPC_Z_P 1 → 1.5, MPC_Z_VEL_P_ACC 4 →
+//! 2.6667, MPC_Z_VEL_I_ACC 2 → 3, MC_ROLL_P = MC_PITCH_P 6.5 → 9.75. PX4's rate
 //! loop outputs torque normalised to the airframe's authority, so it is
 //! scaled by l·b·Ω_max² (roll/pitch) and 2·d·Ω_max² (yaw) of OS4. Both loops
 //! run at the control rate (1 kHz default). Derivative terms act on filtered
