@@ -27,10 +27,10 @@ Procedure (coordinate search, standard library only, deterministic):
 """
 
 import argparse
-import json
 import math
-import subprocess
 import sys
+
+from results import fly
 
 # (name, min, max) as in the table; MC_ROLL_P drives MC_PITCH_P too.
 GAINS = [
@@ -57,17 +57,8 @@ TRAIN = (
 HF_GROWTH_MAX = 1.25
 
 
-def fly(binary, scenario, params, seed):
-    cmd = [binary, "fly", scenario, "--controller", "pid", "--json"]
-    for k, v in params.items():
-        cmd += ["--param", f"{k}={v}"]
-    if seed is not None:
-        cmd += ["--seed", str(seed)]
-    out = subprocess.run(cmd, capture_output=True, text=True)
-    line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
-    if not line.startswith("{"):
-        sys.exit(f"{' '.join(cmd)}: no JSON ({out.stderr.strip()})")
-    return json.loads(line)
+def fly_pid(binary, scenario, params, seed):
+    return fly(binary, scenario, "pid", [f"{k}={v}" for k, v in params.items()], seed)
 
 
 def with_pitch(g):
@@ -82,7 +73,7 @@ def evaluate(binary, gains):
     for sc, pct, seed in TRAIN:
         params = with_pitch(gains)
         params["SIM_UNC_PCT"] = pct
-        r = fly(binary, sc, params, seed)
+        r = fly_pid(binary, sc, params, seed)
         if not r["ok"]:
             return math.inf, math.inf
         logs.append(math.log(r["pos_rms_m"]))
