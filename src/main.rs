@@ -39,6 +39,8 @@ enum Cmd {
     Fly(FlyArgs),
     /// Measure the step cost and real-time factor of the full loop.
     Bench(BenchArgs),
+    /// Linearise the paper's cascade about hover: closed-loop poles per axis and margins.
+    Analyze(AnalyzeArgs),
     /// Print the parameter table.
     Params {
         /// Print the README's Markdown table instead.
@@ -215,6 +217,45 @@ struct FlyArgs {
     /// Missions: sim-time limit, s (not complete by then = failed).
     #[arg(long, default_value_t = quadsitl::fly::MISSION_TIME_LIMIT_S, value_name = "S")]
     time_limit: f64,
+}
+
+#[derive(clap::Args)]
+struct AnalyzeArgs {
+    /// Parameter override NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+}
+
+/// `quadsitl analyze`: exit 0 for a design that may fly, 1 for one the
+/// start-up check refuses (with the reason on stderr), 2 for bad input.
+fn cmd_analyze(a: AnalyzeArgs) -> ExitCode {
+    let mut params = Params::default();
+    for p in &a.params {
+        if let Err(e) = params.set_assignment(p) {
+            eprintln!("quadsitl analyze: --param {p}: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    match quadsitl::sim::analyze::analyze(&params, true) {
+        Ok(r) => {
+            println!("{}", r.summary());
+            match r.refusal(&params) {
+                None => {
+                    println!("accepted");
+                    ExitCode::SUCCESS
+                }
+                Some(why) => {
+                    println!("refused: {why}");
+                    eprintln!("quadsitl analyze: refused: {why}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Err(e) => {
+            eprintln!("quadsitl analyze: refused: {e}");
+            ExitCode::from(1)
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -408,6 +449,7 @@ fn main() -> ExitCode {
         Some(Cmd::Run(a)) => cmd_run(a),
         Some(Cmd::Fly(a)) => cmd_fly(a),
         Some(Cmd::Bench(a)) => cmd_bench(a),
+        Some(Cmd::Analyze(a)) => cmd_analyze(a),
         Some(Cmd::Params { markdown }) => {
             if markdown {
                 print!("{}", Params::table_markdown());

@@ -177,6 +177,27 @@ impl Smdo {
     pub fn sigma(&self) -> Vector3<f64> {
         self.sigma
     }
+
+    /// The dynamic state for the linearisation ([`crate::sim::analyze`]):
+    /// z (3), then both filter stages per axis (6), world axes x, y, z.
+    pub fn push_state(&self, out: &mut Vec<f64>) {
+        out.extend(self.z.iter());
+        for f in &self.filt {
+            out.extend(f.state());
+        }
+    }
+
+    /// Inverse of [`Smdo::push_state`]; returns the values used.
+    pub fn set_state(&mut self, x: &[f64]) -> usize {
+        self.z = Vector3::new(x[0], x[1], x[2]);
+        for (k, f) in self.filt.iter_mut().enumerate() {
+            f.set_state([x[3 + 2 * k], x[4 + 2 * k]]);
+        }
+        Self::STATE_AXES.len()
+    }
+
+    /// World axis (0 x, 1 y, 2 z) of each entry of [`Smdo::push_state`].
+    pub const STATE_AXES: [usize; 9] = [0, 1, 2, 0, 0, 1, 1, 2, 2];
 }
 
 #[cfg(test)]

@@ -68,6 +68,41 @@ impl SmdoHinf {
     }
 }
 
+impl SmdoHinf {
+    /// The whole dynamic state (SMDO, attitude law, measurement low pass)
+    /// as one vector, for the numerical linearisation of the closed loop
+    /// ([`crate::sim::analyze`]).
+    pub fn state(&self) -> Vec<f64> {
+        let mut x = Vec::with_capacity(Self::STATE_AXES.len());
+        self.smdo.push_state(&mut x);
+        self.att.push_state(&mut x);
+        for f in &self.meas_lp {
+            x.push(f.y);
+        }
+        x
+    }
+
+    /// Inverse of [`SmdoHinf::state`].
+    pub fn set_state(&mut self, x: &[f64]) {
+        let n = self.smdo.set_state(x);
+        let m = self.att.set_state(&x[n..]);
+        for (f, v) in self.meas_lp.iter_mut().zip(&x[n + m..]) {
+            f.y = *v;
+        }
+    }
+
+    /// The axis of each entry of [`SmdoHinf::state`] at hover with ψ = 0:
+    /// 0 x (with pitch), 1 y (with roll), 2 z, 3 yaw.
+    pub const STATE_AXES: [usize; 27] = [
+        // SMDO: z, filters (world x, y, z).
+        0, 1, 2, 0, 0, 1, 1, 2, 2,
+        // Attitude law per Euler axis (roll → y, pitch → x, yaw), 4 each.
+        1, 1, 1, 1, 0, 0, 0, 0, 3, 3, 3, 3,
+        // Measurement low pass: angles, then Euler rates.
+        1, 0, 3, 1, 0, 3,
+    ];
+}
+
 impl Controller for SmdoHinf {
     fn name(&self) -> &'static str {
         "smdo-hinf"

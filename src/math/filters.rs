@@ -46,6 +46,14 @@ impl LowPass2 {
         self.s1.y = y;
         self.s2.y = y;
     }
+    /// The two stage outputs (the filter's state).
+    pub fn state(&self) -> [f64; 2] {
+        [self.s1.y, self.s2.y]
+    }
+    pub fn set_state(&mut self, s: [f64; 2]) {
+        self.s1.y = s[0];
+        self.s2.y = s[1];
+    }
 }
 
 /// Second-order command filter ω²/(s² + 2ζωs + ω²) giving the filtered

@@ -9,6 +9,7 @@
 //! is not finite, or a tracking error beyond [`DIVERGED_M`] ends the step with
 //! a [`Fault`]. [`record`] is the one CSV schema of the loop.
 
+pub mod analyze;
 pub mod record;
 
 use crate::control::{self, ControlInput, Controller, ControllerKind};
@@ -24,6 +25,16 @@ pub enum SetupError {
     Rates { sim: u32, ctl: u32 },
     #[error("controller design failed: {0}")]
     Control(#[from] control::ControlError),
+}
+
+/// The paper's cascade is refused before flight when its loop linearised
+/// about hover is unstable or its slow modes are under-damped
+/// ([`analyze::check`]); the baselines have no such check.
+fn design_check(kind: ControllerKind, p: &Params) -> Result<(), control::ControlError> {
+    if kind != ControllerKind::SmdoHinf {
+        return Ok(());
+    }
+    analyze::check(p).map_err(control::ControlError::Design)
 }
 
 /// Position error beyond which the flight counts as diverged, m.
@@ -90,6 +101,7 @@ impl Sim {
             });
         }
         let controller = control::build(kind, &params)?;
+        design_check(kind, &params)?;
         Ok(Self {
             plant: Plant::new(&params, initial),
             sensors: Sensors::new(&params),
@@ -178,7 +190,9 @@ impl Sim {
         let old = self.params.clone();
         self.params.set(name, value)?;
         if apply.controller() {
-            match control::build(self.kind, &self.params) {
+            let built = control::build(self.kind, &self.params)
+                .and_then(|c| design_check(self.kind, &self.params).map(|_| c));
+            match built {
                 Ok(c) => {
                     self.controller = c;
                     // The next step resets the new design from the current state.

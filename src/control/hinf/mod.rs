@@ -329,6 +329,28 @@ impl HinfAttitude {
 }
 
 impl HinfAttitude {
+    /// The dynamic state for the linearisation ([`crate::sim::analyze`]):
+    /// per Euler axis (roll, pitch, yaw) the command filter's η_f and η̇_f,
+    /// the feed-forward low pass and ∫e.
+    pub fn push_state(&self, out: &mut Vec<f64>) {
+        for k in 0..3 {
+            out.extend([self.cf[k].x, self.cf[k].xd, self.ff[k].y, self.e_int[k]]);
+        }
+    }
+
+    /// Inverse of [`HinfAttitude::push_state`]; returns the values used.
+    pub fn set_state(&mut self, x: &[f64]) -> usize {
+        for k in 0..3 {
+            let s = &x[4 * k..4 * k + 4];
+            self.cf[k].x = s[0];
+            self.cf[k].xd = s[1];
+            self.ff[k].y = s[2];
+            self.e_int[k] = s[3];
+        }
+        self.e_int_prev = self.e_int;
+        12
+    }
+
     /// Conditional integration (clamping anti-windup): on an axis whose
     /// torque the allocator could not deliver, this tick's ∫e increment is
     /// undone when it pushes the demand further beyond what was delivered
