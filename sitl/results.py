@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Regenerates the results table of issue 3 (docs/results.md): every paper
-scenario flown headless by `quadsitl fly --json` with each controller
-variant, plus the 20-seed noisy-circle statistics and the loop cost.
+"""Regenerates the results tables (docs/results.md, issues 3 and 11): every
+paper scenario flown headless by `quadsitl fly --json` with each controller
+variant (errors and control effort), the per-seed paired statistics of the
+noisy circle against the baselines (win counts and 95 % confidence
+intervals of the differences), and the loop cost.
 
     cargo build --release
     python3 sitl/results.py [--bin target/release/quadsitl] [--seeds 20] > docs/results.md
@@ -12,17 +14,25 @@ default 1; --seed for the Monte-Carlo rows); only the wall-clock columns
 """
 
 import argparse
+import csv
 import json
+import math
+import os
 import subprocess
 import sys
+import tempfile
 
 VARIANTS = [
     ("smdo-hinf (closed form, default)", "smdo-hinf", []),
     ("smdo-hinf Taylor order 4", "smdo-hinf", ["HINF_METHOD=0", "HINF_ORDER=4"]),
     ("smdo-hinf Taylor order 2", "smdo-hinf", ["HINF_METHOD=0", "HINF_ORDER=2"]),
-    ("pid (PX4-style)", "pid", []),
-    ("se3 (Lee / RotorPy)", "se3", []),
+    ("pid (tuned, sitl/tune_pid.py)", "pid", []),
+    ("se3 (Lee / RotorPy, with integral)", "se3", []),
+    ("smdo-hinf as in issue 3 (sign() observer, raw feed-forward)", "smdo-hinf",
+     ["SMC_SW=0", "CTL_CF_FF_TAU=0", "HINF_MEAS_TAU=0"]),
 ]
+# Student t quantile 0.975 for n - 1 degrees of freedom (n = seeds).
+T975 = {5: 2.776, 10: 2.262, 20: 2.093, 30: 2.045}
 
 # (label, scenario, uncertainty %)
 CASES = [
@@ -57,6 +67,35 @@ def num(v, scale=1.0, fmt="{:.3g}"):
     return "–" if v is None else fmt.format(v * scale)
 
 
+def z_bias(binary, scenario, controller, params, seed, transient=10.0):
+    """Mean of ref_z − z after the transient (the steady vertical bias), m."""
+    fd, path = tempfile.mkstemp(suffix=".csv")
+    os.close(fd)
+    try:
+        cmd = [binary, "fly", scenario, "--controller", controller, "--csv", path,
+               "--seed", str(seed)]
+        for p in params:
+            cmd += ["--param", p]
+        subprocess.run(cmd, capture_output=True, text=True)
+        with open(path) as f:
+            rows = [r for r in csv.DictReader(f) if float(r["t"]) >= transient]
+        if not rows:
+            return None
+        return sum(float(r["ref_z"]) - float(r["z"]) for r in rows) / len(rows)
+    finally:
+        os.unlink(path)
+
+
+def paired(ours, base, key):
+    """(ours better on k of n seeds, mean of base − ours, 95 % CI half-width)."""
+    d = [b[key] - o[key] for o, b in zip(ours, base)]
+    n = len(d)
+    mean = sum(d) / n
+    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (n - 1)) if n > 1 else 0.0
+    t = T975.get(n, 1.96)
+    return sum(x > 0 for x in d), n, mean, t * sd / math.sqrt(n)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", default="target/release/quadsitl")
@@ -71,10 +110,14 @@ def main():
           "(– = never). Tilt: true tilt over the whole flight. Sat.: control ticks in which the "
           "allocator cut something. All controllers fly the same plant, allocator, limits, "
           "rates (1 kHz) and noise.\n")
+    print("Effort (issue 11, after the transient): chatter = `rotor_hf_rms_rad_s` (rotor "
+          "command minus its centred 0.1 s moving average, RMS over the four rotors), "
+          "TV = `rotor_tv_rad_s2` (total variation of the rotor commands per second).\n")
     hdr = ("| scenario | controller | ok | RMS mm | max mm | settle s | yaw settle s | "
-           "overshoot mm | shock peak m | recovery s | max tilt ° | sat. % |")
+           "overshoot mm | shock peak m | recovery s | max tilt ° | sat. % | chatter rad/s | "
+           "TV rad/s² |")
     print(hdr)
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     table = {}
     for label, sc, pct in CASES:
         for vname, ctl, params in VARIANTS:
@@ -87,14 +130,15 @@ def main():
                   f"{num(r['settle_s'], fmt='{:.2f}')} | {num(r['yaw_settle_s'], fmt='{:.2f}')} | "
                   f"{num(r['overshoot_m'], 1e3)} | {num(r['shock_peak_m'])} | "
                   f"{num(r['recovery_s'], fmt='{:.2f}')} | {r['tilt_max_deg']:.1f} | "
-                  f"{r['saturated_frac'] * 100:.2f} |")
+                  f"{r['saturated_frac'] * 100:.2f} | {num(r['rotor_hf_rms_rad_s'])} | "
+                  f"{num(r['rotor_tv_rad_s2'], fmt='{:.0f}')} |")
 
     print("\n### smdo-hinf (default) against the baselines on the disturbed scenarios\n")
     print("Ratio baseline / smdo-hinf (> 1: smdo-hinf better; ∞: the baseline never recovered "
           "or failed).\n")
     print("| scenario | RMS: pid / ours | RMS: se3 / ours | shock peak: pid / ours | "
-          "shock peak: se3 / ours |")
-    print("|---|---|---|---|---|")
+          "shock peak: se3 / ours | chatter: pid / ours | chatter: se3 / ours |")
+    print("|---|---|---|---|---|---|---|")
     ours_name = VARIANTS[0][0]
 
     def ratio(b, o, key):
@@ -111,7 +155,8 @@ def main():
         p = table[(label, VARIANTS[3][0])]
         e = table[(label, VARIANTS[4][0])]
         print(f"| {label} | {ratio(p, o, 'pos_rms_m')} | {ratio(e, o, 'pos_rms_m')} | "
-              f"{ratio(p, o, 'shock_peak_m')} | {ratio(e, o, 'shock_peak_m')} |")
+              f"{ratio(p, o, 'shock_peak_m')} | {ratio(e, o, 'shock_peak_m')} | "
+              f"{ratio(p, o, 'rotor_hf_rms_rad_s')} | {ratio(e, o, 'rotor_hf_rms_rad_s')} |")
 
     print("\n### Without the attitude anti-windup (`--param HINF_AW=0`, the paper's law as written)\n")
     print("| scenario | controller | ok | RMS mm | shock peak m | recovery s | max tilt ° | "
@@ -129,20 +174,63 @@ def main():
                       f"{num(r['recovery_s'], fmt='{:.2f}')} | {r['tilt_max_deg']:.1f} | "
                       f"{num(r['yaw_rms_rad'])} |")
 
-    print(f"\n### Noisy circle over {a.seeds} seeds (noise variance 0.001 on all 12 states)\n")
-    print("| controller | uncertainty | flights ok | worst RMS mm | mean RMS mm | worst max mm |")
-    print("|---|---|---|---|---|---|")
-    for vname, ctl, params in VARIANTS:
+    seeds = range(1, a.seeds + 1)
+    for noise in ("0.001", "0.01"):
+        print(f"\n### Noisy circle over {a.seeds} seeds (noise variance {noise} on all 12 states)\n")
+        print("| controller | uncertainty | flights ok | worst RMS mm | mean RMS mm | worst max mm | "
+              "mean chatter rad/s | mean sat. % |")
+        print("|---|---|---|---|---|---|---|---|")
+        flown = {}
+        for vname, ctl, params in VARIANTS:
+            for pct in (20, -20):
+                ps = list(params) + [f"SIM_UNC_PCT={pct}", f"SIM_NOISE_VAR={noise}"]
+                rs = [fly(a.bin, "circle", ctl, ps, seed=s) for s in seeds]
+                flown[(vname, pct)] = rs
+                good = [r for r in rs if r["ok"]]
+                rms = [r["pos_rms_m"] for r in good]
+                mx = [r["pos_max_m"] for r in good]
+                hf = [r["rotor_hf_rms_rad_s"] for r in good]
+                sat = [r["saturated_frac"] for r in good]
+                mean = (lambda v: sum(v) / len(v) if v else None)
+                print(f"| {vname} | {pct:+d} % | {len(good)}/{len(rs)} | "
+                      f"{num(max(rms) if rms else None, 1e3)} | {num(mean(rms), 1e3)} | "
+                      f"{num(max(mx) if mx else None, 1e3)} | {num(mean(hf))} | "
+                      f"{num(mean(sat), 100)} |")
+        print(f"\nPer seed, default smdo-hinf against each baseline (same seed, same plant): "
+              f"wins = seeds on which smdo-hinf is lower; Δ = baseline − smdo-hinf, mean over "
+              f"the seeds ± the 95 % confidence half-width (t, {a.seeds - 1} d.o.f.); Δ > 0 "
+              f"favours smdo-hinf.\n")
+        print("| uncertainty | baseline | RMS: wins, Δ mm | max: wins, Δ mm | "
+              "chatter: wins, Δ rad/s |")
+        print("|---|---|---|---|---|")
+        ours_name = VARIANTS[0][0]
         for pct in (20, -20):
-            rs = [fly(a.bin, "circle", ctl, list(params) + [f"SIM_UNC_PCT={pct}"], seed=s)
-                  for s in range(1, a.seeds + 1)]
-            good = [r for r in rs if r["ok"]]
-            rms = [r["pos_rms_m"] for r in good]
-            mx = [r["pos_max_m"] for r in good]
-            print(f"| {vname} | {pct:+d} % | {len(good)}/{len(rs)} | "
-                  f"{num(max(rms) if rms else None, 1e3)} | "
-                  f"{num(sum(rms) / len(rms) if rms else None, 1e3)} | "
-                  f"{num(max(mx) if mx else None, 1e3)} |")
+            for bname in (VARIANTS[3][0], VARIANTS[4][0]):
+                o, b = flown[(ours_name, pct)], flown[(bname, pct)]
+                pairs = [(x, y) for x, y in zip(o, b) if x["ok"] and y["ok"]]
+                if len(pairs) < 2:
+                    print(f"| {pct:+d} % | {bname} | – | – | – |")
+                    continue
+                oo, bb = [x for x, _ in pairs], [y for _, y in pairs]
+                cells = []
+                for key, scale in (("pos_rms_m", 1e3), ("pos_max_m", 1e3),
+                                   ("rotor_hf_rms_rad_s", 1.0)):
+                    w, n, m, h = paired(oo, bb, key)
+                    cells.append(f"{w}/{n}, {m * scale:+.3g} ± {h * scale:.2g}")
+                print(f"| {pct:+d} % | {bname} | " + " | ".join(cells) + " |")
+        if noise == "0.01":
+            print("\nSteady vertical bias at noise 0.01 (mean of ref_z − z after the transient, "
+                  "seeds 1..5):\n")
+            print("| controller | +20 % mm | −20 % mm |")
+            print("|---|---|---|")
+            for vname, ctl, params in (VARIANTS[0], VARIANTS[3], VARIANTS[5]):
+                cells = []
+                for pct in (20, -20):
+                    zs = [z_bias(a.bin, "circle", ctl, list(params) + [
+                        f"SIM_UNC_PCT={pct}", "SIM_NOISE_VAR=0.01"], s) for s in range(1, 6)]
+                    zs = [z for z in zs if z is not None]
+                    cells.append(num(sum(zs) / len(zs) if zs else None, 1e3))
+                print(f"| {vname} | " + " | ".join(cells) + " |")
 
     print("\n### Loop cost (`quadsitl bench`, circle with noise, best of 5; machine-dependent)\n")
     print("```")
