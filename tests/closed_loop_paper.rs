@@ -198,9 +198,9 @@ fn beats_pid_and_se3_on_every_disturbed_scenario() {
 #[test]
 fn beats_pid_and_se3_on_the_noisy_circle_over_20_seeds() {
     // With noise a single seed is one sample: compare the mean RMS over the
-    // 20 seeds. (Per seed, PID's RMS is lower on 5 of 20 seeds at −20 %; the
-    // margin there is small, ~4 % on the mean, while the max error is 3×
-    // lower; docs/results.md has the numbers.)
+    // 20 seeds. (Against the tuned PID of issue 11, PID's RMS is lower on 2
+    // of 20 seeds at −20 %, the mean margin ~8 %; docs/results.md has the
+    // per-seed statistics.)
     for pct in [20.0, -20.0] {
         let mean = |kind| {
             (1..=20)

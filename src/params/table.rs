@@ -220,7 +220,7 @@ pub static PARAMS: &[ParamDef] = &[
     f("SMC_L_Z", 8.0, 0.0, 100.0, "m/s^2", "SMC", Controller, "Disturbance bound L, vertical axis"),
     f("SMC_TAU", 0.01, 0.0005, 1.0, "s", "SMC", Controller, "Time constant of the equivalent-control filter 1/(tau s + 1)^2"),
     // ---- HINF: nonlinear H-infinity attitude controller (paper §3.3-3.4; CONTROL.md §5) ----
-    i("HINF_METHOD", 1.0, 0.0, 1.0, "", "HINF", Controller, "0: Taylor series of the HJI solution; 1: closed-form Lagrangian law (Raffo; default: recovers faster from the shock)"),
+    i("HINF_METHOD", 1.0, 0.0, 1.0, "", "HINF", Controller, "0: Taylor series of the HJI solution; 1: closed-form Lagrangian law (Raffo; default: less rotor chatter, docs/results.md)"),
     i("HINF_ORDER", 4.0, 2.0, 4.0, "", "HINF", Controller, "Taylor series order of V(x): 2 (Riccati only), 3 or 4"),
     f("HINF_GAMMA", 0.2, 0.001, 100.0, "", "HINF", Controller, "Attenuation level gamma (must exceed HINF_W)"),
     f("HINF_W", 0.1, 0.001, 100.0, "", "HINF", Controller, "Control weight W (z2 = W u, R = W^2)"),
