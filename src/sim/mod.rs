@@ -276,6 +276,30 @@ mod tests {
     }
 
     #[test]
+    fn a_live_gain_that_breaks_the_loop_is_refused_before_it_flies() {
+        // SMC_K0 = 30 is inside the table's range but its loop, linearised
+        // about hover, is unstable: refused, the old controller keeps flying.
+        let mut sim = flying();
+        match sim.set_param("SMC_K0", 30.0) {
+            Err(SetParamError::Design(e)) => {
+                assert!(e.to_string().contains("SMC_K0 = 30"), "{e}")
+            }
+            other => panic!("expected a design refusal, got {other:?}"),
+        }
+        assert_eq!(sim.params.get("SMC_K0"), 15.0);
+        assert!(sim.active);
+        assert_eq!(sim.set_param("SMC_K0", 7.5), Ok(Apply::Controller));
+        // The baselines have no such check.
+        let mut p = Params::default();
+        p.set("SMC_K0", 30.0).unwrap();
+        assert!(Sim::new(p.clone(), ControllerKind::Pid, QuadState::default()).is_ok());
+        assert!(matches!(
+            Sim::new(p, ControllerKind::SmdoHinf, QuadState::default()),
+            Err(SetupError::Control(_))
+        ));
+    }
+
+    #[test]
     fn refused_changes_are_typed_and_keep_the_old_value() {
         let mut sim = flying();
         assert_eq!(
