@@ -93,8 +93,9 @@ def ok(cell, out: Path | None = None) -> str:
 
 
 DOC = REPO_DIR / "docs" / "results.md"
-# The generated part of docs/results.md: from this heading to the next kept one.
-BEGIN, END = "## Generated tables\n", "### Loop cost"
+# The campaign part of docs/results.md: from this heading to the next kept one
+# (the "Generated tables" above it belong to sitl/results.py).
+BEGIN, END = "## Campaign tables\n", "## Campaign scaling"
 
 
 def update_docs(tables: str, doc: Path = DOC) -> None:

@@ -42,6 +42,8 @@ enum Cmd {
     Campaign(CampaignArgs),
     /// Measure the step cost and real-time factor of the full loop.
     Bench(BenchArgs),
+    /// Linearise the paper's cascade about hover: closed-loop poles per axis and margins.
+    Analyze(AnalyzeArgs),
     /// Print the parameter table.
     Params {
         /// Print the README's Markdown table instead.
@@ -238,6 +240,9 @@ struct FlyArgs {
     /// Draw the paper's figures (position, attitude, rotors, disturbance) to this SVG file.
     #[arg(long, value_name = "FILE")]
     plot: Option<std::path::PathBuf>,
+    /// A flight that ends farther than M metres from the reference is not ok.
+    #[arg(long, default_value_t = quadsitl::fly::DEFAULT_MAX_ERROR_M, value_name = "M")]
+    max_error: f64,
     /// Missions: sim-time limit, s (not complete by then = failed).
     #[arg(long, default_value_t = quadsitl::fly::MISSION_TIME_LIMIT_S, value_name = "S")]
     time_limit: f64,
@@ -257,6 +262,45 @@ struct CampaignArgs {
     /// Output directory (default campaigns/<file stem>/; required for merge).
     #[arg(long, value_name = "DIR")]
     out: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct AnalyzeArgs {
+    /// Parameter override NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
+}
+
+/// `quadsitl analyze`: exit 0 for a design that may fly, 1 for one the
+/// start-up check refuses (with the reason on stderr), 2 for bad input.
+fn cmd_analyze(a: AnalyzeArgs) -> ExitCode {
+    let mut params = Params::default();
+    for p in &a.params {
+        if let Err(e) = params.set_assignment(p) {
+            eprintln!("quadsitl analyze: --param {p}: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    match quadsitl::sim::analyze::analyze(&params, true) {
+        Ok(r) => {
+            println!("{}", r.summary());
+            match r.refusal(&params) {
+                None => {
+                    println!("accepted");
+                    ExitCode::SUCCESS
+                }
+                Some(why) => {
+                    println!("refused: {why}");
+                    eprintln!("quadsitl analyze: refused: {why}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Err(e) => {
+            eprintln!("quadsitl analyze: refused: {e}");
+            ExitCode::from(1)
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -323,11 +367,18 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
             a.time_limit
         ));
     }
+    if !(a.max_error.is_finite() && a.max_error > 0.0) {
+        return bad(format!(
+            "--max-error: expected a positive distance in metres, found {}",
+            a.max_error
+        ));
+    }
     let opt = FlyOptions {
         controller,
         overrides,
         seed: a.seed,
         csv_every: a.csv_every,
+        max_error_m: a.max_error,
     };
     let mut file = match &a.csv {
         Some(path) => match std::fs::File::create(path) {
@@ -517,6 +568,7 @@ fn main() -> ExitCode {
         Some(Cmd::Fly(a)) => cmd_fly(a),
         Some(Cmd::Bench(a)) => cmd_bench(a),
         Some(Cmd::Campaign(a)) => cmd_campaign(a),
+        Some(Cmd::Analyze(a)) => cmd_analyze(a),
         Some(Cmd::Params { markdown }) => {
             if markdown {
                 print!("{}", Params::table_markdown());

@@ -338,11 +338,12 @@ fn failed_flights_are_rows_with_their_failure() {
     let d = dir("failed");
     campaign(&d, 3.0, 1);
     let file = d.join("f.toml");
-    // Draws above 100 % are out of SIM_UNC_PCT's range: those flights cannot
-    // start and must still be rows, with the reason.
+    // Draws above 20 m/s are out of MPC_XY_CRUISE's range: those flights
+    // cannot start and must still be rows, with the reason (a hover does not
+    // use the cruise speed, so every flight in range flies).
     std::fs::write(
         &file,
-        "scenario = \"short-hover.toml\"\ncontrollers = [\"pid\"]\nseeds = 8\n[vary]\nSIM_UNC_PCT = { normal = [95, 10] }\n",
+        "scenario = \"short-hover.toml\"\ncontrollers = [\"pid\"]\nseeds = 8\n[vary]\nMPC_XY_CRUISE = { normal = [19, 2] }\n",
     )
     .unwrap();
     let out = d.join("o");
@@ -351,17 +352,17 @@ fn failed_flights_are_rows_with_their_failure() {
     let rows: Vec<Vec<String>> = text.lines().map(split_csv).collect();
     let h = &rows[0];
     let col = |name: &str| h.iter().position(|c| c == name).expect(name);
-    let (unc, ok, failure) = (col("SIM_UNC_PCT"), col("ok"), col("failure"));
+    let (unc, ok, failure) = (col("MPC_XY_CRUISE"), col("ok"), col("failure"));
     assert_eq!(rows.len(), 9, "every flight is a row");
     let mut failed = 0;
     for r in &rows[1..] {
         assert_eq!(r.len(), h.len(), "{r:?}");
-        let too_big = r[unc].parse::<f64>().unwrap() > 100.0;
+        let too_big = r[unc].parse::<f64>().unwrap() > 20.0;
         assert_eq!(r[ok] == "false", too_big, "{r:?}");
         if too_big {
             failed += 1;
             assert!(
-                r[failure].contains("SIM_UNC_PCT") && r[failure].contains("out of range"),
+                r[failure].contains("MPC_XY_CRUISE") && r[failure].contains("out of range"),
                 "{r:?}"
             );
         } else {

@@ -25,7 +25,12 @@ fn flights(scenario: &str, pct: f64) -> Vec<FlightReport> {
                 controller: ControllerKind::DEFAULT,
                 overrides: vec![("SIM_UNC_PCT".to_string(), p)],
                 seed: Some(seed),
-                csv_every: 10,
+                // The vehicle flies where the estimate says, and the GPS's
+                // slow error alone reaches 3 m (its 95 % radius is 3.1 m
+                // horizontally, 5 m vertically): "ended within M of the
+                // reference" must allow for it, or it tests the GPS.
+                max_error_m: 6.0,
+                ..Default::default()
             };
             fly(&sc, &opt, None).expect("flight starts")
         })

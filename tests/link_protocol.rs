@@ -575,8 +575,11 @@ fn qgc_one_click_takeoff_from_disarmed() {
         [-1.0, 0.0, 0.0, NAN, NAN, NAN, NAN],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(h.status().mode, Some(quadsitl::flight::FlightMode::Takeoff));
-    assert!(!h.status().armed);
+    // The in-process status is published by the daemon's loop, not with the
+    // ACK: wait for it.
+    assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| s.mode
+        == Some(quadsitl::flight::FlightMode::Takeoff)
+        && !s.armed));
     let a = c.command_long(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],

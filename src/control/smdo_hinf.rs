@@ -16,7 +16,8 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::smdo::Smdo;
 use super::{ControlError, ControlInput, Controller};
-use crate::math::EulerTrig;
+use crate::math::filters::LowPass1;
+use crate::math::{wrap_pi, EulerTrig};
 use crate::model::{VehicleParams, G};
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
@@ -32,6 +33,9 @@ pub struct SmdoHinf {
     vp: VehicleParams,
     /// `HINF_AW`: clamp the attitude integrators under saturation.
     anti_windup: bool,
+    /// Low pass on the measured angles and Euler rates the attitude law
+    /// sees (`HINF_MEAS_TAU`; 0 = none).
+    meas_lp: [LowPass1; 6],
 }
 
 impl SmdoHinf {
@@ -59,8 +63,44 @@ impl SmdoHinf {
             mixer,
             vp: v,
             anti_windup: p.get("HINF_AW") != 0.0,
+            meas_lp: [LowPass1::new(p.get("HINF_MEAS_TAU"), dt); 6],
         })
     }
+}
+
+impl SmdoHinf {
+    /// The whole dynamic state (SMDO, attitude law, measurement low pass)
+    /// as one vector, for the numerical linearisation of the closed loop
+    /// ([`crate::sim::analyze`]).
+    pub fn state(&self) -> Vec<f64> {
+        let mut x = Vec::with_capacity(Self::STATE_AXES.len());
+        self.smdo.push_state(&mut x);
+        self.att.push_state(&mut x);
+        for f in &self.meas_lp {
+            x.push(f.y);
+        }
+        x
+    }
+
+    /// Inverse of [`SmdoHinf::state`].
+    pub fn set_state(&mut self, x: &[f64]) {
+        let n = self.smdo.set_state(x);
+        let m = self.att.set_state(&x[n..]);
+        for (f, v) in self.meas_lp.iter_mut().zip(&x[n + m..]) {
+            f.y = *v;
+        }
+    }
+
+    /// The axis of each entry of [`SmdoHinf::state`] at hover with ψ = 0:
+    /// 0 x (with pitch), 1 y (with roll), 2 z, 3 yaw.
+    pub const STATE_AXES: [usize; 27] = [
+        // SMDO: z, filters (world x, y, z).
+        0, 1, 2, 0, 0, 1, 1, 2, 2,
+        // Attitude law per Euler axis (roll → y, pitch → x, yaw), 4 each.
+        1, 1, 1, 1, 0, 0, 0, 0, 3, 3, 3, 3,
+        // Measurement low pass: angles, then Euler rates.
+        1, 0, 3, 1, 0, 3,
+    ];
 }
 
 impl Controller for SmdoHinf {
@@ -71,6 +111,10 @@ impl Controller for SmdoHinf {
     fn reset(&mut self, meas: &QuadState, reference: &Reference) {
         self.smdo.reset(meas, reference);
         self.att.reset(&meas.euler);
+        for k in 0..3 {
+            self.meas_lp[k].y = meas.euler[k];
+            self.meas_lp[k + 3].y = 0.0;
+        }
     }
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
@@ -82,7 +126,15 @@ impl Controller for SmdoHinf {
         let ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
         let rates = trig.euler_rates(&m.omega_flu);
-        let torque = self.att.update(&cmd, &m.euler, &rates);
+        let mut eta = m.euler;
+        let mut eta_d = rates;
+        for k in 0..3 {
+            // Yaw is filtered as the wrapped step from the filter's value.
+            let prev = self.meas_lp[k].y;
+            eta[k] = self.meas_lp[k].update(prev + wrap_pi(m.euler[k] - prev));
+            eta_d[k] = self.meas_lp[k + 3].update(rates[k]);
+        }
+        let torque = self.att.update(&cmd, &eta, &eta_d);
         let wrench = Wrench {
             thrust: ta.thrust,
             torque_flu: torque,

@@ -9,6 +9,7 @@
 //! is not finite, or a tracking error beyond [`DIVERGED_M`] ends the step with
 //! a [`Fault`]. [`record`] is the one CSV schema of the loop.
 
+pub mod analyze;
 pub mod nav;
 pub mod record;
 
@@ -26,6 +27,16 @@ pub enum SetupError {
     Rates { sim: u32, ctl: u32 },
     #[error("controller design failed: {0}")]
     Control(#[from] control::ControlError),
+}
+
+/// The paper's cascade is refused before flight when its loop linearised
+/// about hover is unstable or its slow modes are under-damped
+/// ([`analyze::check`]); the baselines have no such check.
+fn design_check(kind: ControllerKind, p: &Params) -> Result<(), control::ControlError> {
+    if kind != ControllerKind::SmdoHinf {
+        return Ok(());
+    }
+    analyze::check(p).map_err(control::ControlError::Design)
 }
 
 /// Position error beyond which the flight counts as diverged, m.
@@ -95,6 +106,7 @@ impl Sim {
             });
         }
         let controller = control::build(kind, &params)?;
+        design_check(kind, &params)?;
         Ok(Self {
             plant: Plant::new(&params, initial),
             sensors: Sensors::new(&params),
@@ -197,7 +209,9 @@ impl Sim {
         let old = self.params.clone();
         self.params.set(name, value)?;
         if apply.controller() {
-            match control::build(self.kind, &self.params) {
+            let built = control::build(self.kind, &self.params)
+                .and_then(|c| design_check(self.kind, &self.params).map(|_| c));
+            match built {
                 Ok(c) => {
                     self.controller = c;
                     // The next step resets the new design from the current state.
@@ -281,6 +295,30 @@ mod tests {
         a.set_param("SIM_SEED", 2.0).unwrap();
         a.set_param("SIM_SEED", 1.0).unwrap();
         assert_eq!(noisy(&mut a), first);
+    }
+
+    #[test]
+    fn a_live_gain_that_breaks_the_loop_is_refused_before_it_flies() {
+        // SMC_K0 = 30 is inside the table's range but its loop, linearised
+        // about hover, is unstable: refused, the old controller keeps flying.
+        let mut sim = flying();
+        match sim.set_param("SMC_K0", 30.0) {
+            Err(SetParamError::Design(e)) => {
+                assert!(e.to_string().contains("SMC_K0 = 30"), "{e}")
+            }
+            other => panic!("expected a design refusal, got {other:?}"),
+        }
+        assert_eq!(sim.params.get("SMC_K0"), 15.0);
+        assert!(sim.active);
+        assert_eq!(sim.set_param("SMC_K0", 7.5), Ok(Apply::Controller));
+        // The baselines have no such check.
+        let mut p = Params::default();
+        p.set("SMC_K0", 30.0).unwrap();
+        assert!(Sim::new(p.clone(), ControllerKind::Pid, QuadState::default()).is_ok());
+        assert!(matches!(
+            Sim::new(p, ControllerKind::SmdoHinf, QuadState::default()),
+            Err(SetupError::Control(_))
+        ));
     }
 
     #[test]
