@@ -96,6 +96,11 @@ def paired(ours, base, key):
     return sum(x > 0 for x in d), n, mean, t * sd / math.sqrt(n)
 
 
+def mean(v):
+    """Mean of a list, None when empty."""
+    return sum(v) / len(v) if v else None
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", default="target/release/quadsitl")
@@ -191,7 +196,6 @@ def main():
                 mx = [r["pos_max_m"] for r in good]
                 hf = [r["rotor_hf_rms_rad_s"] for r in good]
                 sat = [r["saturated_frac"] for r in good]
-                mean = (lambda v: sum(v) / len(v) if v else None)
                 print(f"| {vname} | {pct:+d} % | {len(good)}/{len(rs)} | "
                       f"{num(max(rms) if rms else None, 1e3)} | {num(mean(rms), 1e3)} | "
                       f"{num(max(mx) if mx else None, 1e3)} | {num(mean(hf))} | "
