@@ -80,6 +80,13 @@ struct RunArgs {
     /// Controller (default: smdo-hinf, the paper's).
     #[arg(long, value_enum)]
     controller: Option<ControllerKind>,
+    /// What the vehicle keeps across restarts: parameters set over MAVLink
+    /// and the last accepted mission [default: state/N/ for instance N].
+    #[arg(long, value_name = "DIR", conflicts_with = "no_state")]
+    state_dir: Option<std::path::PathBuf>,
+    /// Keep nothing across restarts (throwaway runs).
+    #[arg(long)]
+    no_state: bool,
 }
 
 /// `--instance`: a number whose ports fit (checked again by the daemon,
@@ -131,6 +138,15 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     cfg.speed = a.speed;
     cfg.instance = a.instance;
     cfg.log_dir = Some(a.log_dir.clone());
+    cfg.state_dir = if a.no_state {
+        None
+    } else {
+        Some(
+            a.state_dir
+                .clone()
+                .unwrap_or_else(|| std::path::Path::new("state").join(a.instance.to_string())),
+        )
+    };
     cfg.autopilot = a.autopilot;
     if let Some(h) = &a.home {
         cfg.home = parse_home(h)?;

@@ -89,11 +89,15 @@ class Daemon:
         binary: str | Path | None = None,
         startup_timeout: float = 20.0,
         keep_logs: bool = False,
+        state_dir: str | Path | None = None,
     ):
         self.speed = speed
         self.instance = instance
         self.params = dict(params or {})
         self.mission = mission
+        # Without state_dir the daemon keeps nothing (--no-state): test runs
+        # never share state nor write state/ in the repository.
+        self.state_dir = Path(state_dir) if state_dir else None
         self.controller = controller
         self.extra_args = list(extra_args)
         self.binary = Path(binary) if binary else quadsitl_bin()
@@ -150,6 +154,10 @@ class Daemon:
                     "--link", f"udpout:127.0.0.1:{self.api_port}"]
         for k, v in self.params.items():
             cmd += ["--param", f"{k}={v}"]
+        if self.state_dir is not None:
+            cmd += ["--state-dir", str(self.state_dir)]
+        else:
+            cmd += ["--no-state"]
         if self.mission:
             cmd += ["--mission", str(self.mission)]
         if self.controller:

@@ -10,9 +10,14 @@
 //! locking in the hot path; a small [`Status`] snapshot is published for
 //! in-process observers (integration tests read the true altitude from it).
 //! Ctrl-C and SIGTERM stop the loop cleanly.
+//!
+//! With a state directory ([`state`]) the parameters set over MAVLink and
+//! the last accepted mission are restored at start and written after each
+//! change.
 
 pub mod clock;
 pub mod records;
+pub mod state;
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -49,6 +54,9 @@ pub struct Config {
     pub log_dir: Option<std::path::PathBuf>,
     /// Mission items preloaded at start (`--mission`), as if uploaded.
     pub mission: Option<Vec<MissionItem>>,
+    /// What the vehicle keeps across restarts (`None`: nothing, as
+    /// `--no-state`; the library default, so embedding never writes files).
+    pub state_dir: Option<std::path::PathBuf>,
 }
 
 impl Config {
@@ -63,6 +71,7 @@ impl Config {
             controller,
             log_dir: None,
             mission: None,
+            state_dir: None,
         }
     }
 }
@@ -154,10 +163,44 @@ struct State {
     overruns_at_report: u64,
     overruns_logged: u64,
     overrun_logged_at: Option<Instant>,
+    state: Option<state::StateDir>,
+    /// State-directory problems, sent to every new peer.
+    notes: Vec<String>,
 }
 
-fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
+/// The vehicle as configured, with what the state directory gave back.
+struct Prepared {
+    vehicle: Vehicle,
+    ident: Identity,
+    state: Option<state::StateDir>,
+    /// Problems found in the state directory, reported to every new peer.
+    notes: Vec<String>,
+    /// `--mission`, else the stored mission.
+    mission: Option<Vec<MissionItem>>,
+}
+
+fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
     let mut params = cfg.params.clone();
+    let mut state = cfg.state_dir.as_ref().map(state::StateDir::new);
+    let restored = state
+        .as_mut()
+        .map(|s| s.restore(&mut params))
+        .unwrap_or_default();
+    for n in &restored.notes {
+        tracing::error!("{n}");
+    }
+    if let Some(s) = &state {
+        tracing::info!(
+            "state {}: {} parameters{} restored",
+            s.dir().display(),
+            restored.params.len(),
+            if restored.mission.is_some() {
+                " and the mission"
+            } else {
+                ""
+            }
+        );
+    }
     let default_sysid = Params::def("MAV_SYS_ID").map(|d| d.default).unwrap_or(1.0);
     let sysid = if params.get("MAV_SYS_ID") != default_sysid {
         params.get("MAV_SYS_ID")
@@ -171,7 +214,13 @@ fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
         ))
     })?;
     let vehicle = Vehicle::new(params, cfg.controller)?;
-    Ok((vehicle, Identity::new(sysid as u8, cfg.autopilot)))
+    Ok(Prepared {
+        vehicle,
+        ident: Identity::new(sysid as u8, cfg.autopilot),
+        state,
+        notes: restored.notes,
+        mission: cfg.mission.clone().or(restored.mission),
+    })
 }
 
 /// A daemon running on its own thread (for tests and embedding).
@@ -220,7 +269,7 @@ fn effective_links(cfg: &Config) -> Result<Vec<LinkUrl>, DaemonError> {
 pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     // Everything the configuration can refuse is checked before anything binds.
     let links = effective_links(&cfg)?;
-    let (vehicle, ident) = prepare(&cfg)?;
+    let prep = prepare(&cfg)?;
     let socks = bind_all(&links)?;
     let local_addrs = socks
         .iter()
@@ -232,7 +281,6 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     let speed = cfg.speed;
     let home = cfg.home;
     let log_dir = cfg.log_dir.clone();
-    let mission = cfg.mission.clone();
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -248,11 +296,7 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
                         }
                     }
                 };
-                if let Err(e) = main_loop(
-                    vehicle, ident, home, speed, log_dir, mission, socks, st, stop,
-                )
-                .await
-                {
+                if let Err(e) = main_loop(prep, home, speed, log_dir, socks, st, stop).await {
                     tracing::error!("daemon: {e}");
                 }
             })
@@ -270,7 +314,8 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
 pub fn run(cfg: Config) -> Result<(), DaemonError> {
     // Everything the configuration can refuse is checked before anything binds.
     let links = effective_links(&cfg)?;
-    let (vehicle, ident) = prepare(&cfg)?;
+    let prep = prepare(&cfg)?;
+    let ident = prep.ident;
     let socks = bind_all(&links)?;
     for (u, s) in &socks {
         tracing::info!(
@@ -295,12 +340,10 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
     rt.block_on(async move {
         let stop = shutdown_signal();
         main_loop(
-            vehicle,
-            ident,
+            prep,
             cfg.home,
             cfg.speed,
             cfg.log_dir.clone(),
-            cfg.mission.clone(),
             socks,
             status,
             stop,
@@ -340,14 +383,11 @@ const MAX_DATAGRAM: usize = 4096;
 
 type Datagram = (usize, SocketAddr, Vec<u8>);
 
-#[allow(clippy::too_many_arguments)]
 async fn main_loop(
-    vehicle: Vehicle,
-    ident: Identity,
+    prep: Prepared,
     home: Geo,
     speed: Speed,
     log_dir: Option<std::path::PathBuf>,
-    mission: Option<Vec<MissionItem>>,
     socks: Vec<(LinkUrl, std::net::UdpSocket)>,
     status: Arc<Mutex<Status>>,
     stop: impl std::future::Future<Output = ()>,
@@ -391,6 +431,13 @@ async fn main_loop(
         });
     }
     drop(tx);
+    let Prepared {
+        vehicle,
+        ident,
+        state,
+        notes,
+        mission,
+    } = prep;
     let steps = vehicle.status().steps;
     let dt = vehicle.dt();
     let records = log_dir.map(|d| records::Records::new(&d, ident.sysid));
@@ -405,10 +452,13 @@ async fn main_loop(
         overruns_at_report: 0,
         overruns_logged: 0,
         overrun_logged_at: None,
+        state,
+        notes,
     };
     if let Some(items) = mission {
         st.preload(items, now);
     }
+    st.persist();
     tokio::pin!(stop);
     let mut next_link = now;
     let mut next_expire = now + Duration::from_secs(1);
@@ -479,8 +529,14 @@ impl State {
                     tracing::info!("mission preloaded: {} items", m.len());
                     crate::link::mission::install(&mut self.link, &mut ctx, items, m);
                 }
-                // main() validated it already; a library caller gets a log line.
-                Err(e) => tracing::error!("--mission refused: {e}"),
+                // main() validated --mission already; a stored mission that
+                // no longer validates (another --home) is reported, and its
+                // file kept until a new upload replaces it.
+                Err(e) => {
+                    let n = format!("Stored mission not loaded: {e}");
+                    tracing::error!("{n}");
+                    self.notes.push(n);
+                }
             }
         }
         self.flush(out);
@@ -488,11 +544,17 @@ impl State {
 
     fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
         let now = Instant::now();
+        let mut new_peer = false;
         if let Some(ep) = self.endpoints.get_mut(k) {
             if ep.peers.heard(from, now) {
                 tracing::info!("link {}: new peer {from}", ep.url);
+                new_peer = true;
             }
         }
+        let peer = PeerId {
+            link: k,
+            addr: from,
+        };
         let mut out = Vec::new();
         {
             let mut ctx = Ctx {
@@ -500,14 +562,59 @@ impl State {
                 out: &mut out,
                 now,
             };
-            self.link.handle_datagram(
-                &mut ctx,
-                PeerId {
-                    link: k,
-                    addr: from,
-                },
-                bytes,
-            );
+            if new_peer {
+                for n in &self.notes {
+                    self.link.statustext_to(
+                        &mut ctx,
+                        Dest::Peer(peer),
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        n,
+                    );
+                }
+            }
+            self.link.handle_datagram(&mut ctx, peer, bytes);
+        }
+        self.flush(out);
+        self.persist();
+    }
+
+    /// Writes what changed to the state directory (a failed write is
+    /// logged and told to clients; the vehicle flies on).
+    fn persist(&mut self) {
+        let changed = self.link.take_changed();
+        let Some(sd) = &mut self.state else {
+            return;
+        };
+        let mut errors = Vec::new();
+        if !changed.params.is_empty() {
+            for (i, v) in changed.params {
+                sd.keep_param(i, v);
+            }
+            if let Err(e) = sd.save_params(self.link.ident.sysid) {
+                errors.push(format!("{}: {e}", state::PARAMS_FILE));
+            }
+        }
+        if changed.mission {
+            if let Err(e) = sd.save_mission(self.link.mission.items(), self.link.ltp.origin) {
+                errors.push(format!("{}: {e}", state::MISSION_FILE));
+            }
+        }
+        if errors.is_empty() {
+            return;
+        }
+        let mut out = Vec::new();
+        {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now: Instant::now(),
+            };
+            for e in errors {
+                let text = format!("State not saved: {e}");
+                tracing::error!("{text}");
+                self.link
+                    .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_ERROR, &text);
+            }
         }
         self.flush(out);
     }

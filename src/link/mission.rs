@@ -554,6 +554,7 @@ fn refuse(link: &mut Link, ctx: &mut Ctx, s: &Sender, kind: MavMissionType, e: &
 pub fn install(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>, m: mis::Mission) {
     link.mission.items = items;
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
+    link.changed.mission = true;
     ctx.vehicle.load_mission(m);
     send_current(link, ctx);
 }
@@ -561,6 +562,7 @@ pub fn install(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>, m: mis::
 fn clear(link: &mut Link, ctx: &mut Ctx) {
     link.mission.items.clear();
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
+    link.changed.mission = true;
     ctx.vehicle.clear_mission();
     send_current(link, ctx);
 }

@@ -241,6 +241,16 @@ pub struct LinkStats {
     pub send_errors: u64,
 }
 
+/// What changed that the daemon keeps across restarts (taken by
+/// [`Link::take_changed`] after each datagram).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Changed {
+    /// Parameters set over MAVLink: (table index, new value).
+    pub params: Vec<(usize, f64)>,
+    /// The stored mission was replaced or cleared.
+    pub mission: bool,
+}
+
 /// Per-call context of a handler.
 pub struct Ctx<'a> {
     pub vehicle: &'a mut Vehicle,
@@ -272,6 +282,8 @@ pub struct Link {
     /// The orbit being flown (ORBIT_EXECUTION_STATUS), set by DO_ORBIT.
     pub orbit: Option<command::OrbitStatus>,
     pub stats: LinkStats,
+    /// Changes to persist since the last [`Link::take_changed`].
+    pub changed: Changed,
     next_heartbeat: Instant,
     last_gcs_heartbeat: Option<Instant>,
     last_mode: Option<(u32, bool)>,
@@ -292,6 +304,7 @@ impl Link {
             offboard: offboard::OffboardLink::default(),
             orbit: None,
             stats: LinkStats::default(),
+            changed: Changed::default(),
             next_heartbeat: now,
             last_gcs_heartbeat: None,
             last_mode: None,
@@ -331,6 +344,11 @@ impl Link {
             receiver::dispatch(self, ctx, &s, &msg);
         }
         clean
+    }
+
+    /// The changes to persist since the last call.
+    pub fn take_changed(&mut self) -> Changed {
+        std::mem::take(&mut self.changed)
     }
 
     /// Records a GCS heartbeat (for the link-loss failsafe).
@@ -401,10 +419,15 @@ impl Link {
 
     /// Sends a STATUSTEXT to everyone, chunked when longer than 50 bytes.
     pub fn statustext(&mut self, ctx: &mut Ctx, severity: MavSeverity, text: &str) {
+        self.statustext_to(ctx, Dest::All, severity, text);
+    }
+
+    /// Sends a STATUSTEXT to `to`, chunked when longer than 50 bytes.
+    pub fn statustext_to(&mut self, ctx: &mut Ctx, to: Dest, severity: MavSeverity, text: &str) {
         let bytes = text.as_bytes();
         if bytes.len() <= STATUSTEXT_LEN {
             ctx.send(
-                Dest::All,
+                to,
                 MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                     severity,
                     text: text.into(),
@@ -419,7 +442,7 @@ impl Link {
             let mut buf = [0u8; STATUSTEXT_LEN];
             buf[..chunk.len()].copy_from_slice(chunk);
             ctx.send(
-                Dest::All,
+                to,
                 MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                     severity,
                     text: buf.into(),

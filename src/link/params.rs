@@ -144,7 +144,9 @@ pub fn handle_param_set(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &PARAM_SE
         });
     match result {
         Ok(()) => {
-            tracing::info!("param {name} = {}", ctx.vehicle.params().get(&name));
+            let v = ctx.vehicle.params().get(&name);
+            tracing::info!("param {name} = {v}");
+            link.changed.params.push((index, v));
             if let Some(v) = value_msg(ctx.vehicle.params(), index) {
                 ctx.send(Dest::All, v);
             }

@@ -4,6 +4,8 @@
 
 #![allow(dead_code, deprecated)]
 
+pub mod mission;
+
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
@@ -20,12 +22,32 @@ pub fn start(speed: f64) -> (DaemonHandle, SocketAddr) {
 }
 
 pub fn start_with(speed: f64, params: Params) -> (DaemonHandle, SocketAddr) {
-    let mut cfg = Config::new(params, ControllerKind::ALL[0]);
+    start_cfg(speed, Config::new(params, ControllerKind::ALL[0]))
+}
+
+/// Starts a daemon keeping its state in `dir` (the others keep none).
+pub fn start_in(speed: f64, dir: &std::path::Path) -> (DaemonHandle, SocketAddr) {
+    let mut cfg = Config::new(Params::default(), ControllerKind::ALL[0]);
+    cfg.state_dir = Some(dir.to_path_buf());
+    start_cfg(speed, cfg)
+}
+
+/// Starts `cfg` at `speed` on `udpin:127.0.0.1:0`.
+pub fn start_cfg(speed: f64, mut cfg: Config) -> (DaemonHandle, SocketAddr) {
     cfg.speed = Speed::Factor(speed);
     cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
     let h = daemon::spawn(cfg).expect("daemon starts");
     let addr = h.local_addrs[0];
     (h, addr)
+}
+
+/// A fresh, empty directory under the system's temporary directory, unique
+/// to this process and `tag`.
+pub fn temp_dir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("quadsitl-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temporary directory");
+    d
 }
 
 pub struct Client {

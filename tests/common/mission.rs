@@ -1,0 +1,155 @@
+//! The mission protocol from the client side, as MAVSDK drives it: upload
+//! item by item answering the vehicle's requests, download, compare.
+
+use std::time::Duration;
+
+use mavlink::dialects::common::*;
+use num_traits::FromPrimitive;
+use quadsitl::mission::MissionItem;
+
+use super::Client;
+
+pub fn wire(it: &MissionItem) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        param1: it.param1,
+        param2: it.param2,
+        param3: it.param3,
+        param4: it.param4,
+        x: it.x,
+        y: it.y,
+        z: it.z,
+        seq: it.seq,
+        command: MavCmd::from_u16(it.command).expect("known command"),
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::from_u8(it.frame).expect("known frame"),
+        current: it.current,
+        autocontinue: it.autocontinue,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }
+}
+
+pub fn count(n: u16) -> MavMessage {
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: n,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    })
+}
+
+pub enum Got {
+    Request(u16, bool),
+    Ack(MavMissionResult),
+}
+
+pub fn next(c: &mut Client, timeout: Duration) -> Option<Got> {
+    c.wait(timeout, |m| match m {
+        MavMessage::MISSION_REQUEST_INT(r) => Some(Got::Request(r.seq, false)),
+        MavMessage::MISSION_REQUEST(r) => Some(Got::Request(r.seq, true)),
+        MavMessage::MISSION_ACK(a) => Some(Got::Ack(a.mavtype)),
+        _ => None,
+    })
+}
+
+/// Uploads `items` as MAVSDK does (INT items, answering each request);
+/// `float` answers with the float MISSION_ITEM instead. Returns the ACK
+/// result and how many plain MISSION_REQUESTs were seen.
+pub fn upload_with(
+    c: &mut Client,
+    items: &[MissionItem],
+    float: bool,
+) -> (MavMissionResult, usize) {
+    c.send(&count(items.len() as u16));
+    let mut plain = 0;
+    loop {
+        match next(c, Duration::from_secs(3)).expect("mission upload: no answer") {
+            Got::Request(seq, is_plain) => {
+                plain += is_plain as usize;
+                let it = &items[seq as usize];
+                if float {
+                    let w = wire(it);
+                    c.send(&MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+                        param1: w.param1,
+                        param2: w.param2,
+                        param3: w.param3,
+                        param4: w.param4,
+                        x: it.x_f64() as f32,
+                        y: it.y_f64() as f32,
+                        z: w.z,
+                        seq: w.seq,
+                        command: w.command,
+                        target_system: 1,
+                        target_component: 1,
+                        frame: w.frame,
+                        current: w.current,
+                        autocontinue: w.autocontinue,
+                        mission_type: w.mission_type,
+                    }));
+                } else {
+                    c.send(&MavMessage::MISSION_ITEM_INT(wire(it)));
+                }
+            }
+            Got::Ack(r) => return (r, plain),
+        }
+    }
+}
+
+pub fn upload(c: &mut Client, items: &[MissionItem]) -> MavMissionResult {
+    upload_with(c, items, false).0
+}
+
+pub fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
+    c.send(&MavMessage::MISSION_REQUEST_LIST(
+        MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        },
+    ));
+    let n = c
+        .wait(Duration::from_secs(2), |m| match m {
+            MavMessage::MISSION_COUNT(k) => Some(k.count),
+            _ => None,
+        })
+        .expect("MISSION_COUNT");
+    let mut out = Vec::new();
+    for seq in 0..n {
+        c.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }));
+        let it = c
+            .wait(Duration::from_secs(2), |m| match m {
+                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq => Some(i.clone()),
+                _ => None,
+            })
+            .expect("MISSION_ITEM_INT");
+        out.push(it);
+    }
+    c.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: 1,
+        target_component: 1,
+        mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    }));
+    out
+}
+
+pub fn same(a: &MISSION_ITEM_INT_DATA, b: &MissionItem) -> bool {
+    let f = |x: f32, y: f32| x == y || (x.is_nan() && y.is_nan());
+    a.seq == b.seq
+        && a.command as u16 == b.command
+        && a.frame as u8 == b.frame
+        && a.x == b.x
+        && a.y == b.y
+        && f(a.z, b.z)
+        && f(a.param1, b.param1)
+        && f(a.param2, b.param2)
+        && f(a.param3, b.param3)
+        && f(a.param4, b.param4)
+}
