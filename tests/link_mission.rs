@@ -183,6 +183,64 @@ fn an_interrupted_upload_keeps_the_old_mission() {
 }
 
 #[test]
+fn an_item_with_an_unknown_command_is_refused_at_once() {
+    let (_h, addr) = start(2.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let all = shipped();
+    let (_, old) = all.iter().find(|(n, _)| n.ends_with("hover.plan")).unwrap();
+    assert_eq!(upload(&mut c, old), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let (_, new) = all
+        .iter()
+        .find(|(n, _)| n.ends_with("survey.plan"))
+        .unwrap();
+    let bad_seq = 2u16;
+    assert!(new.len() > bad_seq as usize);
+    c.send(&count(new.len() as u16));
+    let t0 = Instant::now();
+    let (result, took) = loop {
+        match next(&mut c, Duration::from_secs(3)).expect("an answer to every item") {
+            Got::Request(seq, _) if seq == bad_seq => {
+                // A vendor command id common.xml does not define.
+                let raw = raw_item_with_command(&wire(&new[seq as usize]), 31337, c.sysid);
+                c.send_raw(&raw);
+                let t = Instant::now();
+                let r = match next(&mut c, Duration::from_secs(3)) {
+                    Some(Got::Ack(r)) => r,
+                    Some(Got::Request(s, _)) => panic!("asked for item {s} again instead"),
+                    None => panic!("no answer to the unknown item"),
+                };
+                break (r, t.elapsed());
+            }
+            Got::Request(seq, _) => c.send(&MavMessage::MISSION_ITEM_INT(wire(&new[seq as usize]))),
+            Got::Ack(r) => panic!("ACK {r:?} before the unknown item"),
+        }
+    };
+    assert_eq!(result, MavMissionResult::MAV_MISSION_UNSUPPORTED);
+    assert!(took < Duration::from_millis(300), "refused after {took:?}");
+    assert!(t0.elapsed() < Duration::from_secs(2));
+    c.pump(Duration::from_millis(100));
+    assert!(
+        c.texts()
+            .iter()
+            .any(|t| t.contains("item 2") && t.contains("31337")),
+        "{:?}",
+        c.texts()
+    );
+    // The same item again (our ACK lost): the same answer, at once.
+    c.send_raw(&raw_item_with_command(&wire(&new[2]), 31337, c.sysid));
+    assert!(matches!(
+        next(&mut c, Duration::from_secs(1)),
+        Some(Got::Ack(MavMissionResult::MAV_MISSION_UNSUPPORTED))
+    ));
+    let back = download(&mut c);
+    assert_eq!(back.len(), old.len(), "the previous mission stays");
+    for (a, b) in back.iter().zip(old) {
+        assert!(same(a, b));
+    }
+}
+
+#[test]
 fn invalid_items_are_refused_with_the_matching_result() {
     let (_h, addr) = start(1.0);
     let mut c = Client::new(addr);

@@ -6,15 +6,20 @@
 //! One case is rescued rather than dropped: a COMMAND_LONG/COMMAND_INT whose
 //! command id is not in the dialect fails to decode (the crate types `command`
 //! as an enum), yet MAVLink requires an ACK. [`decode`] reports such commands
-//! so the link can answer UNSUPPORTED, with [`encode_ack_raw`].
+//! so the link can answer UNSUPPORTED, with [`encode_ack_raw`]. Likewise a
+//! MISSION_ITEM(_INT) whose command (a vendor or newer command) or frame is
+//! outside the dialect is reported ([`UnknownItem`]) so that the upload can
+//! be refused at once instead of timing out on an item that never decodes.
 
 use mavlink::dialects::common::{
-    MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    MavCmd, MavFrame, MavMessage, MavResult, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
 };
 use mavlink::error::{MessageReadError, ParserError};
 use mavlink::{
     MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message, MessageData,
 };
+use num_traits::FromPrimitive;
 
 /// A command whose id the dialect does not know.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,11 +31,28 @@ pub struct UnknownCommand {
     pub target_component: u8,
 }
 
+/// A mission item whose command or frame the dialect does not know.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnknownItem {
+    pub sysid: u8,
+    pub compid: u8,
+    pub seq: u16,
+    pub command: u16,
+    pub frame: u8,
+    /// False: the command is known and the frame is not.
+    pub unknown_command: bool,
+    pub target_system: u8,
+    pub target_component: u8,
+    /// Raw MAV_MISSION_TYPE (0 when the extension is absent).
+    pub mission_type: u8,
+}
+
 /// What one datagram contained.
 #[derive(Debug, Default)]
 pub struct Decoded {
     pub frames: Vec<(MavHeader, MavMessage)>,
     pub unknown_commands: Vec<UnknownCommand>,
+    pub unknown_items: Vec<UnknownItem>,
     pub dropped_bytes: usize,
     pub bad_frames: usize,
 }
@@ -38,6 +60,14 @@ pub struct Decoded {
 /// COMMAND_LONG and COMMAND_INT both carry `command` at payload offset 28,
 /// then target system and component (wire order sorts fields by size).
 const CMD_OFFSET: usize = 28;
+/// MISSION_ITEM and MISSION_ITEM_INT: seq (u16) at 28, command (u16) at
+/// 30, then target system, component, frame, current, autocontinue and the
+/// mission_type extension at 37.
+const ITEM_SEQ: usize = 28;
+const ITEM_CMD: usize = 30;
+const ITEM_TARGET: usize = 32;
+const ITEM_FRAME: usize = 34;
+const ITEM_TYPE: usize = 37;
 
 /// Splits a datagram into frames (MAVLink 1 and 2 accepted).
 ///
@@ -103,8 +133,39 @@ fn take_frame(d: &mut Decoded, raw: &MAVLinkMessageRaw) {
         component_id: raw.component_id(),
         sequence: raw.sequence(),
     };
+    let sysid = u8::try_from(header.system_id);
     match MavMessage::parse(version, id, raw.payload()) {
         Ok(m) => d.frames.push((header, m)),
+        Err(ParserError::InvalidEnum { .. })
+            if id == MISSION_ITEM_INT_DATA::ID || id == MISSION_ITEM_DATA::ID =>
+        {
+            // MAVLink 2 trims trailing zeros: pad back to the full length.
+            let mut p = [0u8; 38];
+            let src = raw.payload();
+            let n = src.len().min(p.len());
+            p[..n].copy_from_slice(&src[..n]);
+            let command = u16::from_le_bytes([p[ITEM_CMD], p[ITEM_CMD + 1]]);
+            let frame = p[ITEM_FRAME];
+            let unknown_command = MavCmd::from_u16(command).is_none();
+            match sysid {
+                Ok(sysid) if unknown_command || MavFrame::from_u8(frame).is_none() => {
+                    d.unknown_items.push(UnknownItem {
+                        sysid,
+                        compid: header.component_id,
+                        seq: u16::from_le_bytes([p[ITEM_SEQ], p[ITEM_SEQ + 1]]),
+                        command,
+                        frame,
+                        unknown_command,
+                        target_system: p[ITEM_TARGET],
+                        target_component: p[ITEM_TARGET + 1],
+                        mission_type: p[ITEM_TYPE],
+                    })
+                }
+                // Another field out of range (mission_type): not an item
+                // we can name a reason for.
+                _ => d.bad_frames += 1,
+            }
+        }
         Err(ParserError::InvalidEnum { .. })
             if id == COMMAND_LONG_DATA::ID || id == COMMAND_INT_DATA::ID =>
         {
@@ -112,7 +173,7 @@ fn take_frame(d: &mut Decoded, raw: &MAVLinkMessageRaw) {
             let src = raw.payload();
             let n = src.len().min(p.len());
             p[..n].copy_from_slice(&src[..n]);
-            match u8::try_from(header.system_id) {
+            match sysid {
                 Ok(sysid) => d.unknown_commands.push(UnknownCommand {
                     sysid,
                     compid: header.component_id,
@@ -211,6 +272,59 @@ mod tests {
                 .collect();
             let _ = decode(&v);
         }
+    }
+
+    /// `msg` serialised, with the u16 at payload offset `at` replaced by
+    /// `value` and the CRC redone (a frame the typed API cannot build).
+    fn patched(msg: &MavMessage, id: u32, at: usize, value: u16) -> Vec<u8> {
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message(hdr(), msg);
+        let hl = raw.header().len();
+        // Untrimmed, so the patched field is inside the payload.
+        let plen = raw.payload_length().max(at as u8 + 2) as usize;
+        let b = raw.as_mut_slice();
+        b[1] = plen as u8;
+        b[1 + hl + at..1 + hl + at + 2].copy_from_slice(&value.to_le_bytes());
+        let crc = mavlink::calculate_crc(&b[1..1 + hl + plen], MavMessage::extra_crc(id));
+        b[1 + hl + plen..1 + hl + plen + 2].copy_from_slice(&crc.to_le_bytes());
+        b[..1 + hl + plen + 2].to_vec()
+    }
+
+    #[test]
+    fn mission_items_with_unknown_command_or_frame_are_reported() {
+        let item = MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            seq: 4,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            target_component: 1,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            ..Default::default()
+        });
+        let d = decode(&patched(&item, MISSION_ITEM_INT_DATA::ID, ITEM_CMD, 31337));
+        assert_eq!(d.bad_frames, 0);
+        assert_eq!(d.unknown_items.len(), 1, "{d:?}");
+        let u = d.unknown_items[0];
+        assert_eq!((u.seq, u.command, u.unknown_command), (4, 31337, true));
+        assert_eq!((u.target_system, u.frame, u.mission_type), (1, 6, 0));
+        // A known command in an unknown frame (frame is the low byte here).
+        let d = decode(&patched(
+            &item,
+            MISSION_ITEM_INT_DATA::ID,
+            ITEM_FRAME,
+            u16::from_le_bytes([77, 0]),
+        ));
+        assert_eq!(d.unknown_items.len(), 1, "{d:?}");
+        assert!(!d.unknown_items[0].unknown_command);
+        assert_eq!(d.unknown_items[0].frame, 77);
+        // The float item has the same layout.
+        let f = MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+            seq: 2,
+            target_system: 1,
+            ..Default::default()
+        });
+        let d = decode(&patched(&f, MISSION_ITEM_DATA::ID, ITEM_CMD, 45678));
+        assert_eq!(d.unknown_items.len(), 1, "{d:?}");
+        assert_eq!(d.unknown_items[0].command, 45678);
     }
 
     #[test]

@@ -22,6 +22,11 @@
 //!   [`MAX_RETRIES`] the upload is cancelled (ACK OPERATION_CANCELLED).
 //!   Duplicates of received items are ignored; out-of-order items are
 //!   ignored and the awaited one asked for again.
+//! - An item whose command (a vendor or newer command) or frame the dialect
+//!   does not know cannot be decoded into a typed message; the codec reads
+//!   it from the raw frame and the upload is refused at once
+//!   (MAV_MISSION_UNSUPPORTED / UNSUPPORTED_FRAME, STATUSTEXT naming the
+//!   item and the id), the previous mission kept.
 //! - Item 0 is a real item, except the home row 0 of a `QGC WPL 110` file
 //!   as MAVProxy's `wp load` sends it (NAV_WAYPOINT, frame 0, at home, on
 //!   the ground, `current` = 1): it is kept for download but not flown.
@@ -44,6 +49,7 @@ use num_traits::FromPrimitive;
 
 use crate::math::geo::Geodetic;
 
+use super::codec::UnknownItem;
 use super::{Ctx, Dest, Link, PeerId, Sender};
 use crate::flight::source::MissionSource;
 use crate::flight::FlightMode;
@@ -88,8 +94,9 @@ pub struct MissionServer {
     /// Bumped on every change of the stored mission (MISSION_ACK opaque_id).
     mission_id: u32,
     in_mission_mode: bool,
-    /// The last finished upload per peer (count, kind, result): a client
-    /// whose ACK was lost resends the last item and gets the ACK again.
+    /// The last finished upload per peer (the seq of the item that ended
+    /// it, kind, result): a client whose ACK was lost resends that item and
+    /// gets the ACK again.
     finished: HashMap<PeerKey, (u16, MavMissionType, MavMissionResult)>,
 }
 
@@ -422,29 +429,39 @@ pub fn handle_mission_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSI
     upload_item(link, ctx, s, it, true);
 }
 
-fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, float: bool) {
+/// True when item `seq` is the one the sender's upload awaits. Otherwise
+/// answers what needs an answer: with no upload in progress, the item that
+/// ended the last one again means our ACK was lost (it is sent again;
+/// anything else is a stray); an item from the future gets the awaited one
+/// asked for again (a duplicate does not: the client resends on its own
+/// timeout).
+fn awaited(link: &mut Link, ctx: &mut Ctx, s: &Sender, seq: u16) -> bool {
     let k = key(s);
-    let Some(u) = link.mission.uploads.get_mut(&k) else {
-        // No upload in progress: the last item again means our ACK was
-        // lost; anything else is a stray.
-        if let Some((n, kind, r)) = link.mission.finished.get(&k).copied() {
-            if u32::from(it.seq) + 1 == u32::from(n) {
+    let Some(u) = link.mission.uploads.get(&k) else {
+        if let Some((last, kind, r)) = link.mission.finished.get(&k).copied() {
+            if seq == last {
                 ctx.reply(s, ack(s, kind, r, link.mission.mission_id));
             }
         }
+        return false;
+    };
+    let expected = u.items.len() as u16;
+    if seq > expected {
+        let msg = request(u, expected);
+        ctx.reply(s, msg);
+    }
+    seq == expected
+}
+
+fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, float: bool) {
+    if !awaited(link, ctx, s, it.seq) {
+        return;
+    }
+    let k = key(s);
+    let Some(u) = link.mission.uploads.get_mut(&k) else {
         return;
     };
     let expected = u.items.len() as u16;
-    if it.seq != expected {
-        // A duplicate of an item we have, or one from the future: ask again
-        // for the one we need (at once only when it is not a duplicate,
-        // which the client resends anyway on its own timeout).
-        if it.seq > expected {
-            let msg = request(u, expected);
-            ctx.reply(s, msg);
-        }
-        return;
-    }
     u.float |= float;
     u.items.push(it);
     u.deadline = ctx.now + RETRY_INTERVAL;
@@ -506,13 +523,7 @@ fn finish_upload(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
         Ok(_) => MavMissionResult::MAV_MISSION_ACCEPTED,
         Err(e) => result_of(e.result()),
     };
-    // Peers come and go (ephemeral ports): keep the memory bounded.
-    if link.mission.finished.len() >= MAX_FINISHED {
-        link.mission.finished.clear();
-    }
-    link.mission
-        .finished
-        .insert(key(s), (u.count, u.kind, code));
+    remember(link, s, u.count.saturating_sub(1), u.kind, code);
     match result {
         Ok(m) => {
             let n = m.len();
@@ -535,6 +546,48 @@ fn finish_upload(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
         }
         Err(e) => refuse(link, ctx, s, u.kind, &e),
     }
+}
+
+fn remember(link: &mut Link, s: &Sender, last: u16, kind: MavMissionType, code: MavMissionResult) {
+    // Peers come and go (ephemeral ports): keep the memory bounded.
+    if link.mission.finished.len() >= MAX_FINISHED {
+        link.mission.finished.clear();
+    }
+    link.mission.finished.insert(key(s), (last, kind, code));
+}
+
+/// A MISSION_ITEM(_INT) whose command or frame the dialect does not know
+/// (the typed decode failed; [`super::codec`] read the raw frame): the
+/// upload is refused at once with MAV_MISSION_UNSUPPORTED (or
+/// UNSUPPORTED_FRAME) and a STATUSTEXT naming the item and the id, rather
+/// than timing out on an item that can never be stored. The previous
+/// mission stays.
+pub fn handle_unknown_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: &UnknownItem) {
+    if !awaited(link, ctx, s, it.seq) {
+        return;
+    }
+    let Some(u) = link.mission.uploads.remove(&key(s)) else {
+        return;
+    };
+    let (code, what) = if it.unknown_command {
+        (
+            MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            format!("command {}", it.command),
+        )
+    } else {
+        (
+            MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+            format!("frame {}", it.frame),
+        )
+    };
+    remember(link, s, it.seq, u.kind, code);
+    let text = format!(
+        "Mission refused: item {} has unknown {what}; previous mission kept",
+        it.seq
+    );
+    tracing::info!("{text}");
+    ctx.reply(s, ack(s, u.kind, code, link.mission.mission_id));
+    link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
 }
 
 fn refuse(link: &mut Link, ctx: &mut Ctx, s: &Sender, kind: MavMissionType, e: &MissionError) {

@@ -321,14 +321,21 @@ impl Link {
         let clean = d.dropped_bytes == 0 && d.bad_frames == 0;
         self.stats.dropped_bytes += d.dropped_bytes as u64;
         self.stats.bad_frames += d.bad_frames as u64;
+        let me = self.ident.sysid;
+        let ours = |target: u8| target == 0 || target == me;
+        let from = |sysid, compid| Sender {
+            peer,
+            sysid,
+            compid,
+        };
         for unk in d.unknown_commands {
-            if unk.target_system == 0 || unk.target_system == self.ident.sysid {
-                let s = Sender {
-                    peer,
-                    sysid: unk.sysid,
-                    compid: unk.compid,
-                };
-                command::ack_unknown(ctx, &s, unk.command);
+            if ours(unk.target_system) {
+                command::ack_unknown(ctx, &from(unk.sysid, unk.compid), unk.command);
+            }
+        }
+        for unk in d.unknown_items {
+            if ours(unk.target_system) {
+                mission::handle_unknown_item(self, ctx, &from(unk.sysid, unk.compid), &unk);
             }
         }
         for (hdr, msg) in d.frames {

@@ -153,3 +153,30 @@ pub fn same(a: &MISSION_ITEM_INT_DATA, b: &MissionItem) -> bool {
         && f(a.param3, b.param3)
         && f(a.param4, b.param4)
 }
+
+/// The MAVLink 2 bytes of `item` as MISSION_ITEM_INT with its command id
+/// replaced by `command` (one the dialect may not know, which the typed API
+/// cannot express), CRC redone.
+pub fn raw_item_with_command(item: &MISSION_ITEM_INT_DATA, command: u16, sysid: u8) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    let h = mavlink::MavHeader {
+        system_id: sysid as u32,
+        component_id: 190,
+        sequence: 0,
+    };
+    raw.serialize_message(h, &MavMessage::MISSION_ITEM_INT(item.clone()));
+    let hl = raw.header().len();
+    // Untrimmed to the command field at 30..32 at least.
+    let plen = (raw.payload_length() as usize).max(32);
+    let b = raw.as_mut_slice();
+    b[1] = plen as u8;
+    b[1 + hl + 30..1 + hl + 32].copy_from_slice(&command.to_le_bytes());
+    let crc = mavlink::calculate_crc(
+        &b[1..1 + hl + plen],
+        <MavMessage as mavlink::Message>::extra_crc(
+            <MISSION_ITEM_INT_DATA as mavlink::MessageData>::ID,
+        ),
+    );
+    b[1 + hl + plen..1 + hl + plen + 2].copy_from_slice(&crc.to_le_bytes());
+    b[..1 + hl + plen + 2].to_vec()
+}
