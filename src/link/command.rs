@@ -10,6 +10,15 @@
 //! 300 mission start, 34 orbit, 511 message interval, 512 request message,
 //! 520 autopilot capabilities.
 //!
+//! Re-sent commands: a client whose ACK was lost sends the same
+//! COMMAND_LONG again with a higher `confirmation` (MAVSDK counts its
+//! retries there). Within [`RESEND_WINDOW`] of the first, with the same
+//! command and bit-identical parameters from the same peer, it gets the
+//! first ACK again and is not executed a second time (an arm or a mode
+//! switch must not toggle twice). A command that answered with messages (a
+//! request for a message) is cheap and harmless to repeat: it runs again.
+//! `confirmation` 0 always executes.
+//!
 //! DO_ORBIT (34): p1 radius (m; > 0 clockwise seen from above, < 0
 //! counter-clockwise; NaN = the current orbit's, else [`ORBIT_RADIUS_DEFAULT`]),
 //! p2 tangential speed (m/s; NaN = [`ORBIT_SPEED_DEFAULT`]), p3 yaw
@@ -28,8 +37,10 @@ use mavlink::dialects::common::{
 };
 use mavlink::MessageData;
 use nalgebra::Vector3;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
 
-use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, Sender};
+use super::{identity, streams, Autopilot, Ctx, Dest, Link, Out, OutMsg, PeerId, Sender};
 use crate::flight::source::{OrbitSource, Source, SourceKind};
 use crate::flight::{Command, Denied, DenyKind, FlightMode};
 use crate::frames::{yaw_ned_to_enu, Geo};
@@ -49,6 +60,66 @@ pub const ORBIT_SPEED_MIN: f64 = 0.05;
 pub const ORBIT_HEIGHT_MAX: f64 = 1000.0;
 /// Accepted orbit radii, m.
 pub const ORBIT_RADIUS_RANGE: (f64, f64) = (0.5, 1000.0);
+
+/// How long a re-sent COMMAND_LONG is recognised as a repeat of the first.
+pub const RESEND_WINDOW: Duration = Duration::from_secs(5);
+/// Senders whose last command is remembered (cleared when full).
+const MAX_RECENT: usize = 64;
+
+/// The last executed COMMAND_LONG of one sender.
+#[derive(Debug, Clone, Copy)]
+struct Executed {
+    command: MavCmd,
+    params: [u32; 7],
+    confirmation: u8,
+    result: MavResult,
+    at: Instant,
+}
+
+/// Last executed COMMAND_LONG per sender, to answer re-sends idempotently.
+#[derive(Debug, Default)]
+pub struct RecentCommands {
+    last: HashMap<(PeerId, u8, u8), Executed>,
+}
+
+fn param_bits(m: &COMMAND_LONG_DATA) -> [u32; 7] {
+    [
+        m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7,
+    ]
+    .map(f32::to_bits)
+}
+
+impl RecentCommands {
+    /// The first answer, when `m` re-sends the sender's last command.
+    fn repeat(&mut self, s: &Sender, m: &COMMAND_LONG_DATA, now: Instant) -> Option<MavResult> {
+        let e = self.last.get_mut(&(s.peer, s.sysid, s.compid))?;
+        let same = e.command == m.command
+            && e.params == param_bits(m)
+            && m.confirmation > e.confirmation
+            && now.duration_since(e.at) <= RESEND_WINDOW;
+        if !same {
+            return None;
+        }
+        e.confirmation = m.confirmation;
+        Some(e.result)
+    }
+
+    fn remember(&mut self, s: &Sender, m: &COMMAND_LONG_DATA, result: MavResult, now: Instant) {
+        if self.last.len() >= MAX_RECENT {
+            self.last.clear();
+        }
+        self.last.insert(
+            (s.peer, s.sysid, s.compid),
+            Executed {
+                command: m.command,
+                params: param_bits(m),
+                confirmation: m.confirmation,
+                result,
+                at: now,
+            },
+        );
+    }
+}
 
 /// The orbit being flown, as ORBIT_EXECUTION_STATUS reports it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,7 +172,22 @@ pub fn handle_command_long(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &COMMA
         z: m.param7,
         frame: MavFrame::MAV_FRAME_GLOBAL,
     };
+    if m.confirmation > 0 {
+        if let Some(result) = link.commands.repeat(s, m, ctx.now) {
+            tracing::debug!("{:?} re-sent ({}): ACKed again", m.command, m.confirmation);
+            ctx.reply(s, ack_msg(s, m.command, result));
+            return;
+        }
+    }
     let r = run(link, ctx, m.command, &a);
+    let result = match &r {
+        Reply::Done(res) => Some(*res),
+        Reply::Denied(_) => Some(MavResult::MAV_RESULT_DENIED),
+        Reply::With(_) => None,
+    };
+    if let Some(res) = result {
+        link.commands.remember(s, m, res, ctx.now);
+    }
     finish(link, ctx, s, m.command, r);
 }
 

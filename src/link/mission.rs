@@ -10,16 +10,35 @@
 //!   MAV_MISSION_RESULT of the first bad item plus a STATUSTEXT naming it.
 //! - Download: MISSION_REQUEST_LIST → MISSION_COUNT; MISSION_REQUEST_INT →
 //!   MISSION_ITEM_INT, MISSION_REQUEST → MISSION_ITEM. The client drives a
-//!   download, so it needs no state here.
+//!   download; on a clean link it needs no state here. On a link where the
+//!   requester's frames go missing ([`super::LossMeter`]) the vehicle also
+//!   keeps it moving: when the next request does not come within a
+//!   re-request interval, the last item asked for is sent again together
+//!   with the one after it. A client that lost the item takes the first, one
+//!   whose request was lost takes the second, and MAVSDK and QGC ignore the
+//!   one they do not await; MAVSDK would otherwise wait 0.5 s per loss and
+//!   give up after 5 in a row. Never on a clean link, where a naive script
+//!   reading 'the next MISSION_ITEM' must not see one it did not ask for.
 //! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT; a
 //!   MISSION_ACK from the client during an upload cancels it.
 //! - Fence and rally are not implemented: LIST answers COUNT 0 (QGC asks for
 //!   every type on connect), an empty upload is ACCEPTED, a non-empty one is
 //!   refused with MAV_MISSION_UNSUPPORTED and a STATUSTEXT.
 //! - One upload per peer (ip:port + sysid/compid) at a time; a new COUNT
-//!   from the same peer restarts it. Re-requests run on the wall clock:
-//!   the awaited item is asked for again every [`RETRY_INTERVAL`], and after
-//!   [`MAX_RETRIES`] the upload is cancelled (ACK OPERATION_CANCELLED).
+//!   from the same peer restarts it. Re-requests run on the wall clock, at
+//!   a few round trips ([`Rtt`]): each request answered by its item without
+//!   a re-request is a round-trip sample (Karn's rule: a re-requested one
+//!   is ambiguous and not sampled); the awaited item is asked for again
+//!   after max(3 srtt, srtt + 4 rttvar), bounded to [`RETRY_MIN`,
+//!   `RETRY_MAX`] and doubled once while unanswered, and
+//!   [`RETRY_INITIAL`] before a sample exists (PX4: a fixed 250 ms). Why not as
+//!   fast as possible: MAVSDK counts every request for an item it already
+//!   sent against 5 sends per item, so a spurious re-request costs as much
+//!   as a lost item; why well under 500 ms: MAVSDK waits 0.5 s for each
+//!   request and counts every such wait against the same 5, so a
+//!   re-request must reach it within 0.5 s even when one is lost.
+//!   After [`UPLOAD_TIMEOUT`] without progress the upload is cancelled
+//!   (ACK OPERATION_CANCELLED).
 //!   Duplicates of received items are ignored; out-of-order items are
 //!   ignored and the awaited one asked for again.
 //! - An item whose command (a vendor or newer command) or frame the dialect
@@ -56,10 +75,55 @@ use crate::flight::FlightMode;
 use crate::mission::executor::{self, MissionEvent};
 use crate::mission::{self as mis, Action, MissionError, MissionItem, MissionResult};
 
-/// Re-request the awaited item after this much silence (wall clock).
-pub const RETRY_INTERVAL: Duration = Duration::from_millis(500);
-/// Re-requests before an upload is given up.
-pub const MAX_RETRIES: u32 = 5;
+/// Re-request interval before a round trip was measured: the cap (PX4's
+/// fixed 250 ms would allow only one try per MAVSDK wait).
+pub const RETRY_INITIAL: Duration = RETRY_MAX;
+/// Shortest re-request interval: below it a loaded client's normal answer
+/// time would cost it a retry.
+pub const RETRY_MIN: Duration = Duration::from_millis(40);
+/// Longest re-request interval (also the cap of the back-off): three tries
+/// within MAVSDK's 0.5 s wait for each request.
+pub const RETRY_MAX: Duration = Duration::from_millis(150);
+/// An upload without progress for this long is cancelled.
+pub const UPLOAD_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// Smoothed round-trip time of the mission protocol (RFC 6298's estimator,
+/// gains 1/8 and 1/4).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rtt {
+    srtt: Option<Duration>,
+    var: Duration,
+}
+
+impl Rtt {
+    pub fn sample(&mut self, d: Duration) {
+        match self.srtt {
+            None => {
+                self.srtt = Some(d);
+                self.var = d / 2;
+            }
+            Some(s) => {
+                let err = s.abs_diff(d);
+                self.var = (self.var * 3 + err) / 4;
+                self.srtt = Some((s * 7 + d) / 8);
+            }
+        }
+    }
+
+    /// The smoothed round trip, if measured.
+    pub fn srtt(&self) -> Option<Duration> {
+        self.srtt
+    }
+
+    /// Re-request interval after `backoff` unanswered re-requests.
+    pub fn interval(&self, backoff: u32) -> Duration {
+        let base = match self.srtt {
+            None => RETRY_INITIAL,
+            Some(s) => (s * 3).max(s + self.var * 4).clamp(RETRY_MIN, RETRY_MAX),
+        };
+        base.saturating_mul(1 << backoff.min(1)).min(RETRY_MAX)
+    }
+}
 /// Most items accepted in one mission.
 pub const MAX_ITEMS: u16 = 2000;
 
@@ -67,6 +131,35 @@ pub const MAX_ITEMS: u16 = 2000;
 const MAX_FINISHED: usize = 64;
 /// Uploads in flight at once (one per peer; a flood of peers is refused).
 const MAX_UPLOADS: usize = 16;
+
+/// Extra copies of an upload's final ACK.
+pub const ACK_REPEATS: u8 = 3;
+
+/// A final ACK still to be repeated.
+#[derive(Debug, Clone)]
+struct Repeat {
+    to: Sender,
+    msg: MavMessage,
+    every: Duration,
+    next: Instant,
+    left: u8,
+}
+
+/// A download served to a lossy requester (module doc).
+#[derive(Debug, Clone, Copy)]
+struct Serving {
+    sender: Sender,
+    float: bool,
+    /// The last item asked for, and when it was sent.
+    seq: u16,
+    sent_at: Instant,
+    /// Next unrequested send.
+    next: Instant,
+    tries: u32,
+}
+
+/// Unrequested sends per item before the vehicle stops pushing.
+const SERVE_TRIES: u32 = 10;
 
 /// Who an upload belongs to.
 type PeerKey = (PeerId, u8, u8);
@@ -79,8 +172,15 @@ struct Upload {
     items: Vec<MissionItem>,
     /// The client answers with float MISSION_ITEM: ask with MISSION_REQUEST.
     float: bool,
+    /// Next re-request.
     deadline: Instant,
-    retries: u32,
+    /// When the awaited item was first asked for.
+    asked_at: Instant,
+    /// Re-requests of the awaited item so far (0: its answer is an RTT sample).
+    backoff: u32,
+    /// Last item received (or the COUNT).
+    progress_at: Instant,
+    rtt: Rtt,
 }
 
 /// Mission state of the link: the stored mission and the uploads in flight.
@@ -94,6 +194,12 @@ pub struct MissionServer {
     /// Bumped on every change of the stored mission (MISSION_ACK opaque_id).
     mission_id: u32,
     in_mission_mode: bool,
+    /// Round trip measured by the last upload (seeds the next one).
+    rtt: Rtt,
+    /// Final ACKs still to be repeated.
+    repeats: Vec<Repeat>,
+    /// Downloads kept moving for lossy requesters.
+    serving: HashMap<PeerKey, Serving>,
     /// The last finished upload per peer (the seq of the item that ended
     /// it, kind, result): a client whose ACK was lost resends that item and
     /// gets the ACK again.
@@ -126,9 +232,21 @@ impl MissionServer {
         })
     }
 
+    /// Round trip measured by the last upload.
+    pub fn rtt(&self) -> Rtt {
+        self.rtt
+    }
+
     /// Earliest re-request deadline.
     pub fn next_due(&self) -> Option<Instant> {
-        self.uploads.values().map(|u| u.deadline).min()
+        let r = self.repeats.iter().map(|r| r.next);
+        let d = self.serving.values().map(|d| d.next);
+        self.uploads
+            .values()
+            .map(|u| u.deadline)
+            .chain(r)
+            .chain(d)
+            .min()
     }
 }
 
@@ -223,6 +341,7 @@ pub fn handle_mission_request_list(
     s: &Sender,
     m: &MISSION_REQUEST_LIST_DATA,
 ) {
+    link.mission.serving.remove(&key(s));
     let n = if m.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
         link.mission.items.len() as u16
     } else {
@@ -283,6 +402,33 @@ fn download(
         .then(|| link.mission.items.get(seq as usize))
         .flatten()
         .copied();
+    let k = key(s);
+    if let Some(d) = link.mission.serving.get(&k) {
+        // The request after the one answered: a round-trip sample if that
+        // answer went out once.
+        if seq == d.seq.wrapping_add(1) && d.tries == 0 {
+            link.mission.rtt.sample(ctx.now.duration_since(d.sent_at));
+        }
+    }
+    match (item, link.loss.lossy(s)) {
+        (Some(_), true) => {
+            let every = link.mission.rtt.interval(0);
+            link.mission.serving.insert(
+                k,
+                Serving {
+                    sender: *s,
+                    float,
+                    seq,
+                    sent_at: ctx.now,
+                    next: ctx.now + every,
+                    tries: 0,
+                },
+            );
+        }
+        _ => {
+            link.mission.serving.remove(&k);
+        }
+    }
     match item {
         Some(it) if float => ctx.reply(s, item_float(&it, s)),
         Some(it) => ctx.reply(s, item_int(&it, s)),
@@ -334,6 +480,7 @@ pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISS
     }
     link.mission.uploads.remove(&key(s));
     link.mission.finished.remove(&key(s));
+    link.mission.repeats.retain(|r| key(&r.to) != key(s));
     if m.count == 0 {
         // An empty upload clears the mission (MAVSDK's clear does this too).
         clear(link, ctx);
@@ -378,8 +525,11 @@ pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISS
         count: m.count,
         items: Vec::with_capacity(m.count as usize),
         float: false,
-        deadline: ctx.now + RETRY_INTERVAL,
-        retries: 0,
+        deadline: ctx.now + link.mission.rtt.interval(0),
+        asked_at: ctx.now,
+        backoff: 0,
+        progress_at: ctx.now,
+        rtt: link.mission.rtt,
     };
     ctx.reply(s, request(&u, 0));
     link.mission.uploads.insert(key(s), u);
@@ -437,7 +587,7 @@ pub fn handle_mission_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSI
 /// timeout).
 fn awaited(link: &mut Link, ctx: &mut Ctx, s: &Sender, seq: u16) -> bool {
     let k = key(s);
-    let Some(u) = link.mission.uploads.get(&k) else {
+    let Some(u) = link.mission.uploads.get_mut(&k) else {
         if let Some((last, kind, r)) = link.mission.finished.get(&k).copied() {
             if seq == last {
                 ctx.reply(s, ack(s, kind, r, link.mission.mission_id));
@@ -447,6 +597,8 @@ fn awaited(link: &mut Link, ctx: &mut Ctx, s: &Sender, seq: u16) -> bool {
     };
     let expected = u.items.len() as u16;
     if seq > expected {
+        // Asked again: its answer is no longer a clean round-trip sample.
+        u.backoff = u.backoff.max(1);
         let msg = request(u, expected);
         ctx.reply(s, msg);
     }
@@ -464,8 +616,14 @@ fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, floa
     let expected = u.items.len() as u16;
     u.float |= float;
     u.items.push(it);
-    u.deadline = ctx.now + RETRY_INTERVAL;
-    u.retries = 0;
+    if u.backoff == 0 {
+        u.rtt.sample(ctx.now.duration_since(u.asked_at));
+    }
+    u.asked_at = ctx.now;
+    u.backoff = 0;
+    u.progress_at = ctx.now;
+    u.deadline = ctx.now + u.rtt.interval(0);
+    link.mission.rtt = u.rtt;
     if (u.items.len() as u16) < u.count {
         let msg = request(u, expected + 1);
         ctx.reply(s, msg);
@@ -529,15 +687,7 @@ fn finish_upload(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
             let n = m.len();
             install(link, ctx, u.items, m);
             tracing::info!("mission: {n} items uploaded by {}:{}", s.sysid, s.compid);
-            ctx.reply(
-                s,
-                ack(
-                    s,
-                    u.kind,
-                    MavMissionResult::MAV_MISSION_ACCEPTED,
-                    link.mission.mission_id,
-                ),
-            );
+            final_ack(link, ctx, s, u.kind, MavMissionResult::MAV_MISSION_ACCEPTED);
             link.statustext(
                 ctx,
                 MavSeverity::MAV_SEVERITY_INFO,
@@ -586,16 +736,40 @@ pub fn handle_unknown_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: &Unkn
         it.seq
     );
     tracing::info!("{text}");
-    ctx.reply(s, ack(s, u.kind, code, link.mission.mission_id));
+    final_ack(link, ctx, s, u.kind, code);
     link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+}
+
+/// The ACK that ends an upload, sent now and [`ACK_REPEATS`] more times a
+/// re-request interval apart: a client (MAVSDK) whose last item was
+/// answered by a lost ACK gets no request to answer and only times out, so
+/// the one message nothing else recovers is sent redundantly. A new COUNT
+/// from the peer stops the repeats.
+fn final_ack(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    s: &Sender,
+    kind: MavMissionType,
+    code: MavMissionResult,
+) {
+    let msg = ack(s, kind, code, link.mission.mission_id);
+    ctx.reply(s, msg.clone());
+    let every = link.mission.rtt.interval(0);
+    link.mission.repeats.retain(|r| key(&r.to) != key(s));
+    if link.mission.repeats.len() < MAX_UPLOADS {
+        link.mission.repeats.push(Repeat {
+            to: *s,
+            msg,
+            every,
+            next: ctx.now + every,
+            left: ACK_REPEATS,
+        });
+    }
 }
 
 fn refuse(link: &mut Link, ctx: &mut Ctx, s: &Sender, kind: MavMissionType, e: &MissionError) {
     tracing::info!("mission refused: {e}");
-    ctx.reply(
-        s,
-        ack(s, kind, result_of(e.result()), link.mission.mission_id),
-    );
+    final_ack(link, ctx, s, kind, result_of(e.result()));
     link.statustext(
         ctx,
         MavSeverity::MAV_SEVERITY_WARNING,
@@ -624,6 +798,7 @@ fn clear(link: &mut Link, ctx: &mut Ctx) {
 /// an upload cancelled by the client (MAVSDK's cancel, or its NACK of a
 /// request it cannot answer): the upload is dropped, the old mission kept.
 pub fn handle_mission_ack(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_ACK_DATA) {
+    link.mission.serving.remove(&key(s));
     if link.mission.uploads.remove(&key(s)).is_some() {
         link.statustext(
             ctx,
@@ -642,6 +817,8 @@ pub fn handle_mission_clear_all(
     s: &Sender,
     m: &MISSION_CLEAR_ALL_DATA,
 ) {
+    // Its ACK must not be confused with a repeat of an upload's.
+    link.mission.repeats.retain(|r| key(&r.to) != key(s));
     if m.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
         || m.mission_type == MavMissionType::MAV_MISSION_TYPE_ALL
     {
@@ -697,12 +874,12 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
         if now < u.deadline {
             continue;
         }
-        if u.retries >= MAX_RETRIES {
+        if now.duration_since(u.progress_at) >= UPLOAD_TIMEOUT {
             cancelled.push(*k);
             continue;
         }
-        u.retries += 1;
-        u.deadline = now + RETRY_INTERVAL;
+        u.backoff += 1;
+        u.deadline = now + u.rtt.interval(u.backoff);
         let msg = request(u, u.items.len() as u16);
         ctx.send(Dest::Peer(u.sender.peer), msg);
     }
@@ -729,6 +906,33 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             );
         }
     }
+    for r in link.mission.repeats.iter_mut() {
+        if now >= r.next && r.left > 0 {
+            ctx.send(Dest::Peer(r.to.peer), r.msg.clone());
+            r.left -= 1;
+            r.next = now + r.every;
+        }
+    }
+    link.mission.repeats.retain(|r| r.left > 0);
+    let every = link.mission.rtt.interval(1);
+    for d in link.mission.serving.values_mut() {
+        if now < d.next {
+            continue;
+        }
+        d.tries += 1;
+        d.next = now + every;
+        for seq in [d.seq, d.seq.wrapping_add(1)] {
+            if let Some(it) = link.mission.items.get(seq as usize) {
+                let msg = if d.float {
+                    item_float(it, &d.sender)
+                } else {
+                    item_int(it, &d.sender)
+                };
+                ctx.send(Dest::Peer(d.sender.peer), msg);
+            }
+        }
+    }
+    link.mission.serving.retain(|_, d| d.tries < SERVE_TRIES);
     let events = source(ctx.vehicle)
         .map(|s| s.take_events())
         .unwrap_or_default();
@@ -756,5 +960,45 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             link.mission.last_current = Some(now_c);
             ctx.send(Dest::All, msg);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn re_request_interval_follows_the_round_trip_within_bounds() {
+        let ms = Duration::from_millis;
+        let mut r = Rtt::default();
+        assert_eq!(r.interval(0), RETRY_INITIAL);
+        // Loopback: a fast client is asked again at the floor, not at once.
+        for _ in 0..20 {
+            r.sample(ms(1));
+        }
+        assert_eq!(r.interval(0), RETRY_MIN);
+        // A slow radio: a few round trips.
+        let mut r = Rtt::default();
+        for _ in 0..50 {
+            r.sample(ms(60));
+        }
+        let i = r.interval(0);
+        assert_eq!(i, RETRY_MAX, "capped");
+        let mut r = Rtt::default();
+        for _ in 0..50 {
+            r.sample(ms(30));
+        }
+        let i = r.interval(0);
+        assert!(i >= ms(85) && i <= ms(100), "{i:?}");
+        // Unanswered re-requests back off to the cap.
+        assert_eq!(r.interval(1), (i * 2).min(RETRY_MAX));
+        assert_eq!(r.interval(10), RETRY_MAX);
+        assert!(RETRY_MAX * 3 < Duration::from_millis(500));
+        // Jitter widens it.
+        let mut j = Rtt::default();
+        for k in 0..50 {
+            j.sample(ms(if k % 2 == 0 { 10 } else { 70 }));
+        }
+        assert!(j.interval(0) > ms(100), "{:?}", j.interval(0));
     }
 }

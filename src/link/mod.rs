@@ -251,6 +251,56 @@ pub struct Changed {
     pub mission: bool,
 }
 
+/// Incoming loss per sender, estimated from gaps in the MAVLink sequence
+/// numbers (every client numbers its frames 0..255 in order): each missing
+/// frame is a sample 1, each received one a sample 0, smoothed with gain
+/// [`LOSS_GAIN`]. A jump back (reordered or duplicated frame) is ignored.
+#[derive(Debug, Default)]
+pub struct LossMeter {
+    senders: std::collections::HashMap<(PeerId, u8, u8), (u8, f64)>,
+}
+
+/// Gain of the loss estimate per frame.
+pub const LOSS_GAIN: f64 = 0.05;
+/// Estimated loss above which a sender's link counts as lossy.
+pub const LOSSY_ABOVE: f64 = 0.02;
+/// Senders tracked (cleared when full: a flood of spoofed ports).
+const MAX_METERED: usize = 64;
+
+impl LossMeter {
+    pub fn frame(&mut self, s: &Sender, seq: u8) {
+        if self.senders.len() >= MAX_METERED
+            && !self.senders.contains_key(&(s.peer, s.sysid, s.compid))
+        {
+            self.senders.clear();
+        }
+        let e = self
+            .senders
+            .entry((s.peer, s.sysid, s.compid))
+            .or_insert((seq.wrapping_sub(1), 0.0));
+        let gap = seq.wrapping_sub(e.0).wrapping_sub(1);
+        if gap >= 128 {
+            return;
+        }
+        for _ in 0..gap.min(20) {
+            e.1 += LOSS_GAIN * (1.0 - e.1);
+        }
+        e.1 *= 1.0 - LOSS_GAIN;
+        e.0 = seq;
+    }
+
+    /// Estimated fraction of `s`'s frames lost on the way in.
+    pub fn loss(&self, s: &Sender) -> f64 {
+        self.senders
+            .get(&(s.peer, s.sysid, s.compid))
+            .map_or(0.0, |e| e.1)
+    }
+
+    pub fn lossy(&self, s: &Sender) -> bool {
+        self.loss(s) > LOSSY_ABOVE
+    }
+}
+
 /// Per-call context of a handler.
 pub struct Ctx<'a> {
     pub vehicle: &'a mut Vehicle,
@@ -281,9 +331,13 @@ pub struct Link {
     pub offboard: offboard::OffboardLink,
     /// The orbit being flown (ORBIT_EXECUTION_STATUS), set by DO_ORBIT.
     pub orbit: Option<command::OrbitStatus>,
+    /// Last COMMAND_LONG per sender (re-sends are ACKed, not re-run).
+    pub commands: command::RecentCommands,
     pub stats: LinkStats,
     /// Changes to persist since the last [`Link::take_changed`].
     pub changed: Changed,
+    /// Incoming loss per sender.
+    pub loss: LossMeter,
     next_heartbeat: Instant,
     last_gcs_heartbeat: Option<Instant>,
     last_mode: Option<(u32, bool)>,
@@ -303,8 +357,10 @@ impl Link {
             mission: mission::MissionServer::default(),
             offboard: offboard::OffboardLink::default(),
             orbit: None,
+            commands: command::RecentCommands::default(),
             stats: LinkStats::default(),
             changed: Changed::default(),
+            loss: LossMeter::default(),
             next_heartbeat: now,
             last_gcs_heartbeat: None,
             last_mode: None,
@@ -348,6 +404,7 @@ impl Link {
                 sysid,
                 compid: hdr.component_id,
             };
+            self.loss.frame(&s, hdr.sequence);
             receiver::dispatch(self, ctx, &s, &msg);
         }
         clean

@@ -130,13 +130,7 @@ pub fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
             .expect("MISSION_ITEM_INT");
         out.push(it);
     }
-    c.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-        target_system: 1,
-        target_component: 1,
-        mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
-    }));
+    c.send(&accepted());
     out
 }
 
@@ -179,4 +173,159 @@ pub fn raw_item_with_command(item: &MISSION_ITEM_INT_DATA, command: u16, sysid: 
     );
     b[1 + hl + plen..1 + hl + plen + 2].copy_from_slice(&crc.to_le_bytes());
     b[..1 + hl + plen + 2].to_vec()
+}
+
+/// MAVSDK's per-step wait (`timeout_s`) and sends per step (`retries`),
+/// from `mavlink_mission_transfer_client`.
+pub const MAVSDK_TIMEOUT: Duration = Duration::from_millis(500);
+pub const MAVSDK_RETRIES: u32 = 5;
+
+/// What the next message during a transfer is, or a timeout.
+fn transfer_msg(c: &mut Client, until: std::time::Instant) -> Option<MavMessage> {
+    let left = until.saturating_duration_since(std::time::Instant::now());
+    c.wait(left, |m| match m {
+        MavMessage::MISSION_REQUEST_INT(_)
+        | MavMessage::MISSION_ACK(_)
+        | MavMessage::MISSION_COUNT(_)
+        | MavMessage::MISSION_ITEM_INT(_) => Some(m.clone()),
+        _ => None,
+    })
+}
+
+/// An upload as MAVSDK's UploadWorkItem does it: COUNT resent on timeout
+/// until the first request; each item sent when requested; a request for an
+/// item already sent counts against [`MAVSDK_RETRIES`]; a timeout while
+/// sending items only counts (MAVSDK resends nothing, the vehicle must
+/// re-request); the ACK ends it.
+pub fn mavsdk_upload(c: &mut Client, items: &[MissionItem]) -> Result<(), String> {
+    use std::time::Instant;
+    let mut retries = 0u32;
+    let mut counting = true;
+    let mut next: u16 = 0;
+    c.send(&count(items.len() as u16));
+    retries += 1;
+    let mut timer = Instant::now() + MAVSDK_TIMEOUT;
+    loop {
+        match transfer_msg(c, timer) {
+            Some(MavMessage::MISSION_REQUEST_INT(r)) => {
+                counting = false;
+                if next < r.seq {
+                    continue;
+                } else if next > r.seq {
+                    if retries >= MAVSDK_RETRIES {
+                        return Err(format!("item {}: retries exceeded", r.seq));
+                    }
+                } else {
+                    retries = 0;
+                }
+                timer = Instant::now() + MAVSDK_TIMEOUT;
+                next = r.seq;
+                let it = items
+                    .get(next as usize)
+                    .ok_or_else(|| format!("request for item {next} out of range"))?;
+                c.send(&MavMessage::MISSION_ITEM_INT(wire(it)));
+                next += 1;
+                retries += 1;
+            }
+            Some(MavMessage::MISSION_ACK(a)) => {
+                if a.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED {
+                    return Err(format!("ACK {:?}", a.mavtype));
+                }
+                return if next as usize == items.len() {
+                    Ok(())
+                } else {
+                    Err(format!("ACK after item {next} of {}", items.len()))
+                };
+            }
+            Some(_) => {}
+            None => {
+                if retries >= MAVSDK_RETRIES {
+                    return Err(format!("timeout at item {next} (counting: {counting})"));
+                }
+                if counting {
+                    c.send(&count(items.len() as u16));
+                }
+                retries += 1;
+                timer = Instant::now() + MAVSDK_TIMEOUT;
+            }
+        }
+    }
+}
+
+/// A download as MAVSDK's DownloadWorkItem does it: REQUEST_LIST, then
+/// each item in turn, the request resent on every timeout (five sends per
+/// step); items other than the awaited one are ignored; ACK at the end.
+pub fn mavsdk_download(c: &mut Client) -> Result<Vec<MISSION_ITEM_INT_DATA>, String> {
+    use std::time::Instant;
+    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    });
+    let req = |seq| {
+        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        })
+    };
+    let mut out = Vec::new();
+    let mut expected: Option<u16> = None;
+    let mut next = 0u16;
+    c.send(&list);
+    let mut retries = 1u32;
+    let mut timer = Instant::now() + MAVSDK_TIMEOUT;
+    loop {
+        match transfer_msg(c, timer) {
+            Some(MavMessage::MISSION_COUNT(k)) => {
+                if k.count == 0 {
+                    return Ok(out);
+                }
+                timer = Instant::now() + MAVSDK_TIMEOUT;
+                next = 0;
+                out.clear();
+                expected = Some(k.count);
+                c.send(&req(next));
+                retries = 1;
+            }
+            Some(MavMessage::MISSION_ITEM_INT(it)) => {
+                timer = Instant::now() + MAVSDK_TIMEOUT;
+                if expected.is_none() || it.seq != next {
+                    continue;
+                }
+                out.push(it);
+                if Some(next + 1) == expected {
+                    c.send(&accepted());
+                    return Ok(out);
+                }
+                next += 1;
+                c.send(&req(next));
+                retries = 1;
+            }
+            Some(_) => {}
+            None => {
+                if retries >= MAVSDK_RETRIES {
+                    return Err(format!("download timeout at item {next}"));
+                }
+                match expected {
+                    None => c.send(&list),
+                    Some(_) => c.send(&req(next)),
+                }
+                retries += 1;
+                timer = Instant::now() + MAVSDK_TIMEOUT;
+            }
+        }
+    }
+}
+
+/// The client's MISSION_ACK ending a download.
+pub fn accepted() -> MavMessage {
+    MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: 1,
+        target_component: 1,
+        mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    })
 }

@@ -4,6 +4,7 @@
 
 #![allow(dead_code, deprecated)]
 
+pub mod lossy;
 pub mod mission;
 
 use std::net::{SocketAddr, UdpSocket};
@@ -172,19 +173,7 @@ impl Client {
     }
 
     pub fn command_long(&mut self, cmd: MavCmd, p: [f32; 7]) -> COMMAND_ACK_DATA {
-        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command: cmd,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        }));
+        self.send(&command_long_msg(cmd, p, 0));
         self.wait(Duration::from_secs(2), |m| match m {
             MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.clone()),
             _ => None,
@@ -235,6 +224,23 @@ impl Client {
 }
 
 pub const NAN: f32 = f32::NAN;
+
+/// COMMAND_LONG to system 1 with parameters `p`.
+pub fn command_long_msg(cmd: MavCmd, p: [f32; 7], confirmation: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation,
+    })
+}
 
 /// Asserts that `stamps` (arrival times, in order) come every `nominal` of
 /// wall time, within ±20 % in rate, over at least three of them.

@@ -1,0 +1,252 @@
+//! Issue 12, lossy links: mission round trips (50 items), the full parameter
+//! list and commands through a seeded proxy that drops 15 % and 25 % of the
+//! datagrams each way (and duplicates and reorders 3 %), with clients that
+//! time out and retry exactly as MAVSDK does (0.5 s per step, 5 sends).
+//! A re-sent COMMAND_LONG (higher `confirmation`) is ACKed again, not run
+//! twice.
+//!
+//! Round trips per loss rate: `QUADSITL_LOSSY_ROUNDS` (default 5 in CI; the
+//! issue's 20 with `QUADSITL_LOSSY_ROUNDS=20`, figures in docs/daemon.md).
+//! Targets: every round trip at 15 %, at most one in 20 lost at 25 %.
+
+#![allow(deprecated)]
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::lossy::{Impair, LossyProxy};
+use common::mission::*;
+use common::*;
+use mavlink::dialects::common::*;
+use quadsitl::daemon::{DaemonHandle, DEFAULT_HOME};
+use quadsitl::mission::MissionItem;
+
+fn rounds() -> usize {
+    std::env::var("QUADSITL_LOSSY_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5)
+}
+
+/// A 50-item mission around home: takeoff, then 49 waypoints.
+fn mission50(round: usize) -> Vec<MissionItem> {
+    let deg = |m: f64| m / 111_000.0;
+    (0..50u16)
+        .map(|k| {
+            let (cmd, n, e) = if k == 0 {
+                (22, 0.0, 0.0)
+            } else {
+                let a = k as f64 * 0.7 + round as f64;
+                (16, 30.0 * a.cos(), 30.0 * a.sin())
+            };
+            let mut it = MissionItem::new(k, 6, cmd);
+            it.current = (k == 0) as u8;
+            it.x = ((DEFAULT_HOME.lat_deg + deg(n)) * 1e7).round() as i32;
+            it.y = ((DEFAULT_HOME.lon_deg + deg(e) / 0.69) * 1e7).round() as i32;
+            it.z = 5.0 + (k % 7) as f32;
+            it
+        })
+        .collect()
+}
+
+/// Upload then download through `c`; Ok when what comes back is what went.
+fn round_trip(c: &mut Client, items: &[MissionItem]) -> Result<(), String> {
+    mavsdk_upload(c, items).map_err(|e| format!("upload: {e}"))?;
+    let back = mavsdk_download(c).map_err(|e| format!("download: {e}"))?;
+    if back.len() != items.len() || !back.iter().zip(items).all(|(a, b)| same(a, b)) {
+        return Err(format!("download: {} items differ", back.len()));
+    }
+    Ok(())
+}
+
+/// The whole parameter list as MAVSDK reads it: PARAM_REQUEST_LIST, then
+/// every missing index by PARAM_REQUEST_READ (0.5 s, 5 sends each).
+fn read_all_params(c: &mut Client) -> Result<usize, String> {
+    c.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+    }));
+    let mut got = std::collections::BTreeSet::new();
+    let mut total = None;
+    for _ in 0..MAVSDK_RETRIES {
+        // The list: until 0.5 s pass without a new value.
+        while let Some(v) = c.wait(MAVSDK_TIMEOUT, |m| match m {
+            MavMessage::PARAM_VALUE(v) => Some(v.clone()),
+            _ => None,
+        }) {
+            total = Some(v.param_count);
+            got.insert(v.param_index);
+        }
+        if total.is_some() {
+            break;
+        }
+        c.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        }));
+    }
+    let total = total.ok_or("no PARAM_VALUE after 5 list requests")?;
+    for index in 0..total {
+        let mut sends = 0;
+        while !got.contains(&index) {
+            if sends == MAVSDK_RETRIES {
+                return Err(format!("param {index}: no answer to 5 reads"));
+            }
+            c.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                param_index: index as i16,
+                target_system: 1,
+                target_component: 1,
+                param_id: "".into(),
+            }));
+            sends += 1;
+            let end = Instant::now() + MAVSDK_TIMEOUT;
+            while Instant::now() < end && !got.contains(&index) {
+                if let Some(v) = c.wait(end - Instant::now(), |m| match m {
+                    MavMessage::PARAM_VALUE(v) => Some(v.param_index),
+                    _ => None,
+                }) {
+                    got.insert(v);
+                }
+            }
+        }
+    }
+    Ok(got.len())
+}
+
+/// A COMMAND_LONG as MAVSDK sends it: 0.5 s per try, four tries, the
+/// `confirmation` counting the retries.
+fn command_with_retries(c: &mut Client, cmd: MavCmd, p: [f32; 7]) -> Option<COMMAND_ACK_DATA> {
+    for confirmation in 0..4u8 {
+        c.send(&command_long_msg(cmd, p, confirmation));
+        if let Some(a) = c.wait(MAVSDK_TIMEOUT, |m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.clone()),
+            _ => None,
+        }) {
+            return Some(a);
+        }
+    }
+    None
+}
+
+fn through(loss: f64, seed: u64) -> (DaemonHandle, LossyProxy, Client) {
+    let (h, addr) = start(1.0);
+    let proxy = LossyProxy::start(addr, Impair::loss(loss, seed));
+    let mut c = Client::new(proxy.addr);
+    // The first heartbeat may be lost: keep heartbeating until we hear one.
+    let end = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < end {
+        c.heartbeat();
+        if c.wait(Duration::from_millis(300), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_)).then_some(())
+        })
+        .is_some()
+        {
+            break;
+        }
+    }
+    (h, proxy, c)
+}
+
+fn mission_round_trips(loss: f64, seed: u64, allowed_failures: usize) {
+    let n = rounds();
+    let (_h, proxy, mut c) = through(loss, seed);
+    let t0 = Instant::now();
+    let mut failures = Vec::new();
+    for r in 0..n {
+        if let Err(e) = round_trip(&mut c, &mission50(r)) {
+            failures.push(format!("round {r}: {e}"));
+            // Let a failed transfer's leftovers drain.
+            c.pump(Duration::from_secs(1));
+        }
+    }
+    let (up_seen, up_drop) = proxy.seen_dropped(0);
+    let (dn_seen, dn_drop) = proxy.seen_dropped(1);
+    eprintln!(
+        "loss {:.0} %: {}/{n} round trips of 50 items in {:.1} s (dropped {up_drop}/{up_seen} up, {dn_drop}/{dn_seen} down) {failures:?}",
+        loss * 100.0,
+        n - failures.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(
+        failures.len() <= allowed_failures,
+        "{} of {n} failed at {:.0} % loss: {failures:?}",
+        failures.len(),
+        loss * 100.0
+    );
+}
+
+#[test]
+fn mission_round_trips_at_15_percent_loss() {
+    mission_round_trips(0.15, 15, 0);
+}
+
+#[test]
+fn mission_round_trips_at_25_percent_loss() {
+    // The issue's target: at least 19 of 20.
+    mission_round_trips(0.25, 25, rounds() / 20);
+}
+
+#[test]
+fn parameters_and_commands_through_25_percent_loss() {
+    let (h, _proxy, mut c) = through(0.25, 7);
+    let n = read_all_params(&mut c).expect("the whole list");
+    assert_eq!(n, quadsitl::params::PARAMS.len());
+    // Commands: every one answered within MAVSDK's four tries.
+    for k in 0..10 {
+        let a = command_with_retries(
+            &mut c,
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [245.0, 1e6, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .unwrap_or_else(|| panic!("command {k}: no ACK in four tries"));
+        assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    }
+    let a = command_with_retries(
+        &mut c,
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+    .expect("arm ACKed");
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| s.armed));
+}
+
+#[test]
+fn a_re_sent_command_is_acked_again_not_run_twice() {
+    let (_h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let send = |c: &mut Client, confirmation: u8| {
+        c.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            // param1 2 is neither arm nor disarm: DENIED with a STATUSTEXT
+            // each time it runs.
+            param1: 2.0,
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: 1,
+            target_component: 1,
+            confirmation,
+            ..Default::default()
+        }));
+        c.wait(Duration::from_secs(1), |m| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        })
+    };
+    let denials = |c: &Client| {
+        c.texts()
+            .iter()
+            .filter(|t| t.contains("param1 2 is not 0 or 1"))
+            .count()
+    };
+    assert_eq!(send(&mut c, 0), Some(MavResult::MAV_RESULT_DENIED));
+    // Two re-sends, as after two lost ACKs: the same answer, not run again.
+    assert_eq!(send(&mut c, 1), Some(MavResult::MAV_RESULT_DENIED));
+    assert_eq!(send(&mut c, 2), Some(MavResult::MAV_RESULT_DENIED));
+    c.pump(Duration::from_millis(200));
+    assert_eq!(denials(&c), 1, "{:?}", c.texts());
+    // The same command sent afresh (confirmation 0) runs again.
+    assert_eq!(send(&mut c, 0), Some(MavResult::MAV_RESULT_DENIED));
+    c.pump(Duration::from_millis(200));
+    assert_eq!(denials(&c), 2, "{:?}", c.texts());
+}
