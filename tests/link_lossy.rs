@@ -7,7 +7,8 @@
 //!
 //! Round trips per loss rate: `QUADSITL_LOSSY_ROUNDS` (default 5 in CI; the
 //! issue's 20 with `QUADSITL_LOSSY_ROUNDS=20`, figures in docs/daemon.md).
-//! Targets: every round trip at 15 %, at most one in 20 lost at 25 %.
+//! Targets: every round trip at 15 %, at most one in 20 lost at 25 % (one
+//! allowed in CI's 5 too: see the 25 % test).
 
 #![allow(deprecated)]
 
@@ -183,8 +184,11 @@ fn mission_round_trips_at_15_percent_loss() {
 
 #[test]
 fn mission_round_trips_at_25_percent_loss() {
-    // The target: at least 19 of 20.
-    mission_round_trips(0.25, 25, rounds() / 20);
+    // The target: at least 19 of 20. MAVSDK sends an item at most
+    // 5 times, so at 25 % loss a 50-item upload fails with probability
+    // 50 * 0.25^5 = 5 % whatever the vehicle does: one failure is allowed
+    // in fewer than 20 rounds too, or the test would fail by chance.
+    mission_round_trips(0.25, 25, (rounds() / 20).max(1));
 }
 
 #[test]

@@ -31,7 +31,7 @@ pub use clock::Speed;
 
 use crate::control::ControllerKind;
 use crate::flight::{FlightMode, Vehicle};
-use crate::link::peers::{PeerTable, PEER_TIMEOUT};
+use crate::link::peers::{Heard, PeerTable, PEER_TIMEOUT};
 use crate::link::{
     Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
 };
@@ -166,7 +166,12 @@ struct State {
     state: Option<state::StateDir>,
     /// State-directory problems, sent to every new peer.
     notes: Vec<String>,
+    abuse_reported_at: Option<Instant>,
+    abuse_reported_total: u64,
 }
+
+/// At most one malformed-datagram report per window.
+const ABUSE_WINDOW: Duration = Duration::from_secs(10);
 
 /// The vehicle as configured, with what the state directory gave back.
 struct Prepared {
@@ -406,11 +411,19 @@ async fn main_loop(
         });
         let tx = tx.clone();
         tokio::spawn(async move {
-            let mut buf = vec![0u8; MAX_DATAGRAM];
+            // Room for the largest UDP payload, so an oversized datagram is
+            // seen (and counted) whole rather than truncated into frames.
+            let mut buf = vec![0u8; 65536];
             loop {
                 match socket.recv_from(&mut buf).await {
                     Ok((n, from)) => {
-                        if tx.send((k, from, buf[..n].to_vec())).await.is_err() {
+                        // An oversized one travels as its length only.
+                        let keep = if n > MAX_DATAGRAM {
+                            MAX_DATAGRAM + 1
+                        } else {
+                            n
+                        };
+                        if tx.send((k, from, buf[..keep].to_vec())).await.is_err() {
                             break;
                         }
                     }
@@ -454,6 +467,8 @@ async fn main_loop(
         overrun_logged_at: None,
         state,
         notes,
+        abuse_reported_at: None,
+        abuse_reported_total: 0,
     };
     if let Some(items) = mission {
         st.preload(items, now);
@@ -546,9 +561,22 @@ impl State {
         let now = Instant::now();
         let mut new_peer = false;
         if let Some(ep) = self.endpoints.get_mut(k) {
-            if ep.peers.heard(from, now) {
-                tracing::info!("link {}: new peer {from}", ep.url);
-                new_peer = true;
+            match ep.peers.heard(from, now) {
+                Heard::New => {
+                    tracing::info!("link {}: new peer {from}", ep.url);
+                    new_peer = true;
+                }
+                Heard::Refused if ep.peers.refused.is_power_of_two() => tracing::warn!(
+                    "link {}: peer table full of live peers, {from} not learnt ({} so far)",
+                    ep.url,
+                    ep.peers.refused
+                ),
+                _ => {}
+            }
+            if bytes.len() > MAX_DATAGRAM {
+                ep.peers.oversized(from);
+                self.link.stats.oversized += 1;
+                return;
             }
         }
         let peer = PeerId {
@@ -572,7 +600,10 @@ impl State {
                     );
                 }
             }
-            self.link.handle_datagram(&mut ctx, peer, bytes);
+            let clean = self.link.handle_datagram(&mut ctx, peer, bytes);
+            if let Some(ep) = self.endpoints.get_mut(k) {
+                ep.peers.judged(from, clean);
+            }
         }
         self.flush(out);
         self.persist();
@@ -695,6 +726,51 @@ impl State {
                 tracing::info!("link {}: peer {gone} silent, forgotten", ep.url);
             }
         }
+        self.report_abuse(now);
+    }
+
+    /// At most every [`ABUSE_WINDOW`], when the counts grew: a STATUSTEXT
+    /// naming the peers that sent the most malformed or oversized datagrams.
+    fn report_abuse(&mut self, now: Instant) {
+        if self
+            .abuse_reported_at
+            .is_some_and(|t| now.duration_since(t) < ABUSE_WINDOW)
+        {
+            return;
+        }
+        let mut all: Vec<(usize, SocketAddr, u64, u64)> = self
+            .endpoints
+            .iter()
+            .enumerate()
+            .flat_map(|(k, ep)| {
+                ep.peers
+                    .abuse()
+                    .into_iter()
+                    .map(move |(a, m, o)| (k, a, m, o))
+            })
+            .collect();
+        let total: u64 = all.iter().map(|(_, _, m, o)| m + o).sum();
+        if total <= self.abuse_reported_total {
+            return;
+        }
+        self.abuse_reported_total = total;
+        self.abuse_reported_at = Some(now);
+        all.sort_by_key(|(_, _, m, o)| std::cmp::Reverse(m + o));
+        let mut out = Vec::new();
+        {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now,
+            };
+            for (k, a, m, o) in all.into_iter().take(3) {
+                let text = format!("Link {k}: {a} sent {m} malformed, {o} oversized datagrams");
+                tracing::warn!("{text}");
+                self.link
+                    .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+            }
+        }
+        self.flush(out);
     }
 
     fn flush(&mut self, out: Vec<Out>) {

@@ -17,10 +17,12 @@
 //!   with the one after it. A client that lost the item takes the first, one
 //!   whose request was lost takes the second, and MAVSDK and QGC ignore the
 //!   one they do not await; MAVSDK would otherwise wait 0.5 s per loss and
-//!   give up after 5 in a row. Never on a clean link, where a naive script
+//!   give up after 5 in a row. Before the first request it is the
+//!   MISSION_COUNT that is sent again. Never on a clean link, where a naive script
 //!   reading 'the next MISSION_ITEM' must not see one it did not ask for.
 //! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT; a
-//!   MISSION_ACK from the client during an upload cancels it.
+//!   MISSION_ACK other than ACCEPTED from the client during an upload
+//!   cancels it (an ACCEPTED one is the end of a download, perhaps late).
 //! - Fence and rally are not implemented: LIST answers COUNT 0 (QGC asks for
 //!   every type on connect), an empty upload is ACCEPTED, a non-empty one is
 //!   refused with MAV_MISSION_UNSUPPORTED and a STATUSTEXT.
@@ -78,9 +80,10 @@ use crate::mission::{self as mis, Action, MissionError, MissionItem, MissionResu
 /// Re-request interval before a round trip was measured: the cap (PX4's
 /// fixed 250 ms would allow only one try per MAVSDK wait).
 pub const RETRY_INITIAL: Duration = RETRY_MAX;
-/// Shortest re-request interval: below it a loaded client's normal answer
-/// time would cost it a retry.
-pub const RETRY_MIN: Duration = Duration::from_millis(40);
+/// Shortest re-request interval: below it a client on a loaded machine
+/// (scheduling stalls of tens of ms) would be asked again spuriously, which
+/// costs it one of MAVSDK's 5 sends.
+pub const RETRY_MIN: Duration = Duration::from_millis(80);
 /// Longest re-request interval (also the cap of the back-off): three tries
 /// within MAVSDK's 0.5 s wait for each request.
 pub const RETRY_MAX: Duration = Duration::from_millis(150);
@@ -146,7 +149,7 @@ struct Repeat {
 }
 
 /// A download served to a lossy requester (module doc).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Serving {
     sender: Sender,
     float: bool,
@@ -156,6 +159,9 @@ struct Serving {
     /// Next unrequested send.
     next: Instant,
     tries: u32,
+    /// Before the first request: the MISSION_COUNT, sent again instead of
+    /// items (MAVSDK restarts on a COUNT, its retries reset).
+    count: Option<MavMessage>,
 }
 
 /// Unrequested sends per item before the vehicle stops pushing.
@@ -347,7 +353,23 @@ pub fn handle_mission_request_list(
     } else {
         0
     };
-    ctx.reply(s, count_msg(s, m.mission_type, n, link.mission.mission_id));
+    let msg = count_msg(s, m.mission_type, n, link.mission.mission_id);
+    if n > 0 && link.loss.lossy(s) {
+        let every = link.mission.rtt.interval(0);
+        link.mission.serving.insert(
+            key(s),
+            Serving {
+                sender: *s,
+                float: false,
+                seq: 0,
+                sent_at: ctx.now,
+                next: ctx.now + every,
+                tries: 0,
+                count: Some(msg.clone()),
+            },
+        );
+    }
+    ctx.reply(s, msg);
 }
 
 fn item_int(it: &MissionItem, s: &Sender) -> MavMessage {
@@ -406,7 +428,7 @@ fn download(
     if let Some(d) = link.mission.serving.get(&k) {
         // The request after the one answered: a round-trip sample if that
         // answer went out once.
-        if seq == d.seq.wrapping_add(1) && d.tries == 0 {
+        if seq == d.seq.wrapping_add(1) && d.tries == 0 && d.count.is_none() {
             link.mission.rtt.sample(ctx.now.duration_since(d.sent_at));
         }
     }
@@ -422,6 +444,7 @@ fn download(
                     sent_at: ctx.now,
                     next: ctx.now + every,
                     tries: 0,
+                    count: None,
                 },
             );
         }
@@ -480,6 +503,7 @@ pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISS
     }
     link.mission.uploads.remove(&key(s));
     link.mission.finished.remove(&key(s));
+    link.mission.serving.remove(&key(s));
     link.mission.repeats.retain(|r| key(&r.to) != key(s));
     if m.count == 0 {
         // An empty upload clears the mission (MAVSDK's clear does this too).
@@ -799,6 +823,11 @@ fn clear(link: &mut Link, ctx: &mut Ctx) {
 /// request it cannot answer): the upload is dropped, the old mission kept.
 pub fn handle_mission_ack(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_ACK_DATA) {
     link.mission.serving.remove(&key(s));
+    // An ACCEPTED ACK ends a download; one that a lossy link delivers late,
+    // after the same client's next COUNT, must not cancel that upload.
+    if m.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED {
+        return;
+    }
     if link.mission.uploads.remove(&key(s)).is_some() {
         link.statustext(
             ctx,
@@ -921,6 +950,10 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
         }
         d.tries += 1;
         d.next = now + every;
+        if let Some(c) = &d.count {
+            ctx.send(Dest::Peer(d.sender.peer), c.clone());
+            continue;
+        }
         for seq in [d.seq, d.seq.wrapping_add(1)] {
             if let Some(it) = link.mission.items.get(seq as usize) {
                 let msg = if d.float {

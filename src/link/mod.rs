@@ -239,6 +239,8 @@ pub struct LinkStats {
     pub bad_frames: u64,
     pub sent: u64,
     pub send_errors: u64,
+    /// Datagrams longer than the daemon accepts (dropped unread).
+    pub oversized: u64,
 }
 
 /// What changed that the daemon keeps across restarts (taken by

@@ -1,0 +1,82 @@
+#!/usr/bin/env python3
+"""Mission round trips (50 items) and full parameter reads through the
+seeded lossy proxy, with pymavlink (QGC-timed) and MAVSDK-Python: the
+issue 12 figures. Not run in CI (the suite runs one per case).
+
+    python sitl/lossy_roundtrips.py --rounds 20 --loss 0.15 0.25
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from quadsitl_gcs import lossy  # noqa: E402
+from quadsitl_gcs.daemon import Daemon  # noqa: E402
+from quadsitl_gcs.link import mavsdk_system  # noqa: E402
+
+
+def run_pymavlink(loss: float, rounds: int, seed: int) -> tuple[int, int, float]:
+    with Daemon(1) as d, lossy.LossyProxy(d.api_port, loss, seed) as proxy:
+        m = lossy.connect(proxy.client_url, sysid=d.sysid)
+        ok, t0 = 0, time.monotonic()
+        for r in range(rounds):
+            items = lossy.mission50(r)
+            try:
+                lossy.upload(m, items)
+                ok += lossy.same(lossy.download(m), items)
+            except (TimeoutError, RuntimeError) as e:
+                print(f"  pymavlink {loss:.0%} round {r}: {e}", file=sys.stderr)
+        params_ok = 0
+        for _ in range(3):
+            try:
+                params_ok += len(lossy.read_all_params(m)) > 0
+            except TimeoutError as e:
+                print(f"  pymavlink params: {e}", file=sys.stderr)
+        m.close()
+        return ok, params_ok, time.monotonic() - t0
+
+
+async def run_mavsdk(loss: float, rounds: int, seed: int) -> tuple[int, int, float]:
+    from mavsdk.asyncio.plugins.param import ParamAsync
+
+    with Daemon(1) as d, lossy.LossyProxy(d.api_port, loss, seed) as proxy:
+        async with mavsdk_system(proxy.mavsdk_url) as drone:
+            ok, t0 = 0, time.monotonic()
+            for r in range(rounds):
+                try:
+                    await lossy.mavsdk_round_trip(drone, lossy.mission50(r))
+                    ok += 1
+                except Exception as e:  # MAVSDK raises its own error types
+                    print(f"  MAVSDK {loss:.0%} round {r}: {e!r}", file=sys.stderr)
+            params_ok = 0
+            for _ in range(3):
+                try:
+                    allp = await ParamAsync(drone).get_all_params()
+                    params_ok += len(allp.float_params) + len(allp.int_params) > 50
+                except Exception as e:
+                    print(f"  MAVSDK params: {e!r}", file=sys.stderr)
+            return ok, params_ok, time.monotonic() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rounds", type=int, default=20)
+    ap.add_argument("--loss", type=float, nargs="+", default=[0.15, 0.25])
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    for loss in a.loss:
+        ok, p, t = run_pymavlink(loss, a.rounds, a.seed)
+        print(f"pymavlink loss {loss:.0%}: {ok}/{a.rounds} round trips, {p}/3 full parameter reads, {t:.0f} s")
+        ok, p, t = asyncio.run(run_mavsdk(loss, a.rounds, a.seed + 1))
+        print(f"MAVSDK    loss {loss:.0%}: {ok}/{a.rounds} round trips, {p}/3 full parameter reads, {t:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
