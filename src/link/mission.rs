@@ -764,11 +764,13 @@ pub fn handle_unknown_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: &Unkn
     link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
 }
 
-/// The ACK that ends an upload, sent now and [`ACK_REPEATS`] more times a
-/// re-request interval apart: a client (MAVSDK) whose last item was
-/// answered by a lost ACK gets no request to answer and only times out, so
-/// the one message nothing else recovers is sent redundantly. A new COUNT
-/// from the peer stops the repeats.
+/// The ACK that ends an upload, sent now and, to a sender whose frames go
+/// missing ([`super::LossMeter`]), [`ACK_REPEATS`] more times a re-request
+/// interval apart: a client (MAVSDK) whose last item was answered by a lost
+/// ACK gets no request to answer and only times out, so the one message
+/// nothing else recovers is sent redundantly. A new COUNT from the peer
+/// stops the repeats. Never on a clean link, where a script waiting for
+/// 'the next MISSION_ACK' of its next upload must not get a stale one.
 fn final_ack(
     link: &mut Link,
     ctx: &mut Ctx,
@@ -780,7 +782,7 @@ fn final_ack(
     ctx.reply(s, msg.clone());
     let every = link.mission.rtt.interval(0);
     link.mission.repeats.retain(|r| key(&r.to) != key(s));
-    if link.mission.repeats.len() < MAX_UPLOADS {
+    if link.loss.lossy(s) && link.mission.repeats.len() < MAX_UPLOADS {
         link.mission.repeats.push(Repeat {
             to: *s,
             msg,

@@ -9,7 +9,9 @@
 //! version), [`mission`] (mission protocol server and execution events),
 //! [`offboard`] (SET_POSITION_TARGET_* streams), DO_ORBIT in [`command`],
 //! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
-//! table). Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
+//! table). [`LossMeter`] estimates each sender's incoming loss from the
+//! gaps in its frames' sequence numbers (the mission server keeps downloads
+//! moving for lossy senders); [`Changed`] tells the daemon what to persist. Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
 //! [`crate::frames`].
 //!
 //! Clocks: HEARTBEAT (1 Hz), stream schedules and peer expiry run on the
