@@ -146,6 +146,12 @@ fn bind_all(links: &[LinkUrl]) -> Result<Vec<(LinkUrl, std::net::UdpSocket)>, Da
                 err,
             })?;
             sock.set_nonblocking(true).map_err(DaemonError::Runtime)?;
+            // A burst (a flood, a radio's buffered backlog) must queue in the
+            // kernel rather than push a client's datagrams out: 4 MB, or the
+            // system's cap. Not fatal: the default still works.
+            if let Err(e) = socket2::SockRef::from(&sock).set_recv_buffer_size(RECV_BUFFER) {
+                tracing::warn!("link {u}: cannot enlarge the receive buffer: {e}");
+            }
             Ok((*u, sock))
         })
         .collect()
@@ -381,6 +387,9 @@ async fn shutdown_signal() {
     }
     tracing::info!("shutdown requested");
 }
+
+/// Receive buffer asked for each link socket, bytes.
+const RECV_BUFFER: usize = 4 << 20;
 
 /// Largest datagram accepted (MAVLink 2 frames are ≤ 280 bytes; several may
 /// share a datagram).
