@@ -4,6 +4,7 @@ trip and the full parameter list through a seeded proxy that drops 15 % and
 MAVSDK-Python (MissionRaw, Param) and pymavlink transfers that time out
 and retry as MAVSDK does (0.5 s, 5 sends per step).
 
+A restart with --state-dir is checked here too (the same transfers).
 One round trip per client and loss rate keeps the suite lean; the issue's
 20 per rate are `sitl/lossy_roundtrips.py --rounds 20` (figures in
 docs/daemon.md).
@@ -46,3 +47,34 @@ async def test_mavsdk_round_trip_and_params_through_loss(daemon, loss):
                 allp = await ParamAsync(drone).get_all_params()
                 n = len(allp.int_params) + len(allp.float_params)
                 assert n > 50 and any(p.name == "MIS_TAKEOFF_ALT" for p in allp.float_params)
+
+
+def test_parameters_and_mission_survive_a_restart_with_pymavlink(daemon, tmp_path):
+    """SPEC §10 --state-dir with a real client: a PARAM_SET and an upload,
+    then a new daemon on the same directory gives both back; --no-state
+    (the harness default) keeps nothing."""
+    state = tmp_path / "state"
+    items = lossy.mission50(2)
+    d = daemon(state_dir=state)
+    m = lossy.connect(d.api_pymavlink.replace("0.0.0.0", "127.0.0.1"), sysid=d.sysid)
+    m.mav.param_set_send(m.target_system, 1, b"MPC_XY_CRUISE", 3.5, lossy.mavlink.MAV_PARAM_TYPE_REAL32)
+    echo = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+    assert echo is not None and echo.param_value == pytest.approx(3.5)
+    lossy.upload(m, items)
+    m.close()
+    d.stop()
+    assert (state / "params.params").exists() and (state / "mission.plan").exists()
+
+    for kept, kw in ((True, {"state_dir": state}), (False, {})):
+        d = daemon(**kw)
+        m = lossy.connect(d.api_pymavlink.replace("0.0.0.0", "127.0.0.1"), sysid=d.sysid)
+        m.mav.param_request_read_send(m.target_system, 1, b"MPC_XY_CRUISE", -1)
+        v = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+        back = lossy.download(m)
+        m.close()
+        d.stop()
+        if kept:
+            assert v.param_value == pytest.approx(3.5)
+            assert lossy.same(back, items)
+        else:
+            assert v.param_value == pytest.approx(2.0) and back == []
