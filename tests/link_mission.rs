@@ -11,13 +11,12 @@ mod common;
 
 use std::time::{Duration, Instant};
 
+use common::mission::*;
 use common::*;
 use mavlink::dialects::common::*;
 use nalgebra::Vector3;
 use quadsitl::flight::FlightMode;
 use quadsitl::mission::{MissionFile, MissionItem};
-
-use common::mission_item_wire as wire;
 
 /// The daemon's default home altitude AMSL, m.
 const HOME_ALT: f32 = quadsitl::daemon::DEFAULT_HOME.alt_m as f32;
@@ -30,128 +29,6 @@ fn home_e7() -> (i32, i32) {
         (h.lon_deg * 1e7).round() as i32,
     )
 }
-
-fn count(n: u16) -> MavMessage {
-    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: n,
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
-    })
-}
-
-enum Got {
-    Request(u16, bool),
-    Ack(MavMissionResult),
-}
-
-fn next(c: &mut Client, timeout: Duration) -> Option<Got> {
-    c.wait(timeout, |m| match m {
-        MavMessage::MISSION_REQUEST_INT(r) => Some(Got::Request(r.seq, false)),
-        MavMessage::MISSION_REQUEST(r) => Some(Got::Request(r.seq, true)),
-        MavMessage::MISSION_ACK(a) => Some(Got::Ack(a.mavtype)),
-        _ => None,
-    })
-}
-
-/// Uploads `items` as MAVSDK does (INT items, answering each request);
-/// `float` answers with the float MISSION_ITEM instead. Returns the ACK
-/// result and how many plain MISSION_REQUESTs were seen.
-fn upload_with(c: &mut Client, items: &[MissionItem], float: bool) -> (MavMissionResult, usize) {
-    c.send(&count(items.len() as u16));
-    let mut plain = 0;
-    loop {
-        match next(c, Duration::from_secs(3)).expect("mission upload: no answer") {
-            Got::Request(seq, is_plain) => {
-                plain += is_plain as usize;
-                let it = &items[seq as usize];
-                if float {
-                    let w = wire(it);
-                    c.send(&MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
-                        param1: w.param1,
-                        param2: w.param2,
-                        param3: w.param3,
-                        param4: w.param4,
-                        x: it.x_f64() as f32,
-                        y: it.y_f64() as f32,
-                        z: w.z,
-                        seq: w.seq,
-                        command: w.command,
-                        target_system: 1,
-                        target_component: 1,
-                        frame: w.frame,
-                        current: w.current,
-                        autocontinue: w.autocontinue,
-                        mission_type: w.mission_type,
-                    }));
-                } else {
-                    c.send(&MavMessage::MISSION_ITEM_INT(wire(it)));
-                }
-            }
-            Got::Ack(r) => return (r, plain),
-        }
-    }
-}
-
-fn upload(c: &mut Client, items: &[MissionItem]) -> MavMissionResult {
-    upload_with(c, items, false).0
-}
-
-fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
-    c.send(&MavMessage::MISSION_REQUEST_LIST(
-        MISSION_REQUEST_LIST_DATA {
-            target_system: 1,
-            target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        },
-    ));
-    let n = c
-        .wait(Duration::from_secs(2), |m| match m {
-            MavMessage::MISSION_COUNT(k) => Some(k.count),
-            _ => None,
-        })
-        .expect("MISSION_COUNT");
-    let mut out = Vec::new();
-    for seq in 0..n {
-        c.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-            seq,
-            target_system: 1,
-            target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        }));
-        let it = c
-            .wait(Duration::from_secs(2), |m| match m {
-                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq => Some(i.clone()),
-                _ => None,
-            })
-            .expect("MISSION_ITEM_INT");
-        out.push(it);
-    }
-    c.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-        target_system: 1,
-        target_component: 1,
-        mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
-    }));
-    out
-}
-
-fn same(a: &MISSION_ITEM_INT_DATA, b: &MissionItem) -> bool {
-    let f = |x: f32, y: f32| x == y || (x.is_nan() && y.is_nan());
-    a.seq == b.seq
-        && a.command as u16 == b.command
-        && a.frame as u8 == b.frame
-        && a.x == b.x
-        && a.y == b.y
-        && f(a.z, b.z)
-        && f(a.param1, b.param1)
-        && f(a.param2, b.param2)
-        && f(a.param3, b.param3)
-        && f(a.param4, b.param4)
-}
-
 fn shipped() -> Vec<(String, Vec<MissionItem>)> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("missions");
     let mut out = Vec::new();
@@ -314,6 +191,64 @@ fn an_interrupted_upload_keeps_the_old_mission() {
         "{:?}",
         c.texts()
     );
+}
+
+#[test]
+fn an_item_with_an_unknown_command_is_refused_at_once() {
+    let (_h, addr) = start(2.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let all = shipped();
+    let (_, old) = all.iter().find(|(n, _)| n.ends_with("hover.plan")).unwrap();
+    assert_eq!(upload(&mut c, old), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let (_, new) = all
+        .iter()
+        .find(|(n, _)| n.ends_with("survey.plan"))
+        .unwrap();
+    let bad_seq = 2u16;
+    assert!(new.len() > bad_seq as usize);
+    c.send(&count(new.len() as u16));
+    let t0 = Instant::now();
+    let (result, took) = loop {
+        match next(&mut c, Duration::from_secs(3)).expect("an answer to every item") {
+            Got::Request(seq, _) if seq == bad_seq => {
+                // A vendor command id common.xml does not define.
+                let raw = raw_item_with_command(&wire(&new[seq as usize]), 31337, c.sysid);
+                c.send_raw(&raw);
+                let t = Instant::now();
+                let r = match next(&mut c, Duration::from_secs(3)) {
+                    Some(Got::Ack(r)) => r,
+                    Some(Got::Request(s, _)) => panic!("asked for item {s} again instead"),
+                    None => panic!("no answer to the unknown item"),
+                };
+                break (r, t.elapsed());
+            }
+            Got::Request(seq, _) => c.send(&MavMessage::MISSION_ITEM_INT(wire(&new[seq as usize]))),
+            Got::Ack(r) => panic!("ACK {r:?} before the unknown item"),
+        }
+    };
+    assert_eq!(result, MavMissionResult::MAV_MISSION_UNSUPPORTED);
+    assert!(took < Duration::from_millis(300), "refused after {took:?}");
+    assert!(t0.elapsed() < Duration::from_secs(2));
+    c.pump(Duration::from_millis(100));
+    assert!(
+        c.texts()
+            .iter()
+            .any(|t| t.contains("item 2") && t.contains("31337")),
+        "{:?}",
+        c.texts()
+    );
+    // The same item again (our ACK lost): the same answer, at once.
+    c.send_raw(&raw_item_with_command(&wire(&new[2]), 31337, c.sysid));
+    assert!(matches!(
+        next(&mut c, Duration::from_secs(1)),
+        Some(Got::Ack(MavMissionResult::MAV_MISSION_UNSUPPORTED))
+    ));
+    let back = download(&mut c);
+    assert_eq!(back.len(), old.len(), "the previous mission stays");
+    for (a, b) in back.iter().zip(old) {
+        assert!(same(a, b));
+    }
 }
 
 #[test]

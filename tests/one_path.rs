@@ -34,7 +34,7 @@ fn frame(seq: &mut u8, msg: &MavMessage) -> Vec<u8> {
 }
 
 fn item(it: &MissionItem) -> MavMessage {
-    MavMessage::MISSION_ITEM_INT(common::mission_item_wire(it))
+    MavMessage::MISSION_ITEM_INT(common::mission::wire(it))
 }
 
 /// Uploads `file` over the link's mission protocol, selects Mission mode and
@@ -79,11 +79,13 @@ fn upload_and_arm(link: &mut Link, v: &mut Vehicle, file: &MissionFile) -> Vec<M
     let mode = common::command_long_msg(
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
+        0,
     );
     send(link, v, &mut out, &mode);
     let arm = common::command_long_msg(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        0,
     );
     send(link, v, &mut out, &arm);
     seen.extend(out[answered..].iter().filter_map(|o| o.mav().cloned()));

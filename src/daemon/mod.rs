@@ -10,9 +10,14 @@
 //! locking in the hot path; a small [`Status`] snapshot is published for
 //! in-process observers (integration tests read the true altitude from it).
 //! Ctrl-C and SIGTERM stop the loop cleanly.
+//!
+//! With a state directory ([`state`]) the parameters set over MAVLink and
+//! the last accepted mission are restored at start and written after each
+//! change.
 
 pub mod clock;
 pub mod records;
+pub mod state;
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -26,7 +31,7 @@ pub use clock::Speed;
 
 use crate::control::ControllerKind;
 use crate::flight::{FlightMode, Vehicle};
-use crate::link::peers::{PeerTable, PEER_TIMEOUT};
+use crate::link::peers::{Heard, PeerTable, PEER_TIMEOUT};
 use crate::link::{
     Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
 };
@@ -49,6 +54,9 @@ pub struct Config {
     pub log_dir: Option<std::path::PathBuf>,
     /// Mission items preloaded at start (`--mission`), as if uploaded.
     pub mission: Option<Vec<MissionItem>>,
+    /// What the vehicle keeps across restarts (`None`: nothing, as
+    /// `--no-state`; the library default, so embedding never writes files).
+    pub state_dir: Option<std::path::PathBuf>,
 }
 
 impl Config {
@@ -63,6 +71,7 @@ impl Config {
             controller,
             log_dir: None,
             mission: None,
+            state_dir: None,
         }
     }
 }
@@ -138,6 +147,12 @@ fn bind_all(links: &[LinkUrl]) -> Result<Vec<(LinkUrl, std::net::UdpSocket)>, Da
                 err,
             })?;
             sock.set_nonblocking(true).map_err(DaemonError::Runtime)?;
+            // A burst (a flood, a radio's buffered backlog) must queue in the
+            // kernel rather than push a client's datagrams out: 4 MB, or the
+            // system's cap. Not fatal: the default still works.
+            if let Err(e) = socket2::SockRef::from(&sock).set_recv_buffer_size(RECV_BUFFER) {
+                tracing::warn!("link {u}: cannot enlarge the receive buffer: {e}");
+            }
             Ok((*u, sock))
         })
         .collect()
@@ -155,10 +170,49 @@ struct State {
     overruns_at_report: u64,
     overruns_logged: u64,
     overrun_logged_at: Option<Instant>,
+    state: Option<state::StateDir>,
+    /// State-directory problems, sent to every new peer.
+    notes: Vec<String>,
+    abuse_reported_at: Option<Instant>,
+    abuse_reported_total: u64,
 }
 
-fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
+/// At most one malformed-datagram report per window.
+const ABUSE_WINDOW: Duration = Duration::from_secs(10);
+
+/// The vehicle as configured, with what the state directory gave back.
+struct Prepared {
+    vehicle: Vehicle,
+    ident: Identity,
+    state: Option<state::StateDir>,
+    /// Problems found in the state directory, reported to every new peer.
+    notes: Vec<String>,
+    /// `--mission`, else the stored mission.
+    mission: Option<Vec<MissionItem>>,
+}
+
+fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
     let mut params = cfg.params.clone();
+    let mut state = cfg.state_dir.as_ref().map(state::StateDir::new);
+    let restored = state
+        .as_mut()
+        .map(|s| s.restore(&mut params))
+        .unwrap_or_default();
+    for n in &restored.notes {
+        tracing::error!("{n}");
+    }
+    if let Some(s) = &state {
+        tracing::info!(
+            "state {}: {} parameters{} restored",
+            s.dir().display(),
+            restored.params.len(),
+            if restored.mission.is_some() {
+                " and the mission"
+            } else {
+                ""
+            }
+        );
+    }
     let default_sysid = Params::def("MAV_SYS_ID").map(|d| d.default).unwrap_or(1.0);
     let sysid = if params.get("MAV_SYS_ID") != default_sysid {
         params.get("MAV_SYS_ID")
@@ -173,7 +227,13 @@ fn prepare(cfg: &Config) -> Result<(Vehicle, Identity), DaemonError> {
     })?;
     let mut vehicle = Vehicle::new(params, cfg.controller)?;
     vehicle.set_home_amsl(cfg.home.alt_m);
-    Ok((vehicle, Identity::new(sysid as u8, cfg.autopilot)))
+    Ok(Prepared {
+        vehicle,
+        ident: Identity::new(sysid as u8, cfg.autopilot),
+        state,
+        notes: restored.notes,
+        mission: cfg.mission.clone().or(restored.mission),
+    })
 }
 
 /// A daemon running on its own thread (for tests and embedding).
@@ -222,7 +282,7 @@ fn effective_links(cfg: &Config) -> Result<Vec<LinkUrl>, DaemonError> {
 pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     // Everything the configuration can refuse is checked before anything binds.
     let links = effective_links(&cfg)?;
-    let (vehicle, ident) = prepare(&cfg)?;
+    let prep = prepare(&cfg)?;
     let socks = bind_all(&links)?;
     let local_addrs = socks
         .iter()
@@ -234,7 +294,6 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     let speed = cfg.speed;
     let home = cfg.home;
     let log_dir = cfg.log_dir.clone();
-    let mission = cfg.mission.clone();
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -250,11 +309,7 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
                         }
                     }
                 };
-                if let Err(e) = main_loop(
-                    vehicle, ident, home, speed, log_dir, mission, socks, st, stop,
-                )
-                .await
-                {
+                if let Err(e) = main_loop(prep, home, speed, log_dir, socks, st, stop).await {
                     tracing::error!("daemon: {e}");
                 }
             })
@@ -272,7 +327,8 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
 pub fn run(cfg: Config) -> Result<(), DaemonError> {
     // Everything the configuration can refuse is checked before anything binds.
     let links = effective_links(&cfg)?;
-    let (vehicle, ident) = prepare(&cfg)?;
+    let prep = prepare(&cfg)?;
+    let ident = prep.ident;
     let socks = bind_all(&links)?;
     for (u, s) in &socks {
         tracing::info!(
@@ -297,12 +353,10 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
     rt.block_on(async move {
         let stop = shutdown_signal();
         main_loop(
-            vehicle,
-            ident,
+            prep,
             cfg.home,
             cfg.speed,
             cfg.log_dir.clone(),
-            cfg.mission.clone(),
             socks,
             status,
             stop,
@@ -336,20 +390,20 @@ async fn shutdown_signal() {
     tracing::info!("shutdown requested");
 }
 
+/// Receive buffer asked for each link socket, bytes.
+const RECV_BUFFER: usize = 4 << 20;
+
 /// Largest datagram accepted (MAVLink 2 frames are ≤ 280 bytes; several may
 /// share a datagram).
 const MAX_DATAGRAM: usize = 4096;
 
 type Datagram = (usize, SocketAddr, Vec<u8>);
 
-#[allow(clippy::too_many_arguments)]
 async fn main_loop(
-    vehicle: Vehicle,
-    ident: Identity,
+    prep: Prepared,
     home: Geo,
     speed: Speed,
     log_dir: Option<std::path::PathBuf>,
-    mission: Option<Vec<MissionItem>>,
     socks: Vec<(LinkUrl, std::net::UdpSocket)>,
     status: Arc<Mutex<Status>>,
     stop: impl std::future::Future<Output = ()>,
@@ -368,11 +422,19 @@ async fn main_loop(
         });
         let tx = tx.clone();
         tokio::spawn(async move {
-            let mut buf = vec![0u8; MAX_DATAGRAM];
+            // Room for the largest UDP payload, so an oversized datagram is
+            // seen (and counted) whole rather than truncated into frames.
+            let mut buf = vec![0u8; 65536];
             loop {
                 match socket.recv_from(&mut buf).await {
                     Ok((n, from)) => {
-                        if tx.send((k, from, buf[..n].to_vec())).await.is_err() {
+                        // An oversized one travels as its length only.
+                        let keep = if n > MAX_DATAGRAM {
+                            MAX_DATAGRAM + 1
+                        } else {
+                            n
+                        };
+                        if tx.send((k, from, buf[..keep].to_vec())).await.is_err() {
                             break;
                         }
                     }
@@ -393,6 +455,13 @@ async fn main_loop(
         });
     }
     drop(tx);
+    let Prepared {
+        vehicle,
+        ident,
+        state,
+        notes,
+        mission,
+    } = prep;
     let steps = vehicle.status().steps;
     let dt = vehicle.dt();
     let records = log_dir.map(|d| records::Records::new(&d, ident.sysid));
@@ -407,10 +476,15 @@ async fn main_loop(
         overruns_at_report: 0,
         overruns_logged: 0,
         overrun_logged_at: None,
+        state,
+        notes,
+        abuse_reported_at: None,
+        abuse_reported_total: 0,
     };
     if let Some(items) = mission {
         st.preload(items, now);
     }
+    st.persist();
     tokio::pin!(stop);
     let mut next_link = now;
     let mut next_expire = now + Duration::from_secs(1);
@@ -481,8 +555,14 @@ impl State {
                     tracing::info!("mission preloaded: {} items", m.len());
                     crate::link::mission::install(&mut self.link, &mut ctx, items, m);
                 }
-                // main() validated it already; a library caller gets a log line.
-                Err(e) => tracing::error!("--mission refused: {e}"),
+                // main() validated --mission already; a stored mission that
+                // no longer validates (another --home) is reported, and its
+                // file kept until a new upload replaces it.
+                Err(e) => {
+                    let n = format!("Stored mission not loaded: {e}");
+                    tracing::error!("{n}");
+                    self.notes.push(n);
+                }
             }
         }
         self.flush(out);
@@ -490,11 +570,30 @@ impl State {
 
     fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
         let now = Instant::now();
+        let mut new_peer = false;
         if let Some(ep) = self.endpoints.get_mut(k) {
-            if ep.peers.heard(from, now) {
-                tracing::info!("link {}: new peer {from}", ep.url);
+            match ep.peers.heard(from, now) {
+                Heard::New => {
+                    tracing::info!("link {}: new peer {from}", ep.url);
+                    new_peer = true;
+                }
+                Heard::Refused if ep.peers.refused.is_power_of_two() => tracing::warn!(
+                    "link {}: peer table full of live peers, {from} not learnt ({} so far)",
+                    ep.url,
+                    ep.peers.refused
+                ),
+                _ => {}
+            }
+            if bytes.len() > MAX_DATAGRAM {
+                ep.peers.oversized(from);
+                self.link.stats.oversized += 1;
+                return;
             }
         }
+        let peer = PeerId {
+            link: k,
+            addr: from,
+        };
         let mut out = Vec::new();
         {
             let mut ctx = Ctx {
@@ -502,14 +601,62 @@ impl State {
                 out: &mut out,
                 now,
             };
-            self.link.handle_datagram(
-                &mut ctx,
-                PeerId {
-                    link: k,
-                    addr: from,
-                },
-                bytes,
-            );
+            if new_peer {
+                for n in &self.notes {
+                    self.link.statustext_to(
+                        &mut ctx,
+                        Dest::Peer(peer),
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        n,
+                    );
+                }
+            }
+            let clean = self.link.handle_datagram(&mut ctx, peer, bytes);
+            if let Some(ep) = self.endpoints.get_mut(k) {
+                ep.peers.judged(from, clean);
+            }
+        }
+        self.flush(out);
+        self.persist();
+    }
+
+    /// Writes what changed to the state directory (a failed write is
+    /// logged and told to clients; the vehicle flies on).
+    fn persist(&mut self) {
+        let changed = self.link.take_changed();
+        let Some(sd) = &mut self.state else {
+            return;
+        };
+        let mut errors = Vec::new();
+        if !changed.params.is_empty() {
+            for (i, v) in changed.params {
+                sd.keep_param(i, v);
+            }
+            if let Err(e) = sd.save_params(self.link.ident.sysid) {
+                errors.push(format!("{}: {e}", state::PARAMS_FILE));
+            }
+        }
+        if changed.mission {
+            if let Err(e) = sd.save_mission(self.link.mission.items(), self.link.ltp.origin) {
+                errors.push(format!("{}: {e}", state::MISSION_FILE));
+            }
+        }
+        if errors.is_empty() {
+            return;
+        }
+        let mut out = Vec::new();
+        {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now: Instant::now(),
+            };
+            for e in errors {
+                let text = format!("State not saved: {e}");
+                tracing::error!("{text}");
+                self.link
+                    .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_ERROR, &text);
+            }
         }
         self.flush(out);
     }
@@ -590,6 +737,51 @@ impl State {
                 tracing::info!("link {}: peer {gone} silent, forgotten", ep.url);
             }
         }
+        self.report_abuse(now);
+    }
+
+    /// At most every [`ABUSE_WINDOW`], when the counts grew: a STATUSTEXT
+    /// naming the peers that sent the most malformed or oversized datagrams.
+    fn report_abuse(&mut self, now: Instant) {
+        if self
+            .abuse_reported_at
+            .is_some_and(|t| now.duration_since(t) < ABUSE_WINDOW)
+        {
+            return;
+        }
+        let mut all: Vec<(usize, SocketAddr, u64, u64)> = self
+            .endpoints
+            .iter()
+            .enumerate()
+            .flat_map(|(k, ep)| {
+                ep.peers
+                    .abuse()
+                    .into_iter()
+                    .map(move |(a, m, o)| (k, a, m, o))
+            })
+            .collect();
+        let total: u64 = all.iter().map(|(_, _, m, o)| m + o).sum();
+        if total <= self.abuse_reported_total {
+            return;
+        }
+        self.abuse_reported_total = total;
+        self.abuse_reported_at = Some(now);
+        all.sort_by_key(|(_, _, m, o)| std::cmp::Reverse(m + o));
+        let mut out = Vec::new();
+        {
+            let mut ctx = Ctx {
+                vehicle: &mut self.vehicle,
+                out: &mut out,
+                now,
+            };
+            for (k, a, m, o) in all.into_iter().take(3) {
+                let text = format!("Link {k}: {a} sent {m} malformed, {o} oversized datagrams");
+                tracing::warn!("{text}");
+                self.link
+                    .statustext(&mut ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+            }
+        }
+        self.flush(out);
     }
 
     fn flush(&mut self, out: Vec<Out>) {

@@ -9,7 +9,9 @@
 //! version), [`mission`] (mission protocol server and execution events),
 //! [`offboard`] (SET_POSITION_TARGET_* streams), DO_ORBIT in [`command`],
 //! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
-//! table). Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
+//! table). [`LossMeter`] estimates each sender's incoming loss from the
+//! gaps in its frames' sequence numbers (the mission server keeps downloads
+//! moving for lossy senders); [`Changed`] tells the daemon what to persist. Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
 //! [`crate::frames`].
 //!
 //! Clocks: HEARTBEAT (1 Hz), stream schedules and peer expiry run on the
@@ -239,6 +241,68 @@ pub struct LinkStats {
     pub bad_frames: u64,
     pub sent: u64,
     pub send_errors: u64,
+    /// Datagrams longer than the daemon accepts (dropped unread).
+    pub oversized: u64,
+}
+
+/// What changed that the daemon keeps across restarts (taken by
+/// [`Link::take_changed`] after each datagram).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Changed {
+    /// Parameters set over MAVLink: (table index, new value).
+    pub params: Vec<(usize, f64)>,
+    /// The stored mission was replaced or cleared.
+    pub mission: bool,
+}
+
+/// Incoming loss per sender, estimated from gaps in the MAVLink sequence
+/// numbers (every client numbers its frames 0..255 in order): each missing
+/// frame is a sample 1, each received one a sample 0, smoothed with gain
+/// [`LOSS_GAIN`]. A jump back (reordered or duplicated frame) is ignored.
+#[derive(Debug, Default)]
+pub struct LossMeter {
+    senders: std::collections::HashMap<(PeerId, u8, u8), (u8, f64)>,
+}
+
+/// Gain of the loss estimate per frame.
+pub const LOSS_GAIN: f64 = 0.05;
+/// Estimated loss above which a sender's link counts as lossy.
+pub const LOSSY_ABOVE: f64 = 0.02;
+/// Senders tracked (cleared when full: a flood of spoofed ports).
+const MAX_METERED: usize = 64;
+
+impl LossMeter {
+    pub fn frame(&mut self, s: &Sender, seq: u8) {
+        if self.senders.len() >= MAX_METERED
+            && !self.senders.contains_key(&(s.peer, s.sysid, s.compid))
+        {
+            self.senders.clear();
+        }
+        let e = self
+            .senders
+            .entry((s.peer, s.sysid, s.compid))
+            .or_insert((seq.wrapping_sub(1), 0.0));
+        let gap = seq.wrapping_sub(e.0).wrapping_sub(1);
+        if gap >= 128 {
+            return;
+        }
+        for _ in 0..gap.min(20) {
+            e.1 += LOSS_GAIN * (1.0 - e.1);
+        }
+        e.1 *= 1.0 - LOSS_GAIN;
+        e.0 = seq;
+    }
+
+    /// Estimated fraction of `s`'s frames lost on the way in.
+    pub fn loss(&self, s: &Sender) -> f64 {
+        self.senders
+            .get(&(s.peer, s.sysid, s.compid))
+            .map_or(0.0, |e| e.1)
+    }
+
+    pub fn lossy(&self, s: &Sender) -> bool {
+        self.loss(s) > LOSSY_ABOVE
+    }
 }
 
 /// Per-call context of a handler.
@@ -271,7 +335,13 @@ pub struct Link {
     pub offboard: offboard::OffboardLink,
     /// The orbit being flown (ORBIT_EXECUTION_STATUS), set by DO_ORBIT.
     pub orbit: Option<command::OrbitStatus>,
+    /// Last COMMAND_LONG per sender (re-sends are ACKed, not re-run).
+    pub commands: command::RecentCommands,
     pub stats: LinkStats,
+    /// Changes to persist since the last [`Link::take_changed`].
+    pub changed: Changed,
+    /// Incoming loss per sender.
+    pub loss: LossMeter,
     next_heartbeat: Instant,
     last_gcs_heartbeat: Option<Instant>,
     last_mode: Option<(u32, bool)>,
@@ -291,7 +361,10 @@ impl Link {
             mission: mission::MissionServer::default(),
             offboard: offboard::OffboardLink::default(),
             orbit: None,
+            commands: command::RecentCommands::default(),
             stats: LinkStats::default(),
+            changed: Changed::default(),
+            loss: LossMeter::default(),
             next_heartbeat: now,
             last_gcs_heartbeat: None,
             last_mode: None,
@@ -308,14 +381,21 @@ impl Link {
         let clean = d.dropped_bytes == 0 && d.bad_frames == 0;
         self.stats.dropped_bytes += d.dropped_bytes as u64;
         self.stats.bad_frames += d.bad_frames as u64;
+        let me = self.ident.sysid;
+        let ours = |target: u8| target == 0 || target == me;
+        let from = |sysid, compid| Sender {
+            peer,
+            sysid,
+            compid,
+        };
         for unk in d.unknown_commands {
-            if unk.target_system == 0 || unk.target_system == self.ident.sysid {
-                let s = Sender {
-                    peer,
-                    sysid: unk.sysid,
-                    compid: unk.compid,
-                };
-                command::ack_unknown(ctx, &s, unk.command);
+            if ours(unk.target_system) {
+                command::ack_unknown(ctx, &from(unk.sysid, unk.compid), unk.command);
+            }
+        }
+        for unk in d.unknown_items {
+            if ours(unk.target_system) {
+                mission::handle_unknown_item(self, ctx, &from(unk.sysid, unk.compid), &unk);
             }
         }
         for (hdr, msg) in d.frames {
@@ -328,9 +408,15 @@ impl Link {
                 sysid,
                 compid: hdr.component_id,
             };
+            self.loss.frame(&s, hdr.sequence);
             receiver::dispatch(self, ctx, &s, &msg);
         }
         clean
+    }
+
+    /// The changes to persist since the last call.
+    pub fn take_changed(&mut self) -> Changed {
+        std::mem::take(&mut self.changed)
     }
 
     /// Records a GCS heartbeat (for the link-loss failsafe).
@@ -401,10 +487,15 @@ impl Link {
 
     /// Sends a STATUSTEXT to everyone, chunked when longer than 50 bytes.
     pub fn statustext(&mut self, ctx: &mut Ctx, severity: MavSeverity, text: &str) {
+        self.statustext_to(ctx, Dest::All, severity, text);
+    }
+
+    /// Sends a STATUSTEXT to `to`, chunked when longer than 50 bytes.
+    pub fn statustext_to(&mut self, ctx: &mut Ctx, to: Dest, severity: MavSeverity, text: &str) {
         let bytes = text.as_bytes();
         if bytes.len() <= STATUSTEXT_LEN {
             ctx.send(
-                Dest::All,
+                to,
                 MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                     severity,
                     text: text.into(),
@@ -419,7 +510,7 @@ impl Link {
             let mut buf = [0u8; STATUSTEXT_LEN];
             buf[..chunk.len()].copy_from_slice(chunk);
             ctx.send(
-                Dest::All,
+                to,
                 MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                     severity,
                     text: buf.into(),

@@ -4,6 +4,9 @@
 
 #![allow(dead_code, deprecated)]
 
+pub mod lossy;
+pub mod mission;
+
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
@@ -20,12 +23,32 @@ pub fn start(speed: f64) -> (DaemonHandle, SocketAddr) {
 }
 
 pub fn start_with(speed: f64, params: Params) -> (DaemonHandle, SocketAddr) {
-    let mut cfg = Config::new(params, ControllerKind::ALL[0]);
+    start_cfg(speed, Config::new(params, ControllerKind::ALL[0]))
+}
+
+/// Starts a daemon keeping its state in `dir` (the others keep none).
+pub fn start_in(speed: f64, dir: &std::path::Path) -> (DaemonHandle, SocketAddr) {
+    let mut cfg = Config::new(Params::default(), ControllerKind::ALL[0]);
+    cfg.state_dir = Some(dir.to_path_buf());
+    start_cfg(speed, cfg)
+}
+
+/// Starts `cfg` at `speed` on `udpin:127.0.0.1:0`.
+pub fn start_cfg(speed: f64, mut cfg: Config) -> (DaemonHandle, SocketAddr) {
     cfg.speed = Speed::Factor(speed);
     cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
     let h = daemon::spawn(cfg).expect("daemon starts");
     let addr = h.local_addrs[0];
     (h, addr)
+}
+
+/// A fresh, empty directory under the system's temporary directory, unique
+/// to this process and `tag`.
+pub fn temp_dir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("quadsitl-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temporary directory");
+    d
 }
 
 pub struct Client {
@@ -150,7 +173,7 @@ impl Client {
     }
 
     pub fn command_long(&mut self, cmd: MavCmd, p: [f32; 7]) -> COMMAND_ACK_DATA {
-        self.send(&command_long_msg(cmd, p));
+        self.send(&command_long_msg(cmd, p, 0));
         self.wait(Duration::from_secs(2), |m| match m {
             MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.clone()),
             _ => None,
@@ -202,6 +225,23 @@ impl Client {
 
 pub const NAN: f32 = f32::NAN;
 
+/// COMMAND_LONG to system 1 with parameters `p`.
+pub fn command_long_msg(cmd: MavCmd, p: [f32; 7], confirmation: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation,
+    })
+}
+
 /// Asserts that `stamps` (arrival times, in order) come every `nominal` of
 /// wall time, within ±20 % in rate, over at least three of them.
 ///
@@ -239,43 +279,4 @@ pub fn wait_status(
         c.pump(Duration::from_millis(50));
     }
     false
-}
-
-/// COMMAND_LONG to the vehicle (system 1, component 1).
-pub fn command_long_msg(cmd: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        command: cmd,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
-/// A mission item as MISSION_ITEM_INT to the vehicle.
-pub fn mission_item_wire(it: &quadsitl::mission::MissionItem) -> MISSION_ITEM_INT_DATA {
-    use num_traits::FromPrimitive;
-    MISSION_ITEM_INT_DATA {
-        param1: it.param1,
-        param2: it.param2,
-        param3: it.param3,
-        param4: it.param4,
-        x: it.x,
-        y: it.y,
-        z: it.z,
-        seq: it.seq,
-        command: MavCmd::from_u16(it.command).expect("known command"),
-        target_system: 1,
-        target_component: 1,
-        frame: MavFrame::from_u8(it.frame).expect("known frame"),
-        current: it.current,
-        autocontinue: it.autocontinue,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    }
 }
