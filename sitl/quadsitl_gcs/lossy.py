@@ -228,7 +228,11 @@ def read_all_params(m) -> dict:
     return got
 
 
-def mission50(round_: int, home=(46.5191, 6.5668)) -> list:
+# The daemon's default home (PX4 SITL's, SPEC §3).
+PX4_HOME = (47.397742, 8.545594)
+
+
+def mission50(round_: int, home=PX4_HOME) -> list:
     """Takeoff then 49 waypoints within 30 m of home (frame 6, relative alt)."""
     import math
 
@@ -237,7 +241,7 @@ def mission50(round_: int, home=(46.5191, 6.5668)) -> list:
         a = k * 0.7 + round_
         n, e = (0.0, 0.0) if k == 0 else (30 * math.cos(a), 30 * math.sin(a))
         lat = home[0] + n / 111_000.0
-        lon = home[1] + e / (111_000.0 * 0.69)
+        lon = home[1] + e / (111_000.0 * math.cos(math.radians(home[0])))
         cmd = 22 if k == 0 else 16
         out.append((k, 6, cmd, int(k == 0), 1, 0.0, 0.0, 0.0, 0.0,
                     int(round(lat * 1e7)), int(round(lon * 1e7)), float(5 + k % 7)))
