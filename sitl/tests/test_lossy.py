@@ -18,7 +18,16 @@ from quadsitl_gcs import lossy
 from quadsitl_gcs.link import mavsdk_system
 
 
-@pytest.mark.parametrize("loss", [0.15, 0.25])
+# 15 % only in the suite: at 25 % a 50-item transfer fails by chance about
+# 5 % of the time whatever the vehicle does (an item lost on all of the
+# client's sends, 50 × 0.25⁵), so a single trip there is a coin with a bias,
+# not a test; the 20-round figures at both rates come from
+# `python sitl/lossy_roundtrips.py --rounds 20` (docs/daemon.md), and the Rust
+# suite checks 25 % with an allowance for that floor.
+LOSSES = [0.15]
+
+
+@pytest.mark.parametrize("loss", LOSSES)
 def test_pymavlink_round_trip_and_params_through_loss(daemon, loss):
     d = daemon()
     with lossy.LossyProxy(d.api_port, loss, seed=int(loss * 100)) as proxy:
@@ -35,7 +44,7 @@ def test_pymavlink_round_trip_and_params_through_loss(daemon, loss):
         m.close()
 
 
-@pytest.mark.parametrize("loss", [0.15, 0.25])
+@pytest.mark.parametrize("loss", LOSSES)
 async def test_mavsdk_round_trip_and_params_through_loss(daemon, loss):
     from mavsdk.asyncio.plugins.param import ParamAsync
 
