@@ -162,7 +162,7 @@ impl Vehicle {
                     current: b.current,
                     remaining: b.remaining(),
                     drawn_mah: b.drawn_c / 3.6,
-                    cells: sim.params.get("SIM_BAT_CELLS") as u8,
+                    cells: b.cells(),
                     finite: b.finite(),
                     level: c.battery_level(),
                 }
@@ -178,7 +178,7 @@ impl Vehicle {
                     ratios: n.test_ratios(),
                     pos_var: e.map_or(Vector3::repeat(1e4), |e| e.pos_var),
                     vel_var: e.map_or(Vector3::repeat(1e2), |e| e.vel_var),
-                    gps_off: sim.params.get("SIM_GPS_OFF") != 0.0,
+                    gps_off: n.suite.gps.is_off(),
                 }
             }),
         }

@@ -263,6 +263,16 @@ fn highres_imu(link: &Link, v: &VehicleStatus) -> Option<MavMessage> {
     }))
 }
 
+/// GPS_RAW_INT.cog from a NED velocity: cdeg, UINT16_MAX when too slow to
+/// have a course (below 0.2 m/s).
+fn course_over_ground(vel_ned: &nalgebra::Vector3<f64>) -> u16 {
+    if vel_ned.xy().norm() > 0.2 {
+        cdeg_heading(vel_ned.y.atan2(vel_ned.x))
+    } else {
+        u16::MAX
+    }
+}
+
 /// GPS_RAW_INT from the GPS model's newest fix.
 fn gps_raw(
     link: &Link,
@@ -290,11 +300,7 @@ fn gps_raw(
         eph: cm(g.eph),
         epv: cm(g.epv),
         vel: cm(gs),
-        cog: if gs > 0.2 {
-            cdeg_heading(vel.y.atan2(vel.x))
-        } else {
-            u16::MAX
-        },
+        cog: course_over_ground(&vel),
         fix_type: fix,
         satellites_visible: if off { 0 } else { g.satellites },
         alt_ellipsoid: (geo.alt_m * 1000.0).round() as i32,
@@ -488,11 +494,7 @@ pub fn build(link: &Link, v: &VehicleStatus, id: u32) -> Option<MavMessage> {
                     eph: 80,
                     epv: 120,
                     vel: (gs * 100.0).round().min(65_534.0) as u16,
-                    cog: if gs > 0.2 {
-                        cdeg_heading(vel.y.atan2(vel.x))
-                    } else {
-                        u16::MAX
-                    },
+                    cog: course_over_ground(&vel),
                     fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
                     satellites_visible: 14,
                     alt_ellipsoid: (g.alt_m * 1000.0).round() as i32,

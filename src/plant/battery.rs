@@ -80,6 +80,11 @@ impl Battery {
         self.avionics_w = p.get("SIM_BAT_AVION_W");
     }
 
+    /// Cells in series.
+    pub fn cells(&self) -> u8 {
+        self.cells as u8
+    }
+
     /// False for the infinite battery of the paper's scenarios.
     pub fn finite(&self) -> bool {
         self.capacity_c > 0.0

@@ -152,6 +152,11 @@ impl Gps {
         self.off = off;
     }
 
+    /// True while switched off.
+    pub fn is_off(&self) -> bool {
+        self.off
+    }
+
     /// The current Gauss–Markov position error (truth, for tests and logs), m.
     pub fn slow_error(&self) -> Vector3<f64> {
         self.slow

@@ -38,9 +38,7 @@ impl OrbitSource {
     pub fn circle(&self) -> Option<(f64, Circle)> {
         self.traj.circle_time()
     }
-}
 
-impl OrbitSource {
     /// The reference after a step of `dt` s.
     pub fn target(&mut self, dt: f64) -> SourceTarget {
         let r = self.traj.step(dt);
