@@ -147,7 +147,8 @@ impl Records {
 
     /// Appends a CSV row after a physics step, every `CSV_EVERY` steps (50 Hz).
     pub fn step(&mut self, v: &Vehicle) {
-        if !v.status().steps.is_multiple_of(CSV_EVERY) {
+        // The loop's own counter: the status snapshot is built on read.
+        if !v.sim().steps.is_multiple_of(CSV_EVERY) {
             return;
         }
         if let Some(o) = &mut self.open {

@@ -146,7 +146,12 @@ pub fn fly_recorded(
         // Metrics compare the state after the step with the reference at
         // that time, which is also the next step's input.
         let sim = v.sim();
-        let r_after = sc.reference.at(sim.time());
+        // Through the plugged-in source: the next step flies this very
+        // reference, and the source evaluates it once for both.
+        let r_after = v
+            .commander
+            .scenario()
+            .map_or_else(|| sc.reference.at(sim.time()), |s| s.reference(sim.time()));
         m.sample(sim, &r_after);
         if let Some(s) = samples.as_deref_mut() {
             if sim.steps.is_multiple_of(plot_every) {

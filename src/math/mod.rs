@@ -3,6 +3,7 @@
 
 pub mod filters;
 pub mod geo;
+pub mod trig;
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -57,9 +58,9 @@ pub struct EulerTrig {
 impl EulerTrig {
     #[inline]
     pub fn new(euler: &Vector3<f64>) -> Self {
-        let (sf, cf) = euler.x.sin_cos();
-        let (st, ct) = euler.y.sin_cos();
-        let (sp, cp) = euler.z.sin_cos();
+        let (sf, cf) = trig::sin_cos(euler.x);
+        let (st, ct) = trig::sin_cos(euler.y);
+        let (sp, cp) = trig::sin_cos(euler.z);
         Self {
             sf,
             cf,
@@ -98,7 +99,7 @@ impl EulerTrig {
 #[inline]
 pub fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
     if d.abs() > 0.05 {
-        return (a + d).sin_cos();
+        return trig::sin_cos(a + d);
     }
     // Multiplications by reciprocals: divisions would cost more than libm.
     const S3: f64 = 1.0 / 6.0;

@@ -24,6 +24,7 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 
 use crate::math::sin_cos_shifted;
+use crate::math::trig::sin_cos;
 use crate::model::{VehicleParams, G};
 use crate::msg::QuadState;
 use crate::params::Params;
@@ -371,7 +372,7 @@ impl Plant {
 }
 
 fn euler_trig(e: &Vector3<f64>) -> [(f64, f64); 3] {
-    [e.x.sin_cos(), e.y.sin_cos(), e.z.sin_cos()]
+    [sin_cos(e.x), sin_cos(e.y), sin_cos(e.z)]
 }
 
 fn add(s: &QuadState, d: &QuadState, h: f64) -> QuadState {

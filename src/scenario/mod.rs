@@ -42,7 +42,7 @@ impl AxisRef {
             return (self.offset + self.amp * self.phase.cos(), 0.0, 0.0);
         }
         let arg = self.omega * t + self.phase;
-        let (s, c) = arg.sin_cos();
+        let (s, c) = crate::math::trig::sin_cos(arg);
         (
             self.offset + self.amp * c,
             -self.amp * self.omega * s,
@@ -98,7 +98,7 @@ impl TrajectorySpec {
             let wt_sc = match shared {
                 Some((w, sc)) if w == a.omega => sc,
                 _ => {
-                    let sc = (a.omega * t).sin_cos();
+                    let sc = crate::math::trig::sin_cos(a.omega * t);
                     shared = Some((a.omega, sc));
                     sc
                 }

@@ -4,6 +4,8 @@
 //! reference is analytic in sim time (s), ENU, SI units; it is evaluated at
 //! the time at the start of each physics step.
 
+use std::cell::Cell;
+
 use super::SourceTarget;
 use crate::msg::Reference;
 use crate::scenario::TrajectorySpec;
@@ -11,19 +13,48 @@ use crate::scenario::TrajectorySpec;
 /// The scenario reference plugged into Scenario mode.
 pub struct ScenarioSource {
     spec: TrajectorySpec,
+    /// The last evaluation: the headless runner's metrics read the reference
+    /// at the end of a step, which is the one the next step flies, and one
+    /// evaluation (two sin/cos and a dozen products) serves both.
+    last: Cell<Option<(f64, Reference)>>,
 }
 
 impl ScenarioSource {
     pub fn new(spec: TrajectorySpec) -> Self {
-        Self { spec }
+        Self {
+            spec,
+            last: Cell::new(None),
+        }
     }
 
     /// The reference at sim time `t`, s.
     pub fn reference(&self, t: f64) -> Reference {
-        self.spec.at(t)
+        match self.last.get() {
+            Some((tl, r)) if tl == t => r,
+            _ => {
+                let r = self.spec.at(t);
+                self.last.set(Some((t, r)));
+                r
+            }
+        }
     }
 
     pub fn target(&mut self, t: f64) -> SourceTarget {
-        SourceTarget::Reference(self.spec.at(t))
+        SourceTarget::Reference(self.reference(t))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    #[test]
+    fn the_memo_gives_what_the_spec_gives() {
+        let spec = Scenario::load("circle").unwrap().reference;
+        let src = ScenarioSource::new(spec);
+        for t in [0.0, 0.001, 0.001, 7.5, 0.001] {
+            assert_eq!(src.reference(t), spec.at(t), "t = {t}");
+        }
     }
 }

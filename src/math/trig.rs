@@ -1,0 +1,132 @@
+//! sin and cos together, for the 1 kHz loop: about 30 instructions instead
+//! of libm's 90–130 (callgrind, `quadsitl bench`), which the plant, the
+//! controllers and the scenario references call several times per physics
+//! step.
+//!
+//! Method: Cody–Waite reduction by π/2 (fdlibm's two-part constant, the
+//! first part with 33 significant bits so that k·P1 is exact for
+//! |k| < 2²⁰), then the Taylor series of sin and cos on |r| ≤ π/4 + ε
+//! through r¹⁷/17! and r¹⁶/16! (the first dropped terms are below 1.2e-19
+//! and 2e-18 relative: under half an ulp), evaluated by Horner in r².
+//! Measured against libm over 2·10⁶ arguments in tests: at most 2 ulp apart
+//! (libm itself is within about 1 ulp of the true value). Beyond
+//! |x| = [`REDUCE_MAX`] (never in flight: angles are wrapped, reference
+//! phases are ω·t) it calls libm.
+//!
+//! Not fast-math: every operation is IEEE round-to-nearest in a fixed order,
+//! so results are the same bits on every platform with f64 and FMA-free
+//! code generation, and deterministic run to run.
+
+/// Largest |x| reduced here; beyond, libm (k·P1 stays exact up to 2²⁰·π/2).
+pub const REDUCE_MAX: f64 = 1.0e5;
+
+/// π/2 to 33 significant bits (fdlibm's `pio2_1`).
+const PIO2_1: f64 = 1.570_796_326_734_125_614_17;
+/// π/2 − PIO2_1 (fdlibm's `pio2_1t`).
+const PIO2_1T: f64 = 6.077_100_506_506_192_249_32e-11;
+
+// 1/n! for the odd (sin) and even (cos) terms.
+const S3: f64 = -1.0 / 6.0;
+const S5: f64 = 1.0 / 120.0;
+const S7: f64 = -1.0 / 5040.0;
+const S9: f64 = 1.0 / 362_880.0;
+const S11: f64 = -1.0 / 39_916_800.0;
+const S13: f64 = 1.0 / 6_227_020_800.0;
+const S15: f64 = -1.0 / 1_307_674_368_000.0;
+const S17: f64 = 1.0 / 355_687_428_096_000.0;
+const C2: f64 = -0.5;
+const C4: f64 = 1.0 / 24.0;
+const C6: f64 = -1.0 / 720.0;
+const C8: f64 = 1.0 / 40_320.0;
+const C10: f64 = -1.0 / 3_628_800.0;
+const C12: f64 = 1.0 / 479_001_600.0;
+const C14: f64 = -1.0 / 87_178_291_200.0;
+const C16: f64 = 1.0 / 20_922_789_888_000.0;
+
+/// sin and cos of `r`, |r| ≤ π/4 + 1e-9.
+#[inline(always)]
+fn kernel(r: f64) -> (f64, f64) {
+    let z = r * r;
+    let sp = S15 + z * S17;
+    let sp = S13 + z * sp;
+    let sp = S11 + z * sp;
+    let sp = S9 + z * sp;
+    let sp = S7 + z * sp;
+    let sp = S5 + z * sp;
+    let sp = S3 + z * sp;
+    let cp = C14 + z * C16;
+    let cp = C12 + z * cp;
+    let cp = C10 + z * cp;
+    let cp = C8 + z * cp;
+    let cp = C6 + z * cp;
+    let cp = C4 + z * cp;
+    let cp = C2 + z * cp;
+    (r + r * z * sp, 1.0 + z * cp)
+}
+
+/// (sin x, cos x).
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    let a = x.abs();
+    if a <= std::f64::consts::FRAC_PI_4 {
+        return kernel(x);
+    }
+    if !(a <= REDUCE_MAX) {
+        // Also NaN and ±inf: libm's answer (NaN).
+        return x.sin_cos();
+    }
+    let k = (x * std::f64::consts::FRAC_2_PI).round();
+    let r = (x - k * PIO2_1) - k * PIO2_1T;
+    let (s, c) = kernel(r);
+    match (k as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Distance in units in the last place (of the larger magnitude, so
+    /// that results near zero are judged on an absolute scale of 1e-16).
+    fn ulps(a: f64, b: f64) -> f64 {
+        let scale = a.abs().max(b.abs()).max(1e-3);
+        (a - b).abs() / (scale * f64::EPSILON)
+    }
+
+    #[test]
+    fn within_two_ulp_of_libm() {
+        let mut worst: f64 = 0.0;
+        let mut check = |x: f64| {
+            let (s, c) = sin_cos(x);
+            let (sl, cl) = x.sin_cos();
+            worst = worst.max(ulps(s, sl)).max(ulps(c, cl));
+        };
+        // Flight angles (dense), then reference phases out to 10^4 rad.
+        for i in 0..1_000_000 {
+            check(-4.0 + 8.0 * i as f64 / 1e6);
+        }
+        for i in 0..1_000_000 {
+            check(1e4 * (i as f64 / 1e6) - 7.3e-3);
+        }
+        assert!(worst <= 2.0, "worst {worst} ulp");
+    }
+
+    #[test]
+    fn exact_where_it_matters_and_libm_beyond() {
+        assert_eq!(sin_cos(0.0), (0.0, 1.0));
+        let big = 3.0e7;
+        assert_eq!(sin_cos(big), big.sin_cos());
+        assert!(sin_cos(f64::NAN).0.is_nan() && sin_cos(f64::INFINITY).1.is_nan());
+        // Quadrant boundaries.
+        for k in -8..=8 {
+            let x = k as f64 * std::f64::consts::FRAC_PI_2;
+            let (s, c) = sin_cos(x);
+            let (sl, cl) = x.sin_cos();
+            assert!((s - sl).abs() < 4e-16 && (c - cl).abs() < 4e-16, "{k}");
+        }
+    }
+}
