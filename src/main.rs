@@ -330,6 +330,11 @@ struct BenchArgs {
     /// Repetitions (the best is reported).
     #[arg(long, default_value_t = 3)]
     repeat: u32,
+    /// The floor binary (`../shared/perf/floor`, built): run it in turn with
+    /// each repetition, for the same flight length, and print the ratio of
+    /// the best real-time factors.
+    #[arg(long, value_name = "PATH")]
+    against: Option<std::path::PathBuf>,
 }
 
 fn parse_overrides(list: &[String]) -> Result<Vec<(String, f64)>, String> {
@@ -541,7 +546,19 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         ..Default::default()
     };
     let mut best: Option<quadsitl::fly::FlightReport> = None;
+    let mut floor_best: Option<f64> = None;
     for _ in 0..a.repeat.max(1) {
+        // Alternating the two keeps a shared machine's load changes from
+        // favouring either.
+        if let Some(path) = &a.against {
+            match run_floor(path, sc.duration_s) {
+                Ok(rtf) => floor_best = Some(floor_best.map_or(rtf, |b: f64| b.max(rtf))),
+                Err(e) => {
+                    eprintln!("quadsitl bench: --against {}: {e}", path.display());
+                    return ExitCode::from(2);
+                }
+            }
+        }
         match fly(&sc, &opt, None) {
             Ok(r) => {
                 if best.as_ref().is_none_or(|b| r.wall_s < b.wall_s) {
@@ -573,7 +590,36 @@ fn cmd_bench(a: BenchArgs) -> ExitCode {
         r.rtf,
         a.repeat.max(1)
     );
+    if let Some(f) = floor_best {
+        println!(
+            "  floor {:.0}x (best of {}, alternated): ratio {:.2}",
+            f,
+            a.repeat.max(1),
+            r.rtf / f
+        );
+    }
     ExitCode::SUCCESS
+}
+
+/// Runs the floor binary for `secs` of simulated flight with noise and
+/// returns its real-time factor (its output: `floor_ns_per_step X rtf Y ...`).
+fn run_floor(path: &std::path::Path, secs: f64) -> Result<f64, String> {
+    let out = std::process::Command::new(path)
+        .arg(format!("{secs}"))
+        .arg("1")
+        .output()
+        .map_err(|e| e.to_string())?;
+    if !out.status.success() {
+        return Err(format!("exited with {}", out.status));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut words = text.split_whitespace();
+    words
+        .by_ref()
+        .find(|w| *w == "rtf")
+        .and_then(|_| words.next())
+        .and_then(|v| v.parse::<f64>().ok())
+        .ok_or_else(|| format!("no 'rtf <x>' in its output: {}", text.trim()))
 }
 
 fn main() -> ExitCode {
