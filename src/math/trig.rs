@@ -20,10 +20,10 @@
 /// Largest |x| reduced here; beyond, libm (k·P1 stays exact up to 2²⁰·π/2).
 pub const REDUCE_MAX: f64 = 1.0e5;
 
-/// π/2 to 33 significant bits (fdlibm's `pio2_1`).
-const PIO2_1: f64 = 1.570_796_326_734_125_614_17;
-/// π/2 − PIO2_1 (fdlibm's `pio2_1t`).
-const PIO2_1T: f64 = 6.077_100_506_506_192_249_32e-11;
+/// π/2 to 33 significant bits (fdlibm's `pio2_1`, 1.57079632673412561417).
+const PIO2_1: f64 = f64::from_bits(0x3FF9_21FB_5440_0000);
+/// π/2 − PIO2_1 (fdlibm's `pio2_1t`, 6.07710050650619224932e-11).
+const PIO2_1T: f64 = f64::from_bits(0x3DD0_B461_1A62_6331);
 
 // 1/n! for the odd (sin) and even (cos) terms.
 const S3: f64 = -1.0 / 6.0;
@@ -71,7 +71,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if a <= std::f64::consts::FRAC_PI_4 {
         return kernel(x);
     }
-    if !(a <= REDUCE_MAX) {
+    if a.is_nan() || a > REDUCE_MAX {
         // Also NaN and ±inf: libm's answer (NaN).
         return x.sin_cos();
     }
