@@ -39,7 +39,10 @@ impl AxisRef {
     /// Value and its first two time derivatives at `t`.
     pub fn eval(&self, t: f64) -> (f64, f64, f64) {
         if self.is_constant() {
-            return (self.offset + self.amp * self.phase.cos(), 0.0, 0.0);
+            // The cached cos(phase) when prepared: libm's cos cost about
+            // 100 instructions per step for the circle's constant z and yaw.
+            let c = self.phase_sc.map_or_else(|| self.phase.cos(), |(_, c)| c);
+            return (self.offset + self.amp * c, 0.0, 0.0);
         }
         let arg = self.omega * t + self.phase;
         let (s, c) = crate::math::trig::sin_cos(arg);
