@@ -9,8 +9,8 @@
 //! through r¹⁷/17! and r¹⁶/16! (the first dropped terms are below 1.2e-19
 //! and 2e-18 relative: under half an ulp), evaluated by Horner in r².
 //! Measured against libm over 2·10⁶ arguments in tests: at most 2 ulp apart
-//! (below 10⁻³ in magnitude: 4.4e-19 absolute)
-//! (libm itself is within about 1 ulp of the true value). Beyond
+//! (below 10⁻³ in magnitude: 4.4e-19 absolute; libm itself is within about
+//! 1 ulp of the true value). Beyond
 //! |x| = [`REDUCE_MAX`] (never in flight: angles are wrapped, reference
 //! phases are ω·t) it calls libm.
 //!
