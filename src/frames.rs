@@ -83,6 +83,19 @@ pub fn quat_ned_frd(euler_enu: &Vector3<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 
+/// ENU/FLU Euler angles from an attitude quaternion (w, x, y, z) of body
+/// FRD in NED (the inverse of [`quat_ned_frd`]); `None` when it is not a
+/// rotation (zero norm, not finite).
+pub fn euler_enu_from_quat_ned(q: &[f64; 4]) -> Option<Vector3<f64>> {
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if !(n.is_finite() && n > 1e-6) {
+        return None;
+    }
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    let (r, p, y) = q.euler_angles();
+    Some(Vector3::new(r, -p, yaw_ned_to_enu(y)))
+}
+
 /// Geodetic position: latitude and longitude in degrees, altitude in m AMSL.
 /// The mission model's type: telemetry, commands, offboard GLOBAL_INT and
 /// mission items all convert through the same [`LocalFrame`].
@@ -137,6 +150,15 @@ mod tests {
         // Turning left (CCW from above) is a negative NED yaw rate.
         assert_eq!(yaw_rate_enu_to_ned(0.3), -0.3);
         assert_eq!(yaw_rate_ned_to_enu(yaw_rate_enu_to_ned(0.3)), 0.3);
+    }
+
+    #[test]
+    fn quaternion_to_enu_euler_inverts_quat_ned_frd() {
+        let e = Vector3::new(0.3, -0.2, 2.5);
+        let back = euler_enu_from_quat_ned(&quat_ned_frd(&e)).unwrap();
+        assert!((back - e).norm() < 1e-12, "{back}");
+        assert!(euler_enu_from_quat_ned(&[0.0; 4]).is_none());
+        assert!(euler_enu_from_quat_ned(&[f64::NAN, 0.0, 0.0, 0.0]).is_none());
     }
 
     #[test]

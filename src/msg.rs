@@ -46,6 +46,21 @@ pub struct Reference {
     pub yaw: f64,
     /// Yaw rate, rad/s.
     pub yaw_rate: f64,
+    /// Attitude and thrust to fly instead of what the translational law
+    /// would ask for (offboard SET_ATTITUDE_TARGET): the controller skips
+    /// its position loop and hands these straight to its attitude law.
+    /// `pos_enu`/`vel_enu` then carry the measured state (nothing to track).
+    pub attitude: Option<AttitudeTarget>,
+}
+
+/// A direct attitude and thrust setpoint (SET_ATTITUDE_TARGET, ENU/FLU).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeTarget {
+    /// ZYX Euler angles (φ, θ, ψ) of body FLU in ENU, rad.
+    pub euler: Vector3<f64>,
+    /// Collective thrust as a share of the rotors' maximum, 0..1 (PX4's
+    /// normalised thrust).
+    pub thrust: f64,
 }
 
 impl Reference {
@@ -57,6 +72,7 @@ impl Reference {
             acc_enu: Vector3::zeros(),
             yaw,
             yaw_rate: 0.0,
+            attitude: None,
         }
     }
 }

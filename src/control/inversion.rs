@@ -10,6 +10,7 @@
 use nalgebra::Vector3;
 
 use crate::model::G;
+use crate::msg::AttitudeTarget;
 use crate::params::Params;
 
 /// Limits of the inversion (shared by every controller).
@@ -27,6 +28,9 @@ pub struct Inversion {
     pub az_min: f64,
     /// Maximum collective thrust, N.
     pub thrust_max: f64,
+    /// The rotors' full collective thrust, N (what a normalised thrust of
+    /// 1 means).
+    thrust_full: f64,
 }
 
 /// Thrust and attitude references.
@@ -52,7 +56,30 @@ impl Inversion {
             tan_tilt_max: p.get("CTL_TILT_MAX").to_radians().tan(),
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
+            thrust_full: thrust_max,
             a_max: thrust_max * p.get("CTL_THR_MAX") / mass,
+        }
+    }
+
+    /// A direct attitude setpoint (offboard SET_ATTITUDE_TARGET) as the
+    /// inversion's output, so that every controller hands it to its
+    /// attitude law unchanged: the thrust is the normalised thrust times
+    /// the rotors' full thrust (capped at `CTL_THR_MAX`), `acc` the
+    /// acceleration it gives along the commanded attitude. Marked limited,
+    /// so the translational integrators stay frozen meanwhile.
+    pub fn from_attitude(&self, a: &AttitudeTarget) -> ThrustAttitude {
+        let thrust = (a.thrust.clamp(0.0, 1.0) * self.thrust_full).min(self.thrust_max);
+        let (sr, cr) = a.euler.x.sin_cos();
+        let (sp, cp) = a.euler.y.sin_cos();
+        let (sy, cy) = a.euler.z.sin_cos();
+        // Body z of the ZYX rotation (φ, θ, ψ) in the world.
+        let z = Vector3::new(cr * sp * cy + sr * sy, cr * sp * sy - sr * cy, cr * cp);
+        ThrustAttitude {
+            thrust,
+            roll: a.euler.x,
+            pitch: a.euler.y,
+            acc: z * (thrust / self.mass),
+            limited: true,
         }
     }
 

@@ -191,7 +191,10 @@ impl Controller for PidController {
         let acc_sp = g.vel_p.component_mul(&vel_err) + self.vel_int - g.vel_d.component_mul(&acc_d)
             + r.acc_enu;
 
-        let ta = self.inv.invert(&acc_sp, r.yaw);
+        let ta = match &r.attitude {
+            Some(a) => self.inv.from_attitude(a),
+            None => self.inv.invert(&acc_sp, r.yaw),
+        };
         // Conditional integration (PX4's anti-windup): freeze while limited.
         if !ta.limited {
             self.vel_int += g.vel_i.component_mul(&vel_err) * dt;
@@ -200,7 +203,10 @@ impl Controller for PidController {
 
         // Quaternion attitude P (PX4 AttitudeControl, without yaw weighting).
         let q = UnitQuaternion::from_euler_angles(m.euler.x, m.euler.y, m.euler.z);
-        let q_sp = attitude_from_thrust_axis(&ta.acc, r.yaw);
+        let q_sp = match &r.attitude {
+            Some(a) => UnitQuaternion::from_euler_angles(a.euler.x, a.euler.y, a.euler.z),
+            None => attitude_from_thrust_axis(&ta.acc, r.yaw),
+        };
         let qe = q.inverse() * q_sp;
         let sign = if qe.w >= 0.0 { 2.0 } else { -2.0 };
         let e = Vector3::new(qe.i, qe.j, qe.k) * sign;

@@ -122,16 +122,25 @@ impl Controller for Se3Controller {
         let kd = Vector3::from(KD_POS);
         let u = -kp.component_mul(&ex) - kd.component_mul(&ev) + self.integral(&ex) + r.acc_enu;
         // The shared limits; the yaw argument only affects φ_c/θ_c, unused here.
-        let ta = self.inv.invert(&u, m.euler.z);
+        let ta = match &r.attitude {
+            Some(a) => self.inv.from_attitude(a),
+            None => self.inv.invert(&u, m.euler.z),
+        };
         let b3d = ta.acc / ta.acc.norm();
         let b1c = Vector3::new(r.yaw.cos(), r.yaw.sin(), 0.0);
         let mut b2d = b3d.cross(&b1c);
         let n = b2d.norm();
         b2d = if n > 1e-9 { b2d / n } else { Vector3::y() };
         let b1d = b2d.cross(&b3d);
-        let rd = Matrix3::from_columns(&[b1d, b2d, b3d]);
         let rot = rot_zyx(&m.euler);
-        let thrust = (self.mass * ta.acc).dot(&rot.column(2)).max(0.0);
+        let (rd, thrust) = match &r.attitude {
+            // Offboard attitude: R_d is the setpoint, the thrust as asked.
+            Some(a) => (rot_zyx(&a.euler), ta.thrust),
+            None => (
+                Matrix3::from_columns(&[b1d, b2d, b3d]),
+                (self.mass * ta.acc).dot(&rot.column(2)).max(0.0),
+            ),
+        };
 
         let e_r = 0.5 * vee(&(rd.transpose() * rot - rot.transpose() * rd));
         let e_w = m.omega_flu - Vector3::new(0.0, 0.0, r.yaw_rate);

@@ -123,7 +123,12 @@ impl Controller for SmdoHinf {
         // rates and the thrust axis.
         let trig = EulerTrig::new(&m.euler);
         let u = self.smdo.control(m, r);
-        let ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
+        let ta = match &r.attitude {
+            // Offboard attitude: straight to the H∞ law (the SMDO still
+            // runs, and observes what the allocated thrust gives).
+            Some(a) => self.inv.from_attitude(a),
+            None => self.inv.invert_sc(&u, trig.sp, trig.cp),
+        };
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
         let rates = trig.euler_rates(&m.omega_flu);
         let mut eta = m.euler;

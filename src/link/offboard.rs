@@ -12,18 +12,27 @@
 //! the current position); GLOBAL_INT (5, AMSL), GLOBAL_RELATIVE_ALT_INT (6)
 //! and GLOBAL_TERRAIN_ALT_INT (11, taken as relative: the ground is flat).
 //! A sample in another frame is dropped with one STATUSTEXT.
+//!
+//! SET_ATTITUDE_TARGET (PX4 semantics): the quaternion (NED/FRD) unless
+//! ATTITUDE_IGNORE, else the body rates (FRD, rad/s); the thrust is the
+//! normalised `thrust` (0..1), or −`thrust_body[2]` with THRUST_BODY_SET;
+//! THROTTLE_IGNORE keeps the last attitude sample's thrust. It feeds the
+//! same source and stream timeout as the position targets.
 
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::{
-    MavFrame, MavSeverity, PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    AttitudeTargetTypemask, MavFrame, MavSeverity, PositionTargetTypemask,
+    SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_GLOBAL_INT_DATA,
     SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use nalgebra::Vector3;
 
 use super::{Ctx, Link, Sender};
-use crate::flight::source::{OffboardSource, Setpoint, Source, SourceKind};
-use crate::frames::{ned_to_enu, yaw_ned_to_enu, yaw_rate_ned_to_enu, Geo};
+use crate::flight::source::{AttSetpoint, OffboardSource, Setpoint, Source, SourceKind};
+use crate::frames::{
+    euler_enu_from_quat_ned, ned_to_enu, rates_flu_to_frd, yaw_ned_to_enu, yaw_rate_ned_to_enu, Geo,
+};
 
 /// The stream counts as stopped after this much wall time without a sample.
 pub const STREAM_TIMEOUT: Duration = Duration::from_millis(500);
@@ -79,6 +88,7 @@ fn components(
         yaw_rate: (!ignore(mask, M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
             && yaw_rate.is_finite())
         .then(|| yaw_rate_ned_to_enu(yaw_rate as f64)),
+        att: None,
     }
 }
 
@@ -158,6 +168,84 @@ pub fn handle_set_position_target_global_int(
         m.yaw,
         m.yaw_rate,
     );
+    accept(link, ctx, sp);
+}
+
+pub fn handle_set_attitude_target(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    _s: &Sender,
+    m: &SET_ATTITUDE_TARGET_DATA,
+) {
+    use AttitudeTargetTypemask as M;
+    let mask = m.type_mask;
+    let euler = if mask.contains(M::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE) {
+        None
+    } else {
+        match euler_enu_from_quat_ned(&m.q.map(f64::from)) {
+            Some(e) => Some(e),
+            // Not a rotation (zero or not finite): nothing to fly.
+            None => return,
+        }
+    };
+    // Ignored rate components are zero (PX4 holds them at zero too).
+    let rate = |v: f32, bit: M| {
+        if mask.contains(bit) || !v.is_finite() {
+            0.0
+        } else {
+            v as f64
+        }
+    };
+    let rates_frd = Vector3::new(
+        rate(
+            m.body_roll_rate,
+            M::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
+        ),
+        rate(
+            m.body_pitch_rate,
+            M::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+        ),
+        rate(
+            m.body_yaw_rate,
+            M::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+        ),
+    );
+    let all_rates_ignored = mask.contains(
+        M::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+            | M::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+            | M::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+    );
+    if euler.is_none() && all_rates_ignored {
+        return;
+    }
+    let last_thrust = ctx
+        .vehicle
+        .commander
+        .offboard_mut()
+        .and_then(|s| s.setpoint().att)
+        .map(|a| a.thrust);
+    let thrust = if mask.contains(M::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE) {
+        match last_thrust {
+            Some(t) => t,
+            None => return,
+        }
+    } else if mask.contains(M::ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET) {
+        -m.thrust_body[2] as f64
+    } else {
+        m.thrust as f64
+    };
+    if !thrust.is_finite() {
+        return;
+    }
+    let sp = Setpoint {
+        att: Some(AttSetpoint {
+            euler,
+            // FRD → FLU is its own inverse.
+            rates: rates_flu_to_frd(&rates_frd),
+            thrust: thrust.clamp(0.0, 1.0),
+        }),
+        ..Default::default()
+    };
     accept(link, ctx, sp);
 }
 

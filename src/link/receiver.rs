@@ -54,6 +54,7 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
         MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
             offboard::handle_set_position_target_global_int(link, ctx, s, d)
         }
+        MavMessage::SET_ATTITUDE_TARGET(d) => offboard::handle_set_attitude_target(link, ctx, s, d),
         MavMessage::PING(d) => handle_ping(link, ctx, s, d),
         MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
         MavMessage::FILE_TRANSFER_PROTOCOL(d) => handle_file_transfer_protocol(link, ctx, s, d),

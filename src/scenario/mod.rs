@@ -115,6 +115,7 @@ impl TrajectorySpec {
             acc_enu: Vector3::new(ax, ay, az),
             yaw,
             yaw_rate,
+            attitude: None,
         }
     }
 

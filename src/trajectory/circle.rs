@@ -256,6 +256,7 @@ impl Circle {
                 CircleYaw::Hold(_) => 0.0,
                 _ => wd,
             },
+            attitude: None,
         }
     }
 }

@@ -198,6 +198,7 @@ impl Tracker {
             acc_enu: self.acc,
             yaw: self.yaw,
             yaw_rate: self.yaw_rate,
+            attitude: None,
         }
     }
 }

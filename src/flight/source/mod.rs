@@ -13,7 +13,7 @@ pub mod orbit;
 pub mod scenario;
 
 pub use mission::MissionSource;
-pub use offboard::{OffboardSource, Setpoint};
+pub use offboard::{AttSetpoint, OffboardSource, Setpoint};
 pub use orbit::OrbitSource;
 pub use scenario::ScenarioSource;
 

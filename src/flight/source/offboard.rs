@@ -16,13 +16,22 @@
 //! far setpoint is approached at a bounded speed instead of with a jump.
 //! Components a sample leaves out are not chased: without a position the
 //! filter tracks the velocity; without a velocity it brings the velocity to
-//! zero at the position. Pure: sim time in, reference out.
+//! zero at the position.
+//!
+//! An attitude sample (SET_ATTITUDE_TARGET, [`AttSetpoint`]) bypasses the
+//! filter: the reference carries the attitude and thrust for the
+//! controller's attitude law ([`Reference::attitude`]) and the measured
+//! position and velocity (nothing to track). Body rates alone (PX4's rate
+//! setpoint, attitude ignored) are integrated from the attitude the vehicle
+//! had when the rate stream began into the attitude target: the attitude laws
+//! here act on angles, with no rate loop of their own. Pure: sim time in,
+//! reference out.
 
 use nalgebra::Vector3;
 
 use super::SourceTarget;
-use crate::math::wrap_pi;
-use crate::msg::{QuadState, Reference};
+use crate::math::{euler_rates, wrap_pi};
+use crate::msg::{AttitudeTarget, QuadState, Reference};
 
 /// Pole of the tracking filter, rad/s (settles in about 0.6 s).
 pub const OMEGA: f64 = 8.0;
@@ -49,6 +58,20 @@ pub struct Setpoint {
     pub acc: Option<Vector3<f64>>,
     pub yaw: Option<f64>,
     pub yaw_rate: Option<f64>,
+    /// Attitude or body rates with thrust (SET_ATTITUDE_TARGET); when set,
+    /// the rest is unused.
+    pub att: Option<AttSetpoint>,
+}
+
+/// An attitude sample (ENU/FLU, SI): the attitude, or body rates when the
+/// attitude is ignored, and the normalised thrust (0..1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttSetpoint {
+    /// ZYX Euler angles of body FLU in ENU, rad.
+    pub euler: Option<Vector3<f64>>,
+    /// Body rates FLU, rad/s (used when `euler` is `None`).
+    pub rates: Vector3<f64>,
+    pub thrust: f64,
 }
 
 impl Setpoint {
@@ -59,6 +82,7 @@ impl Setpoint {
             && self.acc.is_none()
             && self.yaw.is_none()
             && self.yaw_rate.is_none()
+            && self.att.is_none()
     }
 }
 
@@ -82,6 +106,8 @@ pub struct OffboardSource {
     /// Start from the measured state rather than `from` (the daemon).
     seed_from_state: bool,
     last_t: Option<f64>,
+    /// The attitude a rate stream has integrated so far (ENU Euler, rad).
+    rate_att: Option<Vector3<f64>>,
 }
 
 impl OffboardSource {
@@ -94,6 +120,7 @@ impl OffboardSource {
             started: false,
             seed_from_state: false,
             last_t: None,
+            rate_att: None,
         }
     }
 
@@ -130,10 +157,15 @@ impl OffboardSource {
                 acc_enu: Vector3::zeros(),
                 yaw: state.euler.z,
                 yaw_rate: 0.0,
+                attitude: None,
             };
         }
         self.started = true;
         self.last_t = Some(t);
+        if let Some(a) = self.sp.att {
+            return self.attitude(&a, dt, state, gap);
+        }
+        self.rate_att = None;
         let t0 = *self.sp_t.get_or_insert(t);
         let tau = (t - t0).max(0.0);
         let sp = self.sp;
@@ -173,6 +205,43 @@ impl OffboardSource {
         r.yaw = wrap_pi(r.yaw + r.yaw_rate * dt);
         r.yaw_rate = (r.yaw_rate + yaw_acc * dt).clamp(-YAW_RATE_MAX, YAW_RATE_MAX);
         SourceTarget::Reference(*r)
+    }
+
+    /// An attitude or rate sample: the reference holds the measured
+    /// position and velocity (so a later position sample starts from the
+    /// vehicle) and carries the attitude target.
+    fn attitude(&mut self, a: &AttSetpoint, dt: f64, state: &QuadState, gap: bool) -> SourceTarget {
+        let (euler, yaw_rate) = match a.euler {
+            Some(e) => {
+                self.rate_att = None;
+                (e, 0.0)
+            }
+            None => {
+                let att = match self.rate_att {
+                    Some(e) if !gap => e,
+                    _ => state.euler,
+                };
+                let mut next = att + euler_rates(&att, &a.rates) * dt;
+                next.z = wrap_pi(next.z);
+                self.rate_att = Some(next);
+                (next, euler_rates(&att, &a.rates).z)
+            }
+        };
+        self.r = Reference {
+            pos_enu: state.pos_enu,
+            vel_enu: state.vel_enu,
+            acc_enu: Vector3::zeros(),
+            yaw: euler.z,
+            yaw_rate,
+            attitude: None,
+        };
+        SourceTarget::Reference(Reference {
+            attitude: Some(AttitudeTarget {
+                euler,
+                thrust: a.thrust,
+            }),
+            ..self.r
+        })
     }
 }
 
@@ -216,6 +285,7 @@ mod tests {
             acc: Some(Vector3::new(-a * w * w * (w * t).sin(), 0.0, 0.0)),
             yaw: Some(0.0),
             yaw_rate: None,
+            att: None,
         };
         run(&mut src, &mut t, 20.0, sine);
         let r = src.r;
