@@ -16,10 +16,11 @@
 
 use nalgebra::Vector3;
 
-use super::modes::FlightMode;
+use super::modes::{FlightMode, FollowTarget, ModeClass};
 use super::source::{
     MissionSource, OffboardSource, OrbitSource, ScenarioSource, Source, SourceKind, Sources,
 };
+use super::sticks::{Manual, Sticks};
 use crate::math::tilt;
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
@@ -52,6 +53,13 @@ pub enum Command {
     },
     /// Horizontal cruise speed, m/s (`None`: back to `MPC_XY_CRUISE`).
     SetSpeed(Option<f64>),
+    /// A MANUAL_CONTROL sample (the stick-driven modes fly it).
+    Sticks(Sticks),
+    /// A FOLLOW_TARGET sample: the target's position and velocity (ENU).
+    FollowTarget {
+        pos: Vector3<f64>,
+        vel: Option<Vector3<f64>>,
+    },
 }
 
 /// What a refusal is about, for callers that treat one kind differently
@@ -244,6 +252,10 @@ pub struct Commander {
     fault: Option<(String, f64)>,
     last_ref: Option<Reference>,
     events: Vec<Event>,
+    /// The sticks and the reference the manual modes fly from them.
+    pub(super) manual: Manual,
+    /// The followed target (FOLLOW_TARGET) and the FLW_TGT_* settings.
+    pub(super) follow: FollowTarget,
 }
 
 impl Commander {
@@ -271,6 +283,8 @@ impl Commander {
             fault: None,
             last_ref: None,
             events: Vec::new(),
+            manual: Manual::new(p),
+            follow: FollowTarget::new(p),
         };
         c.apply_limits();
         c
@@ -279,6 +293,8 @@ impl Commander {
     /// Re-reads the flight-stack parameters (live PARAM_SET).
     pub fn apply_params(&mut self, p: &Params) {
         self.cfg = Config::from_params(p);
+        self.manual.cfg = super::sticks::StickConfig::from_params(p);
+        self.follow.apply_params(p);
         self.apply_limits();
     }
 
@@ -524,6 +540,14 @@ impl Commander {
                 self.apply_limits();
                 Ok(())
             }
+            Command::Sticks(s) => {
+                self.sticks(s, inp);
+                Ok(())
+            }
+            Command::FollowTarget { pos, vel } => {
+                self.follow.set(pos, vel, inp.t);
+                Ok(())
+            }
         }
     }
 
@@ -672,6 +696,7 @@ impl Commander {
         self.link_failsafe(inp);
         self.gps_failsafe(inp);
         self.battery_failsafe(inp);
+        self.rc_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {
@@ -794,7 +819,12 @@ impl Commander {
 
     fn armed_step(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
         if !self.in_air {
-            if self.mode.info().lifts_off {
+            let stick_liftoff =
+                self.mode.info().class == ModeClass::Manual && self.manual.wants_climb(inp.t);
+            if stick_liftoff {
+                self.manual.restart();
+            }
+            if self.mode.info().lifts_off || stick_liftoff {
                 // The source flies the takeoff.
                 self.in_air = true;
                 self.flew = true;

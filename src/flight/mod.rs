@@ -16,6 +16,7 @@ pub mod commander;
 pub mod modes;
 pub mod source;
 pub mod status;
+pub mod sticks;
 
 use nalgebra::Vector3;
 

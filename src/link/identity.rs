@@ -215,7 +215,8 @@ mod tests {
         assert_eq!(mode_from_px4(4, 3), Some(FlightMode::Hold));
         assert_eq!(px4_custom_mode(FlightMode::Hold), 0x0304_0000);
         assert_eq!(mode_from_px4(7, 0), None, "STABILIZED is not offered");
-        assert_eq!(mode_from_px4(4, 8), None, "FOLLOW is not offered");
+        assert_eq!(mode_from_px4(4, 8), Some(FlightMode::FollowTarget));
+        assert_eq!(mode_from_px4(2, 0), Some(FlightMode::Altitude));
         assert!(available_mode(0).is_none());
         assert!(available_mode(mode_count()).is_some());
         assert!(available_mode(FlightMode::ALL.len() + 1).is_none());

@@ -26,6 +26,7 @@
 pub mod codec;
 pub mod command;
 pub mod identity;
+pub mod manual;
 pub mod mission;
 pub mod offboard;
 pub mod params;

@@ -8,7 +8,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::Message;
 
-use super::{command, identity, mission, offboard, params, Ctx, Link, Sender};
+use super::{command, identity, manual, mission, offboard, params, Ctx, Link, Sender};
 use crate::flight::{Command, Denied};
 
 /// True when `m` is meant for us.
@@ -55,6 +55,8 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
             offboard::handle_set_position_target_global_int(link, ctx, s, d)
         }
         MavMessage::SET_ATTITUDE_TARGET(d) => offboard::handle_set_attitude_target(link, ctx, s, d),
+        MavMessage::MANUAL_CONTROL(d) => manual::handle_manual_control(link, ctx, s, d),
+        MavMessage::FOLLOW_TARGET(d) => manual::handle_follow_target(link, ctx, s, d),
         MavMessage::PING(d) => handle_ping(link, ctx, s, d),
         MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
         MavMessage::FILE_TRANSFER_PROTOCOL(d) => handle_file_transfer_protocol(link, ctx, s, d),

@@ -13,14 +13,18 @@
 //! with sim time in seconds.
 
 mod follow;
+mod follow_target;
 mod hold;
 mod land;
+mod manual;
 mod rtl;
 mod takeoff;
 
 use mavlink::dialects::common::MavStandardMode;
 
 use super::commander::{Commander, Inputs};
+pub use follow_target::FollowTarget;
+
 use super::source::SourceKind;
 use crate::msg::Reference;
 
@@ -36,6 +40,10 @@ pub enum FlightMode {
     Offboard,
     /// DO_ORBIT: circling a point (PX4's POSCTL.ORBIT).
     Orbit,
+    /// Sticks tilt, height held (PX4's ALTCTL).
+    Altitude,
+    /// Keeping station on a FOLLOW_TARGET stream (PX4's AUTO.FOLLOW_TARGET).
+    FollowTarget,
     /// A paper scenario's time-indexed reference (`quadsitl fly`); not
     /// offered over MAVLink.
     Scenario,
@@ -102,6 +110,7 @@ pub struct ModeInfo {
 }
 
 /// PX4 main modes.
+pub const PX4_MAIN_ALTCTL: u8 = 2;
 pub const PX4_MAIN_POSCTL: u8 = 3;
 pub const PX4_MAIN_AUTO: u8 = 4;
 pub const PX4_MAIN_OFFBOARD: u8 = 6;
@@ -113,6 +122,7 @@ pub const PX4_AUTO_LOITER: u8 = 3;
 pub const PX4_AUTO_MISSION: u8 = 4;
 pub const PX4_AUTO_RTL: u8 = 5;
 pub const PX4_AUTO_LAND: u8 = 6;
+pub const PX4_AUTO_FOLLOW_TARGET: u8 = 8;
 
 const POSITION: ModeInfo = ModeInfo {
     mode: FlightMode::Position,
@@ -128,7 +138,7 @@ const POSITION: ModeInfo = ModeInfo {
     lifts_off: false,
     hold_on_disarm: false,
     class: ModeClass::Manual,
-    behaviour: hold::BEHAVIOUR,
+    behaviour: manual::POSITION,
 };
 
 const HOLD: ModeInfo = ModeInfo {
@@ -138,6 +148,34 @@ const HOLD: ModeInfo = ModeInfo {
     px4_sub: PX4_AUTO_LOITER,
     standard: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
     class: ModeClass::Auto,
+    behaviour: hold::BEHAVIOUR,
+    ..POSITION
+};
+
+const ALTITUDE: ModeInfo = ModeInfo {
+    mode: FlightMode::Altitude,
+    name: "Altitude",
+    px4_main: PX4_MAIN_ALTCTL,
+    px4_sub: 0,
+    standard: MavStandardMode::MAV_STANDARD_MODE_ALTITUDE_HOLD,
+    // Height from the barometer; no horizontal position needed.
+    needs_position: false,
+    behaviour: manual::ALTITUDE,
+    ..POSITION
+};
+
+const FOLLOW_TARGET: ModeInfo = ModeInfo {
+    mode: FlightMode::FollowTarget,
+    name: "Follow Me",
+    px4_main: PX4_MAIN_AUTO,
+    px4_sub: PX4_AUTO_FOLLOW_TARGET,
+    standard: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+    // MAVSDK sends FOLLOW_TARGET only once the mode is on: no source needed
+    // to enter it (it holds until the first sample).
+    armable: false,
+    hold_on_disarm: true,
+    class: ModeClass::Auto,
+    behaviour: follow_target::BEHAVIOUR,
     ..POSITION
 };
 
@@ -232,7 +270,7 @@ const SCENARIO: ModeInfo = ModeInfo {
 
 impl FlightMode {
     /// Every mode, in the order AVAILABLE_MODES lists those on the link.
-    pub const ALL: [FlightMode; 9] = [
+    pub const ALL: [FlightMode; 11] = [
         FlightMode::Position,
         FlightMode::Hold,
         FlightMode::Takeoff,
@@ -241,6 +279,8 @@ impl FlightMode {
         FlightMode::Mission,
         FlightMode::Offboard,
         FlightMode::Orbit,
+        FlightMode::Altitude,
+        FlightMode::FollowTarget,
         FlightMode::Scenario,
     ];
 
@@ -255,6 +295,8 @@ impl FlightMode {
             FlightMode::Mission => &MISSION,
             FlightMode::Offboard => &OFFBOARD,
             FlightMode::Orbit => &ORBIT,
+            FlightMode::Altitude => &ALTITUDE,
+            FlightMode::FollowTarget => &FOLLOW_TARGET,
             FlightMode::Scenario => &SCENARIO,
         }
     }

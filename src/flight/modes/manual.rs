@@ -1,0 +1,66 @@
+//! Position (POSCTL) and Altitude (ALTCTL): the stick-driven modes. With
+//! live sticks they fly [`crate::flight::sticks::Manual`]'s reference; in
+//! Position mode without sticks the vehicle holds as in Hold (a goto still
+//! retargets it). On the ground, a vehicle descending on the sticks counts
+//! as landed (motors off, auto-disarm timer); throttle above centre lifts
+//! it off again. Physics rate, world ENU, SI units.
+
+use super::{hold, Behaviour};
+use crate::flight::commander::{Commander, Inputs, Severity};
+use crate::msg::Reference;
+
+pub(super) const POSITION: Behaviour = Behaviour {
+    enter,
+    step: position,
+    landing: |_| false,
+};
+
+pub(super) const ALTITUDE: Behaviour = Behaviour {
+    enter,
+    step: altitude,
+    landing: |_| false,
+};
+
+fn enter(c: &mut Commander) {
+    // Start from the vehicle, and keep the hold point ready for when the
+    // sticks are not there.
+    c.manual.restart();
+    (hold::BEHAVIOUR.enter)(c);
+}
+
+fn position(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+    let Some(s) = c.manual.live(inp.t) else {
+        c.manual.restart();
+        return (hold::BEHAVIOUR.step)(c, inp, dt);
+    };
+    if landed(c, inp) {
+        return None;
+    }
+    let r = c.manual.position(Some(s), inp.state, dt);
+    // The generator follows, so that a later Hold starts from here.
+    c.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
+    Some(r)
+}
+
+fn altitude(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+    if landed(c, inp) {
+        return None;
+    }
+    let s = c.manual.live(inp.t);
+    let r = c.manual.altitude(s, inp.state, dt);
+    c.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
+    Some(r)
+}
+
+/// Ground contact while the sticks ask for no climb: the stick landing.
+/// The mode stays (a pilot lands in Position mode and takes off again).
+fn landed(c: &mut Commander, inp: &Inputs) -> bool {
+    if !(inp.on_ground && c.manual.descending_or_idle(inp.t)) {
+        return false;
+    }
+    c.in_air = false;
+    c.ground_since = inp.t;
+    c.manual.restart();
+    c.event(Severity::Info, "Landed");
+    true
+}
