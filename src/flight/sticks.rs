@@ -403,7 +403,10 @@ mod tests {
         // Braked: the stopping distance at 5 m/s is a few metres, the
         // height untouched, and what is left of the velocity is creep.
         let stop = r.pos_enu;
-        assert!(r.vel_enu == Vector3::zeros() && (stop.z - 5.0).abs() < 1e-9, "{r:?}");
+        assert!(
+            r.vel_enu == Vector3::zeros() && (stop.z - 5.0).abs() < 1e-9,
+            "{r:?}"
+        );
         assert!(stop.y > 5.0 * v && stop.y < 5.0 * v + 3.0, "{stop}");
         for _ in 0..1000 {
             r = m.position(Some(Sticks::CENTRED), &state, DT);

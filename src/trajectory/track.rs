@@ -52,6 +52,9 @@ pub struct Tracker {
     target_yaw: f64,
     /// A vertical velocity command instead of a vertical target (Land).
     vz_cmd: Option<f64>,
+    /// Horizontal velocity of a moving target (Follow Me), m/s: fed
+    /// forward, so a target moving steadily is tracked without lag.
+    target_vel: Vector2<f64>,
     pub limits: Limits,
 }
 
@@ -67,6 +70,7 @@ impl Tracker {
             target: pos,
             target_yaw: yaw,
             vz_cmd: None,
+            target_vel: Vector2::zeros(),
             limits,
         }
     }
@@ -82,12 +86,24 @@ impl Tracker {
         self.target = pos;
         self.target_yaw = yaw;
         self.vz_cmd = None;
+        self.target_vel = Vector2::zeros();
     }
 
     /// New target; the generator flies there from wherever it is.
     pub fn set_target(&mut self, target: Vector3<f64>) {
         self.target = target;
         self.vz_cmd = None;
+        self.target_vel = Vector2::zeros();
+    }
+
+    /// A target moving horizontally at `vel` (m/s): the generator flies to
+    /// it and then along with it (the velocity fed forward, the sum within
+    /// the speed limit).
+    pub fn set_target_moving(&mut self, target: Vector3<f64>, vel: Vector2<f64>) {
+        self.set_target(target);
+        if vel.iter().all(|x| x.is_finite()) {
+            self.target_vel = vel;
+        }
     }
 
     /// Horizontal target plus a constant vertical speed (m/s, up positive), as in Land.
@@ -95,6 +111,7 @@ impl Tracker {
         self.target.x = xy.x;
         self.target.y = xy.y;
         self.vz_cmd = Some(vz);
+        self.target_vel = Vector2::zeros();
     }
 
     pub fn set_target_yaw(&mut self, yaw: f64) {
@@ -149,6 +166,7 @@ impl Tracker {
         } else {
             Vector2::zeros()
         };
+        let v_d = sat2(v_d + self.target_vel, l.v_xy);
         let vxy = Vector2::new(self.vel.x, self.vel.y);
         let a_d = sat2(K_V * (v_d - vxy), l.a_xy);
         let axy = Vector2::new(self.acc.x, self.acc.y);

@@ -9,8 +9,8 @@
 //! more responsive); the course is the target's velocity direction while it
 //! moves faster than [`COURSE_MIN_SPEED`], else the bearing from the vehicle
 //! to the target when first seen. The station point goes to the trajectory
-//! generator, which flies it at up to `FLW_TGT_MAX_VEL` (capped at
-//! `MPC_XY_VEL_MAX`). No sample for [`LOST_S`]: hold where the vehicle is.
+//! generator with the target's velocity fed forward, which flies it at up
+//! to `FLW_TGT_MAX_VEL` (capped at `MPC_XY_VEL_MAX`). No sample for [`LOST_S`]: hold where the vehicle is.
 //! Physics rate, sim time in s, world ENU, SI units.
 
 use nalgebra::Vector3;
@@ -111,7 +111,7 @@ impl FollowTarget {
         dt: f64,
         pos: &Vector3<f64>,
         home: &Vector3<f64>,
-    ) -> Option<(Vector3<f64>, f64)> {
+    ) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
         let tgt = self.estimate(t, dt)?;
         let vel = self
             .last
@@ -135,7 +135,7 @@ impl FollowTarget {
         } else {
             course
         };
-        Some((p, yaw))
+        Some((p, vel, yaw))
     }
 }
 
@@ -151,12 +151,12 @@ fn enter(c: &mut Commander) {
 fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
     let home = c.home;
     match c.follow.station(inp.t, dt, &inp.state.pos_enu, &home) {
-        Some((p, yaw)) => {
+        Some((p, vel, yaw)) => {
             if c.follow.lost {
                 c.follow.lost = false;
                 c.event(Severity::Info, "Follow target: target acquired");
             }
-            c.gen.set_target(p);
+            c.gen.set_target_moving(p, vel.xy());
             c.gen.set_target_yaw(yaw);
         }
         None if c.follow.last.is_some() && !c.follow.lost => {
@@ -186,14 +186,14 @@ mod tests {
             Some(Vector3::new(0.0, 2.0, 0.0)),
             0.0,
         );
-        let (p, yaw) = f
+        let (p, _, yaw) = f
             .station(0.0, 0.001, &Vector3::new(0.0, 0.0, 5.0), &home)
             .unwrap();
         let want = Vector3::new(10.0, -f.dist, f.height);
         assert!((p - want).norm() < 1e-9, "{p}");
         assert!((yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         // One second later the estimate has moved on with the velocity.
-        let (p, _) = f.station(1.0, 0.001, &p, &home).unwrap();
+        let (p, _, _) = f.station(1.0, 0.001, &p, &home).unwrap();
         assert!((p.y - (2.0 - f.dist)).abs() < 1e-9, "{p}");
         // Silent past LOST_S: no station.
         assert!(f.station(1.0 + LOST_S + 0.1, 0.001, &p, &home).is_none());
@@ -205,7 +205,7 @@ mod tests {
         p.set("FLW_TGT_ALT_M", 2.0).unwrap();
         let mut f = FollowTarget::new(&p);
         f.set(Vector3::new(0.0, 0.0, -8.0), None, 0.0);
-        let (s, _) = f
+        let (s, _, _) = f
             .station(0.0, 0.001, &Vector3::new(-5.0, 0.0, 3.0), &Vector3::zeros())
             .unwrap();
         assert!((s.z - MIN_ALT).abs() < 1e-9, "{s}");
