@@ -64,6 +64,16 @@ pub struct AttitudeTarget {
 }
 
 impl Reference {
+    /// Where the vehicle is, moving as it moves (measured position,
+    /// velocity and heading; no acceleration): a source taking over starts
+    /// from here.
+    pub fn at_state(s: &QuadState) -> Self {
+        Self {
+            vel_enu: s.vel_enu,
+            ..Self::hold(s.pos_enu, s.euler.z)
+        }
+    }
+
     /// Holding still at `pos` with heading `yaw`.
     pub fn hold(pos: Vector3<f64>, yaw: f64) -> Self {
         Self {

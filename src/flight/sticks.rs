@@ -218,14 +218,7 @@ impl Manual {
     }
 
     fn seed(&mut self, state: &QuadState) -> Reference {
-        *self.r.get_or_insert(Reference {
-            pos_enu: state.pos_enu,
-            vel_enu: state.vel_enu,
-            acc_enu: Vector3::zeros(),
-            yaw: state.euler.z,
-            yaw_rate: 0.0,
-            attitude: None,
-        })
+        *self.r.get_or_insert(Reference::at_state(state))
     }
 
     /// Position mode: one step of `dt` s with sticks `s` (centred when none

@@ -151,14 +151,7 @@ impl OffboardSource {
         if (!self.started && self.seed_from_state) || gap {
             // Taking over from another mode: start where the vehicle is
             // (the source may have been plugged in long before).
-            self.r = Reference {
-                pos_enu: state.pos_enu,
-                vel_enu: state.vel_enu,
-                acc_enu: Vector3::zeros(),
-                yaw: state.euler.z,
-                yaw_rate: 0.0,
-                attitude: None,
-            };
+            self.r = Reference::at_state(state);
         }
         self.started = true;
         self.last_t = Some(t);
@@ -228,12 +221,9 @@ impl OffboardSource {
             }
         };
         self.r = Reference {
-            pos_enu: state.pos_enu,
-            vel_enu: state.vel_enu,
-            acc_enu: Vector3::zeros(),
             yaw: euler.z,
             yaw_rate,
-            attitude: None,
+            ..Reference::at_state(state)
         };
         SourceTarget::Reference(Reference {
             attitude: Some(AttitudeTarget {
