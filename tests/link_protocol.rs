@@ -195,8 +195,9 @@ fn request_message_and_intervals() {
             _ => None,
         })
         .collect();
-    assert_eq!(modes.len(), 8, "{modes:?}"); // with Orbit (DO_ORBIT)
-                                             // Component metadata is not implemented: UNSUPPORTED at once.
+    // With Orbit (DO_ORBIT), Altitude and Follow Me.
+    assert_eq!(modes.len(), 10, "{modes:?}");
+    // Component metadata is not implemented: UNSUPPORTED at once.
     let a = c.command_long(
         MavCmd::MAV_CMD_REQUEST_MESSAGE,
         [397.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
