@@ -4,7 +4,8 @@
 //! sim time there; the stick-driven modes and the RC-loss failsafe
 //! (`COM_RC_LOSS_T`) judge their age, as does Follow Me (its target-lost
 //! timeout). FOLLOW_TARGET positions are WGS-84 with AMSL altitude, its
-//! velocity NED (used when finite).
+//! velocity NED (used when finite); a target more than 10 km from home is
+//! ignored.
 
 use mavlink::dialects::common::{FOLLOW_TARGET_DATA, MANUAL_CONTROL_DATA};
 use nalgebra::Vector3;
@@ -13,6 +14,9 @@ use super::{Ctx, Link, Sender};
 use crate::flight::sticks::Sticks;
 use crate::flight::Command;
 use crate::frames::{ned_to_enu, Geo};
+
+/// Farthest followed target accepted, m from home.
+const FOLLOW_MAX_M: f64 = 10_000.0;
 
 pub fn handle_manual_control(
     _link: &mut Link,
@@ -41,6 +45,11 @@ pub fn handle_follow_target(link: &mut Link, ctx: &mut Ctx, _s: &Sender, m: &FOL
         return;
     }
     let pos = link.ltp.to_enu(&g);
+    // A target across the country is a bad fix, not something to fly to
+    // (the goto limit).
+    if (pos - ctx.vehicle.status().home).norm() > FOLLOW_MAX_M {
+        return;
+    }
     let v = Vector3::new(m.vel[0] as f64, m.vel[1] as f64, m.vel[2] as f64);
     let vel = v.iter().all(|x| x.is_finite()).then(|| ned_to_enu(&v));
     let _ = ctx
