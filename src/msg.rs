@@ -46,9 +46,34 @@ pub struct Reference {
     pub yaw: f64,
     /// Yaw rate, rad/s.
     pub yaw_rate: f64,
+    /// Attitude and thrust to fly instead of what the translational law
+    /// would ask for (offboard SET_ATTITUDE_TARGET): the controller skips
+    /// its position loop and hands these straight to its attitude law.
+    /// `pos_enu`/`vel_enu` then carry the measured state (nothing to track).
+    pub attitude: Option<AttitudeTarget>,
+}
+
+/// A direct attitude and thrust setpoint (SET_ATTITUDE_TARGET, ENU/FLU).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeTarget {
+    /// ZYX Euler angles (φ, θ, ψ) of body FLU in ENU, rad.
+    pub euler: Vector3<f64>,
+    /// Collective thrust as a share of the rotors' maximum, 0..1 (PX4's
+    /// normalised thrust).
+    pub thrust: f64,
 }
 
 impl Reference {
+    /// Where the vehicle is, moving as it moves (measured position,
+    /// velocity and heading; no acceleration): a source taking over starts
+    /// from here.
+    pub fn at_state(s: &QuadState) -> Self {
+        Self {
+            vel_enu: s.vel_enu,
+            ..Self::hold(s.pos_enu, s.euler.z)
+        }
+    }
+
     /// Holding still at `pos` with heading `yaw`.
     pub fn hold(pos: Vector3<f64>, yaw: f64) -> Self {
         Self {
@@ -57,6 +82,7 @@ impl Reference {
             acc_enu: Vector3::zeros(),
             yaw,
             yaw_rate: 0.0,
+            attitude: None,
         }
     }
 }
