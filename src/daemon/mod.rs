@@ -9,21 +9,25 @@
 //! Everything that touches the vehicle runs on the main loop, so there is no
 //! locking in the hot path; a small [`Status`] snapshot is published for
 //! in-process observers (integration tests read the true altitude from it).
-//! Ctrl-C and SIGTERM stop the loop cleanly.
+//! Ctrl-C and SIGTERM stop the loop cleanly. [`run`] first prints who the
+//! daemon is and how to connect ([`banner`]) on stdout; after that only
+//! events are logged, on stderr.
 //!
 //! With a state directory ([`state`]) the parameters set over MAVLink and
 //! the last accepted mission are restored at start and written after each
 //! change.
 
+pub mod banner;
 pub mod clock;
 pub mod records;
 pub mod state;
+pub mod ulog;
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::common::MavSeverity;
+use mavlink::dialects::common::{MavMessage, MavSeverity};
 use tokio::net::UdpSocket;
 use tokio::sync::{mpsc, watch};
 
@@ -330,21 +334,17 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
     let prep = prepare(&cfg)?;
     let ident = prep.ident;
     let socks = bind_all(&links)?;
-    for (u, s) in &socks {
-        tracing::info!(
-            "link {u} on local {}",
-            s.local_addr()
-                .map(|a| a.to_string())
-                .unwrap_or_else(|_| "?".into())
-        );
+    let bound: Vec<(LinkUrl, SocketAddr)> = socks
+        .iter()
+        .map(|(u, s)| (*u, s.local_addr().unwrap_or(u.addr)))
+        .collect();
+    {
+        // A closed stdout must not stop the daemon: the block is a courtesy.
+        use std::io::Write;
+        let text = banner::banner(&cfg, &ident, &bound, cfg.log_dir.as_deref());
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{text}").and_then(|_| out.flush());
     }
-    tracing::info!(
-        "sysid {} ({:?}), controller {}, speed {:?}",
-        ident.sysid,
-        ident.autopilot,
-        cfg.controller,
-        cfg.speed
-    );
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -464,7 +464,9 @@ async fn main_loop(
     } = prep;
     let steps = vehicle.status().steps;
     let dt = vehicle.dt();
-    let records = log_dir.map(|d| records::Records::new(&d, ident.sysid));
+    let records = log_dir
+        .as_ref()
+        .map(|d| records::Records::new(d, ident.sysid, home));
     let mut st = State {
         records,
         link: Link::new(ident, home, now),
@@ -481,6 +483,7 @@ async fn main_loop(
         abuse_reported_at: None,
         abuse_reported_total: 0,
     };
+    st.link.logs = crate::link::logs::LogServer::new(log_dir);
     if let Some(items) = mission {
         st.preload(items, now);
     }
@@ -516,6 +519,11 @@ async fn main_loop(
         }
         let now = Instant::now();
         st.physics(now);
+        // A log download started by a datagram is paced from now on, not
+        // from the next telemetry instant.
+        if let Some(t) = st.link.logs.next_due() {
+            next_link = next_link.min(t);
+        }
         if now >= next_link {
             next_link = st.link_tick(now);
         }
@@ -616,6 +624,7 @@ impl State {
                 ep.peers.judged(from, clean);
             }
         }
+        self.forward();
         self.flush(out);
         self.persist();
     }
@@ -691,7 +700,7 @@ impl State {
             }
         }
         if let Some(r) = &mut self.records {
-            r.follow(self.vehicle.status().armed);
+            r.follow(&self.vehicle);
         }
     }
 
@@ -784,8 +793,33 @@ impl State {
         self.flush(out);
     }
 
+    /// Passes received frames on to every peer of the other links, as PX4
+    /// forwards between its MAVLink instances (rule: [`crate::link::forwarded`]).
+    fn forward(&mut self) {
+        for (from_link, bytes) in self.link.take_forward() {
+            for (k, ep) in self.endpoints.iter().enumerate() {
+                if k == from_link {
+                    continue;
+                }
+                for addr in ep.peers.targets() {
+                    send(&ep.socket, &bytes, addr, &mut self.link.stats);
+                }
+            }
+        }
+    }
+
     fn flush(&mut self, out: Vec<Out>) {
         for o in out {
+            if let (Some(r), Some(MavMessage::STATUSTEXT(t))) = (&mut self.records, o.mav()) {
+                // PX4's logger levels: '0' emergency .. '7' debug, as MAV_SEVERITY.
+                let level = b'0' + (t.severity as u8).min(7);
+                let text = String::from_utf8_lossy(&t.text[..]);
+                r.event(
+                    level,
+                    self.vehicle.status().time_us,
+                    text.trim_end_matches('\0'),
+                );
+            }
             match o.to {
                 Dest::All => {
                     let mut recorded = false;

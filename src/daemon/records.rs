@@ -7,7 +7,11 @@
 //!   `mavlogdump.py`);
 //! - `<UTC time>-<sysid>.csv`: true state, measured state, reference,
 //!   controller output, disturbance estimate and rotor speeds at 50 Hz of sim
-//!   time, with the columns of `quadsitl fly --csv`.
+//!   time, with the columns of `quadsitl fly --csv`;
+//! - `<UTC time>-<sysid>.ulg`: a PX4 ULog ([`super::ulog`]) of the estimate,
+//!   the reference, the rotor speeds and the mode at 50 Hz of sim time, with
+//!   the parameters as they were at arming; the MAVLink log protocol
+//!   (`crate::link::logs`) lists and serves these files, as PX4 does.
 //!
 //! A records directory that cannot be written is reported once and the
 //! daemon flies on without records.
@@ -17,7 +21,9 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use super::ulog::FlightLog;
 use crate::flight::Vehicle;
+use crate::frames::{Geo, Ltp};
 use crate::sim::record::{write_row, CSV_HEADER};
 
 /// CSV rows every this many physics steps (50 Hz at 1 kHz).
@@ -26,6 +32,7 @@ const CSV_EVERY: u64 = 20;
 struct Open {
     tlog: BufWriter<File>,
     csv: BufWriter<File>,
+    ulog: FlightLog<BufWriter<File>>,
     stem: PathBuf,
 }
 
@@ -33,6 +40,7 @@ struct Open {
 pub struct Records {
     dir: PathBuf,
     sysid: u8,
+    home: Geo,
     open: Option<Open>,
     broken: bool,
 }
@@ -67,10 +75,11 @@ fn now_us() -> u64 {
 }
 
 impl Records {
-    pub fn new(dir: &Path, sysid: u8) -> Self {
+    pub fn new(dir: &Path, sysid: u8, home: Geo) -> Self {
         Self {
             dir: dir.to_path_buf(),
             sysid,
+            home,
             open: None,
             broken: false,
         }
@@ -80,7 +89,7 @@ impl Records {
         self.open.is_some()
     }
 
-    fn start(&mut self) {
+    fn start(&mut self, v: &Vehicle) {
         if self.broken {
             return;
         }
@@ -93,12 +102,24 @@ impl Records {
             let tlog = BufWriter::new(File::create(stem.with_extension("tlog"))?);
             let mut csv = BufWriter::new(File::create(stem.with_extension("csv"))?);
             writeln!(csv, "{CSV_HEADER}")?;
-            Ok((tlog, csv))
+            let ulog = FlightLog::new(
+                BufWriter::new(File::create(stem.with_extension("ulg"))?),
+                v.status().time_us,
+                v.params(),
+                Ltp::new(self.home),
+                self.sysid,
+            )?;
+            Ok((tlog, csv, ulog))
         });
         match res {
-            Ok((tlog, csv)) => {
-                tracing::info!("recording to {}.{{tlog,csv}}", stem.display());
-                self.open = Some(Open { tlog, csv, stem });
+            Ok((tlog, csv, ulog)) => {
+                tracing::info!("recording to {}.{{tlog,csv,ulg}}", stem.display());
+                self.open = Some(Open {
+                    tlog,
+                    csv,
+                    ulog,
+                    stem,
+                });
             }
             Err(e) => {
                 tracing::warn!(
@@ -113,7 +134,11 @@ impl Records {
     /// Closes the current records (disarm, shutdown).
     pub fn stop(&mut self) {
         if let Some(mut o) = self.open.take() {
-            let ok = o.tlog.flush().and_then(|_| o.csv.flush());
+            let ok = o
+                .tlog
+                .flush()
+                .and_then(|_| o.csv.flush())
+                .and_then(|_| o.ulog.flush());
             match ok {
                 Ok(()) => tracing::info!("records closed: {}", o.stem.display()),
                 Err(e) => tracing::warn!("closing {}: {e}", o.stem.display()),
@@ -122,9 +147,9 @@ impl Records {
     }
 
     /// Opens or closes records as the vehicle arms and disarms.
-    pub fn follow(&mut self, armed: bool) {
-        match (armed, self.open.is_some()) {
-            (true, false) => self.start(),
+    pub fn follow(&mut self, v: &Vehicle) {
+        match (v.status().armed, self.open.is_some()) {
+            (true, false) => self.start(v),
             (false, true) => self.stop(),
             _ => {}
         }
@@ -145,14 +170,27 @@ impl Records {
         }
     }
 
-    /// Appends a CSV row after a physics step, every `CSV_EVERY` steps (50 Hz).
+    /// A commander event (STATUSTEXT) as a ULog text line.
+    pub fn event(&mut self, level: u8, t_us: u64, text: &str) {
+        if let Some(o) = &mut self.open {
+            if let Err(e) = o.ulog.text(level, t_us, text) {
+                tracing::warn!("ulg: {e}; recording stopped");
+                self.open = None;
+                self.broken = true;
+            }
+        }
+    }
+
+    /// Appends a CSV row and a ULog sample after a physics step, every
+    /// `CSV_EVERY` steps (50 Hz).
     pub fn step(&mut self, v: &Vehicle) {
         if !v.status().steps.is_multiple_of(CSV_EVERY) {
             return;
         }
         if let Some(o) = &mut self.open {
-            if let Err(e) = write_row(&mut o.csv, &v.record_row()) {
-                tracing::warn!("csv: {e}; recording stopped");
+            let r = write_row(&mut o.csv, &v.record_row()).and_then(|_| o.ulog.sample(v.status()));
+            if let Err(e) = r {
+                tracing::warn!("records: {e}; recording stopped");
                 self.open = None;
                 self.broken = true;
             }

@@ -51,6 +51,8 @@ pub struct UnknownItem {
 #[derive(Debug, Default)]
 pub struct Decoded {
     pub frames: Vec<(MavHeader, MavMessage)>,
+    /// The wire bytes of each of `frames`, same order (for forwarding).
+    pub raw: Vec<Vec<u8>>,
     pub unknown_commands: Vec<UnknownCommand>,
     pub unknown_items: Vec<UnknownItem>,
     pub dropped_bytes: usize,
@@ -135,7 +137,13 @@ fn take_frame(d: &mut Decoded, raw: &MAVLinkMessageRaw) {
     };
     let sysid = u8::try_from(header.system_id);
     match MavMessage::parse(version, id, raw.payload()) {
-        Ok(m) => d.frames.push((header, m)),
+        Ok(m) => {
+            d.frames.push((header, m));
+            d.raw.push(match raw {
+                MAVLinkMessageRaw::V1(r) => r.raw_bytes().to_vec(),
+                MAVLinkMessageRaw::V2(r) => r.raw_bytes().to_vec(),
+            });
+        }
         Err(ParserError::InvalidEnum { .. })
             if id == MISSION_ITEM_INT_DATA::ID || id == MISSION_ITEM_DATA::ID =>
         {

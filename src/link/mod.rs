@@ -7,14 +7,16 @@
 //! mavlink module: [`receiver`] (one `handle_<message>` per message),
 //! [`command`], [`params`], [`streams`], [`identity`] (heartbeat, modes,
 //! version), [`mission`] (mission protocol server and execution events),
-//! [`offboard`] (SET_POSITION_TARGET_* streams), DO_ORBIT in [`command`],
+//! [`offboard`] (SET_POSITION_TARGET_* streams), [`logs`] (log download), DO_ORBIT in [`command`],
 //! [`codec`] (framing, malformed-byte counting), [`peers`] (the UDP peer
 //! table). [`LossMeter`] estimates each sender's incoming loss from the
 //! gaps in its frames' sequence numbers (the mission server keeps downloads
-//! moving for lossy senders); [`Changed`] tells the daemon what to persist. Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
+//! moving for lossy senders); [`Changed`] tells the daemon what to persist;
+//! [`forwarded`] says which received frames the daemon passes on to its
+//! other links, as PX4 forwards between its MAVLink instances. Frame conversions (ENU/FLU ↔ NED/FRD, local tangent plane) are
 //! [`crate::frames`].
 //!
-//! Clocks: HEARTBEAT (1 Hz), stream schedules and peer expiry run on the
+//! Clocks: stream schedules (HEARTBEAT is one, 1 Hz by default) and peer expiry run on the
 //! wall clock (`Instant` passed in by the daemon); message contents and
 //! `time_boot_ms` come from the simulation clock.
 
@@ -26,6 +28,7 @@
 pub mod codec;
 pub mod command;
 pub mod identity;
+pub mod logs;
 pub mod mission;
 pub mod offboard;
 pub mod params;
@@ -305,6 +308,24 @@ impl LossMeter {
     }
 }
 
+/// PX4's forwarding rule (`Mavlink::forward_message`): a frame received on
+/// one link goes out unchanged on the others unless it is addressed to this
+/// vehicle's autopilot alone (target system and component both ours), is a
+/// HEARTBEAT (PX4 does not forward those by default), or is our own echo.
+/// A message without target fields, or with target 0, is for everyone.
+pub fn forwarded(ident: &Identity, sysid: u8, compid: u8, m: &MavMessage) -> bool {
+    use mavlink::Message;
+    if sysid == ident.sysid && compid == ident.compid {
+        return false;
+    }
+    if matches!(m, MavMessage::HEARTBEAT(_)) {
+        return false;
+    }
+    let ts = m.target_system_id().unwrap_or(0);
+    let tc = m.target_component_id().unwrap_or(0);
+    !(ts == ident.sysid && tc == ident.compid)
+}
+
 /// Per-call context of a handler.
 pub struct Ctx<'a> {
     pub vehicle: &'a mut Vehicle,
@@ -333,6 +354,8 @@ pub struct Link {
     pub streams: streams::Streams,
     pub mission: mission::MissionServer,
     pub offboard: offboard::OffboardLink,
+    /// The log protocol (flight records' ULogs).
+    pub logs: logs::LogServer,
     /// The orbit being flown (ORBIT_EXECUTION_STATUS), set by DO_ORBIT.
     pub orbit: Option<command::OrbitStatus>,
     /// Last COMMAND_LONG per sender (re-sends are ACKed, not re-run).
@@ -340,9 +363,11 @@ pub struct Link {
     pub stats: LinkStats,
     /// Changes to persist since the last [`Link::take_changed`].
     pub changed: Changed,
+    /// Frames to pass on to the other links (source link, wire bytes),
+    /// taken by [`Link::take_forward`].
+    pub forward: Vec<(usize, Vec<u8>)>,
     /// Incoming loss per sender.
     pub loss: LossMeter,
-    next_heartbeat: Instant,
     last_gcs_heartbeat: Option<Instant>,
     last_mode: Option<(u32, bool)>,
     statustext_id: u16,
@@ -360,12 +385,13 @@ impl Link {
             streams: streams::Streams::new(now),
             mission: mission::MissionServer::default(),
             offboard: offboard::OffboardLink::default(),
+            logs: logs::LogServer::default(),
             orbit: None,
             commands: command::RecentCommands::default(),
             stats: LinkStats::default(),
             changed: Changed::default(),
+            forward: Vec::new(),
             loss: LossMeter::default(),
-            next_heartbeat: now,
             last_gcs_heartbeat: None,
             last_mode: None,
             statustext_id: 0,
@@ -398,11 +424,14 @@ impl Link {
                 mission::handle_unknown_item(self, ctx, &from(unk.sysid, unk.compid), &unk);
             }
         }
-        for (hdr, msg) in d.frames {
+        for ((hdr, msg), raw) in d.frames.into_iter().zip(d.raw) {
             self.stats.frames += 1;
             let Ok(sysid) = u8::try_from(hdr.system_id) else {
                 continue;
             };
+            if forwarded(&self.ident, sysid, hdr.component_id, &msg) {
+                self.forward.push((peer.link, raw));
+            }
             let s = Sender {
                 peer,
                 sysid,
@@ -412,6 +441,11 @@ impl Link {
             receiver::dispatch(self, ctx, &s, &msg);
         }
         clean
+    }
+
+    /// Frames received since the last call that go out on the other links.
+    pub fn take_forward(&mut self) -> Vec<(usize, Vec<u8>)> {
+        std::mem::take(&mut self.forward)
     }
 
     /// The changes to persist since the last call.
@@ -446,14 +480,6 @@ impl Link {
             tracing::info!("statustext: {}", e.text);
             self.statustext(ctx, sev, &e.text);
         }
-        if ctx.now >= self.next_heartbeat {
-            ctx.send(Dest::All, identity::heartbeat(self, ctx.vehicle.status()));
-            // Keep the 1 Hz grid but never burst after a stall.
-            self.next_heartbeat += Duration::from_secs(1);
-            if self.next_heartbeat <= ctx.now {
-                self.next_heartbeat = ctx.now + Duration::from_secs(1);
-            }
-        }
         let st = ctx.vehicle.status();
         let mode = (identity::px4_custom_mode(st.mode), st.armed);
         if self.last_mode != Some(mode) {
@@ -466,6 +492,7 @@ impl Link {
         }
         mission::tick(self, ctx);
         offboard::tick(self, ctx);
+        logs::tick(self, ctx);
         if ctx.vehicle.status().mode != crate::flight::FlightMode::Orbit {
             self.orbit = None;
         }
@@ -475,11 +502,14 @@ impl Link {
                 ctx.send(Dest::All, m);
             }
         }
-        let mut next = self.streams.next_due().min(self.next_heartbeat);
+        let mut next = self.streams.next_due();
         if let Some(t) = self.mission.next_due() {
             next = next.min(t);
         }
         if let Some(t) = self.offboard.next_due() {
+            next = next.min(t);
+        }
+        if let Some(t) = self.logs.next_due() {
             next = next.min(t);
         }
         next
@@ -540,6 +570,38 @@ mod tests {
         assert_eq!(u.addr.port(), 14550);
         assert!("tcp:1.2.3.4:5".parse::<LinkUrl>().is_err());
         assert!("udpin:nohost".parse::<LinkUrl>().is_err());
+    }
+
+    #[test]
+    fn forwards_as_px4_does() {
+        use mavlink::dialects::common::{HEARTBEAT_DATA, PARAM_REQUEST_LIST_DATA, STATUSTEXT_DATA};
+        let me = Identity::new(1, Autopilot::Px4);
+        let text = MavMessage::STATUSTEXT(STATUSTEXT_DATA::default());
+        assert!(forwarded(&me, 245, 190, &text), "untargeted: for everyone");
+        assert!(!forwarded(&me, 1, 1, &text), "our own echo");
+        assert!(!forwarded(
+            &me,
+            245,
+            190,
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())
+        ));
+        let req = |ts, tc| {
+            MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+                target_system: ts,
+                target_component: tc,
+            })
+        };
+        assert!(
+            !forwarded(&me, 255, 190, &req(1, 1)),
+            "for our autopilot alone"
+        );
+        assert!(
+            forwarded(&me, 255, 190, &req(1, 0)),
+            "every component of ours"
+        );
+        assert!(forwarded(&me, 255, 190, &req(0, 0)), "broadcast");
+        assert!(forwarded(&me, 255, 190, &req(2, 1)), "another vehicle");
+        assert!(forwarded(&me, 255, 190, &req(1, 100)), "our camera");
     }
 
     #[test]

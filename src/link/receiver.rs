@@ -8,7 +8,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::Message;
 
-use super::{command, identity, mission, offboard, params, Ctx, Link, Sender};
+use super::{command, identity, logs, mission, offboard, params, Ctx, Link, Sender};
 use crate::flight::{Command, Denied};
 
 /// True when `m` is meant for us.
@@ -54,6 +54,10 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
         MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
             offboard::handle_set_position_target_global_int(link, ctx, s, d)
         }
+        MavMessage::LOG_REQUEST_LIST(d) => logs::handle_log_request_list(link, ctx, s, d),
+        MavMessage::LOG_REQUEST_DATA(d) => logs::handle_log_request_data(link, ctx, s, d),
+        MavMessage::LOG_REQUEST_END(d) => logs::handle_log_request_end(link, ctx, s, d),
+        MavMessage::LOG_ERASE(d) => logs::handle_log_erase(link, ctx, s, d),
         MavMessage::PING(d) => handle_ping(link, ctx, s, d),
         MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
         MavMessage::FILE_TRANSFER_PROTOCOL(d) => handle_file_transfer_protocol(link, ctx, s, d),

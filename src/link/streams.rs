@@ -4,7 +4,7 @@
 //! (measured state, as an autopilot's estimator would report it).
 //!
 //! Default rates (Hz; PX4 NORMAL profile, position and attitude raised as PX4
-//! SITL does): SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 20,
+//! SITL does): HEARTBEAT 1 (a stream as on PX4, so its rate can be set too), SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 20,
 //! ATTITUDE_QUATERNION 10, LOCAL_POSITION_NED 10, GLOBAL_POSITION_INT 10,
 //! GPS_RAW_INT 5, VFR_HUD 4, HOME_POSITION 0.5 (QGC never asks for it),
 //! BATTERY_STATUS 0.5, ACTUATOR_OUTPUT_STATUS 10 (rotor speeds in rad/s),
@@ -14,7 +14,8 @@
 //! silence as the end of the orbit); with the sensor suite (`SIM_SENSORS=1`)
 //! HIGHRES_IMU 10, SCALED_PRESSURE 1 and ESTIMATOR_STATUS 1 from the raw
 //! sensors and the EKF, and GPS_RAW_INT from the GPS model.
-//! SET_MESSAGE_INTERVAL changes any of them (0 µs = default, −1 = off);
+//! SET_MESSAGE_INTERVAL changes any of them (0 µs = default, −1 = off): every
+//! message [`build`] makes is in the table (a test checks it);
 //! REQUEST_MESSAGE sends any of them once.
 
 use std::time::{Duration, Instant};
@@ -32,6 +33,8 @@ use crate::frames::{
 
 /// Message ids of the streamable messages with their default rates, Hz.
 pub const DEFAULT_RATES: &[(u32, f64)] = &[
+    // First, so a client's first datagram from us names the vehicle.
+    (HEARTBEAT_DATA::ID, 1.0),
     (SYS_STATUS_DATA::ID, 1.0),
     (EXTENDED_SYS_STATE_DATA::ID, 1.0),
     (ATTITUDE_DATA::ID, 20.0),
@@ -682,5 +685,46 @@ mod tests {
         assert!(s
             .due(t0 + Duration::from_millis(51))
             .contains(&ATTITUDE_DATA::ID));
+        s.set_interval(HEARTBEAT_DATA::ID, 500_000.0, t0).unwrap();
+        assert_eq!(
+            s.interval(HEARTBEAT_DATA::ID),
+            Some(Duration::from_millis(500))
+        );
+    }
+
+    #[test]
+    fn every_message_built_can_be_given_an_interval() {
+        let now = Instant::now();
+        let home = Geo {
+            lat_deg: 47.397742,
+            lon_deg: 8.545594,
+            alt_m: 488.0,
+        };
+        let link = Link::new(
+            super::super::Identity::new(1, super::super::Autopilot::Px4),
+            home,
+            now,
+        );
+        let mut v = crate::flight::Vehicle::new(
+            crate::params::Params::default(),
+            crate::control::ControllerKind::DEFAULT,
+        )
+        .unwrap();
+        for _ in 0..300 {
+            let _ = v.step(true);
+        }
+        let mut streams = Streams::new(now);
+        let mut built = 0;
+        for id in 0..=u16::MAX as u32 {
+            if build(&link, v.status(), id).is_some() {
+                built += 1;
+                assert!(
+                    Streams::is_streamable(id),
+                    "message {id} is built but not streamable"
+                );
+                streams.set_interval(id, 200_000.0, now).unwrap();
+            }
+        }
+        assert!(built >= 15, "only {built} messages built");
     }
 }
