@@ -706,10 +706,11 @@ fn hold_pauses_the_mission_and_set_mode_resumes_it() {
     c.heartbeat_of_vehicle();
     let items = vec![
         it(0, 3, 22, [0.0, 0.0, 0.0, NAN], 0.0, 0.0, 3.0),
-        it(1, 3, 16, [0.0, 0.3, 0.0, NAN], 12.0, 0.0, 3.0),
+        // 30 m: long enough to reach MPC_XY_CRUISE (5 m/s, PX4's) and brake short of it.
+        it(1, 3, 16, [0.0, 0.3, 0.0, NAN], 30.0, 0.0, 3.0),
         // An unknown DO_* item is skipped with a STATUSTEXT.
         it(2, 2, 183, [1.0, 1500.0, 0.0, 0.0], 0.0, 0.0, 0.0),
-        it(3, 3, 21, [0.0, 0.0, 0.0, NAN], 12.0, 0.0, 0.0),
+        it(3, 3, 21, [0.0, 0.0, 0.0, NAN], 30.0, 0.0, 0.0),
     ];
     assert_eq!(
         upload(&mut c, &items),
@@ -719,7 +720,7 @@ fn hold_pauses_the_mission_and_set_mode_resumes_it() {
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
     let a = c.command_long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]);
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    // Halfway to the waypoint: Hold.
+    // On the way to the waypoint: Hold.
     assert!(wait_status(&h, &mut c, Duration::from_secs(20), |s| {
         s.truth.pos_enu.y > 5.0
     }));
@@ -734,7 +735,8 @@ fn hold_pauses_the_mission_and_set_mode_resumes_it() {
     c.pump(Duration::from_millis(1500));
     let stopped = h.status().truth;
     assert!(stopped.vel_enu.norm() < 0.05, "{:?}", stopped.vel_enu);
-    assert!(stopped.pos_enu.y < 11.0, "{:?}", stopped.pos_enu);
+    // Braking from 5 m/s at MPC_ACC_HOR takes about v²/a = 8 m.
+    assert!(stopped.pos_enu.y < 20.0, "{:?}", stopped.pos_enu);
     // QGC resumes with the legacy SET_MODE (AUTO.MISSION custom mode).
     c.send(&MavMessage::SET_MODE(SET_MODE_DATA {
         custom_mode: 4 << 16 | 4 << 24,
@@ -756,7 +758,7 @@ fn hold_pauses_the_mission_and_set_mode_resumes_it() {
     assert!(complete && !h.status().armed, "{:?}", c.texts());
     let p = h.status().truth.pos_enu;
     assert!(
-        (p - Vector3::new(0.0, 12.0, 0.0)).norm() < 0.3,
+        (p - Vector3::new(0.0, 30.0, 0.0)).norm() < 0.3,
         "landed at the last item: {p}"
     );
     assert!(

@@ -701,6 +701,7 @@ impl State {
         }
         if let Some(r) = &mut self.records {
             r.follow(&self.vehicle);
+            self.link.logs.recording = r.current_ulog();
         }
     }
 

@@ -89,6 +89,11 @@ impl Records {
         self.open.is_some()
     }
 
+    /// The ULog being written, if a flight is being recorded.
+    pub fn current_ulog(&self) -> Option<PathBuf> {
+        self.open.as_ref().map(|o| o.stem.with_extension("ulg"))
+    }
+
     fn start(&mut self, v: &Vehicle) {
         if self.broken {
             return;

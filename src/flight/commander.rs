@@ -1106,8 +1106,12 @@ mod tests {
         // QGC's Start Mission: mode first, then arm.
         w.cmd(Command::SetMode(FlightMode::Mission)).unwrap();
         w.cmd(Command::Arm { force: false }).unwrap();
-        w.run(4.0);
-        assert!(w.s.pos_enu.z > 1.5, "{}", w.s.pos_enu.z);
+        let mut top: f64 = 0.0;
+        for _ in 0..40 {
+            w.run(0.1);
+            top = top.max(w.s.pos_enu.z);
+        }
+        assert!((top - 2.0).abs() < 0.05, "climbed to {top} m");
         // The server reaches the executor through a typed accessor.
         assert_eq!(w.c.mission().map(|m| m.exec.current_seq()), Some(1));
         for _ in 0..300 {
@@ -1143,8 +1147,14 @@ mod tests {
         w.run(8.0);
         assert!(w.s.vel_enu.norm() < 0.01);
         let stop = w.s.pos_enu;
-        // Braked within a few metres, well short of the goto target.
-        assert!(stop.x > x_switch && stop.x < x_switch + 4.0, "{stop}");
+        // Braked on the tracker's braking curve (v²/(2 · BRAKE_FRAC · MPC_ACC_HOR)
+        // = v²/a) plus the jerk-limited onset, well short of the goto target.
+        let a = Params::default().get("MPC_ACC_HOR");
+        let bound = v_before.norm().powi(2) / a + 2.0;
+        assert!(
+            stop.x > x_switch && stop.x < x_switch + bound && stop.x < 45.0,
+            "{stop} (switched at {x_switch}, bound {bound})"
+        );
         w.cmd(Command::SetMode(FlightMode::Hold)).unwrap();
         w.run(5.0);
         assert!((w.s.pos_enu - stop).norm() < 1e-3);

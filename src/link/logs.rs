@@ -80,6 +80,8 @@ struct Transfer {
 #[derive(Default)]
 pub struct LogServer {
     dir: Option<PathBuf>,
+    /// The log being written (set by the daemon): LOG_ERASE leaves it.
+    pub recording: Option<PathBuf>,
     entries: Option<Vec<Entry>>,
     transfer: Option<Transfer>,
     next: Option<Instant>,
@@ -183,14 +185,16 @@ pub fn handle_log_request_end(
 }
 
 /// Deletes every log and the records of the same flight (`.tlog`, `.csv`),
-/// as PX4 erases its log directory; a file being written stays (the daemon
-/// still holds it open) and is listed again by the next LOG_REQUEST_LIST.
+/// as PX4 erases its log directory, except the flight being recorded.
 pub fn handle_log_erase(link: &mut Link, _ctx: &mut Ctx, _s: &Sender, _m: &LOG_ERASE_DATA) {
     link.logs.transfer = None;
     let Some(dir) = link.logs.dir.clone() else {
         return;
     };
     for e in list(&dir) {
+        if link.logs.recording.as_ref() == Some(&e.path) {
+            continue;
+        }
         for ext in [EXT, "tlog", "csv"] {
             let p = e.path.with_extension(ext);
             if let Err(err) = std::fs::remove_file(&p) {

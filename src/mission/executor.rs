@@ -965,6 +965,9 @@ mod tests {
 
     #[test]
     fn change_speed_sets_the_leg_speed_and_caps_at_the_maximum() {
+        // A cap the 30 m leg can reach (PX4's 12 m/s would need 48 m at MPC_ACC_HOR).
+        let mut p = Params::default();
+        p.set("MPC_XY_VEL_MAX", 5.0).unwrap();
         let mut ex = Executor::new(
             mission(&[
                 takeoff(2.0),
@@ -979,10 +982,10 @@ mod tests {
                 },
                 wp(0.0, 0.0, 2.0),
             ]),
-            &Params::default(),
+            &p,
         );
-        // The check's speed bound is MPC_XY_CRUISE × slack: 5 m/s needs 2.5.
-        let run = fly(&mut ex, at_home(), 200.0, 2.5);
+        // The check's speed bound is MPC_XY_CRUISE (5 m/s) × slack.
+        let run = fly(&mut ex, at_home(), 200.0, 1.0);
         assert!(ex.is_complete());
         let leg = |lo: f64, hi: f64| {
             run.refs
@@ -992,7 +995,7 @@ mod tests {
                 .fold(0.0, f64::max)
         };
         assert!((leg(0.0, 1.0) - 3.0).abs() < 1e-9);
-        assert!((leg(1.0, 0.0) - Params::default().get("MPC_XY_VEL_MAX")).abs() < 1e-9);
+        assert!((leg(1.0, 0.0) - p.get("MPC_XY_VEL_MAX")).abs() < 1e-9);
         assert!(run.events.iter().any(|(_, e)| matches!(e, MissionEvent::StatusText { severity: 4, text } if text.contains("capped"))));
     }
 
