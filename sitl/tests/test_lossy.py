@@ -86,4 +86,5 @@ def test_parameters_and_mission_survive_a_restart_with_pymavlink(daemon, tmp_pat
             assert v.param_value == pytest.approx(3.5)
             assert lossy.same(back, items)
         else:
-            assert v.param_value == pytest.approx(2.0) and back == []
+            # Back to the default (PX4's 5 m/s).
+            assert v.param_value == pytest.approx(5.0) and back == []
