@@ -224,6 +224,7 @@ impl Pack {
 /// PX4's `vehicle_status.nav_state` for a mode (NAVIGATION_STATE_*).
 pub fn nav_state(m: FlightMode) -> u8 {
     match m {
+        FlightMode::Altitude => 1,
         FlightMode::Position => 2,
         FlightMode::Mission => 3,
         FlightMode::Hold => 4,
@@ -231,6 +232,7 @@ pub fn nav_state(m: FlightMode) -> u8 {
         FlightMode::Offboard => 14,
         FlightMode::Takeoff => 17,
         FlightMode::Land => 18,
+        FlightMode::FollowTarget => 19,
         FlightMode::Orbit => 21,
         // A paper scenario's reference is an external setpoint stream.
         FlightMode::Scenario => 14,

@@ -28,8 +28,8 @@
 pub mod codec;
 pub mod command;
 pub mod identity;
-pub mod manual;
 pub mod logs;
+pub mod manual;
 pub mod mission;
 pub mod offboard;
 pub mod params;
