@@ -57,6 +57,12 @@ struct RunArgs {
     /// Sim-time / wall-time ratio in (0, 10000], or 'max' to free-run.
     #[arg(long, default_value = "1", value_name = "X|max", value_parser = Speed::from_str)]
     speed: Speed,
+    /// Clock of the telemetry stream rates: 'sim' (simulation time, as PX4
+    /// SITL in lockstep: the same samples per simulated second at any
+    /// --speed) or 'wall' (the same samples per wall second; always so at
+    /// --speed max).
+    #[arg(long, value_enum, default_value_t = StreamClockArg::Sim)]
+    stream_clock: StreamClockArg,
     /// Instance N: system id 1+N, every local UDP port +N (as PX4 SITL; above 9
     /// the API link sends to 14549).
     #[arg(long, default_value_t = 0, value_name = "N", value_parser = parse_instance)]
@@ -92,6 +98,12 @@ struct RunArgs {
     /// Keep nothing across restarts (throwaway runs).
     #[arg(long)]
     no_state: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum StreamClockArg {
+    Sim,
+    Wall,
 }
 
 /// `--instance`: a number whose ports fit (checked again by the daemon,
@@ -165,6 +177,7 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
     }
     let mut cfg = quadsitl::daemon::Config::new(params, controller);
     cfg.speed = a.speed;
+    cfg.wall_streams = a.stream_clock == StreamClockArg::Wall;
     cfg.instance = a.instance;
     cfg.log_dir = Some(a.log_dir.clone());
     cfg.state_dir = if a.no_state {

@@ -203,6 +203,8 @@ fn request_message_and_intervals() {
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_UNSUPPORTED);
     // ATTITUDE at 20 Hz by default; set it to 2 Hz, then off, then default.
+    // Rates are in sim time (tests/stream_clock.rs): at --speed 2 the wall
+    // periods are half the nominal ones.
     let count = |c: &mut Client, ms: u64| {
         c.pump(Duration::from_millis(ms))
             .iter()
@@ -215,14 +217,14 @@ fn request_message_and_intervals() {
         let got = c.arrivals(t0, |m| matches!(m, MavMessage::ATTITUDE(_)));
         assert_period(&got, Duration::from_millis(nominal_ms), what);
     };
-    attitude_every(&mut c, 1000, 50, "default ATTITUDE");
+    attitude_every(&mut c, 1000, 25, "default ATTITUDE");
     let a = c.command_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [30.0, 500_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     c.pump(Duration::from_millis(100)); // 20 Hz ones still in flight
-    attitude_every(&mut c, 2000, 500, "ATTITUDE at 2 Hz");
+    attitude_every(&mut c, 2000, 250, "ATTITUDE at 2 Hz");
     c.command_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -233,7 +235,7 @@ fn request_message_and_intervals() {
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [30.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
-    attitude_every(&mut c, 1000, 50, "ATTITUDE back to default");
+    attitude_every(&mut c, 1000, 25, "ATTITUDE back to default");
     // A message that is not a stream: DENIED.
     let a = c.command_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,

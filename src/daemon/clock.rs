@@ -9,7 +9,12 @@
 //! counted as an overrun and the base is moved: the simulation slows down
 //! instead of trying to catch up in a burst. `--speed max` runs fixed
 //! batches of [`MAX_BATCH_STEPS`] and yields in between so that clients are
-//! served between batches (lockstep-ish: commands apply at batch borders).
+//! served between batches (lockstep-ish: commands apply at batch borders)
+//! while the vehicle is in the air; on the ground (disarmed, or armed before
+//! a takeoff) it is paced at 1×, so an interactive client has the real
+//! seconds of every ground timer to act in (`COM_DISARM_PRFLT`'s 10 s would
+//! otherwise pass in under a millisecond after arming) and an idle daemon
+//! does not spin a core.
 //!
 //! Batching keeps the idle daemon cheap: 200 wake-ups per second, not 1000.
 
@@ -52,6 +57,8 @@ pub struct Pacer {
     dt: f64,
     base_wall: Instant,
     base_steps: u64,
+    /// `--speed max` only: the vehicle is on the ground, paced at 1×.
+    grounded: bool,
     /// Times the loop fell more than [`MAX_LAG`] behind.
     pub overruns: u64,
 }
@@ -63,6 +70,7 @@ impl Pacer {
             dt,
             base_wall: now,
             base_steps: steps_done,
+            grounded: speed == Speed::Max,
             overruns: 0,
         }
     }
@@ -71,10 +79,29 @@ impl Pacer {
         self.speed
     }
 
+    /// True when the loop runs physics batches back to back (`--speed max`
+    /// in the air), with no wall-clock pacing.
+    pub fn free_running(&self) -> bool {
+        self.speed == Speed::Max && !self.grounded
+    }
+
+    /// Tells a `--speed max` pacer whether the vehicle is on the ground
+    /// (paced at 1× there); a change re-bases the pacing, so no lost or
+    /// burst steps follow. No effect at a fixed factor.
+    pub fn set_grounded(&mut self, grounded: bool, now: Instant, steps_done: u64) {
+        if self.speed != Speed::Max || grounded == self.grounded {
+            return;
+        }
+        self.grounded = grounded;
+        self.base_wall = now;
+        self.base_steps = steps_done;
+    }
+
     /// Steps to run now, given how many were run so far.
     pub fn due(&mut self, now: Instant, steps_done: u64) -> u64 {
         let f = match self.speed {
-            Speed::Max => return MAX_BATCH_STEPS,
+            Speed::Max if !self.grounded => return MAX_BATCH_STEPS,
+            Speed::Max => 1.0,
             Speed::Factor(f) => f,
         };
         let wall = now.saturating_duration_since(self.base_wall).as_secs_f64();
@@ -94,9 +121,10 @@ impl Pacer {
 
     /// When to wake up next.
     pub fn next_wake(&self, now: Instant) -> Instant {
-        match self.speed {
-            Speed::Max => now,
-            Speed::Factor(_) => now + BATCH,
+        if self.free_running() {
+            now
+        } else {
+            now + BATCH
         }
     }
 }
@@ -134,5 +162,37 @@ mod tests {
         assert_eq!("max".parse::<Speed>().unwrap(), Speed::Max);
         assert!("0".parse::<Speed>().is_err());
         assert!("fast".parse::<Speed>().is_err());
+    }
+
+    #[test]
+    fn max_is_real_time_on_the_ground_and_free_in_the_air() {
+        let t0 = Instant::now();
+        let mut p = Pacer::new(Speed::Max, 0.001, t0, 0);
+        assert!(!p.free_running(), "a new vehicle stands on the ground");
+        // 1 s of wall time on the ground: 1 s of sim time, not 5000 batches.
+        let mut done = 0;
+        for k in 1..=200u64 {
+            done += p.due(t0 + Duration::from_millis(5 * k), done);
+        }
+        assert_eq!(done, 1000);
+        assert_eq!(p.next_wake(t0), t0 + BATCH);
+        // Take-off: free run, whatever the wall clock says.
+        let t1 = t0 + Duration::from_secs(1);
+        p.set_grounded(false, t1, done);
+        assert!(p.free_running());
+        assert_eq!(p.due(t1, done), MAX_BATCH_STEPS);
+        assert_eq!(p.next_wake(t1), t1);
+        done += 50 * MAX_BATCH_STEPS;
+        // Landed 10 s of sim time later, 0.1 s of wall time later: back to
+        // 1× from there, with no catch-up burst for the wall time elapsed.
+        let t2 = t1 + Duration::from_millis(100);
+        p.set_grounded(true, t2, done);
+        assert_eq!(p.due(t2, done), 0);
+        assert_eq!(p.due(t2 + Duration::from_millis(5), done), 5);
+        assert_eq!(p.overruns, 0);
+        // A fixed factor ignores the ground.
+        let mut f = Pacer::new(Speed::Factor(10.0), 0.001, t0, 0);
+        f.set_grounded(true, t0, 0);
+        assert_eq!(f.due(t0 + Duration::from_millis(5), 0), 50);
     }
 }

@@ -34,6 +34,7 @@ use crate::flight::{FlightMode, Vehicle};
 use crate::link::peers::{Heard, PeerTable, PEER_TIMEOUT};
 use crate::link::{
     Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
+    StreamClock,
 };
 use crate::mission::MissionItem;
 use crate::msg::QuadState;
@@ -57,6 +58,9 @@ pub struct Config {
     /// What the vehicle keeps across restarts (`None`: nothing, as
     /// `--no-state`; the library default, so embedding never writes files).
     pub state_dir: Option<std::path::PathBuf>,
+    /// Telemetry rates on the wall clock (`--stream-clock wall`) instead of
+    /// sim time; always so at `--speed max`.
+    pub wall_streams: bool,
 }
 
 impl Config {
@@ -72,6 +76,7 @@ impl Config {
             log_dir: None,
             mission: None,
             state_dir: None,
+            wall_streams: false,
         }
     }
 }
@@ -166,6 +171,8 @@ struct State {
     endpoints: Vec<Endpoint>,
     pacer: clock::Pacer,
     status: Arc<Mutex<Status>>,
+    /// When the link has periodic work next (wall clock).
+    next_link: Instant,
     overrun_reported: Option<Instant>,
     overruns_at_report: u64,
     overruns_logged: u64,
@@ -292,6 +299,7 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
     let (stop_tx, mut stop_rx) = watch::channel(false);
     let st = status.clone();
     let speed = cfg.speed;
+    let clock = stream_clock(&cfg);
     let home = cfg.home;
     let log_dir = cfg.log_dir.clone();
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -309,7 +317,9 @@ pub fn spawn(cfg: Config) -> Result<DaemonHandle, DaemonError> {
                         }
                     }
                 };
-                if let Err(e) = main_loop(prep, home, speed, log_dir, socks, st, stop).await {
+                if let Err(e) =
+                    main_loop(prep, home, (speed, clock), log_dir, socks, st, stop).await
+                {
                     tracing::error!("daemon: {e}");
                 }
             })
@@ -355,7 +365,7 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
         main_loop(
             prep,
             cfg.home,
-            cfg.speed,
+            (cfg.speed, stream_clock(&cfg)),
             cfg.log_dir.clone(),
             socks,
             status,
@@ -365,6 +375,14 @@ pub fn run(cfg: Config) -> Result<(), DaemonError> {
     })?;
     tracing::info!("stopped");
     Ok(())
+}
+
+/// The clock telemetry streams follow (module docs of [`crate::link::streams`]).
+fn stream_clock(cfg: &Config) -> StreamClock {
+    match cfg.speed {
+        Speed::Factor(speed) if !cfg.wall_streams => StreamClock::Sim { speed },
+        _ => StreamClock::Wall,
+    }
 }
 
 async fn shutdown_signal() {
@@ -402,7 +420,7 @@ type Datagram = (usize, SocketAddr, Vec<u8>);
 async fn main_loop(
     prep: Prepared,
     home: Geo,
-    speed: Speed,
+    (speed, stream_clock): (Speed, StreamClock),
     log_dir: Option<std::path::PathBuf>,
     socks: Vec<(LinkUrl, std::net::UdpSocket)>,
     status: Arc<Mutex<Status>>,
@@ -465,9 +483,12 @@ async fn main_loop(
     let steps = vehicle.status().steps;
     let dt = vehicle.dt();
     let records = log_dir.map(|d| records::Records::new(&d, ident.sysid));
+    let mut link = Link::new(ident, home, now);
+    link.stream_clock = stream_clock;
     let mut st = State {
         records,
-        link: Link::new(ident, home, now),
+        link,
+        next_link: now,
         vehicle,
         endpoints,
         pacer: clock::Pacer::new(speed, dt, now, steps),
@@ -486,12 +507,11 @@ async fn main_loop(
     }
     st.persist();
     tokio::pin!(stop);
-    let mut next_link = now;
     let mut next_expire = now + Duration::from_secs(1);
     loop {
         let now = Instant::now();
-        let wake = st.pacer.next_wake(now).min(next_link);
-        let free_run = st.pacer.speed() == Speed::Max;
+        let wake = st.pacer.next_wake(now).min(st.next_link);
+        let free_run = st.pacer.free_running();
         let idle = async {
             if free_run {
                 // No timer (1 ms granularity would cap the speed): just let
@@ -516,8 +536,8 @@ async fn main_loop(
         }
         let now = Instant::now();
         st.physics(now);
-        if now >= next_link {
-            next_link = st.link_tick(now);
+        if now >= st.next_link {
+            st.next_link = st.link_tick(now);
         }
         if now >= next_expire {
             st.expire(now);
@@ -662,7 +682,9 @@ impl State {
     }
 
     fn physics(&mut self, now: Instant) {
-        let n = self.pacer.due(now, self.vehicle.status().steps);
+        let v = self.vehicle.status();
+        self.pacer.set_grounded(!v.in_air, now, v.steps);
+        let n = self.pacer.due(now, v.steps);
         if n == 0 {
             return;
         }
@@ -673,8 +695,14 @@ impl State {
         // then grows until the pacer counts an overrun and lets it go).
         let deadline = now + clock::STEP_BUDGET;
         let mut done = 0;
+        let dt = self.vehicle.dt();
         while done < n {
-            let chunk = (n - done).min(CHUNK_STEPS);
+            // Sim-clock streams are sampled at their own sim time: the
+            // chunk ends where the next one is due and the link ticks there.
+            let to_stream = self.link.steps_to_stream(self.vehicle.status(), dt);
+            let chunk = (n - done)
+                .min(CHUNK_STEPS)
+                .min(to_stream.unwrap_or(u64::MAX));
             for _ in 0..chunk {
                 // A fault is latched and reported by the commander; the
                 // daemon keeps running on the reset vehicle.
@@ -686,6 +714,9 @@ impl State {
                 }
             }
             done += chunk;
+            if to_stream.is_some_and(|k| k <= chunk) {
+                self.next_link = self.link_tick(Instant::now());
+            }
             if Instant::now() >= deadline {
                 break;
             }

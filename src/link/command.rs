@@ -319,7 +319,8 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
             if !(id.is_finite() && id >= 0.0) {
                 return Reply::Denied("message interval denied: bad message id".into());
             }
-            match link.streams.set_interval(id as u32, a.p2, ctx.now) {
+            let t = link.stream_time(ctx.vehicle.status(), ctx.now);
+            match link.streams.set_interval(id as u32, a.p2, t) {
                 Ok(()) => Reply::Done(MavResult::MAV_RESULT_ACCEPTED),
                 Err(e) => Reply::Denied(format!("message interval denied: {e}")),
             }

@@ -39,7 +39,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::{MavMessage, MavSeverity, STATUSTEXT_DATA};
 
-use crate::flight::{Severity, Vehicle};
+use crate::flight::{Severity, Vehicle, VehicleStatus};
 pub use crate::frames::{Geo, Ltp};
 pub use identity::{Autopilot, Identity};
 
@@ -326,11 +326,25 @@ impl Ctx<'_> {
     }
 }
 
+/// The clock telemetry stream rates are counted on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StreamClock {
+    /// Simulation time (PX4 SITL in lockstep): the same samples per
+    /// simulated second at any speed; `speed` (sim/wall) converts the next
+    /// send time into a wall-clock wake-up.
+    Sim { speed: f64 },
+    /// Wall time: the same samples per wall second at any speed (`--speed
+    /// max`, where no fixed ratio exists, and `--stream-clock wall`).
+    Wall,
+}
+
 /// Protocol state of the daemon's MAVLink side.
 pub struct Link {
     pub ident: Identity,
     pub ltp: Ltp,
     pub streams: streams::Streams,
+    /// Clock of `streams` (wall until the daemon says otherwise).
+    pub stream_clock: StreamClock,
     pub mission: mission::MissionServer,
     pub offboard: offboard::OffboardLink,
     /// The orbit being flown (ORBIT_EXECUTION_STATUS), set by DO_ORBIT.
@@ -357,7 +371,8 @@ impl Link {
         Self {
             ident,
             ltp: Ltp::new(home),
-            streams: streams::Streams::new(now),
+            streams: streams::Streams::default(),
+            stream_clock: StreamClock::Wall,
             mission: mission::MissionServer::default(),
             offboard: offboard::OffboardLink::default(),
             orbit: None,
@@ -470,12 +485,13 @@ impl Link {
             self.orbit = None;
         }
         let now = ctx.now;
-        for id in self.streams.due(now) {
+        let t = self.stream_time(ctx.vehicle.status(), now);
+        for id in self.streams.due(t) {
             if let Some(m) = streams::build(self, ctx.vehicle.status(), id) {
                 ctx.send(Dest::All, m);
             }
         }
-        let mut next = self.streams.next_due().min(self.next_heartbeat);
+        let mut next = self.next_stream_wall(t, now).min(self.next_heartbeat);
         if let Some(t) = self.mission.next_due() {
             next = next.min(t);
         }
@@ -483,6 +499,41 @@ impl Link {
             next = next.min(t);
         }
         next
+    }
+
+    /// Now on the stream clock: sim time, or wall time since the link started.
+    pub fn stream_time(&self, v: &VehicleStatus, now: Instant) -> Duration {
+        match self.stream_clock {
+            StreamClock::Sim { .. } => Duration::from_micros(v.time_us),
+            StreamClock::Wall => now.saturating_duration_since(self.started),
+        }
+    }
+
+    /// Wall instant of the next stream send, given the stream clock reads `t`
+    /// at `now` (a guess at the sim clock's pace; the daemon also stops its
+    /// physics at that sim time and ticks the link there).
+    fn next_stream_wall(&self, t: Duration, now: Instant) -> Instant {
+        let Some(next) = self.streams.next_due() else {
+            return now + Duration::from_secs(1);
+        };
+        match self.stream_clock {
+            StreamClock::Sim { speed } => {
+                now + Duration::from_secs_f64(next.saturating_sub(t).as_secs_f64() / speed)
+            }
+            StreamClock::Wall => self.started + next,
+        }
+    }
+
+    /// Sim-clock streams: physics steps of `dt` s until the next stream is
+    /// due (at least 1), so the daemon can sample it at its own sim time.
+    /// `None` on the wall clock or with every stream off.
+    pub fn steps_to_stream(&self, v: &VehicleStatus, dt: f64) -> Option<u64> {
+        let StreamClock::Sim { .. } = self.stream_clock else {
+            return None;
+        };
+        let next = self.streams.next_due()?;
+        let left = next.saturating_sub(Duration::from_micros(v.time_us));
+        Some(((left.as_secs_f64() / dt).ceil() as u64).max(1))
     }
 
     /// Sends a STATUSTEXT to everyone, chunked when longer than 50 bytes.

@@ -1,7 +1,10 @@
 //! Telemetry streams: which messages go out, how often, and how each one is
-//! built from the vehicle. Schedules run on the wall clock, so a client sees
-//! PX4-like rates at any `--speed`; contents are the latest simulation state
-//! (measured state, as an autopilot's estimator would report it).
+//! built from the vehicle. Schedules run on a stream clock the link chooses
+//! ([`super::StreamClock`]): simulation time by default, as PX4 SITL's in
+//! lockstep, so a client at `--speed 20` gets the same samples per simulated
+//! second as at `--speed 1`; the wall clock at `--speed max` or with
+//! `--stream-clock wall`. Contents are the latest simulation state (measured
+//! state, as an autopilot's estimator would report it).
 //!
 //! Default rates (Hz; PX4 NORMAL profile, position and attitude raised as PX4
 //! SITL does): SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 20,
@@ -17,7 +20,7 @@
 //! SET_MESSAGE_INTERVAL changes any of them (0 µs = default, −1 = off);
 //! REQUEST_MESSAGE sends any of them once.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
@@ -69,7 +72,8 @@ struct Stream {
     id: u32,
     default: Option<Duration>,
     interval: Option<Duration>,
-    next: Instant,
+    /// Next send time on the stream clock (time since its start).
+    next: Duration,
 }
 
 /// Why an interval request was refused.
@@ -85,14 +89,20 @@ fn period(hz: f64) -> Option<Duration> {
     (hz > 0.0).then(|| Duration::from_secs_f64(1.0 / hz))
 }
 
-/// The stream table (one for all peers).
+/// The stream table (one for all peers). Times are on the stream clock.
 #[derive(Debug, Clone)]
 pub struct Streams {
     list: Vec<Stream>,
 }
 
+impl Default for Streams {
+    fn default() -> Self {
+        Self::new(Duration::ZERO)
+    }
+}
+
 impl Streams {
-    pub fn new(now: Instant) -> Self {
+    pub fn new(now: Duration) -> Self {
         Self {
             list: DEFAULT_RATES
                 .iter()
@@ -111,7 +121,7 @@ impl Streams {
     }
 
     /// MAV_CMD_SET_MESSAGE_INTERVAL semantics: µs > 0, 0 = default, −1 = off.
-    pub fn set_interval(&mut self, id: u32, us: f32, now: Instant) -> Result<(), IntervalError> {
+    pub fn set_interval(&mut self, id: u32, us: f32, now: Duration) -> Result<(), IntervalError> {
         let s = self
             .list
             .iter_mut()
@@ -140,7 +150,7 @@ impl Streams {
 
     /// Ids due at `now`; their next send time moves on by one interval
     /// (re-based when late, so a stall never causes a burst).
-    pub fn due(&mut self, now: Instant) -> Vec<u32> {
+    pub fn due(&mut self, now: Duration) -> Vec<u32> {
         let mut ids = Vec::new();
         for s in self.list.iter_mut() {
             let Some(iv) = s.interval else { continue };
@@ -155,14 +165,13 @@ impl Streams {
         ids
     }
 
-    /// Earliest next send time of any active stream.
-    pub fn next_due(&self) -> Instant {
+    /// Earliest next send time of any active stream (`None`: all off).
+    pub fn next_due(&self) -> Option<Duration> {
         self.list
             .iter()
             .filter(|s| s.interval.is_some())
             .map(|s| s.next)
             .min()
-            .unwrap_or_else(|| Instant::now() + Duration::from_secs(1))
     }
 }
 
@@ -653,7 +662,7 @@ mod tests {
 
     #[test]
     fn intervals_follow_mavlink_semantics() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut s = Streams::new(t0);
         assert_eq!(
             s.interval(ATTITUDE_DATA::ID),
