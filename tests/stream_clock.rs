@@ -1,8 +1,9 @@
 //! Telemetry on the simulation clock (issue 16): stream rates follow sim
 //! time at a fixed speed (the same samples per simulated second at any
 //! `--speed`), `--stream-clock wall` and `--speed max` keep wall-clock
-//! rates, heartbeats stay at 1 Hz wall, and at `max` a vehicle on the ground
-//! is paced at 1× so a client has the real seconds of `COM_DISARM_PRFLT`.
+//! rates, heartbeats stay at 1 Hz wall; held at 1× while waiting for a
+//! client (at `max` on the ground, at any speed between arm and takeoff), so
+//! a client has the real seconds of `COM_DISARM_PRFLT`.
 
 mod common;
 
@@ -121,4 +122,39 @@ fn max_runs_at_real_time_on_the_ground_and_keeps_wall_rates() {
     let rtf = (h.status().sim_time - s1) / t1.elapsed().as_secs_f64();
     assert!(rtf > 20.0, "free run in the air: {rtf:.1}x real time");
     assert!(h.status().in_air);
+}
+
+#[test]
+fn at_a_fixed_speed_an_armed_vehicle_waits_for_its_takeoff_in_real_time() {
+    // At 20x, COM_DISARM_PRFLT's 10 s would pass in 0.5 s of wall time: a
+    // loaded client would see "Disarmed: no takeoff" before its takeoff.
+    // Held at 1x between arm and takeoff, it is still armed 2 s later.
+    let (h, mut c) = start_speed(Speed::Factor(20.0), false);
+    let a = c.command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| s.armed));
+    let s0 = h.status().sim_time;
+    c.pump(Duration::from_secs(2));
+    let st = h.status();
+    assert!(
+        st.armed && !st.in_air,
+        "armed {} in air {}",
+        st.armed,
+        st.in_air
+    );
+    let held = st.sim_time - s0;
+    assert!(held < 3.0, "{held} s of sim in 2 s of wall while waiting");
+    let nan = f32::NAN;
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [nan, nan, nan, nan, nan, nan, nan],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let (s1, t1) = (h.status().sim_time, Instant::now());
+    c.pump(Duration::from_secs(1));
+    let rtf = (h.status().sim_time - s1) / t1.elapsed().as_secs_f64();
+    assert!(rtf > 15.0, "after takeoff: {rtf:.1}x real time");
 }

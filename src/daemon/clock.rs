@@ -9,12 +9,15 @@
 //! counted as an overrun and the base is moved: the simulation slows down
 //! instead of trying to catch up in a burst. `--speed max` runs fixed
 //! batches of [`MAX_BATCH_STEPS`] and yields in between so that clients are
-//! served between batches (lockstep-ish: commands apply at batch borders)
-//! while the vehicle is in the air; on the ground (disarmed, or armed before
-//! a takeoff) it is paced at 1×, so an interactive client has the real
-//! seconds of every ground timer to act in (`COM_DISARM_PRFLT`'s 10 s would
-//! otherwise pass in under a millisecond after arming) and an idle daemon
-//! does not spin a core.
+//! served between batches (lockstep-ish: commands apply at batch borders).
+//!
+//! Held at 1×: while the daemon waits for a client, the pacer runs at
+//! min(speed, 1×) — at `--speed max` whenever the vehicle is on the ground
+//! (disarmed, or armed before a takeoff; an idle daemon then does not spin
+//! a core), at a fixed factor while it is armed and has not taken off yet.
+//! So a client always has the real seconds of `COM_DISARM_PRFLT` between
+//! its arm and its takeoff (at `max` they would pass in under a
+//! millisecond, at 20× in half a second of a loaded machine).
 //!
 //! Batching keeps the idle daemon cheap: 200 wake-ups per second, not 1000.
 
@@ -57,8 +60,8 @@ pub struct Pacer {
     dt: f64,
     base_wall: Instant,
     base_steps: u64,
-    /// `--speed max` only: the vehicle is on the ground, paced at 1×.
-    grounded: bool,
+    /// Waiting for a client: paced at min(speed, 1×).
+    held: bool,
     /// Times the loop fell more than [`MAX_LAG`] behind.
     pub overruns: u64,
 }
@@ -70,7 +73,7 @@ impl Pacer {
             dt,
             base_wall: now,
             base_steps: steps_done,
-            grounded: speed == Speed::Max,
+            held: speed == Speed::Max,
             overruns: 0,
         }
     }
@@ -80,19 +83,19 @@ impl Pacer {
     }
 
     /// True when the loop runs physics batches back to back (`--speed max`
-    /// in the air), with no wall-clock pacing.
+    /// not held), with no wall-clock pacing.
     pub fn free_running(&self) -> bool {
-        self.speed == Speed::Max && !self.grounded
+        self.speed == Speed::Max && !self.held
     }
 
-    /// Tells a `--speed max` pacer whether the vehicle is on the ground
-    /// (paced at 1× there); a change re-bases the pacing, so no lost or
-    /// burst steps follow. No effect at a fixed factor.
-    pub fn set_grounded(&mut self, grounded: bool, now: Instant, steps_done: u64) {
-        if self.speed != Speed::Max || grounded == self.grounded {
+    /// Holds the pacer at min(speed, 1×) while the daemon waits for a client
+    /// (module docs), or releases it; a change re-bases the pacing, so no
+    /// lost or burst steps follow.
+    pub fn hold(&mut self, held: bool, now: Instant, steps_done: u64) {
+        if held == self.held {
             return;
         }
-        self.grounded = grounded;
+        self.held = held;
         self.base_wall = now;
         self.base_steps = steps_done;
     }
@@ -100,8 +103,9 @@ impl Pacer {
     /// Steps to run now, given how many were run so far.
     pub fn due(&mut self, now: Instant, steps_done: u64) -> u64 {
         let f = match self.speed {
-            Speed::Max if !self.grounded => return MAX_BATCH_STEPS,
+            Speed::Max if !self.held => return MAX_BATCH_STEPS,
             Speed::Max => 1.0,
+            Speed::Factor(f) if self.held => f.min(1.0),
             Speed::Factor(f) => f,
         };
         let wall = now.saturating_duration_since(self.base_wall).as_secs_f64();
@@ -165,7 +169,7 @@ mod tests {
     }
 
     #[test]
-    fn max_is_real_time_on_the_ground_and_free_in_the_air() {
+    fn held_is_real_time_and_max_is_free_in_the_air() {
         let t0 = Instant::now();
         let mut p = Pacer::new(Speed::Max, 0.001, t0, 0);
         assert!(!p.free_running(), "a new vehicle stands on the ground");
@@ -178,7 +182,7 @@ mod tests {
         assert_eq!(p.next_wake(t0), t0 + BATCH);
         // Take-off: free run, whatever the wall clock says.
         let t1 = t0 + Duration::from_secs(1);
-        p.set_grounded(false, t1, done);
+        p.hold(false, t1, done);
         assert!(p.free_running());
         assert_eq!(p.due(t1, done), MAX_BATCH_STEPS);
         assert_eq!(p.next_wake(t1), t1);
@@ -186,13 +190,19 @@ mod tests {
         // Landed 10 s of sim time later, 0.1 s of wall time later: back to
         // 1× from there, with no catch-up burst for the wall time elapsed.
         let t2 = t1 + Duration::from_millis(100);
-        p.set_grounded(true, t2, done);
+        p.hold(true, t2, done);
         assert_eq!(p.due(t2, done), 0);
         assert_eq!(p.due(t2 + Duration::from_millis(5), done), 5);
         assert_eq!(p.overruns, 0);
-        // A fixed factor ignores the ground.
+        // A fixed factor held runs at 1x, and at its own pace below 1x.
         let mut f = Pacer::new(Speed::Factor(10.0), 0.001, t0, 0);
-        f.set_grounded(true, t0, 0);
         assert_eq!(f.due(t0 + Duration::from_millis(5), 0), 50);
+        f.hold(true, t0 + Duration::from_millis(5), 50);
+        assert_eq!(f.due(t0 + Duration::from_millis(10), 50), 5);
+        f.hold(false, t0 + Duration::from_millis(10), 55);
+        assert_eq!(f.due(t0 + Duration::from_millis(15), 55), 50);
+        let mut slow = Pacer::new(Speed::Factor(0.5), 0.001, t0, 0);
+        slow.hold(true, t0, 0);
+        assert_eq!(slow.due(t0 + Duration::from_millis(10), 0), 5);
     }
 }

@@ -173,6 +173,8 @@ struct State {
     status: Arc<Mutex<Status>>,
     /// When the link has periodic work next (wall clock).
     next_link: Instant,
+    /// The vehicle has been in the air since it was armed.
+    took_off: bool,
     overrun_reported: Option<Instant>,
     overruns_at_report: u64,
     overruns_logged: u64,
@@ -489,6 +491,7 @@ async fn main_loop(
         records,
         link,
         next_link: now,
+        took_off: false,
         vehicle,
         endpoints,
         pacer: clock::Pacer::new(speed, dt, now, steps),
@@ -683,7 +686,18 @@ impl State {
 
     fn physics(&mut self, now: Instant) {
         let v = self.vehicle.status();
-        self.pacer.set_grounded(!v.in_air, now, v.steps);
+        if !v.armed {
+            self.took_off = false;
+        } else if v.in_air {
+            self.took_off = true;
+        }
+        // Waiting for a client (clock module docs): at max on the ground,
+        // at any speed between an arm and its takeoff.
+        let held = match self.pacer.speed() {
+            Speed::Max => !v.in_air,
+            Speed::Factor(_) => v.armed && !v.in_air && !self.took_off,
+        };
+        self.pacer.hold(held, now, v.steps);
         let n = self.pacer.due(now, v.steps);
         if n == 0 {
             return;
