@@ -307,9 +307,24 @@ def install_sigterm_handler() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def running_daemon_pids() -> list[int]:
+# Environment variable a test process sets to tag the daemons it starts
+# (inherited by them and by the scripts it runs): with several pytest-xdist
+# workers, each one's "no daemon left behind" sees its own daemons only.
+RUN_TAG = "QUADSITL_TEST_RUN"
+
+
+def _tagged(pid: str, tag: str) -> bool:
+    try:
+        env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+    except OSError:
+        return False
+    return f"{RUN_TAG}={tag}".encode() in env
+
+
+def running_daemon_pids(tag: str | None = None) -> list[int]:
     """PIDs of `quadsitl run` processes started from this repository's binary
-    by this user (for the suite's "no daemon left behind" check)."""
+    by this user (for the suite's "no daemon left behind" check); with `tag`,
+    only those whose environment has RUN_TAG=tag."""
     binary = str(quadsitl_bin().resolve())
     pids = []
     for d in Path("/proc").iterdir():
@@ -324,6 +339,7 @@ def running_daemon_pids() -> list[int]:
                 stat = (d / "stat").read_text()
             except OSError:
                 continue
-            if ") Z" not in stat:  # zombies are reaped already-dead processes
+            # Zombies are reaped already-dead processes.
+            if ") Z" not in stat and (tag is None or _tagged(d.name, tag)):
                 pids.append(int(d.name))
     return pids

@@ -3,12 +3,19 @@
 Every test talks to a real `target/release/quadsitl run` over real UDP
 sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
 
-- SITL_SPEED (env, default 4): the sim/wall factor daemons run at. MAVSDK's
-  timeouts are wall-clock (3 s heartbeat, 0.5 s command ACK), so speeding
-  up the simulation does not starve them; the limit is offboard streaming,
-  where at 20-50 Hz wall the setpoints must still advance often in sim time.
-- The session ends by checking that no daemon started from this repository
-  is still running ("no daemon process left behind").
+- SITL_SPEED (env, default 10): the sim/wall factor daemons run at, the
+  highest the clients allow (sitl/README.md "Speeds"): MAVSDK's, pymavlink's
+  and MAVProxy's timeouts are wall-clock (3 s heartbeat, 0.5 s command ACK,
+  mission retries), telemetry rates follow sim time (the same samples per
+  simulated second at any speed), so only the traffic grows with the speed.
+- SITL_OFFBOARD_SPEED (env, default 4): offboard flights. Their setpoints
+  are streamed at 50 Hz of wall time, so they arrive every speed/50 s of sim
+  time; at 8 on a loaded machine (load average 11) the offboard circle's RMS
+  was 63 cm (bound 6 cm), at 4 it holds.
+- Tests run in parallel (pytest-xdist, sitl/pytest.ini): most of their time
+  is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
+  their environment), and its session ends by checking that none of its
+  daemons is still running ("no daemon process left behind").
 - Nothing here skips: a test exercises its feature and fails without it.
 """
 
@@ -25,10 +32,14 @@ import pytest
 SITL = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(SITL))
 
-from quadsitl_gcs.daemon import Daemon, running_daemon_pids  # noqa: E402
+from quadsitl_gcs.daemon import RUN_TAG, Daemon, running_daemon_pids  # noqa: E402
 from quadsitl_gcs.paths import REPO_DIR, quadsitl_bin  # noqa: E402
 
-SPEED = float(os.environ.get("SITL_SPEED", "4"))
+SPEED = float(os.environ.get("SITL_SPEED", "10"))
+OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "4"))
+# This process's tag (every xdist worker imports conftest in its own process).
+TAG = str(os.getpid())
+os.environ[RUN_TAG] = TAG
 PYTHON = sys.executable
 
 
@@ -52,11 +63,11 @@ def pytest_runtest_makereport(item, call):
 
 @pytest.fixture(scope="session", autouse=True)
 def no_daemon_left_behind():
-    before = set(running_daemon_pids())
+    before = set(running_daemon_pids(TAG))
     yield
     deadline = time.monotonic() + 5
     while True:
-        left = set(running_daemon_pids()) - before
+        left = set(running_daemon_pids(TAG)) - before
         if not left or time.monotonic() > deadline:
             break
         time.sleep(0.2)

@@ -43,6 +43,7 @@ def small_campaign(tmp_path_factory):
     return f, local
 
 
+@pytest.mark.xdist_group("small-campaign")  # one campaign run, not one per worker
 def test_dask_local_cluster_equals_the_local_run(small_campaign, tmp_path):
     import campaign_dask
     from dask.distributed import Client, LocalCluster
@@ -69,6 +70,7 @@ def test_dask_command_line_reports_a_failing_shard(tmp_path):
     assert "field params.SIM_NOPE" in r.stderr
 
 
+@pytest.mark.xdist_group("small-campaign")  # one campaign run, not one per worker
 def test_plot_campaign_draws_every_metric_and_the_failure_rate(small_campaign, tmp_path):
     _, local = small_campaign
     r = run_script("plot_campaign.py", local, "--out", tmp_path)

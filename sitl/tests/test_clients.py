@@ -165,6 +165,7 @@ async def _wait_armed(tel, armed: bool, timeout=60.0):
             raise AssertionError(f"armed is still {a}")
 
 
+@pytest.mark.xdist_group("instance-ports")  # free_instance() is not atomic
 async def test_mavsdk_instance_ports_health_arm_takeoff_goto_rtl_params(daemon):
     """MAVSDK on `udpin://0.0.0.0:14540+N` of a daemon started with
     `--instance N` (the flag-free PX4 port scheme, shifted)."""
@@ -241,6 +242,7 @@ async def _wait_in_air(tel, want: bool, timeout=3.0):
         assert time.monotonic() < deadline, f"in_air still {a}"
 
 
+@pytest.mark.xdist_group("instance-ports")  # free_instance() is not atomic
 def test_pymavlink_udpout_to_the_daemons_local_ports(daemon):
     """How the README connects pymavlink while QGC holds 14550: send to the
     daemon's own GCS socket (18570+N) or API socket (14580+N); the daemon

@@ -74,10 +74,11 @@ def test_metrics():
     assert np.allclose(metrics.circle_error(pos, (0, 0), 4.0, 5.0), [0.0, 0.1, 0.1])
 
 
-def test_plot_csv(headless_csv, tmp_path):
+@pytest.mark.parametrize("sc", PAPER)  # one test per flight: xdist spreads the plotting
+def test_plot_csv(headless_csv, tmp_path, sc):
     import plot
 
-    for sc, csv in headless_csv.items():
+    for sc, csv in [(sc, headless_csv[sc])]:
         if sc == "sinusoid":  # once through the command line, the rest in-process
             r = run_script("plot.py", csv, "--out", tmp_path)
             assert r.returncode == 0, r.stderr
@@ -127,11 +128,14 @@ def test_a_script_killed_mid_flight_takes_its_daemon_along(tmp_path):
     import sys
     import time
 
-    from conftest import SITL
+    from conftest import SITL, TAG
 
     from quadsitl_gcs.daemon import running_daemon_pids
 
-    before = set(running_daemon_pids())
+    def running():
+        return set(running_daemon_pids(TAG))
+
+    before = running()
     p = subprocess.Popen([sys.executable, str(SITL / "fly_hover.py"), "--speed", "4", "--log-dir", str(tmp_path)],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -139,7 +143,7 @@ def test_a_script_killed_mid_flight_takes_its_daemon_along(tmp_path):
         for line in p.stdout:
             if line.startswith("armed") or time.monotonic() > deadline:
                 break
-        assert set(running_daemon_pids()) - before, "the script's daemon should be running"
+        assert running() - before, "the script's daemon should be running"
         p.send_signal(signal.SIGTERM)
         p.wait(15)
     finally:
@@ -147,9 +151,9 @@ def test_a_script_killed_mid_flight_takes_its_daemon_along(tmp_path):
             p.kill()
             p.wait()
     deadline = time.monotonic() + 5
-    while set(running_daemon_pids()) - before and time.monotonic() < deadline:
+    while running() - before and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not set(running_daemon_pids()) - before
+    assert not running() - before
 
 
 @pytest.mark.parametrize("plan", sorted(__import__("quadsitl_gcs.paths", fromlist=["x"]).MISSIONS_DIR.glob("*.plan")),

@@ -14,19 +14,32 @@ import json
 import math
 
 import pytest
-from conftest import SPEED, run_script
+from conftest import OFFBOARD_SPEED, SPEED, run_script
 from pymavlink import mavutil
 
 from quadsitl_gcs.session import TELEMETRY_RATES
 
-# LOCAL_POSITION_NED rate the scripts request (wall Hz).
+# LOCAL_POSITION_NED rate the scripts request (Hz of sim time: the daemon's
+# streams follow the sim clock).
 TELEMETRY_HZ = TELEMETRY_RATES[32]
+# Before issue 16 the rate was 50 Hz of wall time and the suite ran at
+# --speed 4: 12.5 samples per sim second. The sample bounds stay at least
+# what they were then, whatever the speed: at 10x a loaded Python client
+# receives only part of the 50 Hz (measured 24 per sim s on the mission
+# circle, 9 on the offboard sinusoid, whose script also streams setpoints).
+OLD_PER_S = TELEMETRY_HZ / 4
 
 
-def fly(script, tmp_path, *args, timeout=240):
+def samples_per_s(res) -> float:
+    """Position samples the script received per second of sim time."""
+    t0, t1 = res["window_s"]
+    return res["samples"] / (t1 - t0)
+
+
+def fly(script, tmp_path, *args, timeout=240, speed=SPEED):
     out = tmp_path / "result.json"
     logs = tmp_path / "logs"
-    r = run_script(script, "--speed", SPEED, "--json", out, "--log-dir", logs, *args, timeout=timeout)
+    r = run_script(script, "--speed", speed, "--json", out, "--log-dir", logs, *args, timeout=timeout)
     assert r.returncode == 0, f"{script} failed:\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
     res = json.loads(out.read_text())
     return res, logs, r
@@ -39,6 +52,7 @@ def hover(tmp_path_factory):
     return res, logs, r, d / "gcs.tlog"
 
 
+@pytest.mark.xdist_group("hover")  # one hover flight, not one per worker
 def test_hover_holds_the_paper_set_point(hover):
     res, _, r, _ = hover
     assert "tracking error from telemetry" in r.stdout
@@ -87,11 +101,13 @@ def check_tlog(path, tmp_path):
     assert want <= {p.name for p in pngs}, pngs
 
 
+@pytest.mark.xdist_group("hover")  # one hover flight, not one per worker
 def test_ground_side_tlog_parses_and_plots(hover, tmp_path):
     """The tlog the script wrote of its own link (--tlog, as QGC does)."""
     check_tlog(hover[3], tmp_path)
 
 
+@pytest.mark.xdist_group("hover")  # one hover flight, not one per worker
 def test_daemon_flight_records(hover, tmp_path):
     """SPEC §8: one .tlog + .csv pair per arm-to-disarm flight under --log-dir."""
     _, logs, _, _ = hover
@@ -106,9 +122,9 @@ def test_daemon_flight_records(hover, tmp_path):
 
 
 def test_sinusoid_offboard_with_shock(tmp_path):
-    res, _, _ = fly("fly_sinusoid.py", tmp_path)
-    # 50 Hz wall over ~48 s of sim (the recovery excluded), at least half of them.
-    assert res["samples"] > 0.5 * TELEMETRY_HZ / SPEED * 48, res
+    res, _, _ = fly("fly_sinusoid.py", tmp_path, speed=OFFBOARD_SPEED)
+    # ~48 s of sim (the recovery excluded), at least half of the samples at 12.5 Hz.
+    assert res["samples"] > 0.5 * OLD_PER_S * 48, res
     # Tracking RMS from telemetry outside the shock's recovery. Measured
     # 0.39-0.48 cm at --speed 2 and 4 (the headless run: a few mm, the rest is
     # offboard setpoints arriving every 80 ms of sim time); bound 3x that.
@@ -135,9 +151,12 @@ CIRCLE_NOISE_FLOOR_M = {"mission": math.sqrt(2e-3), "orbit": math.sqrt(2e-3), "o
 
 @pytest.mark.parametrize("method", ["mission", "orbit", "offboard"])
 def test_circle_with_noise_and_uncertainty(tmp_path, method):
-    res, _, _ = fly("fly_circle.py", tmp_path, "--method", method)
-    per_s = TELEMETRY_HZ / SPEED  # position samples per second of sim time
-    assert res["samples"] > 0.5 * per_s * 50, res  # >= 50 s of circle after the transient
+    speed = OFFBOARD_SPEED if method == "offboard" else SPEED
+    res, _, _ = fly("fly_circle.py", tmp_path, "--method", method, speed=speed)
+    assert res["samples"] > 0.5 * OLD_PER_S * 50, res  # >= 50 s of circle after the transient
+    # The 1 s average divides the noise by sqrt(samples averaged): the bound
+    # takes those received, and never more noise than at 12.5 per second.
+    per_s = max(samples_per_s(res), OLD_PER_S)
     floor = CIRCLE_NOISE_FLOOR_M[method]
     assert res["extra"]["noise_floor_rms_m"] == pytest.approx(floor)
     assert res["pos_rms_m"] < math.hypot(floor, 0.03), res
