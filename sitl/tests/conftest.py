@@ -12,6 +12,9 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   are streamed at 50 Hz of wall time, so they arrive every speed/50 s of sim
   time; at 8 on a loaded machine (load average 11) the offboard circle's RMS
   was 63 cm (bound 6 cm), at 4 it holds.
+- SITL_MAVPROXY_SPEED (env, default 4): MAVProxy handles every message in
+  Python and prints; at 10 (10x the telemetry per wall second) it once took
+  4 s to send four waypoints and never printed the MISSION_ACK within 10 s.
 - Tests run in parallel (pytest-xdist, sitl/pytest.ini): most of their time
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
@@ -37,6 +40,7 @@ from quadsitl_gcs.paths import REPO_DIR, quadsitl_bin  # noqa: E402
 
 SPEED = float(os.environ.get("SITL_SPEED", "10"))
 OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "4"))
+MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "4"))
 # This process's tag (every xdist worker imports conftest in its own process).
 TAG = str(os.getpid())
 os.environ[RUN_TAG] = TAG

@@ -19,7 +19,7 @@ import threading
 import time
 
 import pytest
-from conftest import SPEED, run_script
+from conftest import MAVPROXY_SPEED, SPEED, run_script
 
 from quadsitl_gcs import missionfile
 from quadsitl_gcs.link import Vehicle, mavlink, mavsdk_system
@@ -178,7 +178,7 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
     daemon takes it as a waypoint at home."""
     wp = _pick(WAYPOINTS)
     items, _ = missionfile.read_waypoints(wp)
-    d = daemon()
+    d = daemon(speed=MAVPROXY_SPEED)
     cmd = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={d.gcs_pymavlink}",
            "--no-state", "--cmd=set heartbeat 1"]
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -208,7 +208,7 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
         p.stdin.flush()
 
     try:
-        with Vehicle(d.api_pymavlink, daemon=d, speed_hint=SPEED) as v:
+        with Vehicle(d.api_pymavlink, daemon=d, speed_hint=MAVPROXY_SPEED) as v:
             v.wait_heartbeat()
             expect("online system", 20)
             say(f"wp load {wp}")
@@ -219,9 +219,9 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
             say("arm throttle")
             v.wait(lambda: v.armed, 10, "armed by MAVProxy")
             v.wait(lambda: (mc := v.latest.get("MISSION_CURRENT")) is not None
-                   and getattr(mc, "mission_state", 0) == 5, 240 / SPEED + 30, "mission complete")
+                   and getattr(mc, "mission_state", 0) == 5, 240 / MAVPROXY_SPEED + 30, "mission complete")
             if items[-1].command in (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH):
-                v.wait(lambda: not v.armed, 120 / SPEED + 20, "disarm at the end")
+                v.wait(lambda: not v.armed, 120 / MAVPROXY_SPEED + 20, "disarm at the end")
                 assert abs(v.position_enu()[2]) < 0.1
     finally:
         if p.poll() is None:
