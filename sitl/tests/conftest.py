@@ -8,10 +8,12 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   and MAVProxy's timeouts are wall-clock (3 s heartbeat, 0.5 s command ACK,
   mission retries), telemetry rates follow sim time (the same samples per
   simulated second at any speed), so only the traffic grows with the speed.
-- SITL_OFFBOARD_SPEED (env, default 4): offboard flights. Their setpoints
+- SITL_OFFBOARD_SPEED (env, default 2): offboard flights. Their setpoints
   are streamed at 50 Hz of wall time, so they arrive every speed/50 s of sim
-  time; at 8 on a loaded machine (load average 11) the offboard circle's RMS
-  was 63 cm (bound 6 cm), at 4 it holds.
+  time, from the script that also receives the telemetry (speed times the
+  sim rate per wall second). With three workers on a loaded machine (load
+  average 8-14): at 8 the offboard circle's RMS was 63 cm (bound 6 cm); at 4
+  the sinusoid's shock recovery once took 34 s (bound 5 s).
 - SITL_MAVPROXY_SPEED (env, default 4): MAVProxy handles every message in
   Python and prints; at 10 (10x the telemetry per wall second) it once took
   4 s to send four waypoints and never printed the MISSION_ACK within 10 s.
@@ -39,7 +41,7 @@ from quadsitl_gcs.daemon import RUN_TAG, Daemon, running_daemon_pids  # noqa: E4
 from quadsitl_gcs.paths import REPO_DIR, quadsitl_bin  # noqa: E402
 
 SPEED = float(os.environ.get("SITL_SPEED", "10"))
-OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "4"))
+OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "2"))
 MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "4"))
 # This process's tag (every xdist worker imports conftest in its own process).
 TAG = str(os.getpid())
