@@ -319,7 +319,15 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
             if !(id.is_finite() && id >= 0.0) {
                 return Reply::Denied("message interval denied: bad message id".into());
             }
-            match link.streams.set_interval(id as u32, a.p2, ctx.now) {
+            let id = id as u32;
+            let set = if streams::WALL_RATES.iter().any(|(i, _)| *i == id) {
+                let t = ctx.now.saturating_duration_since(link.started);
+                link.beat.set_interval(id, a.p2, t)
+            } else {
+                let t = link.stream_time(ctx.vehicle.status(), ctx.now);
+                link.streams.set_interval(id, a.p2, t)
+            };
+            match set {
                 Ok(()) => Reply::Done(MavResult::MAV_RESULT_ACCEPTED),
                 Err(e) => Reply::Denied(format!("message interval denied: {e}")),
             }

@@ -1,10 +1,13 @@
 //! Telemetry streams: which messages go out, how often, and how each one is
-//! built from the vehicle. Schedules run on the wall clock, so a client sees
-//! PX4-like rates at any `--speed`; contents are the latest simulation state
-//! (measured state, as an autopilot's estimator would report it).
+//! built from the vehicle. Schedules run on a stream clock the link chooses
+//! ([`super::StreamClock`]): simulation time by default, as PX4 SITL's in
+//! lockstep, so a client at `--speed 20` gets the same samples per simulated
+//! second as at `--speed 1`; the wall clock at `--speed max` or with
+//! `--stream-clock wall`. Contents are the latest simulation state (measured
+//! state, as an autopilot's estimator would report it).
 //!
 //! Default rates (Hz; PX4 NORMAL profile, position and attitude raised as PX4
-//! SITL does): HEARTBEAT 1 (a stream as on PX4, so its rate can be set too), SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 20,
+//! SITL does): HEARTBEAT 1 (on the wall clock, [`WALL_RATES`]; its rate can be set too), SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 20,
 //! ATTITUDE_QUATERNION 10, LOCAL_POSITION_NED 10, GLOBAL_POSITION_INT 10,
 //! GPS_RAW_INT 5, VFR_HUD 4, HOME_POSITION 0.5 (QGC never asks for it),
 //! BATTERY_STATUS 0.5, ACTUATOR_OUTPUT_STATUS 10 (rotor speeds in rad/s),
@@ -18,7 +21,7 @@
 //! message [`build`] makes is in the table (a test checks it);
 //! REQUEST_MESSAGE sends any of them once.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
@@ -31,10 +34,13 @@ use crate::frames::{
     yaw_rate_enu_to_ned, Geo,
 };
 
-/// Message ids of the streamable messages with their default rates, Hz.
+/// Streams on the wall clock at every speed (PX4 SITL's heartbeat is wall
+/// time too: a GCS's link-loss timer runs in its own seconds), Hz.
+pub const WALL_RATES: &[(u32, f64)] = &[(HEARTBEAT_DATA::ID, 1.0)];
+
+/// Message ids of the streamable messages on the stream clock with their
+/// default rates, Hz.
 pub const DEFAULT_RATES: &[(u32, f64)] = &[
-    // First, so a client's first datagram from us names the vehicle.
-    (HEARTBEAT_DATA::ID, 1.0),
     (SYS_STATUS_DATA::ID, 1.0),
     (EXTENDED_SYS_STATE_DATA::ID, 1.0),
     (ATTITUDE_DATA::ID, 20.0),
@@ -72,7 +78,8 @@ struct Stream {
     id: u32,
     default: Option<Duration>,
     interval: Option<Duration>,
-    next: Instant,
+    /// Next send time on the stream clock (time since its start).
+    next: Duration,
 }
 
 /// Why an interval request was refused.
@@ -88,16 +95,27 @@ fn period(hz: f64) -> Option<Duration> {
     (hz > 0.0).then(|| Duration::from_secs_f64(1.0 / hz))
 }
 
-/// The stream table (one for all peers).
+/// The stream table (one for all peers). Times are on the stream clock.
 #[derive(Debug, Clone)]
 pub struct Streams {
     list: Vec<Stream>,
 }
 
+impl Default for Streams {
+    fn default() -> Self {
+        Self::new(Duration::ZERO)
+    }
+}
+
 impl Streams {
-    pub fn new(now: Instant) -> Self {
+    pub fn new(now: Duration) -> Self {
+        Self::with_rates(DEFAULT_RATES, now)
+    }
+
+    /// A table of `rates` (id, Hz), all due at `now`.
+    pub fn with_rates(rates: &[(u32, f64)], now: Duration) -> Self {
         Self {
-            list: DEFAULT_RATES
+            list: rates
                 .iter()
                 .map(|(id, hz)| Stream {
                     id: *id,
@@ -110,11 +128,14 @@ impl Streams {
     }
 
     pub fn is_streamable(id: u32) -> bool {
-        DEFAULT_RATES.iter().any(|(i, _)| *i == id)
+        DEFAULT_RATES
+            .iter()
+            .chain(WALL_RATES)
+            .any(|(i, _)| *i == id)
     }
 
     /// MAV_CMD_SET_MESSAGE_INTERVAL semantics: µs > 0, 0 = default, −1 = off.
-    pub fn set_interval(&mut self, id: u32, us: f32, now: Instant) -> Result<(), IntervalError> {
+    pub fn set_interval(&mut self, id: u32, us: f32, now: Duration) -> Result<(), IntervalError> {
         let s = self
             .list
             .iter_mut()
@@ -143,7 +164,7 @@ impl Streams {
 
     /// Ids due at `now`; their next send time moves on by one interval
     /// (re-based when late, so a stall never causes a burst).
-    pub fn due(&mut self, now: Instant) -> Vec<u32> {
+    pub fn due(&mut self, now: Duration) -> Vec<u32> {
         let mut ids = Vec::new();
         for s in self.list.iter_mut() {
             let Some(iv) = s.interval else { continue };
@@ -158,14 +179,13 @@ impl Streams {
         ids
     }
 
-    /// Earliest next send time of any active stream.
-    pub fn next_due(&self) -> Instant {
+    /// Earliest next send time of any active stream (`None`: all off).
+    pub fn next_due(&self) -> Option<Duration> {
         self.list
             .iter()
             .filter(|s| s.interval.is_some())
             .map(|s| s.next)
             .min()
-            .unwrap_or_else(|| Instant::now() + Duration::from_secs(1))
     }
 }
 
@@ -656,7 +676,7 @@ mod tests {
 
     #[test]
     fn intervals_follow_mavlink_semantics() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(3);
         let mut s = Streams::new(t0);
         assert_eq!(
             s.interval(ATTITUDE_DATA::ID),
@@ -685,9 +705,11 @@ mod tests {
         assert!(s
             .due(t0 + Duration::from_millis(51))
             .contains(&ATTITUDE_DATA::ID));
-        s.set_interval(HEARTBEAT_DATA::ID, 500_000.0, t0).unwrap();
+        let mut beat = Streams::with_rates(WALL_RATES, t0);
+        beat.set_interval(HEARTBEAT_DATA::ID, 500_000.0, t0)
+            .unwrap();
         assert_eq!(
-            s.interval(HEARTBEAT_DATA::ID),
+            beat.interval(HEARTBEAT_DATA::ID),
             Some(Duration::from_millis(500))
         );
     }
@@ -713,7 +735,8 @@ mod tests {
         for _ in 0..300 {
             let _ = v.step(true);
         }
-        let mut streams = Streams::new(now);
+        let mut streams = Streams::new(Duration::ZERO);
+        let mut beat = Streams::with_rates(WALL_RATES, Duration::ZERO);
         let mut built = 0;
         for id in 0..=u16::MAX as u32 {
             if build(&link, v.status(), id).is_some() {
@@ -722,7 +745,12 @@ mod tests {
                     Streams::is_streamable(id),
                     "message {id} is built but not streamable"
                 );
-                streams.set_interval(id, 200_000.0, now).unwrap();
+                let table = if WALL_RATES.iter().any(|(i, _)| *i == id) {
+                    &mut beat
+                } else {
+                    &mut streams
+                };
+                table.set_interval(id, 200_000.0, Duration::ZERO).unwrap();
             }
         }
         assert!(built >= 15, "only {built} messages built");
