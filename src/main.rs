@@ -92,6 +92,11 @@ struct RunArgs {
     /// Keep nothing across restarts (throwaway runs).
     #[arg(long)]
     no_state: bool,
+    /// MAVLink 2 signing secret key, 64 hex digits: outgoing messages are
+    /// signed and unsigned ones refused per MAV_SIGN_CFG (kept in the state
+    /// directory as signing.key).
+    #[arg(long, value_name = "HEX")]
+    signing_key: Option<String>,
 }
 
 /// `--instance`: a number whose ports fit (checked again by the daemon,
@@ -176,6 +181,10 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
                 .unwrap_or_else(|| std::path::Path::new("state").join(a.instance.to_string())),
         )
     };
+    if let Some(k) = &a.signing_key {
+        cfg.signing_key =
+            Some(quadsitl::link::signing::parse_key(k).map_err(|e| format!("--signing-key: {e}"))?);
+    }
     cfg.autopilot = a.autopilot;
     if let Some(h) = &a.home {
         cfg.home = parse_home(h)?;

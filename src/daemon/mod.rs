@@ -32,6 +32,7 @@ pub use clock::Speed;
 use crate::control::ControllerKind;
 use crate::flight::{FlightMode, Vehicle};
 use crate::link::peers::{Heard, PeerTable, PEER_TIMEOUT};
+use crate::link::signing::{Signing, SigningStats};
 use crate::link::{
     Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
 };
@@ -57,6 +58,8 @@ pub struct Config {
     /// What the vehicle keeps across restarts (`None`: nothing, as
     /// `--no-state`; the library default, so embedding never writes files).
     pub state_dir: Option<std::path::PathBuf>,
+    /// `--signing-key`: the MAVLink 2 secret key (replaces a stored one).
+    pub signing_key: Option<crate::link::signing::Key>,
 }
 
 impl Config {
@@ -72,6 +75,7 @@ impl Config {
             log_dir: None,
             mission: None,
             state_dir: None,
+            signing_key: None,
         }
     }
 }
@@ -117,6 +121,8 @@ pub struct Status {
     pub stats: LinkStats,
     /// Peers per link (fixed remote included).
     pub peers: Vec<usize>,
+    /// Frames signed, and refused by message signing.
+    pub signing: SigningStats,
 }
 
 struct Endpoint {
@@ -175,7 +181,12 @@ struct State {
     notes: Vec<String>,
     abuse_reported_at: Option<Instant>,
     abuse_reported_total: u64,
+    signing_saved_at: Instant,
 }
+
+/// How often the signing timestamp is written while a key is set; a restart
+/// starts this much past the stored one, so no timestamp is used twice.
+const SIGNING_SAVE_EVERY: Duration = Duration::from_secs(10);
 
 /// At most one malformed-datagram report per window.
 const ABUSE_WINDOW: Duration = Duration::from_secs(10);
@@ -189,6 +200,12 @@ struct Prepared {
     notes: Vec<String>,
     /// `--mission`, else the stored mission.
     mission: Option<Vec<MissionItem>>,
+    /// Signing key and last timestamp (stored, or `--signing-key`), and the
+    /// stored streams.
+    signing: Option<(crate::link::signing::Key, u64)>,
+    streams: Vec<state::Stream>,
+    /// The key came from the command line: write it to the state.
+    signing_new: bool,
 }
 
 fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
@@ -198,7 +215,29 @@ fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
         .as_mut()
         .map(|s| s.restore(&mut params))
         .unwrap_or_default();
-    for n in &restored.notes {
+    let mut notes = restored.notes;
+    let stored_key = match state.as_ref().map(|s| s.load_signing()) {
+        Some(Ok(k)) => k,
+        Some(Err(n)) => {
+            notes.push(n);
+            None
+        }
+        None => None,
+    };
+    let streams = match state.as_ref().map(|s| s.load_streams()) {
+        Some((v, note)) => {
+            notes.extend(note);
+            v
+        }
+        None => Vec::new(),
+    };
+    // A --signing-key that is the stored one keeps the stored streams.
+    let signing_new = cfg.signing_key.is_some() && cfg.signing_key != stored_key.map(|s| s.0);
+    let signing = match (cfg.signing_key, stored_key) {
+        (Some(k), stored) => Some((k, stored.map_or(0, |s| s.1))),
+        (None, stored) => stored,
+    };
+    for n in &notes {
         tracing::error!("{n}");
     }
     if let Some(s) = &state {
@@ -231,8 +270,11 @@ fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
         vehicle,
         ident: Identity::new(sysid as u8, cfg.autopilot),
         state,
-        notes: restored.notes,
+        notes,
         mission: cfg.mission.clone().or(restored.mission),
+        signing,
+        streams,
+        signing_new,
     })
 }
 
@@ -461,6 +503,9 @@ async fn main_loop(
         state,
         notes,
         mission,
+        signing,
+        streams,
+        signing_new,
     } = prep;
     let steps = vehicle.status().steps;
     let dt = vehicle.dt();
@@ -480,7 +525,27 @@ async fn main_loop(
         notes,
         abuse_reported_at: None,
         abuse_reported_total: 0,
+        signing_saved_at: now,
     };
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    st.link.signing = Signing::new(now, crate::link::signing::timestamp_of_unix(wall));
+    if let Some((key, ts)) = signing {
+        // Past anything signed after the last save.
+        let skip = SIGNING_SAVE_EVERY.as_secs() * crate::link::signing::UNITS_PER_S;
+        let ts = if ts > 0 { ts + skip } else { 0 };
+        st.link.signing.set_key(Some(key), ts);
+        // Only a stored key's streams (a new key starts afresh).
+        if !signing_new {
+            st.link.signing.restore_streams(&streams);
+        }
+        st.link.changed.signing = signing_new;
+        tracing::info!(
+            "signing: key set, MAV_SIGN_CFG {}",
+            st.vehicle.params().get("MAV_SIGN_CFG")
+        );
+    }
     if let Some(items) = mission {
         st.preload(items, now);
     }
@@ -528,6 +593,7 @@ async fn main_loop(
     if let Some(r) = &mut st.records {
         r.stop();
     }
+    st.save_signing();
     Ok(())
 }
 
@@ -620,6 +686,19 @@ impl State {
         self.persist();
     }
 
+    /// Writes the signing key and timestamp, when there is a key.
+    fn save_signing(&mut self) {
+        self.signing_saved_at = Instant::now();
+        if let (Some(sd), Some(k)) = (&self.state, self.link.signing.key()) {
+            if let Err(e) = sd.save_signing(Some(k), self.link.signing.timestamp()) {
+                tracing::error!("{}: {e}", state::SIGNING_FILE);
+            }
+            if let Err(e) = sd.save_streams(&self.link.signing.streams()) {
+                tracing::error!("{}: {e}", state::STREAMS_FILE);
+            }
+        }
+    }
+
     /// Writes what changed to the state directory (a failed write is
     /// logged and told to clients; the vehicle flies on).
     fn persist(&mut self) {
@@ -640,6 +719,16 @@ impl State {
             if let Err(e) = sd.save_mission(self.link.mission.items(), self.link.ltp.origin) {
                 errors.push(format!("{}: {e}", state::MISSION_FILE));
             }
+        }
+        if changed.signing {
+            let ts = self.link.signing.timestamp();
+            if let Err(e) = sd.save_signing(self.link.signing.key(), ts) {
+                errors.push(format!("{}: {e}", state::SIGNING_FILE));
+            }
+            if let Err(e) = sd.save_streams(&self.link.signing.streams()) {
+                errors.push(format!("{}: {e}", state::STREAMS_FILE));
+            }
+            self.signing_saved_at = Instant::now();
         }
         if errors.is_empty() {
             return;
@@ -738,6 +827,9 @@ impl State {
             }
         }
         self.report_abuse(now);
+        if now.duration_since(self.signing_saved_at) >= SIGNING_SAVE_EVERY {
+            self.save_signing();
+        }
     }
 
     /// At most every [`ABUSE_WINDOW`], when the counts grew: a STATUSTEXT
@@ -785,16 +877,20 @@ impl State {
     }
 
     fn flush(&mut self, out: Vec<Out>) {
+        let now = Instant::now();
         for o in out {
             match o.to {
                 Dest::All => {
                     let mut recorded = false;
-                    for ep in &mut self.endpoints {
+                    for (k, ep) in self.endpoints.iter_mut().enumerate() {
                         if ep.peers.is_empty() {
                             continue;
                         }
-                        let bytes = o.encode(&self.link.ident, ep.seq);
+                        let mut bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);
+                        if let Some(b) = self.link.signing.sign(&bytes, k as u8, now) {
+                            bytes = b;
+                        }
                         if let (false, Some(r)) = (recorded, &mut self.records) {
                             r.frame(&bytes);
                             recorded = true;
@@ -806,8 +902,12 @@ impl State {
                 }
                 Dest::Peer(p) => {
                     if let Some(ep) = self.endpoints.get_mut(p.link) {
-                        let bytes = o.encode(&self.link.ident, ep.seq);
+                        let mut bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);
+                        // Link id = socket index (one signing stream each).
+                        if let Some(b) = self.link.signing.sign(&bytes, p.link as u8, now) {
+                            bytes = b;
+                        }
                         if let Some(r) = &mut self.records {
                             r.frame(&bytes);
                         }
@@ -831,6 +931,7 @@ impl State {
                 faults: v.faults,
                 stats: self.link.stats,
                 peers: self.endpoints.iter().map(|e| e.peers.len()).collect(),
+                signing: self.link.signing.stats,
             };
         }
     }

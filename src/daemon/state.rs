@@ -33,6 +33,18 @@ use crate::params::{ParamType, Params, PARAMS};
 pub const PARAMS_FILE: &str = "params.params";
 /// File of the mission.
 pub const MISSION_FILE: &str = "mission.plan";
+/// File of the MAVLink 2 signing key and last timestamp (mode 0600): the
+/// 32-byte key then the timestamp as 8 bytes little-endian, as PX4's
+/// `mavlink-signing-key.bin`.
+pub const SIGNING_FILE: &str = "signing.key";
+/// Last accepted signing timestamp per stream: lines `LINK SYSID COMPID TS`.
+pub const STREAMS_FILE: &str = "signing.streams";
+/// A signing stream (link id, system, component) and its last timestamp.
+pub type Stream = ((u8, u32, u8), u64);
+
+/// Length of [`SIGNING_FILE`].
+const SIGNING_LEN: usize = 40;
+
 /// Last line of a complete `params.params`.
 pub const END_MARK: &str = "# end of quadsitl state";
 
@@ -131,6 +143,79 @@ impl StateDir {
         write_atomic(&self.path(PARAMS_FILE), &params_text(&self.kept, sysid))
     }
 
+    /// Reads `signing.key`: the key and last timestamp, `None` when there is
+    /// no file. A file of the wrong length is set aside (the report is the
+    /// error) and the daemon starts without a key.
+    pub fn load_signing(&self) -> Result<Option<([u8; 32], u64)>, String> {
+        let p = self.path(SIGNING_FILE);
+        match std::fs::read(&p) {
+            Ok(b) if b.len() == SIGNING_LEN => {
+                let mut key = [0u8; 32];
+                key.copy_from_slice(&b[..32]);
+                let mut ts = [0u8; 8];
+                ts.copy_from_slice(&b[32..]);
+                Ok(Some((key, u64::from_le_bytes(ts))))
+            }
+            Ok(b) => Err(set_aside(
+                &p,
+                &format!("{} bytes, expected {SIGNING_LEN}", b.len()),
+            )),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(format!("{}: cannot read: {e}", p.display())),
+        }
+    }
+
+    /// Writes `signing.key` (atomically, mode 0600), or removes it when
+    /// there is no key.
+    pub fn save_signing(&self, key: Option<&[u8; 32]>, timestamp: u64) -> std::io::Result<()> {
+        let p = self.path(SIGNING_FILE);
+        let Some(key) = key else {
+            return match std::fs::remove_file(&p) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+                _ => Ok(()),
+            };
+        };
+        let mut b = key.to_vec();
+        b.extend(timestamp.to_le_bytes());
+        write_atomic_mode(&p, &b, 0o600)
+    }
+
+    /// Reads `signing.streams` (none when absent or unreadable: a bad line
+    /// only loses replay protection across this restart, and is reported).
+    pub fn load_streams(&self) -> (Vec<Stream>, Option<String>) {
+        let p = self.path(STREAMS_FILE);
+        let Ok(text) = std::fs::read_to_string(&p) else {
+            return (Vec::new(), None);
+        };
+        let mut v = Vec::new();
+        for line in text.lines() {
+            let c: Vec<&str> = line.split_whitespace().collect();
+            let parsed = match c[..] {
+                [l, s, k, t] => (|| {
+                    Some((
+                        (l.parse().ok()?, s.parse().ok()?, k.parse().ok()?),
+                        t.parse().ok()?,
+                    ))
+                })(),
+                _ => None,
+            };
+            match parsed {
+                Some(x) => v.push(x),
+                None => return (v, Some(set_aside(&p, &format!("bad line '{line}'")))),
+            }
+        }
+        (v, None)
+    }
+
+    /// Writes `signing.streams` (atomically, mode 0600).
+    pub fn save_streams(&self, streams: &[Stream]) -> std::io::Result<()> {
+        let mut t = String::new();
+        for ((l, s, k), ts) in streams {
+            t.push_str(&format!("{l} {s} {k} {ts}\n"));
+        }
+        write_atomic_mode(&self.path(STREAMS_FILE), t.as_bytes(), 0o600)
+    }
+
     /// Writes `mission.plan` (atomically), or removes it for an empty mission.
     pub fn save_mission(&self, items: &[MissionItem], home: Geodetic) -> std::io::Result<()> {
         let p = self.path(MISSION_FILE);
@@ -218,6 +303,12 @@ pub fn parse_params(text: &str) -> Result<Vec<(&'static str, f64)>, String> {
 
 /// Temporary file, flush, then rename over `path` (creating the directory).
 pub fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
+    write_atomic_mode(path, text.as_bytes(), 0o644)
+}
+
+/// [`write_atomic`] of bytes, the file created with permissions `mode`
+/// (Unix; the temporary file has them before any byte is written).
+fn write_atomic_mode(path: &Path, bytes: &[u8], mode: u32) -> std::io::Result<()> {
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d)?;
     }
@@ -225,8 +316,23 @@ pub fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
     {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
+        let mut o = std::fs::OpenOptions::new();
+        o.write(true).create(true).truncate(true);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            o.mode(mode);
+        }
+        #[cfg(not(unix))]
+        let _ = mode;
+        let mut f = o.open(&tmp)?;
+        #[cfg(unix)]
+        {
+            // An old temporary file keeps its mode through `open`.
+            use std::os::unix::fs::PermissionsExt;
+            f.set_permissions(std::fs::Permissions::from_mode(mode))?;
+        }
+        f.write_all(bytes)?;
         f.sync_all()?;
     }
     std::fs::rename(&tmp, path)
@@ -273,6 +379,37 @@ mod tests {
         assert_eq!(cli.get("MIS_TAKEOFF_ALT"), 9.0);
         assert_eq!(cli.get("MAV_SYS_ID"), 7.0);
         assert_eq!(r.notes.len(), 1, "{:?}", r.notes);
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn signing_key_round_trip_mode_and_corruption() {
+        let d = tmpdir("sign");
+        let s = StateDir::new(&d);
+        assert_eq!(s.load_signing(), Ok(None));
+        s.save_signing(Some(&[9; 32]), 1234567).unwrap();
+        assert_eq!(s.load_signing(), Ok(Some(([9; 32], 1234567))));
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let m = std::fs::metadata(d.join(SIGNING_FILE))
+                .unwrap()
+                .permissions();
+            assert_eq!(m.mode() & 0o777, 0o600);
+        }
+        std::fs::write(d.join(SIGNING_FILE), [1u8; 20]).unwrap();
+        let e = s.load_signing().unwrap_err();
+        assert!(e.contains("signing.key.bad"), "{e}");
+        assert_eq!(s.load_signing(), Ok(None));
+        s.save_streams(&[((1, 255, 190), 77), ((0, 2, 1), 5)])
+            .unwrap();
+        assert_eq!(
+            s.load_streams(),
+            (vec![((1, 255, 190), 77), ((0, 2, 1), 5)], None)
+        );
+        s.save_signing(Some(&[9; 32]), 1).unwrap();
+        s.save_signing(None, 0).unwrap();
+        assert!(!d.join(SIGNING_FILE).exists());
         std::fs::remove_dir_all(&d).ok();
     }
 

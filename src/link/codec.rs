@@ -55,6 +55,8 @@ pub struct Decoded {
     pub unknown_items: Vec<UnknownItem>,
     pub dropped_bytes: usize,
     pub bad_frames: usize,
+    /// CRC-valid frames the gate refused (signing), not decoded.
+    pub refused: usize,
 }
 
 /// COMMAND_LONG and COMMAND_INT both carry `command` at payload offset 28,
@@ -76,6 +78,12 @@ const ITEM_TYPE: usize = 37;
 /// will never come. A datagram is complete, so on end of data the scan
 /// restarts one byte past the first marker after the last good frame.
 pub fn decode(bytes: &[u8]) -> Decoded {
+    decode_with(bytes, |_| true)
+}
+
+/// As [`decode`], with `gate` judging each CRC-valid frame before its
+/// payload is decoded (message signing): a refused frame is only counted.
+pub fn decode_with(bytes: &[u8], mut gate: impl FnMut(&MAVLinkMessageRaw) -> bool) -> Decoded {
     let mut d = Decoded::default();
     let mut consumed = 0usize;
     // Absolute offset where the current reader started, and the end of the
@@ -101,7 +109,11 @@ pub fn decode(bytes: &[u8]) -> Decoded {
             if let Some(pos) = find(&bytes[last_end..], frame) {
                 last_end += pos + frame.len();
             }
-            take_frame(&mut d, &raw);
+            if gate(&raw) {
+                take_frame(&mut d, &raw);
+            } else {
+                d.refused += 1;
+            }
         }
         match bytes[last_end..]
             .iter()

@@ -31,6 +31,7 @@ pub mod offboard;
 pub mod params;
 pub mod peers;
 pub mod receiver;
+pub mod signing;
 pub mod streams;
 
 use std::net::SocketAddr;
@@ -253,6 +254,8 @@ pub struct Changed {
     pub params: Vec<(usize, f64)>,
     /// The stored mission was replaced or cleared.
     pub mission: bool,
+    /// The signing key was set or removed (SETUP_SIGNING).
+    pub signing: bool,
 }
 
 /// Incoming loss per sender, estimated from gaps in the MAVLink sequence
@@ -342,12 +345,19 @@ pub struct Link {
     pub changed: Changed,
     /// Incoming loss per sender.
     pub loss: LossMeter,
+    /// MAVLink 2 signing: key, clock, refused-frame counters.
+    pub signing: signing::Signing,
+    signing_reported: (Option<Instant>, u64),
     next_heartbeat: Instant,
     last_gcs_heartbeat: Option<Instant>,
     last_mode: Option<(u32, bool)>,
     statustext_id: u16,
     started: Instant,
 }
+
+/// At most one report of refused (unsigned, badly signed, replayed)
+/// frames per window.
+pub const SIGNING_REPORT_WINDOW: Duration = Duration::from_secs(10);
 
 /// Longest STATUSTEXT chunk, bytes.
 const STATUSTEXT_LEN: usize = 50;
@@ -365,6 +375,9 @@ impl Link {
             stats: LinkStats::default(),
             changed: Changed::default(),
             loss: LossMeter::default(),
+            // The daemon sets the wall clock (timestamps since 2015).
+            signing: signing::Signing::new(now, 0),
+            signing_reported: (None, 0),
             next_heartbeat: now,
             last_gcs_heartbeat: None,
             last_mode: None,
@@ -377,7 +390,10 @@ impl Link {
     /// Returns true when the datagram held nothing but valid frames.
     pub fn handle_datagram(&mut self, ctx: &mut Ctx, peer: PeerId, bytes: &[u8]) -> bool {
         self.stats.datagrams += 1;
-        let d = codec::decode(bytes);
+        let cfg = ctx.vehicle.params().get("MAV_SIGN_CFG") as u8;
+        let now = ctx.now;
+        let sg = &mut self.signing;
+        let d = codec::decode_with(bytes, |raw| sg.check(raw, cfg, now).accepted());
         let clean = d.dropped_bytes == 0 && d.bad_frames == 0;
         self.stats.dropped_bytes += d.dropped_bytes as u64;
         self.stats.bad_frames += d.bad_frames as u64;
@@ -464,6 +480,7 @@ impl Link {
             }
             self.last_mode = Some(mode);
         }
+        self.report_refused(ctx);
         mission::tick(self, ctx);
         offboard::tick(self, ctx);
         if ctx.vehicle.status().mode != crate::flight::FlightMode::Orbit {
@@ -483,6 +500,26 @@ impl Link {
             next = next.min(t);
         }
         next
+    }
+
+    /// At most once per [`SIGNING_REPORT_WINDOW`], when frames were refused
+    /// since the last report: a STATUSTEXT with the counts.
+    fn report_refused(&mut self, ctx: &mut Ctx) {
+        let s = self.signing.stats;
+        let quiet = self
+            .signing_reported
+            .0
+            .is_none_or(|t| ctx.now.duration_since(t) >= SIGNING_REPORT_WINDOW);
+        if !quiet || s.refused() <= self.signing_reported.1 {
+            return;
+        }
+        self.signing_reported = (Some(ctx.now), s.refused());
+        let text = format!(
+            "Signing: ignored {} unsigned, {} badly signed, {} replayed",
+            s.unsigned_refused, s.bad_signature, s.replayed
+        );
+        tracing::warn!("{text}");
+        self.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
     }
 
     /// Sends a STATUSTEXT to everyone, chunked when longer than 50 bytes.

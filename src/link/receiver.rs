@@ -4,7 +4,8 @@
 
 use mavlink::dialects::common::{
     MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType, COMMAND_ACK_DATA,
-    FILE_TRANSFER_PROTOCOL_DATA, HEARTBEAT_DATA, PING_DATA, SET_MODE_DATA, TIMESYNC_DATA,
+    FILE_TRANSFER_PROTOCOL_DATA, HEARTBEAT_DATA, PING_DATA, SETUP_SIGNING_DATA, SET_MODE_DATA,
+    TIMESYNC_DATA,
 };
 use mavlink::Message;
 
@@ -57,6 +58,7 @@ pub fn dispatch(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MavMessage) {
         MavMessage::PING(d) => handle_ping(link, ctx, s, d),
         MavMessage::TIMESYNC(d) => handle_timesync(link, ctx, s, d),
         MavMessage::FILE_TRANSFER_PROTOCOL(d) => handle_file_transfer_protocol(link, ctx, s, d),
+        MavMessage::SETUP_SIGNING(d) => handle_setup_signing(link, ctx, s, d),
         _ => {}
     }
 }
@@ -176,4 +178,23 @@ pub fn handle_file_transfer_protocol(
             payload: p,
         }),
     );
+}
+
+/// SETUP_SIGNING installs the key (all zeros with timestamp 0 removes it).
+/// Once a key is required (MAV_SIGN_CFG > 0) this message, like any other,
+/// only gets here signed with the current key; without a key anyone on the
+/// link may set one, as PX4 over USB.
+pub fn handle_setup_signing(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &SETUP_SIGNING_DATA) {
+    let off = m.secret_key.iter().all(|b| *b == 0) && m.initial_timestamp == 0;
+    let text = if off {
+        link.signing.set_key(None, 0);
+        "Signing disabled by SETUP_SIGNING".to_string()
+    } else {
+        link.signing
+            .set_key(Some(m.secret_key), m.initial_timestamp);
+        format!("Signing key set by {}/{}", s.sysid, s.compid)
+    };
+    link.changed.signing = true;
+    tracing::info!("{text}");
+    link.statustext(ctx, MavSeverity::MAV_SEVERITY_NOTICE, &text);
 }

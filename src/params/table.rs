@@ -314,4 +314,6 @@ pub static PARAMS: &[ParamDef] = &[
     f("SE3_KI_XY", 3.0, 0.0, 25.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the horizontal position error (0: Lee 2010 as published)"),
     f("SE3_KI_Z", 10.0, 0.0, 130.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the vertical position error"),
     f("SE3_INT_LIM", 5.0, 0.0, 20.0, "m/s^2", "SE3", Controller, "SE(3) baseline: limit of the integral term per axis"),
+    // ---- Link, added with message signing (issue 12) ----
+    i("MAV_SIGN_CFG", 1.0, 0.0, 2.0, "", "MAV", Link, "MAVLink 2 signing with a key: 0 nothing refused, 1 unsigned refused except HEARTBEAT and RADIO_STATUS, 2 every unsigned message refused"),
 ];

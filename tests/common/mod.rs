@@ -62,6 +62,10 @@ pub struct Client {
     pub silent: bool,
     /// Everything received, in order (for tests that look back).
     pub log: Vec<(Instant, MavHeader, MavMessage)>,
+    /// MAVLink 2 signing of what this client sends (rust-mavlink's own).
+    pub signer: Option<mavlink::SigningData>,
+    /// The last datagram sent (a capture, for replays).
+    pub last_sent: Vec<u8>,
 }
 
 impl Client {
@@ -82,6 +86,8 @@ impl Client {
             last_hb: None,
             silent: false,
             log: Vec::new(),
+            signer: None,
+            last_sent: Vec::new(),
         };
         c.heartbeat();
         c
@@ -95,8 +101,9 @@ impl Client {
             sequence: self.seq,
         };
         self.seq = self.seq.wrapping_add(1);
-        mavlink::write_v2_msg(&mut buf, h, msg).unwrap();
+        mavlink::write_v2_msg_signed(&mut buf, h, msg, self.signer.as_ref()).unwrap();
         self.sock.send_to(&buf, self.daemon).unwrap();
+        self.last_sent = buf;
     }
 
     pub fn send_raw(&mut self, bytes: &[u8]) {
