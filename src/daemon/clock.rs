@@ -54,6 +54,8 @@ pub struct Pacer {
     base_steps: u64,
     /// Times the loop fell more than [`MAX_LAG`] behind.
     pub overruns: u64,
+    /// Physics steps given up at those overruns (sim time not simulated).
+    pub lost_steps: u64,
 }
 
 impl Pacer {
@@ -64,6 +66,7 @@ impl Pacer {
             base_wall: now,
             base_steps: steps_done,
             overruns: 0,
+            lost_steps: 0,
         }
     }
 
@@ -85,6 +88,7 @@ impl Pacer {
             self.overruns += 1;
             // Run one batch's worth now and treat the rest as lost time.
             let batch = (BATCH.as_secs_f64() * f / self.dt).ceil() as u64;
+            self.lost_steps += due.saturating_sub(batch);
             self.base_wall = now;
             self.base_steps = steps_done + batch;
             return batch;
@@ -131,6 +135,7 @@ mod tests {
         let n2 = p.due(t0 + Duration::from_secs(2), n);
         assert!(n2 <= 50, "{n2}");
         assert_eq!(p.overruns, 1);
+        assert!(p.lost_steps > 1000, "{}", p.lost_steps);
         assert_eq!("max".parse::<Speed>().unwrap(), Speed::Max);
         assert!("0".parse::<Speed>().is_err());
         assert!("fast".parse::<Speed>().is_err());

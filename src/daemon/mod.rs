@@ -117,6 +117,8 @@ pub struct Status {
     /// Sim time, s.
     pub sim_time: f64,
     pub overruns: u64,
+    /// Physics steps given up at overruns.
+    pub lost_steps: u64,
     pub faults: u32,
     pub stats: LinkStats,
     /// Peers per link (fixed remote included).
@@ -182,7 +184,11 @@ struct State {
     abuse_reported_at: Option<Instant>,
     abuse_reported_total: u64,
     signing_saved_at: Instant,
+    stats_logged_at: Instant,
 }
+
+/// Wall time between two `stats:` log lines (what `sitl/soak.py` reads).
+const STATS_EVERY: Duration = Duration::from_secs(10);
 
 /// How often the signing timestamp is written while a key is set; a restart
 /// starts this much past the stored one, so no timestamp is used twice.
@@ -526,6 +532,7 @@ async fn main_loop(
         abuse_reported_at: None,
         abuse_reported_total: 0,
         signing_saved_at: now,
+        stats_logged_at: now,
     };
     let wall = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -830,6 +837,35 @@ impl State {
         if now.duration_since(self.signing_saved_at) >= SIGNING_SAVE_EVERY {
             self.save_signing();
         }
+        if now.duration_since(self.stats_logged_at) >= STATS_EVERY {
+            self.stats_logged_at = now;
+            self.log_stats();
+        }
+    }
+
+    /// One `stats:` line: loop health and traffic since start, for soak
+    /// runs and operators (missed ticks = physics steps given up).
+    fn log_stats(&self) {
+        let s = &self.link.stats;
+        let v = self.vehicle.status();
+        tracing::info!(
+            "stats: sim_t {:.1} s, steps {}, overruns {}, lost_steps {}, faults {}, \
+             datagrams {}, frames {}, bad_frames {}, sent {}, send_errors {}, peers {}, \
+             signing_refused {}, armed {}",
+            v.t,
+            v.steps,
+            self.pacer.overruns,
+            self.pacer.lost_steps,
+            v.faults,
+            s.datagrams,
+            s.frames,
+            s.bad_frames,
+            s.sent,
+            s.send_errors,
+            self.endpoints.iter().map(|e| e.peers.len()).sum::<usize>(),
+            self.link.signing.stats.refused(),
+            v.armed
+        );
     }
 
     /// At most every [`ABUSE_WINDOW`], when the counts grew: a STATUSTEXT
@@ -928,6 +964,7 @@ impl State {
                 in_air: v.in_air,
                 sim_time: v.t,
                 overruns: self.pacer.overruns,
+                lost_steps: self.pacer.lost_steps,
                 faults: v.faults,
                 stats: self.link.stats,
                 peers: self.endpoints.iter().map(|e| e.peers.len()).collect(),
