@@ -238,7 +238,7 @@ fn setup_signing_installs_a_key_that_only_its_holder_can_change() {
         got_arm_ack(&mut plain, Duration::from_secs(2)),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
-    assert!(!dir.join("signing.key").exists());
+    assert!(!dir.join("signing.key").exists() && !dir.join("signing.streams").exists());
     h.stop();
     std::fs::remove_dir_all(&dir).ok();
 }

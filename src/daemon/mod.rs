@@ -732,8 +732,10 @@ impl State {
             if let Err(e) = sd.save_signing(self.link.signing.key(), ts) {
                 errors.push(format!("{}: {e}", state::SIGNING_FILE));
             }
-            if let Err(e) = sd.save_streams(&self.link.signing.streams()) {
-                errors.push(format!("{}: {e}", state::STREAMS_FILE));
+            if self.link.signing.key().is_some() {
+                if let Err(e) = sd.save_streams(&self.link.signing.streams()) {
+                    errors.push(format!("{}: {e}", state::STREAMS_FILE));
+                }
             }
             self.signing_saved_at = Instant::now();
         }

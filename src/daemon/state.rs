@@ -170,10 +170,13 @@ impl StateDir {
     pub fn save_signing(&self, key: Option<&[u8; 32]>, timestamp: u64) -> std::io::Result<()> {
         let p = self.path(SIGNING_FILE);
         let Some(key) = key else {
-            return match std::fs::remove_file(&p) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
-                _ => Ok(()),
-            };
+            for f in [p, self.path(STREAMS_FILE)] {
+                match std::fs::remove_file(&f) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+                    _ => {}
+                }
+            }
+            return Ok(());
         };
         let mut b = key.to_vec();
         b.extend(timestamp.to_le_bytes());
@@ -409,7 +412,7 @@ mod tests {
         );
         s.save_signing(Some(&[9; 32]), 1).unwrap();
         s.save_signing(None, 0).unwrap();
-        assert!(!d.join(SIGNING_FILE).exists());
+        assert!(!d.join(SIGNING_FILE).exists() && !d.join(STREAMS_FILE).exists());
         std::fs::remove_dir_all(&d).ok();
     }
 
