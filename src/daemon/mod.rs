@@ -36,6 +36,7 @@ pub use clock::Speed;
 use crate::control::ControllerKind;
 use crate::flight::{FlightMode, Vehicle};
 use crate::link::peers::{Heard, PeerTable, PEER_TIMEOUT};
+use crate::link::signing::{Signing, SigningStats};
 use crate::link::{
     Autopilot, Ctx, Dest, Geo, Identity, Link, LinkMode, LinkStats, LinkUrl, Out, PeerId,
     StreamClock,
@@ -65,6 +66,8 @@ pub struct Config {
     /// Telemetry rates on the wall clock (`--stream-clock wall`) instead of
     /// sim time; always so at `--speed max`.
     pub wall_streams: bool,
+    /// `--signing-key`: the MAVLink 2 secret key (replaces a stored one).
+    pub signing_key: Option<crate::link::signing::Key>,
 }
 
 impl Config {
@@ -81,6 +84,7 @@ impl Config {
             mission: None,
             state_dir: None,
             wall_streams: false,
+            signing_key: None,
         }
     }
 }
@@ -122,10 +126,14 @@ pub struct Status {
     /// Sim time, s.
     pub sim_time: f64,
     pub overruns: u64,
+    /// Physics steps given up at overruns.
+    pub lost_steps: u64,
     pub faults: u32,
     pub stats: LinkStats,
     /// Peers per link (fixed remote included).
     pub peers: Vec<usize>,
+    /// Frames signed, and refused by message signing.
+    pub signing: SigningStats,
 }
 
 struct Endpoint {
@@ -188,7 +196,16 @@ struct State {
     notes: Vec<String>,
     abuse_reported_at: Option<Instant>,
     abuse_reported_total: u64,
+    signing_saved_at: Instant,
+    stats_logged_at: Instant,
 }
+
+/// Wall time between two `stats:` log lines (what `sitl/soak.py` reads).
+const STATS_EVERY: Duration = Duration::from_secs(10);
+
+/// How often the signing timestamp is written while a key is set; a restart
+/// starts this much past the stored one, so no timestamp is used twice.
+const SIGNING_SAVE_EVERY: Duration = Duration::from_secs(10);
 
 /// At most one malformed-datagram report per window.
 const ABUSE_WINDOW: Duration = Duration::from_secs(10);
@@ -202,6 +219,12 @@ struct Prepared {
     notes: Vec<String>,
     /// `--mission`, else the stored mission.
     mission: Option<Vec<MissionItem>>,
+    /// Signing key and last timestamp (stored, or `--signing-key`), and the
+    /// stored streams.
+    signing: Option<(crate::link::signing::Key, u64)>,
+    streams: Vec<state::Stream>,
+    /// The key came from the command line: write it to the state.
+    signing_new: bool,
 }
 
 fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
@@ -211,7 +234,29 @@ fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
         .as_mut()
         .map(|s| s.restore(&mut params))
         .unwrap_or_default();
-    for n in &restored.notes {
+    let mut notes = restored.notes;
+    let stored_key = match state.as_ref().map(|s| s.load_signing()) {
+        Some(Ok(k)) => k,
+        Some(Err(n)) => {
+            notes.push(n);
+            None
+        }
+        None => None,
+    };
+    let streams = match state.as_ref().map(|s| s.load_streams()) {
+        Some((v, note)) => {
+            notes.extend(note);
+            v
+        }
+        None => Vec::new(),
+    };
+    // A --signing-key that is the stored one keeps the stored streams.
+    let signing_new = cfg.signing_key.is_some() && cfg.signing_key != stored_key.map(|s| s.0);
+    let signing = match (cfg.signing_key, stored_key) {
+        (Some(k), stored) => Some((k, stored.map_or(0, |s| s.1))),
+        (None, stored) => stored,
+    };
+    for n in &notes {
         tracing::error!("{n}");
     }
     if let Some(s) = &state {
@@ -244,8 +289,11 @@ fn prepare(cfg: &Config) -> Result<Prepared, DaemonError> {
         vehicle,
         ident: Identity::new(sysid as u8, cfg.autopilot),
         state,
-        notes: restored.notes,
+        notes,
         mission: cfg.mission.clone().or(restored.mission),
+        signing,
+        streams,
+        signing_new,
     })
 }
 
@@ -481,6 +529,9 @@ async fn main_loop(
         state,
         notes,
         mission,
+        signing,
+        streams,
+        signing_new,
     } = prep;
     let steps = vehicle.status().steps;
     let dt = vehicle.dt();
@@ -506,8 +557,29 @@ async fn main_loop(
         notes,
         abuse_reported_at: None,
         abuse_reported_total: 0,
+        signing_saved_at: now,
+        stats_logged_at: now,
     };
     st.link.logs = crate::link::logs::LogServer::new(log_dir);
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    st.link.signing = Signing::new(now, crate::link::signing::timestamp_of_unix(wall));
+    if let Some((key, ts)) = signing {
+        // Past anything signed after the last save.
+        let skip = SIGNING_SAVE_EVERY.as_secs() * crate::link::signing::UNITS_PER_S;
+        let ts = if ts > 0 { ts + skip } else { 0 };
+        st.link.signing.set_key(Some(key), ts);
+        // Only a stored key's streams (a new key starts afresh).
+        if !signing_new {
+            st.link.signing.restore_streams(&streams);
+        }
+        st.link.changed.signing = signing_new;
+        tracing::info!(
+            "signing: key set, MAV_SIGN_CFG {}",
+            st.vehicle.params().get("MAV_SIGN_CFG")
+        );
+    }
     if let Some(items) = mission {
         st.preload(items, now);
     }
@@ -559,6 +631,7 @@ async fn main_loop(
     if let Some(r) = &mut st.records {
         r.stop();
     }
+    st.save_signing();
     Ok(())
 }
 
@@ -652,6 +725,19 @@ impl State {
         self.persist();
     }
 
+    /// Writes the signing key and timestamp, when there is a key.
+    fn save_signing(&mut self) {
+        self.signing_saved_at = Instant::now();
+        if let (Some(sd), Some(k)) = (&self.state, self.link.signing.key()) {
+            if let Err(e) = sd.save_signing(Some(k), self.link.signing.timestamp()) {
+                tracing::error!("{}: {e}", state::SIGNING_FILE);
+            }
+            if let Err(e) = sd.save_streams(&self.link.signing.streams()) {
+                tracing::error!("{}: {e}", state::STREAMS_FILE);
+            }
+        }
+    }
+
     /// Writes what changed to the state directory (a failed write is
     /// logged and told to clients; the vehicle flies on).
     fn persist(&mut self) {
@@ -672,6 +758,18 @@ impl State {
             if let Err(e) = sd.save_mission(self.link.mission.items(), self.link.ltp.origin) {
                 errors.push(format!("{}: {e}", state::MISSION_FILE));
             }
+        }
+        if changed.signing {
+            let ts = self.link.signing.timestamp();
+            if let Err(e) = sd.save_signing(self.link.signing.key(), ts) {
+                errors.push(format!("{}: {e}", state::SIGNING_FILE));
+            }
+            if self.link.signing.key().is_some() {
+                if let Err(e) = sd.save_streams(&self.link.signing.streams()) {
+                    errors.push(format!("{}: {e}", state::STREAMS_FILE));
+                }
+            }
+            self.signing_saved_at = Instant::now();
         }
         if errors.is_empty() {
             return;
@@ -793,6 +891,38 @@ impl State {
             }
         }
         self.report_abuse(now);
+        if now.duration_since(self.signing_saved_at) >= SIGNING_SAVE_EVERY {
+            self.save_signing();
+        }
+        if now.duration_since(self.stats_logged_at) >= STATS_EVERY {
+            self.stats_logged_at = now;
+            self.log_stats();
+        }
+    }
+
+    /// One `stats:` line: loop health and traffic since start, for soak
+    /// runs and operators (missed ticks = physics steps given up).
+    fn log_stats(&self) {
+        let s = &self.link.stats;
+        let v = self.vehicle.status();
+        tracing::info!(
+            "stats: sim_t {:.1} s, steps {}, overruns {}, lost_steps {}, faults {}, \
+             datagrams {}, frames {}, bad_frames {}, sent {}, send_errors {}, peers {}, \
+             signing_refused {}, armed {}",
+            v.t,
+            v.steps,
+            self.pacer.overruns,
+            self.pacer.lost_steps,
+            v.faults,
+            s.datagrams,
+            s.frames,
+            s.bad_frames,
+            s.sent,
+            s.send_errors,
+            self.endpoints.iter().map(|e| e.peers.len()).sum::<usize>(),
+            self.link.signing.stats.refused(),
+            v.armed
+        );
     }
 
     /// At most every [`ABUSE_WINDOW`], when the counts grew: a STATUSTEXT
@@ -855,6 +985,7 @@ impl State {
     }
 
     fn flush(&mut self, out: Vec<Out>) {
+        let now = Instant::now();
         for o in out {
             if let (Some(r), Some(MavMessage::STATUSTEXT(t))) = (&mut self.records, o.mav()) {
                 // PX4's logger levels: '0' emergency .. '7' debug, as MAV_SEVERITY.
@@ -869,12 +1000,15 @@ impl State {
             match o.to {
                 Dest::All => {
                     let mut recorded = false;
-                    for ep in &mut self.endpoints {
+                    for (k, ep) in self.endpoints.iter_mut().enumerate() {
                         if ep.peers.is_empty() {
                             continue;
                         }
-                        let bytes = o.encode(&self.link.ident, ep.seq);
+                        let mut bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);
+                        if let Some(b) = self.link.signing.sign(&bytes, k as u8, now) {
+                            bytes = b;
+                        }
                         if let (false, Some(r)) = (recorded, &mut self.records) {
                             r.frame(&bytes);
                             recorded = true;
@@ -886,8 +1020,12 @@ impl State {
                 }
                 Dest::Peer(p) => {
                     if let Some(ep) = self.endpoints.get_mut(p.link) {
-                        let bytes = o.encode(&self.link.ident, ep.seq);
+                        let mut bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);
+                        // Link id = socket index (one signing stream each).
+                        if let Some(b) = self.link.signing.sign(&bytes, p.link as u8, now) {
+                            bytes = b;
+                        }
                         if let Some(r) = &mut self.records {
                             r.frame(&bytes);
                         }
@@ -908,9 +1046,11 @@ impl State {
                 in_air: v.in_air,
                 sim_time: v.t,
                 overruns: self.pacer.overruns,
+                lost_steps: self.pacer.lost_steps,
                 faults: v.faults,
                 stats: self.link.stats,
                 peers: self.endpoints.iter().map(|e| e.peers.len()).collect(),
+                signing: self.link.signing.stats,
             };
         }
     }

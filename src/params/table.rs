@@ -330,4 +330,6 @@ pub static PARAMS: &[ParamDef] = &[
     f("FLW_TGT_RS", 0.1, 0.0, 1.0, "", "FLW", FlightStack, "Follow me: responsiveness; the target filter's time constant is 10 s times this (lower follows faster)"),
     i("FLW_TGT_ALT_M", 0.0, 0.0, 2.0, "", "FLW", FlightStack, "Follow me altitude: 0 constant above home, 1 above terrain (flat: as 0), 2 follow the target's altitude"),
     f("FLW_TGT_MAX_VEL", 5.0, 0.0, 20.0, "m/s", "FLW", FlightStack, "Follow me: speed limit towards the station point (capped at MPC_XY_VEL_MAX)"),
+    // ---- Link, added with message signing (issue 12) ----
+    i("MAV_SIGN_CFG", 1.0, 0.0, 2.0, "", "MAV", Link, "MAVLink 2 signing with a key: 0 nothing refused, 1 unsigned refused except HEARTBEAT and RADIO_STATUS, 2 every unsigned message refused"),
 ];
