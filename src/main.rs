@@ -196,7 +196,11 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
         let file = MissionFile::load(path).map_err(|e| format!("--mission: {e}"))?;
         quadsitl::link::mission::validate_for(&file.items, cfg.home)
             .map_err(|e| format!("--mission {}: {e}", path.display()))?;
-        cfg.mission = Some(file.items);
+        quadsitl::mission::fence::parse_fence(&file.fence, cfg.home)
+            .map_err(|e| format!("--mission {}: geoFence: {e}", path.display()))?;
+        quadsitl::mission::fence::parse_rally(&file.rally, cfg.home)
+            .map_err(|e| format!("--mission {}: rallyPoints: {e}", path.display()))?;
+        cfg.mission = Some(file.all_items());
     }
     Ok(cfg)
 }

@@ -549,12 +549,8 @@ impl State {
                 out: &mut out,
                 now,
             };
-            let home = self.link.ltp.origin;
-            match crate::link::mission::validate_for(&items, home) {
-                Ok(m) => {
-                    tracing::info!("mission preloaded: {} items", m.len());
-                    crate::link::mission::install(&mut self.link, &mut ctx, items, m);
-                }
+            match crate::link::mission::preload(&mut self.link, &mut ctx, items) {
+                Ok(n) => tracing::info!("mission preloaded: {n} items"),
                 // main() validated --mission already; a stored mission that
                 // no longer validates (another --home) is reported, and its
                 // file kept until a new upload replaces it.
@@ -637,7 +633,7 @@ impl State {
             }
         }
         if changed.mission {
-            if let Err(e) = sd.save_mission(self.link.mission.items(), self.link.ltp.origin) {
+            if let Err(e) = sd.save_mission(&self.link.mission.all_items(), self.link.ltp.origin) {
                 errors.push(format!("{}: {e}", state::MISSION_FILE));
             }
         }

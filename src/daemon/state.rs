@@ -114,7 +114,7 @@ impl StateDir {
         let mp = self.path(MISSION_FILE);
         if mp.exists() {
             match MissionFile::load(&mp) {
-                Ok(f) => r.mission = Some(f.items),
+                Ok(f) => r.mission = Some(f.all_items()),
                 Err(e) => r.notes.push(set_aside(&mp, &e.to_string())),
             }
         }
@@ -131,7 +131,8 @@ impl StateDir {
         write_atomic(&self.path(PARAMS_FILE), &params_text(&self.kept, sysid))
     }
 
-    /// Writes `mission.plan` (atomically), or removes it for an empty mission.
+    /// Writes `mission.plan` (atomically) from mission, fence and rally items
+    /// (each item's type says which), or removes it when there are none.
     pub fn save_mission(&self, items: &[MissionItem], home: Geodetic) -> std::io::Result<()> {
         let p = self.path(MISSION_FILE);
         if items.is_empty() {
@@ -140,10 +141,7 @@ impl StateDir {
                 _ => Ok(()),
             };
         }
-        let f = MissionFile {
-            home,
-            items: items.to_vec(),
-        };
+        let f = MissionFile::from_all(home, items);
         write_atomic(&p, &f.to_text(crate::mission::FileFormat::Plan))
     }
 }

@@ -16,6 +16,7 @@
 
 use nalgebra::Vector3;
 
+use super::geofence::Geofence;
 use super::modes::FlightMode;
 use super::source::{
     MissionSource, OffboardSource, OrbitSource, ScenarioSource, Source, SourceKind, Sources,
@@ -244,6 +245,8 @@ pub struct Commander {
     fault: Option<(String, f64)>,
     last_ref: Option<Reference>,
     events: Vec<Event>,
+    /// Fence, rally points and breach state ([`super::geofence`]).
+    pub geofence: Geofence,
 }
 
 impl Commander {
@@ -271,6 +274,7 @@ impl Commander {
             fault: None,
             last_ref: None,
             events: Vec::new(),
+            geofence: Geofence::new(p),
         };
         c.apply_limits();
         c
@@ -279,6 +283,7 @@ impl Commander {
     /// Re-reads the flight-stack parameters (live PARAM_SET).
     pub fn apply_params(&mut self, p: &Params) {
         self.cfg = Config::from_params(p);
+        self.geofence.apply_params(p);
         self.apply_limits();
     }
 
@@ -486,6 +491,11 @@ impl Commander {
                     if (p - self.home).norm() > GOTO_MAX_M {
                         return deny_arg("goto denied: target more than 10 km from home");
                     }
+                    if let Some(why) = self.geofence.check_target(p, self.home) {
+                        return deny_arg(format!(
+                            "goto denied: target outside the geofence: {why}"
+                        ));
+                    }
                 }
                 if let Some(s) = speed {
                     if !(s.is_finite() && s > 0.0) {
@@ -672,6 +682,7 @@ impl Commander {
         self.link_failsafe(inp);
         self.gps_failsafe(inp);
         self.battery_failsafe(inp);
+        self.geofence_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {

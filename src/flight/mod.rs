@@ -13,6 +13,7 @@
 //! [`crate::trajectory`].
 
 pub mod commander;
+pub mod geofence;
 pub mod modes;
 pub mod source;
 pub mod status;
@@ -303,6 +304,19 @@ impl Vehicle {
     pub fn load_mission(&mut self, mission: Mission) {
         let src = MissionSource::new(mission, &self.sim.params);
         self.plug(Source::Mission(src));
+    }
+
+    /// Replaces the geofence zones (a fence upload; empty: no zones, the
+    /// GF_MAX_* limits still apply).
+    pub fn set_fence(&mut self, zones: Vec<crate::mission::fence::Zone>) {
+        self.commander.geofence.set_zones(zones);
+        self.publish();
+    }
+
+    /// Replaces the rally points (ENU, m) an RTL may go to.
+    pub fn set_rally(&mut self, points: Vec<Vector3<f64>>) {
+        self.commander.geofence.rally = points;
+        self.publish();
     }
 
     /// Removes the mission (MISSION_CLEAR_ALL); Mission mode falls back to Hold.

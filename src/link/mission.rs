@@ -23,9 +23,17 @@
 //! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT; a
 //!   MISSION_ACK other than ACCEPTED from the client during an upload
 //!   cancels it (an ACCEPTED one is the end of a download, perhaps late).
-//! - Fence and rally are not implemented: LIST answers COUNT 0 (QGC asks for
-//!   every type on connect), an empty upload is ACCEPTED, a non-empty one is
-//!   refused with MAV_MISSION_UNSUPPORTED and a STATUSTEXT.
+//! - Fence and rally (MAV_MISSION_TYPE_FENCE / _RALLY) go through the same
+//!   upload, download and clear paths, each type stored on its own: a fence
+//!   upload is validated into zones ([`crate::mission::fence::parse_fence`])
+//!   and handed to the vehicle's geofence, a rally upload into points; a
+//!   mission upload is then also checked against the fence: a leg that
+//!   would leave the allowed area (cross an exclusion zone, leave the
+//!   inclusion fence, exceed GF_MAX_*) is refused with MAV_MISSION_INVALID
+//!   and a STATUSTEXT naming the item and the fence item. A fence uploaded
+//!   under a stored mission that crosses it is accepted with a warning (the
+//!   breach check stops the vehicle in flight). All three persist together
+//!   in the state dir's `mission.plan`.
 //! - One upload per peer (ip:port + sysid/compid) at a time; a new COUNT
 //!   from the same peer restarts it. Re-requests run on the wall clock, at
 //!   a few round trips ([`Rtt`]): each request answered by its item without
@@ -75,7 +83,7 @@ use super::{Ctx, Dest, Link, PeerId, Sender};
 use crate::flight::source::MissionSource;
 use crate::flight::FlightMode;
 use crate::mission::executor::{self, MissionEvent};
-use crate::mission::{self as mis, Action, MissionError, MissionItem, MissionResult};
+use crate::mission::{self as mis, fence, Action, MissionError, MissionItem, MissionResult};
 
 /// Re-request interval before a round trip was measured: the cap (PX4's
 /// fixed 250 ms would allow only one try per MAVSDK wait).
@@ -152,6 +160,7 @@ struct Repeat {
 #[derive(Debug, Clone)]
 struct Serving {
     sender: Sender,
+    kind: MavMissionType,
     float: bool,
     /// The last item asked for, and when it was sent.
     seq: u16,
@@ -194,6 +203,10 @@ struct Upload {
 pub struct MissionServer {
     /// The mission as uploaded (what a download returns).
     items: Vec<MissionItem>,
+    /// The fence items as uploaded.
+    fence: Vec<MissionItem>,
+    /// The rally items as uploaded.
+    rally: Vec<MissionItem>,
     uploads: HashMap<PeerKey, Upload>,
     /// Last MISSION_CURRENT content sent (to send on change).
     last_current: Option<(u16, u16, u8)>,
@@ -216,6 +229,25 @@ impl MissionServer {
     /// The stored mission items.
     pub fn items(&self) -> &[MissionItem] {
         &self.items
+    }
+
+    /// The stored items of one mission type (empty for other types).
+    pub fn stored(&self, kind: MavMissionType) -> &[MissionItem] {
+        match kind {
+            MavMissionType::MAV_MISSION_TYPE_MISSION => &self.items,
+            MavMissionType::MAV_MISSION_TYPE_FENCE => &self.fence,
+            MavMissionType::MAV_MISSION_TYPE_RALLY => &self.rally,
+            _ => &[],
+        }
+    }
+
+    /// Mission, fence and rally items in one list (each item carries its
+    /// type): what the state dir keeps.
+    pub fn all_items(&self) -> Vec<MissionItem> {
+        let mut v = self.items.clone();
+        v.extend_from_slice(&self.fence);
+        v.extend_from_slice(&self.rally);
+        v
     }
 
     /// Uploads in flight.
@@ -348,11 +380,7 @@ pub fn handle_mission_request_list(
     m: &MISSION_REQUEST_LIST_DATA,
 ) {
     link.mission.serving.remove(&key(s));
-    let n = if m.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
-        link.mission.items.len() as u16
-    } else {
-        0
-    };
+    let n = link.mission.stored(m.mission_type).len() as u16;
     let msg = count_msg(s, m.mission_type, n, link.mission.mission_id);
     if n > 0 && link.loss.lossy(s) {
         let every = link.mission.rtt.interval(0);
@@ -360,6 +388,7 @@ pub fn handle_mission_request_list(
             key(s),
             Serving {
                 sender: *s,
+                kind: m.mission_type,
                 float: false,
                 seq: 0,
                 sent_at: ctx.now,
@@ -388,7 +417,8 @@ fn item_int(it: &MissionItem, s: &Sender) -> MavMessage {
         frame: MavFrame::from_u8(it.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL),
         current: it.current,
         autocontinue: it.autocontinue,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: MavMissionType::from_u8(it.mission_type)
+            .unwrap_or(MavMissionType::MAV_MISSION_TYPE_MISSION),
     })
 }
 
@@ -408,7 +438,8 @@ fn item_float(it: &MissionItem, s: &Sender) -> MavMessage {
         frame: MavFrame::from_u8(it.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL),
         current: it.current,
         autocontinue: it.autocontinue,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: MavMissionType::from_u8(it.mission_type)
+            .unwrap_or(MavMissionType::MAV_MISSION_TYPE_MISSION),
     })
 }
 
@@ -420,10 +451,7 @@ fn download(
     kind: MavMissionType,
     float: bool,
 ) {
-    let item = (kind == MavMissionType::MAV_MISSION_TYPE_MISSION)
-        .then(|| link.mission.items.get(seq as usize))
-        .flatten()
-        .copied();
+    let item = link.mission.stored(kind).get(seq as usize).copied();
     let k = key(s);
     if let Some(d) = link.mission.serving.get(&k) {
         // The request after the one answered: a round-trip sample if that
@@ -439,6 +467,7 @@ fn download(
                 k,
                 Serving {
                     sender: *s,
+                    kind,
                     float,
                     seq,
                     sent_at: ctx.now,
@@ -487,18 +516,21 @@ pub fn handle_mission_request(
 
 pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISSION_COUNT_DATA) {
     let id = link.mission.mission_id;
-    if m.mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
-        let result = if m.count == 0 {
-            MavMissionResult::MAV_MISSION_ACCEPTED
-        } else {
-            link.statustext(
-                ctx,
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "Geofence and rally points are not supported",
-            );
-            MavMissionResult::MAV_MISSION_UNSUPPORTED
-        };
-        ctx.reply(s, ack(s, m.mission_type, result, id));
+    if !matches!(
+        m.mission_type,
+        MavMissionType::MAV_MISSION_TYPE_MISSION
+            | MavMissionType::MAV_MISSION_TYPE_FENCE
+            | MavMissionType::MAV_MISSION_TYPE_RALLY
+    ) {
+        ctx.reply(
+            s,
+            ack(
+                s,
+                m.mission_type,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                id,
+            ),
+        );
         return;
     }
     link.mission.uploads.remove(&key(s));
@@ -507,7 +539,7 @@ pub fn handle_mission_count(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &MISS
     link.mission.repeats.retain(|r| key(&r.to) != key(s));
     if m.count == 0 {
         // An empty upload clears the mission (MAVSDK's clear does this too).
-        clear(link, ctx);
+        clear(link, ctx, m.mission_type);
         ctx.reply(
             s,
             ack(
@@ -639,6 +671,9 @@ fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, floa
     };
     let expected = u.items.len() as u16;
     u.float |= float;
+    // Stored as the type uploaded (some clients leave the item's type 0).
+    let mut it = it;
+    it.mission_type = u.kind as u8;
     u.items.push(it);
     if u.backoff == 0 {
         u.rtt.sample(ctx.now.duration_since(u.asked_at));
@@ -699,8 +734,14 @@ pub fn validate_for(items: &[MissionItem], home: Geodetic) -> Result<mis::Missio
 }
 
 fn finish_upload(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
+    match u.kind {
+        MavMissionType::MAV_MISSION_TYPE_FENCE | MavMissionType::MAV_MISSION_TYPE_RALLY => {
+            return finish_fence_or_rally(link, ctx, s, u);
+        }
+        _ => {}
+    }
     let home = link.ltp.origin;
-    let result = validate_for(&u.items, home);
+    let result = validate_for(&u.items, home).and_then(|m| feasible(ctx.vehicle, m));
     let code = match &result {
         Ok(_) => MavMissionResult::MAV_MISSION_ACCEPTED,
         Err(e) => result_of(e.result()),
@@ -812,12 +853,162 @@ pub fn install(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>, m: mis::
     send_current(link, ctx);
 }
 
-fn clear(link: &mut Link, ctx: &mut Ctx) {
+fn clear(link: &mut Link, ctx: &mut Ctx, kind: MavMissionType) {
+    let all = kind == MavMissionType::MAV_MISSION_TYPE_ALL;
+    if all || kind == MavMissionType::MAV_MISSION_TYPE_FENCE {
+        link.mission.fence.clear();
+        ctx.vehicle.set_fence(Vec::new());
+    }
+    if all || kind == MavMissionType::MAV_MISSION_TYPE_RALLY {
+        link.mission.rally.clear();
+        ctx.vehicle.set_rally(Vec::new());
+    }
+    link.changed.mission = true;
+    if !(all || kind == MavMissionType::MAV_MISSION_TYPE_MISSION) {
+        return;
+    }
     link.mission.items.clear();
     link.mission.mission_id = link.mission.mission_id.wrapping_add(1);
-    link.changed.mission = true;
     ctx.vehicle.clear_mission();
     send_current(link, ctx);
+}
+
+/// A validated mission checked against the vehicle's geofence (module doc).
+fn feasible(v: &crate::flight::Vehicle, m: mis::Mission) -> Result<mis::Mission, MissionError> {
+    let p = v.params();
+    let g = &v.commander.geofence;
+    match fence::mission_violation(
+        &m,
+        &g.fence,
+        v.commander.home(),
+        p.get("MIS_TAKEOFF_ALT"),
+        p.get("RTL_RETURN_ALT"),
+    ) {
+        Some((seq, why)) => Err(MissionError::Geofence {
+            seq,
+            reason: why.to_string(),
+        }),
+        None => Ok(m),
+    }
+}
+
+/// Validates fence or rally items and installs them.
+fn parse_and_install(
+    link: &mut Link,
+    ctx: &mut Ctx,
+    kind: MavMissionType,
+    items: Vec<MissionItem>,
+) -> Result<usize, MissionError> {
+    let home = link.ltp.origin;
+    if kind == MavMissionType::MAV_MISSION_TYPE_FENCE {
+        let zones = fence::parse_fence(&items, home)?;
+        let n = zones.len();
+        ctx.vehicle.set_fence(zones);
+        link.mission.fence = items;
+        Ok(n)
+    } else {
+        let pts = fence::parse_rally(&items, home)?;
+        let n = pts.len();
+        ctx.vehicle.set_rally(pts);
+        link.mission.rally = items;
+        Ok(n)
+    }
+}
+
+fn finish_fence_or_rally(link: &mut Link, ctx: &mut Ctx, s: &Sender, u: Upload) {
+    let kind = u.kind;
+    match parse_and_install(link, ctx, kind, u.items) {
+        Ok(n) => {
+            remember(
+                link,
+                s,
+                u.count.saturating_sub(1),
+                kind,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+            );
+            link.changed.mission = true;
+            final_ack(link, ctx, s, kind, MavMissionResult::MAV_MISSION_ACCEPTED);
+            let what = if kind == MavMissionType::MAV_MISSION_TYPE_FENCE {
+                format!("Geofence uploaded: {n} zones")
+            } else {
+                format!("Rally points uploaded: {n}")
+            };
+            tracing::info!("{what}");
+            link.statustext(ctx, MavSeverity::MAV_SEVERITY_INFO, &what);
+            if kind == MavMissionType::MAV_MISSION_TYPE_FENCE {
+                warn_if_mission_crosses(link, ctx);
+            }
+        }
+        Err(e) => {
+            remember(
+                link,
+                s,
+                u.count.saturating_sub(1),
+                kind,
+                result_of(e.result()),
+            );
+            let what = if kind == MavMissionType::MAV_MISSION_TYPE_FENCE {
+                "Geofence"
+            } else {
+                "Rally points"
+            };
+            tracing::info!("{what} refused: {e}");
+            final_ack(link, ctx, s, kind, result_of(e.result()));
+            link.statustext(
+                ctx,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("{what} refused: {e}; previous kept"),
+            );
+        }
+    }
+}
+
+fn warn_if_mission_crosses(link: &mut Link, ctx: &mut Ctx) {
+    if link.mission.items.is_empty() {
+        return;
+    }
+    let Ok(m) = validate_for(&link.mission.items, link.ltp.origin) else {
+        return;
+    };
+    if let Err(e) = feasible(ctx.vehicle, m) {
+        link.statustext(
+            ctx,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            &format!("Stored mission violates the new geofence: {e}"),
+        );
+    }
+}
+
+/// Installs a stored or `--mission` list of mission, fence and rally items
+/// (each item's type says which) as if uploaded: fence and rally first, so
+/// that the mission is checked against the fence.
+pub fn preload(link: &mut Link, ctx: &mut Ctx, items: Vec<MissionItem>) -> Result<usize, String> {
+    let of = |k: u8| -> Vec<MissionItem> {
+        items
+            .iter()
+            .filter(|i| i.mission_type == k)
+            .copied()
+            .collect()
+    };
+    for (k, kind) in [
+        (fence::kind::FENCE, MavMissionType::MAV_MISSION_TYPE_FENCE),
+        (fence::kind::RALLY, MavMissionType::MAV_MISSION_TYPE_RALLY),
+    ] {
+        let part = of(k);
+        if !part.is_empty() {
+            parse_and_install(link, ctx, kind, part).map_err(|e| e.to_string())?;
+        }
+    }
+    let mission = of(fence::kind::MISSION);
+    if mission.is_empty() {
+        return Ok(0);
+    }
+    let m = validate_for(&mission, link.ltp.origin)
+        .and_then(|m| feasible(ctx.vehicle, m))
+        .map_err(|e| e.to_string())?;
+    let n = m.len();
+    install(link, ctx, mission, m);
+    Ok(n)
 }
 
 /// A MISSION_ACK from the client: the end of a download (nothing to do), or
@@ -850,11 +1041,7 @@ pub fn handle_mission_clear_all(
 ) {
     // Its ACK must not be confused with a repeat of an upload's.
     link.mission.repeats.retain(|r| key(&r.to) != key(s));
-    if m.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
-        || m.mission_type == MavMissionType::MAV_MISSION_TYPE_ALL
-    {
-        clear(link, ctx);
-    }
+    clear(link, ctx, m.mission_type);
     ctx.reply(
         s,
         ack(
@@ -946,7 +1133,8 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
     }
     link.mission.repeats.retain(|r| r.left > 0);
     let every = link.mission.rtt.interval(1);
-    for d in link.mission.serving.values_mut() {
+    let mut serving = std::mem::take(&mut link.mission.serving);
+    for d in serving.values_mut() {
         if now < d.next {
             continue;
         }
@@ -957,7 +1145,7 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             continue;
         }
         for seq in [d.seq, d.seq.wrapping_add(1)] {
-            if let Some(it) = link.mission.items.get(seq as usize) {
+            if let Some(it) = link.mission.stored(d.kind).get(seq as usize) {
                 let msg = if d.float {
                     item_float(it, &d.sender)
                 } else {
@@ -967,7 +1155,8 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             }
         }
     }
-    link.mission.serving.retain(|_, d| d.tries < SERVE_TRIES);
+    serving.retain(|_, d| d.tries < SERVE_TRIES);
+    link.mission.serving = serving;
     let events = source(ctx.vehicle)
         .map(|s| s.take_events())
         .unwrap_or_default();

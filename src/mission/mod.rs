@@ -22,7 +22,9 @@
 //! degrees; inside it is ENU radians, yaw_enu = π/2 − yaw_ned.
 
 pub mod executor;
+pub mod fence;
 pub mod plan;
+mod plan_fence;
 pub mod wpl;
 
 use std::fmt;
@@ -236,6 +238,8 @@ pub enum MissionError {
     BelowGround { seq: u16, alt_m: f64 },
     /// Items must be numbered 0, 1, 2, … in order.
     InvalidSequence { seq: u16, expected: u16 },
+    /// The item's path leaves the geofence's allowed area.
+    Geofence { seq: u16, reason: String },
 }
 
 impl MissionError {
@@ -249,6 +253,7 @@ impl MissionError {
             MissionError::InvalidParam { param, .. } => MissionResult::invalid_param(*param),
             MissionError::BelowGround { .. } => MissionResult::InvalidParam7,
             MissionError::InvalidSequence { .. } => MissionResult::InvalidSequence,
+            MissionError::Geofence { .. } => MissionResult::Invalid,
         }
     }
 
@@ -260,7 +265,8 @@ impl MissionError {
             | MissionError::UnsupportedType { seq, .. }
             | MissionError::InvalidParam { seq, .. }
             | MissionError::BelowGround { seq, .. }
-            | MissionError::InvalidSequence { seq, .. } => *seq,
+            | MissionError::InvalidSequence { seq, .. }
+            | MissionError::Geofence { seq, .. } => *seq,
         }
     }
 }
@@ -297,6 +303,9 @@ impl fmt::Display for MissionError {
             }
             MissionError::InvalidSequence { seq, expected } => {
                 write!(f, "item {seq}: out of sequence (expected {expected})")
+            }
+            MissionError::Geofence { seq, reason } => {
+                write!(f, "item {seq}: path violates the geofence: {reason}")
             }
         }
     }
@@ -697,6 +706,10 @@ fn validate_one(it: &MissionItem, lf: &LocalFrame, n: usize) -> Result<Action, M
 pub struct MissionFile {
     pub home: Geodetic,
     pub items: Vec<MissionItem>,
+    /// Fence items (MAV_MISSION_TYPE_FENCE; a `.plan`'s "geoFence").
+    pub fence: Vec<MissionItem>,
+    /// Rally items (MAV_MISSION_TYPE_RALLY; a `.plan`'s "rallyPoints").
+    pub rally: Vec<MissionItem>,
 }
 
 /// Why a mission file could not be used. Every variant names the file;
@@ -782,6 +795,41 @@ impl FileFormat {
 }
 
 impl MissionFile {
+    /// A file of mission items only.
+    pub fn new(home: Geodetic, items: Vec<MissionItem>) -> Self {
+        Self {
+            home,
+            items,
+            fence: Vec::new(),
+            rally: Vec::new(),
+        }
+    }
+
+    /// A file of a list of mission, fence and rally items (each item's
+    /// `mission_type` says which).
+    pub fn from_all(home: Geodetic, all: &[MissionItem]) -> Self {
+        let of = |k: u8| -> Vec<MissionItem> {
+            all.iter()
+                .filter(|i| i.mission_type == k)
+                .copied()
+                .collect()
+        };
+        Self {
+            home,
+            items: of(fence::kind::MISSION),
+            fence: of(fence::kind::FENCE),
+            rally: of(fence::kind::RALLY),
+        }
+    }
+
+    /// Mission, fence and rally items in one list.
+    pub fn all_items(&self) -> Vec<MissionItem> {
+        let mut v = self.items.clone();
+        v.extend_from_slice(&self.fence);
+        v.extend_from_slice(&self.rally);
+        v
+    }
+
     /// Parses `text` in `format`; `origin` names the file in errors.
     pub fn parse(text: &str, format: FileFormat, origin: &str) -> Result<Self, FileError> {
         match format {

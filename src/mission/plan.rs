@@ -248,6 +248,8 @@ pub fn parse(text: &str, file: &str) -> Result<MissionFile, FileError> {
     Ok(MissionFile {
         home,
         items: items.into_iter().map(|(_, _, it)| it).collect(),
+        fence: super::plan_fence::parse_fence(root, file)?,
+        rally: super::plan_fence::parse_rally(root, file)?,
     })
 }
 
@@ -409,8 +411,8 @@ pub fn to_string(m: &MissionFile) -> String {
             "plannedHomePosition": [num_f64(m.home.lat_deg), num_f64(m.home.lon_deg), num_f64(m.home.alt_m)],
             "items": items,
         },
-        "geoFence": {"version": 2, "polygons": [], "circles": []},
-        "rallyPoints": {"version": 2, "points": []},
+        "geoFence": super::plan_fence::fence_json(&m.fence, m.home),
+        "rallyPoints": super::plan_fence::rally_json(&m.rally, m.home),
     });
     let mut s = serde_json::to_string_pretty(&doc).expect("a JSON value serialises");
     s.push('\n');
@@ -539,10 +541,7 @@ mod tests {
         it.x = MissionItem::encode_coord(frame::LOCAL_NED, 1.5);
         it.y = MissionItem::encode_coord(frame::LOCAL_NED, -2.0);
         it.z = -3.0;
-        let m = MissionFile {
-            home: Geodetic::new(46.5191, 6.5668, 400.0),
-            items: vec![it],
-        };
+        let m = MissionFile::new(Geodetic::new(46.5191, 6.5668, 400.0), vec![it]);
         let back = parse(&to_string(&m), "x.plan").unwrap();
         assert_eq!(back.items[0].x, 15_000);
         assert_eq!(back.items[0].y, -20_000);

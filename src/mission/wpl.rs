@@ -176,7 +176,7 @@ pub fn parse(text: &str, file: &str) -> Result<MissionFile, FileError> {
         }
         items.push(it);
     }
-    Ok(MissionFile { home, items })
+    Ok(MissionFile::new(home, items))
 }
 
 /// The WPL text of a mission (home as row 0).

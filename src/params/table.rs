@@ -314,4 +314,9 @@ pub static PARAMS: &[ParamDef] = &[
     f("SE3_KI_XY", 3.0, 0.0, 25.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the horizontal position error (0: Lee 2010 as published)"),
     f("SE3_KI_Z", 10.0, 0.0, 130.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the vertical position error"),
     f("SE3_INT_LIM", 5.0, 0.0, 20.0, "m/s^2", "SE3", Controller, "SE(3) baseline: limit of the integral term per axis"),
+    // ---- Geofence (issue 13; PX4 names and values) ----
+    i("GF_ACTION", 2.0, 0.0, 5.0, "", "GF", FlightStack, "Geofence breach action: 0 none, 1 warning, 2 Hold, 3 RTL, 4 terminate, 5 Land"),
+    f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "GF", FlightStack, "Largest horizontal distance from home (0: no limit)"),
+    f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "GF", FlightStack, "Largest height above home (0: no limit)"),
+    i("GF_PREDICT", 1.0, 0.0, 1.0, "", "GF", FlightStack, "Geofence: 1 act on the predicted stopping point (before the breach), 0 on the position"),
 ];

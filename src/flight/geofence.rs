@@ -1,0 +1,182 @@
+//! Geofence enforcement and rally points in the flight stack (PX4's
+//! `Geofence` + navigator breach handling, kept simple). Pure: stepped by
+//! the commander at the physics rate (1 kHz) with the measured state; world
+//! ENU, m. The geometry is [`crate::mission::fence`].
+//!
+//! - Predictive (`GF_PREDICT` = 1, PX4's default): each step the point the
+//!   reference would stop at if it braked now (the trajectory generator's
+//!   stop point, which in the modes that follow a source is kept on the
+//!   source's reference) is checked, together with the measured position.
+//!   A breach is acted on before the vehicle crosses; Hold and Land go to
+//!   the last stop point that was inside, so the vehicle comes to rest
+//!   inside the allowed area (within its tracking error).
+//! - `GF_ACTION` (PX4): 0 none, 1 warning, 2 Hold, 3 RTL, 4 terminate
+//!   (motors off), 5 Land. Each breach gives one STATUSTEXT; the action is
+//!   taken once per breach: again only after the vehicle was back inside,
+//!   or after the mode was changed by someone else. Not checked on the
+//!   ground, in RTL and in Land (the failsafe's own way out, as PX4).
+//! - A goto (DO_REPOSITION, SET_POSITION_TARGET_GLOBAL_INT via Hold) whose
+//!   target is outside is refused, as PX4's navigator refuses one.
+//! - RTL goes to the nearest of home and the rally points
+//!   ([`crate::mission::fence::rtl_destination`]) and lands there.
+
+use nalgebra::Vector3;
+
+use super::commander::{Command, Commander, Inputs, Severity};
+use super::modes::FlightMode;
+use crate::mission::fence::{self, Breach, Fence};
+use crate::params::Params;
+
+/// GF_ACTION values (PX4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GfAction {
+    None,
+    Warn,
+    Hold,
+    Rtl,
+    Terminate,
+    Land,
+}
+
+impl GfAction {
+    pub fn from_param(v: f64) -> Self {
+        match v as u8 {
+            1 => Self::Warn,
+            2 => Self::Hold,
+            3 => Self::Rtl,
+            4 => Self::Terminate,
+            5 => Self::Land,
+            _ => Self::None,
+        }
+    }
+}
+
+/// The fence, the rally points and the breach state of one vehicle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Geofence {
+    pub fence: Fence,
+    /// Rally points, ENU m.
+    pub rally: Vec<Vector3<f64>>,
+    action: GfAction,
+    predict: bool,
+    /// The mode the last breach left the vehicle in (`None`: no breach).
+    latched: Option<FlightMode>,
+    /// The last predicted point that was inside.
+    last_ok: Option<Vector3<f64>>,
+    /// Where the current RTL lands (home or a rally point).
+    pub rtl_dest: Option<Vector3<f64>>,
+    /// Breaches so far (flight record, tests).
+    pub breaches: u32,
+}
+
+impl Geofence {
+    pub fn new(p: &Params) -> Self {
+        let mut g = Self {
+            fence: Fence::default(),
+            rally: Vec::new(),
+            action: GfAction::None,
+            predict: true,
+            latched: None,
+            last_ok: None,
+            rtl_dest: None,
+            breaches: 0,
+        };
+        g.apply_params(p);
+        g
+    }
+
+    /// Re-reads GF_ACTION, GF_PREDICT, GF_MAX_HOR_DIST, GF_MAX_VER_DIST.
+    pub fn apply_params(&mut self, p: &Params) {
+        self.action = GfAction::from_param(p.get("GF_ACTION"));
+        self.predict = p.get("GF_PREDICT") != 0.0;
+        self.fence.max_hor_m = p.get("GF_MAX_HOR_DIST");
+        self.fence.max_ver_m = p.get("GF_MAX_VER_DIST");
+    }
+
+    /// Replaces the zones (a fence upload); the limits stay the parameters'.
+    pub fn set_zones(&mut self, zones: Vec<fence::Zone>) {
+        self.fence.zones = zones;
+        self.latched = None;
+        self.last_ok = None;
+    }
+
+    /// Why a goto to `target` is refused, if it is.
+    pub fn check_target(&self, target: Vector3<f64>, home: Vector3<f64>) -> Option<Breach> {
+        self.fence.violation(target, home)
+    }
+}
+
+impl Commander {
+    /// The geofence failsafe (module doc); called each step before the mode
+    /// steps.
+    pub(super) fn geofence_failsafe(&mut self, inp: &Inputs) {
+        let flying = self.armed() && self.in_air;
+        let g = &mut self.geofence;
+        if !flying || g.fence.is_empty() || g.action == GfAction::None {
+            g.latched = None;
+            g.last_ok = None;
+            return;
+        }
+        if matches!(self.mode, FlightMode::Rtl | FlightMode::Land) {
+            return;
+        }
+        let home = self.home;
+        let predicted = if g.predict {
+            self.gen.stop_point()
+        } else {
+            inp.state.pos_enu
+        };
+        let why = g
+            .fence
+            .violation(predicted, home)
+            .or_else(|| g.fence.violation(inp.state.pos_enu, home));
+        let Some(why) = why else {
+            g.latched = None;
+            g.last_ok = Some(predicted);
+            return;
+        };
+        if g.latched == Some(self.mode) {
+            return;
+        }
+        g.latched = Some(self.mode);
+        g.breaches += 1;
+        let action = g.action;
+        let back_to = g.last_ok;
+        let name = match action {
+            GfAction::None => return,
+            GfAction::Warn => {
+                self.event(Severity::Warning, format!("Geofence breached: {why}"));
+                return;
+            }
+            GfAction::Hold => "Hold",
+            GfAction::Rtl => "RTL",
+            GfAction::Terminate => "terminate",
+            GfAction::Land => "Land",
+        };
+        self.event(
+            Severity::Critical,
+            format!("Failsafe: geofence breached ({why}), {name}"),
+        );
+        match action {
+            GfAction::Hold => {
+                self.enter(FlightMode::Hold);
+                if let Some(p) = back_to {
+                    self.gen.set_target(p);
+                }
+            }
+            GfAction::Land => {
+                self.enter(FlightMode::Land);
+                if let Some(p) = back_to {
+                    self.gen.set_target_descend(p.xy(), -self.cfg.land_speed);
+                }
+            }
+            GfAction::Rtl => self.enter(FlightMode::Rtl),
+            GfAction::Terminate => {
+                // Flight termination: motors off wherever the vehicle is.
+                let _ = self.handle(Command::Disarm { force: true }, inp);
+            }
+            GfAction::None | GfAction::Warn => {}
+        }
+        self.geofence.latched = Some(self.mode);
+    }
+}
