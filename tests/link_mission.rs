@@ -306,19 +306,7 @@ fn invalid_items_are_refused_with_the_matching_result() {
         assert_eq!(back.len(), good.len());
     }
     let _ = last;
-    // Fence uploads are refused clearly; empty ones accepted.
-    c.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: 3,
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-        opaque_id: 0,
-    }));
-    let a = c.wait(Duration::from_secs(2), |m| match m {
-        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
-        _ => None,
-    });
-    assert_eq!(a, Some(MavMissionResult::MAV_MISSION_UNSUPPORTED));
+    // Fence and rally uploads: tests/link_fence.rs.
 }
 
 fn set_mode(c: &mut Client, main: u8, sub: u8) -> MavResult {

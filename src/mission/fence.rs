@@ -8,6 +8,8 @@
 //!   `_EXCLUSION` (5003/5004; p1 = radius, m), `NAV_FENCE_RETURN_POINT`
 //!   (5000; stored, not used). Frames: global (latitude/longitude) or local
 //!   NED. Altitudes of fence items are ignored: zones are vertical prisms.
+//!   A circle of radius 0 is no zone (MAVSDK sends one at 0°, 0° for "no
+//!   circle"); it is kept for download.
 //! - Rally items (MAV_MISSION_TYPE_RALLY): `NAV_RALLY_POINT` (5100).
 //! - The allowed area ([`Fence::violation`]): inside at least one inclusion
 //!   zone when there is any (PX4: the union of the inclusion zones), outside
@@ -340,8 +342,15 @@ pub fn parse_fence(items: &[MissionItem], home: Geodetic) -> Result<Vec<Zone>, M
             }
             cmd::FENCE_CIRCLE_INCLUSION | cmd::FENCE_CIRCLE_EXCLUSION => {
                 let r = it.param1 as f64;
-                if !(r.is_finite() && r > 0.0) {
+                if !(r.is_finite() && r >= 0.0) {
                     return Err(bad(1, format!("circle radius {r} must be positive")));
+                }
+                if r == 0.0 {
+                    // MAVSDK's geofence example sends a zero circle at
+                    // 0°, 0° when it means "no circle" (PX4 stores it and
+                    // it fences nothing): kept for download, not a zone.
+                    i += 1;
+                    continue;
                 }
                 let c = position(it, &lf)?;
                 zones.push(Zone {
@@ -607,9 +616,16 @@ mod tests {
         assert_eq!(e.seq(), 2);
         let e = parse_fence(&items[..2], home()).unwrap_err();
         assert_eq!(e.seq(), 0, "{e}");
-        let e =
-            parse_fence(&[at(0, cmd::FENCE_CIRCLE_INCLUSION, 0.0, 0.0, 0.0)], home()).unwrap_err();
+        let e = parse_fence(
+            &[at(0, cmd::FENCE_CIRCLE_INCLUSION, -1.0, 0.0, 0.0)],
+            home(),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("radius"), "{e}");
+        // MAVSDK's "no circle": radius 0 at 0°, 0° is no zone, not an error.
+        let mut none = MissionItem::new(0, frame::GLOBAL_INT, cmd::FENCE_CIRCLE_INCLUSION);
+        (none.x, none.y) = (0, 0);
+        assert_eq!(parse_fence(&[none], home()), Ok(vec![]));
         let e = parse_fence(&[at(0, 16, 0.0, 0.0, 0.0)], home()).unwrap_err();
         assert!(matches!(
             e,

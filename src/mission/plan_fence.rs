@@ -177,12 +177,12 @@ pub fn parse_fence(root: &Map<String, Value>, file: &str) -> Result<Vec<MissionI
             .get("radius")
             .and_then(|v| v.as_f64())
             .unwrap_or(f64::NAN);
-        if !(r.is_finite() && r > 0.0) {
+        if !(r.is_finite() && r >= 0.0) {
             return Err(err(
                 file,
                 loc,
                 "circle.radius",
-                "expected a positive number".into(),
+                "expected a number >= 0".into(),
             ));
         }
         let command = if inclusion {
@@ -269,4 +269,44 @@ pub fn rally_json(items: &[MissionItem], home: Geodetic) -> Value {
         })
         .collect();
     serde_json::json!({"version": 2, "points": points})
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::mission::fence::{cmd, kind};
+    use crate::mission::plan;
+
+    /// A QGC plan as QGC 4 writes it: one inclusion polygon, one exclusion
+    /// circle, two rally points.
+    const PLAN: &str = r#"{"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+ "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 15,
+  "hoverSpeed": 5, "plannedHomePosition": [47.397742, 8.545594, 488], "items": []},
+ "geoFence": {"version": 2, "circles": [{"version": 1, "inclusion": false,
+   "circle": {"center": [47.3978, 8.5458], "radius": 12.5}}],
+  "polygons": [{"version": 1, "inclusion": true, "polygon": [[47.3970, 8.5450],
+   [47.3985, 8.5450], [47.3985, 8.5465], [47.3970, 8.5465]]}]},
+ "rallyPoints": {"version": 2, "points": [[47.3976, 8.5453, 0], [47.3988, 8.5452, 15]]}}"#;
+
+    #[test]
+    fn qgc_fence_and_rally_sections_read_and_write_back() {
+        let f = plan::parse(PLAN, "f.plan").unwrap();
+        assert_eq!(f.fence.len(), 5);
+        assert!(f.fence[..4]
+            .iter()
+            .all(|i| i.command == cmd::FENCE_POLYGON_VERTEX_INCLUSION && i.param1 == 4.0));
+        assert_eq!(f.fence[4].command, cmd::FENCE_CIRCLE_EXCLUSION);
+        assert_eq!(f.fence[4].param1, 12.5);
+        assert!(f.fence.iter().all(|i| i.mission_type == kind::FENCE));
+        assert_eq!(f.rally.len(), 2);
+        assert_eq!((f.rally[1].x, f.rally[1].z), (473_988_000, 15.0));
+        let back = plan::parse(&plan::to_string(&f), "g.plan").unwrap();
+        assert_eq!(back, f);
+        // A bad section names itself.
+        let bad = PLAN.replace("\"radius\": 12.5", "\"radius\": -1");
+        let e = plan::parse(&bad, "b.plan").unwrap_err().to_string();
+        assert!(
+            e.contains("geoFence.circles[0]") && e.contains("radius"),
+            "{e}"
+        );
+    }
 }

@@ -25,16 +25,20 @@ pub fn wire(it: &MissionItem) -> MISSION_ITEM_INT_DATA {
         frame: MavFrame::from_u8(it.frame).expect("known frame"),
         current: it.current,
         autocontinue: it.autocontinue,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: MavMissionType::from_u8(it.mission_type).expect("known type"),
     }
 }
 
 pub fn count(n: u16) -> MavMessage {
+    count_of(n, MavMissionType::MAV_MISSION_TYPE_MISSION)
+}
+
+pub fn count_of(n: u16, kind: MavMissionType) -> MavMessage {
     MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
         count: n,
         target_system: 1,
         target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: kind,
         opaque_id: 0,
     })
 }
@@ -61,7 +65,12 @@ pub fn upload_with(
     items: &[MissionItem],
     float: bool,
 ) -> (MavMissionResult, usize) {
-    c.send(&count(items.len() as u16));
+    let kind = items
+        .first()
+        .map_or(MavMissionType::MAV_MISSION_TYPE_MISSION, |i| {
+            MavMissionType::from_u8(i.mission_type).expect("known type")
+        });
+    c.send(&count_of(items.len() as u16, kind));
     let mut plain = 0;
     loop {
         match next(c, Duration::from_secs(3)).expect("mission upload: no answer") {
@@ -101,16 +110,20 @@ pub fn upload(c: &mut Client, items: &[MissionItem]) -> MavMissionResult {
 }
 
 pub fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
+    download_of(c, MavMissionType::MAV_MISSION_TYPE_MISSION)
+}
+
+pub fn download_of(c: &mut Client, kind: MavMissionType) -> Vec<MISSION_ITEM_INT_DATA> {
     c.send(&MavMessage::MISSION_REQUEST_LIST(
         MISSION_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: kind,
         },
     ));
     let n = c
         .wait(Duration::from_secs(2), |m| match m {
-            MavMessage::MISSION_COUNT(k) => Some(k.count),
+            MavMessage::MISSION_COUNT(k) if k.mission_type == kind => Some(k.count),
             _ => None,
         })
         .expect("MISSION_COUNT");
@@ -120,11 +133,13 @@ pub fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
             seq,
             target_system: 1,
             target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: kind,
         }));
         let it = c
             .wait(Duration::from_secs(2), |m| match m {
-                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq => Some(i.clone()),
+                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq && i.mission_type == kind => {
+                    Some(i.clone())
+                }
                 _ => None,
             })
             .expect("MISSION_ITEM_INT");
