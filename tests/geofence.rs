@@ -250,7 +250,7 @@ fn twenty_random_flights_never_end_up_beyond_nav_acc_rad_plus_1m_outside() {
         let texts = texts(&mut v);
         let breached = texts
             .iter()
-            .any(|t| t.starts_with("Failsafe: geofence breached"));
+            .any(|t| t.starts_with("Failsafe: fence breach"));
         rows.push(format!(
             "seed {seed:2} {kind:?} sensors {} action {action} speed {speed:.1}: worst {worst:.2} m outside, end {end:.2} m, closest to the boundary {closest:.2} m, mode {:?}",
             seed % 2,

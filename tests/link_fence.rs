@@ -138,8 +138,7 @@ fn fence_and_rally_round_trip_refuse_crossing_missions_and_survive_a_restart() {
     assert!(
         texts[before..]
             .iter()
-            .any(|t| t.contains("Mission refused: item 1")
-                && t.contains("exclusion zone (fence item 4)")),
+            .any(|t| t.contains("Mission refused: item 1") && t.contains("in exclusion item 4")),
         "{texts:?}"
     );
     // Leaving the inclusion square is refused too.

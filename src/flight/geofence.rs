@@ -59,8 +59,9 @@ pub struct Geofence {
     pub rally: Vec<Vector3<f64>>,
     action: GfAction,
     predict: bool,
-    /// The mode the last breach left the vehicle in (`None`: no breach).
-    latched: Option<FlightMode>,
+    /// The mode and generator target the last breach action left the
+    /// vehicle with (`None`: no breach being handled).
+    latched: Option<(FlightMode, Vector3<f64>)>,
     /// The last predicted point that was inside.
     last_ok: Option<Vector3<f64>>,
     /// Where the current RTL lands (home or a rally point).
@@ -130,22 +131,29 @@ impl Commander {
             .fence
             .violation(predicted, home)
             .or_else(|| g.fence.violation(inp.state.pos_enu, home));
+        // The breach being handled: the vehicle still does what the action
+        // made it do (a warning: until it is back inside).
+        let handled = g.latched.is_some_and(|(m, t)| {
+            m == self.mode && (g.action == GfAction::Warn || (t - self.gen.target()).norm() < 1e-6)
+        });
         let Some(why) = why else {
-            g.latched = None;
+            if !handled || g.action == GfAction::Warn {
+                g.latched = None;
+            }
             g.last_ok = Some(predicted);
             return;
         };
-        if g.latched == Some(self.mode) {
+        if handled {
             return;
         }
-        g.latched = Some(self.mode);
         g.breaches += 1;
         let action = g.action;
         let back_to = g.last_ok;
         let name = match action {
             GfAction::None => return,
             GfAction::Warn => {
-                self.event(Severity::Warning, format!("Geofence breached: {why}"));
+                self.event(Severity::Warning, format!("Geofence breach: {why}"));
+                self.geofence.latched = Some((self.mode, self.gen.target()));
                 return;
             }
             GfAction::Hold => "Hold",
@@ -155,7 +163,7 @@ impl Commander {
         };
         self.event(
             Severity::Critical,
-            format!("Failsafe: geofence breached ({why}), {name}"),
+            format!("Failsafe: fence breach, {name}: {why}"),
         );
         match action {
             GfAction::Hold => {
@@ -177,6 +185,6 @@ impl Commander {
             }
             GfAction::None | GfAction::Warn => {}
         }
-        self.geofence.latched = Some(self.mode);
+        self.geofence.latched = Some((self.mode, self.gen.target()));
     }
 }

@@ -133,18 +133,14 @@ pub enum Breach {
 }
 
 impl fmt::Display for Breach {
+    // Short: a STATUSTEXT carries 50 characters, and pymavlink clients see
+    // only the first chunk.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Breach::Exclusion { seq } => write!(f, "exclusion zone (fence item {seq})"),
-            Breach::Inclusion { seq } => {
-                write!(f, "outside the inclusion fence (fence item {seq})")
-            }
-            Breach::MaxHorizontal { limit_m } => {
-                write!(f, "more than GF_MAX_HOR_DIST {limit_m:.0} m from home")
-            }
-            Breach::MaxVertical { limit_m } => {
-                write!(f, "higher than GF_MAX_VER_DIST {limit_m:.0} m above home")
-            }
+            Breach::Exclusion { seq } => write!(f, "in exclusion item {seq}"),
+            Breach::Inclusion { seq } => write!(f, "out of fence item {seq}"),
+            Breach::MaxHorizontal { limit_m } => write!(f, "over GF_MAX_HOR_DIST {limit_m:.0} m"),
+            Breach::MaxVertical { limit_m } => write!(f, "over GF_MAX_VER_DIST {limit_m:.0} m"),
         }
     }
 }
