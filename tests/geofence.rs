@@ -336,3 +336,52 @@ fn a_goto_outside_is_refused_and_rtl_lands_at_the_nearest_rally_point() {
         "{texts:?}"
     );
 }
+
+/// Offboard east at 3 m/s under GF_MAX_HOR_DIST = 15 m with `action`;
+/// returns the vehicle after `secs` and the STATUSTEXTs.
+fn east_past_max_hor(action: f64, secs: f64) -> (Vehicle, Vec<String>) {
+    let mut p = Params::default();
+    p.set("GF_ACTION", action).unwrap();
+    p.set("GF_MAX_HOR_DIST", 15.0).unwrap();
+    let mut v = airborne(p);
+    let mut src = OffboardSource::from_state();
+    src.set(Setpoint {
+        vel: Some(Vector3::new(3.0, 0.0, 0.0)),
+        ..Default::default()
+    });
+    v.plug(Source::Offboard(src));
+    v.command(Command::SetMode(FlightMode::Offboard), true)
+        .unwrap();
+    for _ in 0..(secs / v.dt()).round() as usize {
+        // Terminate drops the vehicle: a crash on landing is expected.
+        let _ = v.step(true);
+    }
+    let t = texts(&mut v);
+    (v, t)
+}
+
+#[test]
+fn warning_only_warns_once_and_terminate_cuts_the_motors() {
+    let (v, t) = east_past_max_hor(1.0, 10.0);
+    let warned: Vec<_> = t
+        .iter()
+        .filter(|t| t.starts_with("Geofence breach"))
+        .collect();
+    assert_eq!(warned.len(), 1, "{t:?}");
+    assert!(warned[0].contains("GF_MAX_HOR_DIST 15 m"), "{t:?}");
+    assert_eq!(
+        v.status().mode,
+        FlightMode::Offboard,
+        "a warning does not stop it"
+    );
+    assert!(v.truth().pos_enu.x > 20.0);
+
+    let (v, t) = east_past_max_hor(4.0, 6.0);
+    assert!(
+        t.iter()
+            .any(|t| t == "Failsafe: fence breach, terminate: over GF_MAX_HOR_DIST 15 m"),
+        "{t:?}"
+    );
+    assert!(!v.status().armed, "flight termination disarms");
+    assert!(v.truth().pos_enu.x < 15.0 + 1.3, "{:?}", v.truth().pos_enu);
+}
