@@ -16,6 +16,7 @@
 
 use nalgebra::Vector3;
 
+use super::geofence::Geofence;
 use super::modes::{FlightMode, FollowTarget, ModeClass};
 use super::source::{
     MissionSource, OffboardSource, OrbitSource, ScenarioSource, Source, SourceKind, Sources,
@@ -256,6 +257,8 @@ pub struct Commander {
     pub(super) manual: Manual,
     /// The followed target (FOLLOW_TARGET) and the FLW_TGT_* settings.
     pub(super) follow: FollowTarget,
+    /// Fence, rally points and breach state ([`super::geofence`]).
+    pub geofence: Geofence,
 }
 
 impl Commander {
@@ -285,6 +288,7 @@ impl Commander {
             events: Vec::new(),
             manual: Manual::new(p),
             follow: FollowTarget::new(p),
+            geofence: Geofence::new(p),
         };
         c.apply_limits();
         c
@@ -295,6 +299,7 @@ impl Commander {
         self.cfg = Config::from_params(p);
         self.manual.cfg = super::sticks::StickConfig::from_params(p);
         self.follow.apply_params(p);
+        self.geofence.apply_params(p);
         self.apply_limits();
     }
 
@@ -502,6 +507,11 @@ impl Commander {
                     if (p - self.home).norm() > GOTO_MAX_M {
                         return deny_arg("goto denied: target more than 10 km from home");
                     }
+                    if let Some(why) = self.geofence.check_target(p, self.home) {
+                        return deny_arg(format!(
+                            "goto denied: target outside the geofence: {why}"
+                        ));
+                    }
                 }
                 if let Some(s) = speed {
                     if !(s.is_finite() && s > 0.0) {
@@ -697,6 +707,7 @@ impl Commander {
         self.gps_failsafe(inp);
         self.battery_failsafe(inp);
         self.rc_failsafe(inp);
+        self.geofence_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {

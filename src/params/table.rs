@@ -332,4 +332,9 @@ pub static PARAMS: &[ParamDef] = &[
     f("FLW_TGT_MAX_VEL", 5.0, 0.0, 20.0, "m/s", "FLW", FlightStack, "Follow me: speed limit towards the station point (capped at MPC_XY_VEL_MAX)"),
     // ---- Link, added with message signing (issue 12) ----
     i("MAV_SIGN_CFG", 1.0, 0.0, 2.0, "", "MAV", Link, "MAVLink 2 signing with a key: 0 nothing refused, 1 unsigned refused except HEARTBEAT and RADIO_STATUS, 2 every unsigned message refused"),
+    // ---- Geofence (issue 13; PX4 names and values) ----
+    i("GF_ACTION", 2.0, 0.0, 5.0, "", "GF", FlightStack, "Geofence breach action: 0 none, 1 warning, 2 Hold, 3 RTL, 4 terminate, 5 Land"),
+    f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "GF", FlightStack, "Largest horizontal distance from home (0: no limit)"),
+    f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "GF", FlightStack, "Largest height above home (0: no limit)"),
+    i("GF_PREDICT", 1.0, 0.0, 1.0, "", "GF", FlightStack, "Geofence: 1 act on the predicted stopping point (before the breach), 0 on the position"),
 ];
