@@ -381,7 +381,8 @@ mod tests {
             ..Sticks::CENTRED
         };
         let mut r = m.position(Some(fwd), &state, DT);
-        for _ in 0..5000 {
+        // 10 s: PX4's defaults (10 m/s at 3 m/s²) take about 4 s to get there.
+        for _ in 0..10_000 {
             r = m.position(Some(fwd), &state, DT);
         }
         // Facing north: forward is +y, at MPC_VEL_MANUAL capped by MPC_XY_VEL_MAX.
@@ -390,17 +391,20 @@ mod tests {
             (r.vel_enu - Vector3::new(0.0, v, 0.0)).norm() < 1e-3,
             "{r:?}"
         );
-        for _ in 0..5000 {
+        let released = r.pos_enu;
+        for _ in 0..10_000 {
             r = m.position(None, &state, DT);
         }
-        // Braked: the stopping distance at 5 m/s is a few metres, the
-        // height untouched, and what is left of the velocity is creep.
+        // Braked: the stopping distance is about v²/2a (plus the jerk
+        // ramps), the height untouched, and what is left of the velocity is creep.
         let stop = r.pos_enu;
         assert!(
             r.vel_enu == Vector3::zeros() && (stop.z - 5.0).abs() < 1e-9,
             "{r:?}"
         );
-        assert!(stop.y > 5.0 * v && stop.y < 5.0 * v + 3.0, "{stop}");
+        let braking = stop.y - released.y;
+        let ideal = v * v / (2.0 * m.cfg.acc_xy);
+        assert!(braking > ideal && braking < ideal + 3.0, "{braking} vs {ideal}");
         for _ in 0..1000 {
             r = m.position(Some(Sticks::CENTRED), &state, DT);
         }

@@ -716,7 +716,7 @@ mod tests {
 
     #[test]
     fn every_message_built_can_be_given_an_interval() {
-        let now = Instant::now();
+        let now = std::time::Instant::now();
         let home = Geo {
             lat_deg: 47.397742,
             lon_deg: 8.545594,
