@@ -1,7 +1,10 @@
-//! The commander: arming, flight modes, auto-disarm and the GCS link-loss
-//! failsafe. Pure: the caller passes sim time, the measured state and the
-//! ground-contact flag each physics step (1 kHz); the commander answers with
-//! the reference to fly (`None` = motors off) and never reads a clock.
+//! The commander: arming, flight modes, auto-disarm and the failsafes
+//! (GCS link, offboard, GPS, battery; their priority in [`super::failsafe`]).
+//! Pure: the caller passes sim time, the state estimate and the controller's
+//! thrust set-point each physics step (1 kHz); touchdown comes from the
+//! [`LandDetector`] on those, never from the simulator's ground truth. The
+//! commander answers with the reference to fly (`None` = motors off) and
+//! never reads a clock.
 //!
 //! What each mode is and does lives in [`super::modes`]: the table says what
 //! the commander checks (armable, needs a source, lifts off when armed), the
@@ -16,6 +19,8 @@
 
 use nalgebra::Vector3;
 
+use super::failsafe::{Action, Failsafe, Request, Trigger, Verdict};
+use super::land_detector::{LandDetector, Observation, Stage};
 use super::modes::FlightMode;
 use super::source::{
     MissionSource, OffboardSource, OrbitSource, ScenarioSource, Source, SourceKind, Sources,
@@ -139,8 +144,9 @@ pub struct Inputs<'a> {
     pub t: f64,
     /// Measured state (what the autopilot knows).
     pub state: &'a QuadState,
-    /// Ground contact (the landing detector of a simulated vehicle).
-    pub on_ground: bool,
+    /// Collective thrust set-point of the last control step over the hover
+    /// thrust of the nominal model (the land detector's input).
+    pub thrust: f64,
     /// False once no GCS heartbeat arrived for `COM_DL_LOSS_T` (wall clock,
     /// judged by the daemon).
     pub link_ok: bool,
@@ -172,6 +178,8 @@ pub(super) struct Config {
     bat_act: u8,
     disarm_land: f64,
     disarm_prflt: f64,
+    obl_act: u8,
+    of_loss_t: f64,
 }
 
 impl Config {
@@ -191,6 +199,8 @@ impl Config {
             bat_act: p.get("COM_LOW_BAT_ACT") as u8,
             disarm_land: p.get("COM_DISARM_LAND"),
             disarm_prflt: p.get("COM_DISARM_PRFLT"),
+            obl_act: p.get("COM_OBL_RC_ACT") as u8,
+            of_loss_t: p.get("COM_OF_LOSS_T"),
         }
     }
 }
@@ -203,6 +213,8 @@ pub(super) enum RtlPhase {
     Descend,
 }
 
+/// The land detector's trigger time, s (PX4 `LNDMC_TRIG_TIME`).
+const LAND_TRIGGER_S: f64 = 1.0;
 /// Tilt above which arming is refused, rad (a vehicle on its side).
 const ARM_TILT_MAX: f64 = 0.35;
 /// How long a plant fault stays latched (reported, arming refused), s of
@@ -214,6 +226,12 @@ pub const FAULT_HOLD_S: f64 = 10.0;
 const GOTO_MAX_M: f64 = 10_000.0;
 /// Largest takeoff height accepted, m.
 const TAKEOFF_MAX: f64 = 1000.0;
+/// After lift-off the land detector waits this long, s: the thrust is
+/// still spooling up and the reference has not started climbing.
+const LIFTOFF_GRACE_S: f64 = 2.0;
+/// Estimated speed above which arming is refused, m/s (a vehicle that is
+/// moving is not standing on the ground).
+const ARM_SPEED_MAX: f64 = 0.5;
 
 /// Arming, modes and failsafes. The fields are the flight stack's shared
 /// state; the mode behaviours in [`super::modes`] read and write them.
@@ -242,6 +260,15 @@ pub struct Commander {
     bat_level: BatteryLevel,
     /// Latched fault and the sim time it happened.
     fault: Option<(String, f64)>,
+    /// The failsafe in control and the priority between failsafes.
+    failsafe: Failsafe,
+    land: LandDetector,
+    /// Sim time of lift-off (the land detector's grace).
+    liftoff_t: f64,
+    /// Offboard samples seen and the sim time the count last changed.
+    obl_seen: (u64, f64),
+    /// The offboard-loss failsafe fired for the current silence.
+    obl_fired: bool,
     last_ref: Option<Reference>,
     events: Vec<Event>,
 }
@@ -269,6 +296,11 @@ impl Commander {
             gps_lost: false,
             bat_level: BatteryLevel::Ok,
             fault: None,
+            failsafe: Failsafe::default(),
+            land: LandDetector::new(LAND_TRIGGER_S),
+            liftoff_t: 0.0,
+            obl_seen: (0, 0.0),
+            obl_fired: false,
             last_ref: None,
             events: Vec::new(),
         };
@@ -342,12 +374,28 @@ impl Commander {
         self.link_lost
     }
 
+    /// The land detector's stage (ground contact, maybe landed, landed).
+    pub fn land_stage(&self) -> Stage {
+        if self.in_air {
+            self.land.stage()
+        } else {
+            Stage::Landed
+        }
+    }
+
+    /// The failsafe in control, if any.
+    pub fn failsafe(&self) -> Option<(Trigger, Action)> {
+        self.failsafe.active()
+    }
+
     pub fn landed_state(&self) -> LandedState {
         if !self.in_air {
             LandedState::OnGround
         } else if self.mode == FlightMode::Takeoff {
             LandedState::Takeoff
-        } else if (self.mode.info().behaviour.landing)(self) {
+        } else if (self.mode.info().behaviour.landing)(self) || self.land.stage() > Stage::InAir {
+            // A landing mode, or any mode whose setpoints put the vehicle on
+            // the ground (the detector sees contact before it says landed).
             LandedState::Landing
         } else {
             LandedState::InAir
@@ -376,10 +424,15 @@ impl Commander {
     pub fn remove_source(&mut self, kind: SourceKind) {
         self.sources.remove(kind);
         if self.mode.info().source == Some(kind) {
-            if kind == SourceKind::Offboard {
-                self.event(Severity::Warning, "Offboard setpoints lost, holding");
+            if kind == SourceKind::Offboard && !self.obl_fired {
+                // The link's own stream timeout (wall clock) came first.
+                self.obl_fired = true;
+                let r = self.offboard_request();
+                self.run_failsafes(vec![r]);
             }
-            self.enter(FlightMode::Hold);
+            if self.mode.info().source == Some(kind) {
+                self.enter(FlightMode::Hold);
+            }
         }
     }
 
@@ -416,8 +469,8 @@ impl Commander {
         if let Some((f, _)) = &self.fault {
             return deny(format!("arming denied: {f}"));
         }
-        if !inp.on_ground {
-            return deny("arming denied: not landed");
+        if inp.state.vel_enu.norm() > ARM_SPEED_MAX {
+            return deny("arming denied: vehicle moving (not landed)");
         }
         if !inp.nav_ok {
             return deny("arming denied: estimator not converged (EKF aligning)");
@@ -535,13 +588,14 @@ impl Commander {
             self.prearm(inp)?;
         }
         self.armed = true;
-        self.in_air = !inp.on_ground;
-        self.flew = self.in_air;
+        // Disarmed, the land detector says landed (as PX4's): arming starts
+        // on the ground; a mode that lifts off takes it into the air.
+        self.in_air = false;
+        self.flew = false;
         self.fault = None;
+        self.failsafe.clear();
         self.ground_since = inp.t;
-        if !self.in_air {
-            self.home = inp.state.pos_enu;
-        }
+        self.home = inp.state.pos_enu;
         self.gen
             .reset(inp.state.pos_enu, inp.state.vel_enu, inp.state.euler.z);
         self.event(Severity::Info, "Armed");
@@ -570,6 +624,7 @@ impl Commander {
     fn do_disarm(&mut self, why: &str) {
         self.armed = false;
         self.in_air = false;
+        self.failsafe.clear();
         self.last_ref = None;
         if self.mode.info().hold_on_disarm {
             self.mode = FlightMode::Hold;
@@ -603,8 +658,7 @@ impl Commander {
 
     pub(super) fn start_takeoff(&mut self, alt: f64, inp: &Inputs) {
         self.mode = FlightMode::Takeoff;
-        self.in_air = true;
-        self.flew = true;
+        self.lift_off(inp.t);
         let p = inp.state.pos_enu;
         self.gen.reset(p, Vector3::zeros(), inp.state.euler.z);
         self.takeoff_target = Vector3::new(p.x, p.y, self.home.z + alt);
@@ -669,9 +723,17 @@ impl Commander {
                 );
             }
         }
-        self.link_failsafe(inp);
-        self.gps_failsafe(inp);
-        self.battery_failsafe(inp);
+        // Every failsafe judges its condition; the priority decides.
+        let requests: Vec<Request> = [
+            self.link_failsafe(inp),
+            self.offboard_failsafe(inp),
+            self.gps_failsafe(inp),
+            self.battery_failsafe(inp),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        self.run_failsafes(requests);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {
@@ -681,38 +743,120 @@ impl Commander {
         r
     }
 
+    /// What the current mode already amounts to, for the priority.
+    fn mode_action(&self) -> Action {
+        match self.mode {
+            FlightMode::Land => Action::Land,
+            FlightMode::Rtl if self.rtl == RtlPhase::Descend => Action::Land,
+            FlightMode::Rtl => Action::Rtl,
+            _ => Action::Warn,
+        }
+    }
+
+    /// Applies the most severe of this step's failsafe requests (see
+    /// [`super::failsafe`]) and reports every one (STATUSTEXT).
+    fn run_failsafes(&mut self, requests: Vec<Request>) {
+        if requests.is_empty() {
+            return;
+        }
+        let flying = self.armed && self.in_air;
+        let decided = self.failsafe.decide(requests, self.mode_action(), flying);
+        for (r, v) in decided {
+            let what = if r.detail.is_empty() {
+                capitalise(r.trigger.name())
+            } else {
+                r.detail.clone()
+            };
+            match v {
+                Verdict::Apply(a) => {
+                    self.event(
+                        Severity::Critical,
+                        format!("Failsafe: {what}, {}", a.name()),
+                    );
+                    self.take_action(a);
+                }
+                Verdict::Report { outranked_by } if flying && r.action > Action::Warn => {
+                    self.event(
+                        Severity::Warning,
+                        format!(
+                            "Failsafe: {what} ({} wanted, {} in control)",
+                            r.action.name(),
+                            outranked_by.name()
+                        ),
+                    );
+                }
+                Verdict::Report { .. } => self.event(Severity::Warning, what),
+            }
+        }
+    }
+
+    fn take_action(&mut self, a: Action) {
+        match a {
+            Action::Warn => {}
+            Action::Hold => self.enter(FlightMode::Hold),
+            Action::Rtl => self.enter(FlightMode::Rtl),
+            Action::Land => self.enter(FlightMode::Land),
+            Action::Disarm | Action::Terminate => {
+                self.do_disarm(&format!("{}: motors off", a.name()));
+            }
+        }
+    }
+
+    /// The offboard-loss request (`COM_OBL_RC_ACT`).
+    fn offboard_request(&self) -> Request {
+        Request::new(
+            Trigger::Offboard,
+            Action::from_obl_rc_act(self.cfg.obl_act),
+            "",
+        )
+    }
+
+    /// Offboard setpoints stopped for `COM_OF_LOSS_T` of sim time while in
+    /// Offboard (the link also drops the stream after its wall-clock
+    /// timeout, which lands in [`Commander::remove_source`]).
+    fn offboard_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
+        let n = self.sources.offboard.as_ref().map_or(0, |o| o.samples());
+        if n != self.obl_seen.0 || self.mode != FlightMode::Offboard {
+            self.obl_seen = (n, inp.t);
+            self.obl_fired = false;
+            return None;
+        }
+        if self.obl_fired || inp.t - self.obl_seen.1 < self.cfg.of_loss_t {
+            return None;
+        }
+        self.obl_fired = true;
+        Some(self.offboard_request())
+    }
+
     /// GPS lost in flight in a mode that needs a position: land, as PX4
     /// does when the position estimate is gone and no pilot can take over
     /// (`COM_POSCTL_NAVL`: land). Height still comes from the barometer, so
     /// the descent is controlled; the horizontal estimate drifts slowly on
     /// the IMU. A returning GPS ends the warning, not the landing.
-    fn gps_failsafe(&mut self, inp: &Inputs) {
+    fn gps_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         if !inp.gps_lost {
             if self.gps_lost {
                 self.gps_lost = false;
                 self.event(Severity::Info, "GPS regained");
             }
-            return;
+            return None;
         }
         if self.gps_lost {
-            return;
+            return None;
         }
         self.gps_lost = true;
-        if !(self.armed && self.in_air) {
-            return;
-        }
-        let info = self.mode.info();
-        if !info.needs_position || self.mode == FlightMode::Land {
-            return;
-        }
-        self.event(Severity::Critical, "Failsafe: GPS lost, Land");
-        self.enter(FlightMode::Land);
+        let action = if self.mode.info().needs_position {
+            Action::Land
+        } else {
+            Action::Warn
+        };
+        Some(Request::new(Trigger::Gps, action, ""))
     }
 
     /// PX4's battery failsafe: a warning below `BAT_LOW_THR`; below
     /// `BAT_CRIT_THR` the `COM_LOW_BAT_ACT` action (2: land, 3: return);
     /// below `BAT_EMERGEN_THR` land (actions 2 and 3). Each level fires once.
-    fn battery_failsafe(&mut self, inp: &Inputs) {
+    fn battery_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         let c = self.cfg;
         let level = if inp.battery < c.bat_emergency {
             BatteryLevel::Emergency
@@ -724,34 +868,26 @@ impl Commander {
             BatteryLevel::Ok
         };
         if level <= self.bat_level {
-            return;
+            return None;
         }
         self.bat_level = level;
         let pct = (inp.battery * 100.0).round();
-        let flying = self.armed && self.in_air;
         let action = match (level, c.bat_act) {
-            (BatteryLevel::Critical, 2) | (BatteryLevel::Emergency, 2 | 3) => {
-                Some(FlightMode::Land)
-            }
-            (BatteryLevel::Critical, 3) => Some(FlightMode::Rtl),
-            _ => None,
+            (BatteryLevel::Critical, 2) | (BatteryLevel::Emergency, 2 | 3) => Action::Land,
+            (BatteryLevel::Critical, 3) => Action::Rtl,
+            _ => Action::Warn,
         };
         let what = match level {
             BatteryLevel::Low => "Low battery",
             BatteryLevel::Critical => "Critical battery",
             BatteryLevel::Emergency => "Emergency battery",
-            BatteryLevel::Ok => return,
+            BatteryLevel::Ok => return None,
         };
-        match action.filter(|m| flying && self.mode != *m && self.mode != FlightMode::Land) {
-            Some(m) => {
-                self.event(
-                    Severity::Critical,
-                    format!("Failsafe: {what} ({pct}% left), {}", m.name()),
-                );
-                self.enter(m);
-            }
-            None => self.event(Severity::Warning, format!("{what}: {pct}% left")),
-        }
+        Some(Request::new(
+            Trigger::Battery,
+            action,
+            format!("{what} ({pct}% left)"),
+        ))
     }
 
     /// The battery level the failsafe has reached.
@@ -764,40 +900,28 @@ impl Commander {
         self.gps_lost
     }
 
-    fn link_failsafe(&mut self, inp: &Inputs) {
+    /// GCS link lost (`NAV_DLL_ACT`); regained is only reported.
+    fn link_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         if inp.link_ok {
             if self.link_lost {
                 self.link_lost = false;
                 self.event(Severity::Info, "GCS link regained");
             }
-            return;
+            return None;
         }
         if self.link_lost {
-            return;
+            return None;
         }
         self.link_lost = true;
-        if !(self.armed && self.in_air) {
-            return;
-        }
-        let action = match self.cfg.dll_act {
-            1 => FlightMode::Hold,
-            2 => FlightMode::Rtl,
-            3 => FlightMode::Land,
-            _ => return,
-        };
-        self.event(
-            Severity::Warning,
-            format!("Failsafe: GCS link lost, {}", action.name()),
-        );
-        self.enter(action);
+        let action = Action::from_nav_dll_act(self.cfg.dll_act)?;
+        Some(Request::new(Trigger::GcsLink, action, ""))
     }
 
     fn armed_step(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
         if !self.in_air {
             if self.mode.info().lifts_off {
                 // The source flies the takeoff.
-                self.in_air = true;
-                self.flew = true;
+                self.lift_off(inp.t);
                 self.gen
                     .reset(inp.state.pos_enu, Vector3::zeros(), inp.state.euler.z);
             } else {
@@ -817,17 +941,47 @@ impl Commander {
                 return None;
             }
         }
+        if inp.t - self.liftoff_t >= LIFTOFF_GRACE_S {
+            let s = inp.state;
+            let stage = self.land.update(&Observation {
+                t: inp.t,
+                thrust: inp.thrust,
+                vel: s.vel_enu.into(),
+                rate: s.omega_flu.into(),
+                ref_vz: self.last_ref.map_or(0.0, |r| r.vel_enu.z),
+            });
+            if stage == Stage::Landed {
+                self.touch_down(inp);
+                return None;
+            }
+        }
         (self.mode.info().behaviour.step)(self, inp, dt)
+    }
+
+    fn lift_off(&mut self, t: f64) {
+        self.in_air = true;
+        self.flew = true;
+        self.liftoff_t = t;
+        self.land.reset();
     }
 
     /// Touchdown: motors off, Hold on the ground, auto-disarm timer running.
     pub(super) fn touch_down(&mut self, inp: &Inputs) {
         self.in_air = false;
         self.ground_since = inp.t;
+        self.failsafe.clear();
         self.event(Severity::Info, "Landed");
         self.mode = FlightMode::Hold;
         self.apply_limits();
     }
+}
+
+/// "GPS lost" → "GPS lost"; "battery" → "Battery".
+fn capitalise(s: &str) -> String {
+    let mut c = s.chars();
+    c.next()
+        .map(|f| f.to_uppercase().chain(c).collect())
+        .unwrap_or_default()
 }
 
 #[cfg(test)]
@@ -844,6 +998,10 @@ mod tests {
         t: f64,
         on_ground: bool,
         link_ok: bool,
+        /// Thrust over hover: low while the reference pushes into the ground.
+        thrust: f64,
+        battery: f64,
+        gps_lost: bool,
     }
 
     impl World {
@@ -857,6 +1015,9 @@ mod tests {
                 t: 0.0,
                 on_ground: true,
                 link_ok: true,
+                thrust: 0.0,
+                battery: 1.0,
+                gps_lost: false,
             }
         }
         fn cmd(&mut self, c: Command) -> Result<(), Denied> {
@@ -864,13 +1025,34 @@ mod tests {
             let inp = Inputs {
                 t: self.t,
                 state: &s,
-                on_ground: self.on_ground,
+                thrust: self.thrust,
                 link_ok: self.link_ok,
                 nav_ok: true,
-                gps_lost: false,
-                battery: 1.0,
+                gps_lost: self.gps_lost,
+                battery: self.battery,
             };
             self.c.handle(c, &inp)
+        }
+        /// Plugs an offboard stream in with one sample.
+        fn offboard_to(&mut self, p: Vector3<f64>) {
+            let mut src = OffboardSource::from_state();
+            src.set(crate::flight::source::Setpoint {
+                pos: Some(p),
+                ..Default::default()
+            });
+            self.c.set_source(Source::Offboard(src));
+        }
+        /// Streams position setpoints at 20 Hz for `secs`.
+        fn stream(&mut self, p: Vector3<f64>, secs: f64) {
+            for _ in 0..(secs / 0.05).round() as usize {
+                if let Some(o) = self.c.offboard_mut() {
+                    o.set(crate::flight::source::Setpoint {
+                        pos: Some(p),
+                        ..Default::default()
+                    });
+                }
+                self.run(0.05);
+            }
         }
         fn run(&mut self, secs: f64) {
             for _ in 0..(secs / DT) as usize {
@@ -878,18 +1060,23 @@ mod tests {
                 let inp = Inputs {
                     t: self.t,
                     state: &s,
-                    on_ground: self.on_ground,
+                    thrust: self.thrust,
                     link_ok: self.link_ok,
                     nav_ok: true,
-                    gps_lost: false,
-                    battery: 1.0,
+                    gps_lost: self.gps_lost,
+                    battery: self.battery,
                 };
+                self.thrust = 1.0;
                 if let Some(r) = self.c.update(&inp, DT) {
                     self.s.pos_enu = r.pos_enu;
                     self.s.vel_enu = r.vel_enu;
                     self.s.euler.z = r.yaw;
                 }
                 if self.s.pos_enu.z <= 0.0 {
+                    // Standing: a reference under the ground unloads the rotors.
+                    if self.s.pos_enu.z < 0.0 {
+                        self.thrust = 0.1;
+                    }
                     self.s.pos_enu.z = 0.0;
                     self.s.vel_enu = Vector3::zeros();
                     self.on_ground = true;
@@ -1075,17 +1262,124 @@ mod tests {
         w.cmd(Command::Arm { force: false }).unwrap();
         w.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
         w.run(6.0);
-        let mut src = OffboardSource::from_state();
-        src.set(crate::flight::source::Setpoint {
-            pos: Some(Vector3::new(3.0, 0.0, 4.0)),
-            ..Default::default()
-        });
-        w.c.set_source(Source::Offboard(src));
+        w.offboard_to(Vector3::new(3.0, 0.0, 4.0));
         w.cmd(Command::SetMode(FlightMode::Offboard)).unwrap();
-        w.run(10.0);
+        w.stream(Vector3::new(3.0, 0.0, 4.0), 10.0);
         assert!((w.s.pos_enu - Vector3::new(3.0, 0.0, 4.0)).norm() < 0.05);
+        assert_eq!(
+            w.c.mode(),
+            FlightMode::Offboard,
+            "a live stream keeps Offboard"
+        );
         w.c.remove_source(SourceKind::Offboard);
         assert_eq!(w.c.mode(), FlightMode::Hold);
+        let texts: Vec<_> = w.c.take_events().into_iter().map(|e| e.text).collect();
+        assert!(
+            texts.contains(&"Failsafe: Offboard setpoints lost, Hold".to_string()),
+            "{texts:?}"
+        );
+    }
+
+    #[test]
+    fn offboard_loss_fires_com_obl_rc_act_after_com_of_loss_t_of_sim_time() {
+        for (act, mode) in [
+            (0.0, FlightMode::Hold),
+            (3.0, FlightMode::Rtl),
+            (4.0, FlightMode::Land),
+        ] {
+            let mut p = Params::default();
+            p.set("COM_OBL_RC_ACT", act).unwrap();
+            let mut w = World::with(p);
+            w.cmd(Command::Arm { force: false }).unwrap();
+            w.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
+            w.run(6.0);
+            w.offboard_to(Vector3::new(1.0, 0.0, 3.0));
+            w.cmd(Command::SetMode(FlightMode::Offboard)).unwrap();
+            w.stream(Vector3::new(1.0, 0.0, 3.0), 3.0);
+            // The stream stops (its last sample came 0.05 s ago): Offboard
+            // for COM_OF_LOSS_T (1 s) after it, then the action.
+            let stop = w.t - 0.05;
+            let mut fired = None;
+            for _ in 0..2000 {
+                w.run(0.001);
+                if w.c.mode() != FlightMode::Offboard {
+                    fired = Some(w.t - stop);
+                    break;
+                }
+            }
+            let dt = fired.expect("the failsafe fired");
+            assert!((1.0..1.0 + 0.01).contains(&dt), "act {act}: after {dt} s");
+            assert_eq!(w.c.mode(), mode, "act {act}");
+            assert_eq!(w.c.failsafe().map(|f| f.0), Some(Trigger::Offboard));
+            let texts: Vec<_> = w.c.take_events().into_iter().map(|e| e.text).collect();
+            let want = format!("Failsafe: Offboard setpoints lost, {}", mode.name());
+            assert!(texts.contains(&want), "{texts:?}");
+        }
+    }
+
+    #[test]
+    fn a_vehicle_set_down_by_offboard_setpoints_is_detected_landed_and_disarms() {
+        let mut w = World::new();
+        w.cmd(Command::Arm { force: false }).unwrap();
+        w.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
+        w.run(6.0);
+        w.offboard_to(Vector3::new(0.0, 0.0, 2.0));
+        w.cmd(Command::SetMode(FlightMode::Offboard)).unwrap();
+        // Setpoint half a metre under the ground, as a script landing on
+        // position setpoints does.
+        let mut down = None;
+        let mut landed_at = None;
+        for k in 0..200 {
+            w.stream(Vector3::new(0.0, 0.0, -0.5), 0.05);
+            if down.is_none() && w.s.pos_enu.z <= 0.0 {
+                down = Some(w.t);
+            }
+            if w.c.landed_state() == LandedState::OnGround {
+                landed_at = Some(w.t);
+                break;
+            }
+            assert!(k < 199, "never detected as landed");
+        }
+        let dt = landed_at.unwrap() - down.unwrap();
+        // The three stages of LNDMC_TRIG_TIME (1 s) after standing still.
+        assert!((0.95..1.2).contains(&dt), "landed {dt} s after touchdown");
+        assert!(w.c.armed());
+        w.stream(Vector3::new(0.0, 0.0, -0.5), 2.1);
+        assert!(!w.c.armed(), "COM_DISARM_LAND disarms");
+    }
+
+    #[test]
+    fn simultaneous_failsafes_the_most_severe_wins_and_all_are_reported() {
+        let mut p = Params::default();
+        p.set("NAV_DLL_ACT", 1.0).unwrap();
+        p.set("COM_LOW_BAT_ACT", 3.0).unwrap();
+        let mut w = World::with(p);
+        w.cmd(Command::Arm { force: false }).unwrap();
+        w.cmd(Command::Takeoff { alt_rel: Some(2.0) }).unwrap();
+        w.run(6.0);
+        // Link loss (hold) and critical battery (return) in the same step.
+        w.link_ok = false;
+        w.battery = 0.06;
+        w.run(0.001);
+        assert_eq!(w.c.mode(), FlightMode::Rtl);
+        let texts: Vec<_> = w.c.take_events().into_iter().map(|e| e.text).collect();
+        assert!(
+            texts
+                .iter()
+                .any(|t| t == "Failsafe: Critical battery (6% left), Return"),
+            "{texts:?}"
+        );
+        assert!(
+            texts
+                .iter()
+                .any(|t| t == "Failsafe: GCS link lost (Hold wanted, Return in control)"),
+            "{texts:?}"
+        );
+        // The GPS goes later: land outranks the return.
+        w.gps_lost = true;
+        w.run(0.001);
+        assert_eq!(w.c.mode(), FlightMode::Land);
+        assert_eq!(w.c.failsafe(), Some((Trigger::Gps, Action::Land)));
     }
 
     /// Takeoff to 2 m, then land: a real mission through the real executor.

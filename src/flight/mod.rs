@@ -13,6 +13,8 @@
 //! [`crate::trajectory`].
 
 pub mod commander;
+pub mod failsafe;
+pub mod land_detector;
 pub mod modes;
 pub mod source;
 pub mod status;
@@ -47,6 +49,9 @@ pub struct Vehicle {
     pub faults: u32,
     /// The snapshot of the last [`Vehicle::publish`].
     status: VehicleStatus,
+    /// Hover thrust of the nominal model (what the controller assumes, not
+    /// the plant), N: the land detector's thrust scale.
+    hover_n: f64,
 }
 
 impl Vehicle {
@@ -65,12 +70,14 @@ impl Vehicle {
         let commander = Commander::new(&params, initial.pos_enu);
         let sim = Sim::new(params, kind, initial)?;
         let status = Self::status_of(&sim, &commander, 0);
+        let hover_n = hover_thrust(&sim.params);
         Ok(Self {
             sim,
             commander,
             kind,
             faults: 0,
             status,
+            hover_n,
         })
     }
 
@@ -121,7 +128,8 @@ impl Vehicle {
             let inp = Inputs {
                 t: sim.time(),
                 state: &sim.meas,
-                on_ground: plant.on_ground,
+                // Disarmed: the land detector is not consulted.
+                thrust: 0.0,
                 link_ok: true,
                 nav_ok: nav_ok(sim),
                 gps_lost: gps_lost(sim),
@@ -194,9 +202,11 @@ impl Vehicle {
         &self.sim.plant.state
     }
 
-    /// Measured state, ground contact and sim time: the commander's inputs.
-    fn snapshot(&self) -> (QuadState, bool, f64) {
-        (self.sim.meas, self.sim.plant.on_ground, self.sim.time())
+    /// Measured state, thrust set-point (over hover) and sim time: the
+    /// commander's inputs.
+    fn snapshot(&self) -> (QuadState, f64, f64) {
+        let thrust = self.sim.out.wrench_sp.thrust / self.hover_n;
+        (self.sim.meas, thrust, self.sim.time())
     }
 
     /// True when the state estimate is usable (always with the paper's
@@ -211,11 +221,11 @@ impl Vehicle {
     /// puts the vehicle back on the ground where it was, so the daemon keeps
     /// running; the reason and the sim time are returned in `Err`.
     pub fn step(&mut self, link_ok: bool) -> Result<Option<Reference>, StepFault> {
-        let (state, on_ground, t) = self.snapshot();
+        let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
             state: &state,
-            on_ground,
+            thrust,
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
@@ -260,11 +270,11 @@ impl Vehicle {
 
     /// Applies a command with the current state.
     pub fn command(&mut self, cmd: Command, link_ok: bool) -> Result<(), Denied> {
-        let (state, on_ground, t) = self.snapshot();
+        let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
             state: &state,
-            on_ground,
+            thrust,
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
@@ -329,11 +339,11 @@ impl Vehicle {
 
     /// Pre-arm check result now.
     pub fn prearm(&self) -> Result<(), Denied> {
-        let (state, on_ground, t) = self.snapshot();
+        let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
             state: &state,
-            on_ground,
+            thrust,
             link_ok: true,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
@@ -350,9 +360,15 @@ impl Vehicle {
         if applied.as_ref().is_ok_and(|a| a.flight_stack()) {
             self.commander.apply_params(&self.sim.params);
         }
+        self.hover_n = hover_thrust(&self.sim.params);
         self.publish();
         applied.map(|_| ())
     }
+}
+
+/// Hover thrust of the nominal model, N.
+fn hover_thrust(p: &Params) -> f64 {
+    p.get("SIM_MASS") * crate::model::G
 }
 
 /// Whether the loop's state estimate is usable.

@@ -314,4 +314,8 @@ pub static PARAMS: &[ParamDef] = &[
     f("SE3_KI_XY", 3.0, 0.0, 25.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the horizontal position error (0: Lee 2010 as published)"),
     f("SE3_KI_Z", 10.0, 0.0, 130.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the vertical position error"),
     f("SE3_INT_LIM", 5.0, 0.0, 20.0, "m/s^2", "SE3", Controller, "SE(3) baseline: limit of the integral term per axis"),
+    // ---- Failsafes and failure injection (issue 13) ----
+    i("COM_OBL_RC_ACT", 0.0, 0.0, 7.0, "", "COM", FlightStack, "Offboard loss action (PX4): 0 Position, 1 Altitude, 2 Manual (0-2 hold without RC), 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
+    f("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "s", "COM", FlightStack, "Offboard setpoint silence (sim time) that triggers COM_OBL_RC_ACT (the link also drops the stream after 0.5 s of wall time)"),
+    i("SYS_FAILURE_EN", 0.0, 0.0, 1.0, "", "SYS", Link, "Failure injection over MAVLink (MAV_CMD_INJECT_FAILURE): 0 refused, 1 enabled"),
 ];

@@ -138,6 +138,10 @@ pub struct Plant {
     last_force: (f64, Vector3<f64>, Vector3<f64>),
     /// True while the ground holds the vehicle.
     pub on_ground: bool,
+    /// Deceleration by the ground in the step that touched down, world
+    /// ENU, m/s² (the accelerometer feels the impact; without it an
+    /// estimator keeps the descent speed it had).
+    impact_enu: Vector3<f64>,
     /// The flight battery, drained by the rotors.
     pub battery: battery::Battery,
     /// (sin, cos) of the current Euler angles, kept with the state so each
@@ -160,6 +164,7 @@ impl Plant {
             mot_tau: p.get("SIM_MOT_TAU"),
             last_force: (0.0, Vector3::zeros(), Vector3::zeros()),
             on_ground: false,
+            impact_enu: Vector3::zeros(),
             battery: battery::Battery::new(p),
             trig: euler_trig(&initial.euler),
             inertia_inv: Vector3::zeros(),
@@ -185,8 +190,13 @@ impl Plant {
     /// on level ground.
     pub fn specific_force_flu(&self) -> Vector3<f64> {
         if self.on_ground {
-            // The ground carries the weight of a level vehicle.
-            return Vector3::new(0.0, 0.0, G);
+            // The ground carries the weight of a level vehicle (and, in the
+            // step of touchdown, stopped it).
+            let (sy, cy) = self.trig[2];
+            let a = self.impact_enu;
+            let fwd = cy * a.x + sy * a.y;
+            let left = -sy * a.x + cy * a.y;
+            return Vector3::new(fwd, left, G + a.z);
         }
         let (u1, force, wind) = self.last_force;
         let vp = &self.params;
@@ -234,6 +244,7 @@ impl Plant {
     /// Advances the plant by `dt` seconds from sim time `t` with rotor speed
     /// commands `rotor_cmd` (clipped to [0, Ω_max], failed rotors at 0).
     pub fn step(&mut self, t: f64, dt: f64, rotor_cmd: &[f64; 4]) -> Result<(), PlantFault> {
+        self.impact_enu = Vector3::zeros();
         let mut omega = [0.0; 4];
         // Exact discretisation of the first-order motor lag over one step.
         let lag = (self.mot_tau > 0.0).then(|| 1.0 - (-dt / self.mot_tau).exp());
@@ -317,6 +328,7 @@ impl Plant {
                     tilt_deg: tilt.to_degrees(),
                 });
             }
+            self.impact_enu = -self.state.vel_enu / dt;
             self.rest_on_ground();
         }
         Ok(())

@@ -1,6 +1,6 @@
 //! Land (AUTO.LAND): descend at `MPC_LAND_SPEED` over the stop point until
-//! ground contact, then motors off and the auto-disarm timer. Physics rate,
-//! world ENU, m, m/s.
+//! the commander's land detector declares touchdown (motors off, the
+//! auto-disarm timer). Physics rate, world ENU, m, m/s.
 
 use nalgebra::Vector2;
 
@@ -20,11 +20,9 @@ fn enter(c: &mut Commander) {
         .set_target_descend(Vector2::new(sp.x, sp.y), -c.cfg.land_speed);
 }
 
-/// The descent shared with RTL's last phase.
-pub(super) fn descend(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
-    if inp.on_ground {
-        c.touch_down(inp);
-        return None;
-    }
+/// The descent shared with RTL's last phase; the reference keeps going
+/// down through the ground, so the controller lowers the thrust once the
+/// vehicle stands, which is what the land detector looks for.
+pub(super) fn descend(c: &mut Commander, _inp: &Inputs, dt: f64) -> Option<Reference> {
     Some(c.gen.step(dt))
 }

@@ -82,6 +82,9 @@ pub struct OffboardSource {
     /// Start from the measured state rather than `from` (the daemon).
     seed_from_state: bool,
     last_t: Option<f64>,
+    /// Samples received (the commander's offboard-loss failsafe watches it
+    /// change, on sim time).
+    samples: u64,
 }
 
 impl OffboardSource {
@@ -94,6 +97,7 @@ impl OffboardSource {
             started: false,
             seed_from_state: false,
             last_t: None,
+            samples: 0,
         }
     }
 
@@ -109,6 +113,12 @@ impl OffboardSource {
     pub fn set(&mut self, sp: Setpoint) {
         self.sp = sp;
         self.sp_t = None;
+        self.samples += 1;
+    }
+
+    /// Samples received so far.
+    pub fn samples(&self) -> u64 {
+        self.samples
     }
 
     pub fn setpoint(&self) -> Setpoint {
