@@ -352,6 +352,28 @@ impl Vehicle {
         self.commander.prearm(&inp)
     }
 
+    /// MAV_CMD_INJECT_FAILURE: refused while `SYS_FAILURE_EN` is 0, else
+    /// the fault parameters of [`crate::sim::failure::plan`] are set (the
+    /// commander learns of the failure only through its sensors). Returns
+    /// the STATUSTEXT that says what was injected.
+    pub fn inject_failure(
+        &mut self,
+        unit: u32,
+        kind: u32,
+        instance: u32,
+    ) -> Result<String, crate::sim::failure::Refused> {
+        use crate::sim::failure::{plan, Refused};
+        if self.sim.params.get("SYS_FAILURE_EN") == 0.0 {
+            return Err(Refused::Disabled);
+        }
+        let p = plan(unit, kind, instance, self.sim.nav.is_some())?;
+        for (name, v) in &p.sets {
+            self.set_param(name, *v)
+                .map_err(|e| Refused::Unsupported(format!("{name}: {e}")))?;
+        }
+        Ok(p.text)
+    }
+
     /// Sets a parameter and applies it live to what its table row names:
     /// [`Sim::set_param`] stores it and reaches plant, sensors and controller;
     /// flight-stack rows then reach the commander.

@@ -8,7 +8,8 @@
 //! `MIS_TAKEOFF_ALT`), 21 land, 20 RTL, 176 set mode (PX4 main/sub), 192
 //! reposition (frames 0/5 AMSL, 3/6 relative to home), 178 change speed,
 //! 300 mission start, 34 orbit, 511 message interval, 512 request message,
-//! 520 autopilot capabilities.
+//! 520 autopilot capabilities, 420 inject failure (`SYS_FAILURE_EN`;
+//! `crate::sim::failure`).
 //!
 //! Re-sent commands: a client whose ACK was lost sends the same
 //! COMMAND_LONG again with a higher `confirmation` (MAVSDK counts its
@@ -325,10 +326,39 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
             }
         }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => request_message(link, ctx, a),
+        MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(link, ctx, a),
         MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
             Reply::With(vec![identity::autopilot_version(link)])
         }
         _ => Reply::Done(MavResult::MAV_RESULT_UNSUPPORTED),
+    }
+}
+
+/// MAV_CMD_INJECT_FAILURE (420): p1 failure unit, p2 failure type, p3
+/// instance (0 = all), as PX4. DENIED while `SYS_FAILURE_EN` is 0,
+/// UNSUPPORTED (with a STATUSTEXT naming why) for what the simulation does
+/// not model; an accepted injection is announced by STATUSTEXT too.
+fn inject_failure(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
+    use crate::sim::failure::Refused;
+    let int = |x: f32| (x.is_finite() && x >= 0.0 && x.fract() == 0.0).then_some(x as u32);
+    let (Some(unit), Some(kind)) = (int(a.p1), int(a.p2)) else {
+        return Reply::Denied("failure injection denied: unit and type must be set".into());
+    };
+    let instance = if a.p3.is_nan() { Some(0) } else { int(a.p3) };
+    let Some(instance) = instance else {
+        return Reply::Denied("failure injection denied: bad instance".into());
+    };
+    match ctx.vehicle.inject_failure(unit, kind, instance) {
+        Ok(text) => {
+            tracing::warn!("{text}");
+            link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+            Reply::Done(MavResult::MAV_RESULT_ACCEPTED)
+        }
+        Err(e @ Refused::Disabled) => Reply::Denied(e.to_string()),
+        Err(e @ Refused::Unsupported(_)) => {
+            link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &e.to_string());
+            Reply::Done(MavResult::MAV_RESULT_UNSUPPORTED)
+        }
     }
 }
 

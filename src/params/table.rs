@@ -318,4 +318,8 @@ pub static PARAMS: &[ParamDef] = &[
     i("COM_OBL_RC_ACT", 0.0, 0.0, 7.0, "", "COM", FlightStack, "Offboard loss action (PX4): 0 Position, 1 Altitude, 2 Manual (0-2 hold without RC), 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
     f("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "s", "COM", FlightStack, "Offboard setpoint silence (sim time) that triggers COM_OBL_RC_ACT (the link also drops the stream after 0.5 s of wall time)"),
     i("SYS_FAILURE_EN", 0.0, 0.0, 1.0, "", "SYS", Link, "Failure injection over MAVLink (MAV_CMD_INJECT_FAILURE): 0 refused, 1 enabled"),
+    i("SIM_GYRO_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Gyroscope fault (SIM_SENSORS 1): 0 ok, 1 off (no IMU samples), 2 stuck (last reading repeated)"),
+    i("SIM_ACC_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Accelerometer fault (SIM_SENSORS 1): 0 ok, 1 off (no IMU samples), 2 stuck"),
+    i("SIM_BARO_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Barometer fault (SIM_SENSORS 1): 0 ok, 1 off, 2 stuck"),
+    i("SIM_MAG_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Magnetometer fault (SIM_SENSORS 1): 0 ok, 1 off, 2 stuck"),
 ];

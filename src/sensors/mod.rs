@@ -5,6 +5,7 @@
 //! the same seed gives the same flight bit for bit.
 
 pub mod baro;
+pub mod fault;
 pub mod gps;
 pub mod imu;
 pub mod mag;

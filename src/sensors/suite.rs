@@ -1,8 +1,11 @@
 //! All sensor models of one vehicle, seeded from one master seed (each
 //! model its own stream), sampled together on the simulation clock. Each
-//! call returns what each sensor produced at that time, if anything.
+//! call returns what each sensor produced at that time, if anything, after
+//! the injected faults ([`super::fault`]: gyro, accelerometer, barometer,
+//! magnetometer off or stuck).
 
 use super::baro::{Baro, BaroConfig, BaroSample};
+use super::fault::{Faulty, SensorFault};
 use super::gps::{Gps, GpsConfig, GpsSample};
 use super::imu::{Imu, ImuConfig, ImuSample, ImuTruth};
 use super::mag::{Mag, MagConfig, MagSample};
@@ -32,6 +35,19 @@ pub struct SensorSuite {
     pub gps: Gps,
     pub baro: Baro,
     pub mag: Mag,
+    gyro_fault: Faulty<ImuSample>,
+    accel_fault: Faulty<ImuSample>,
+    baro_fault: Faulty<BaroSample>,
+    mag_fault: Faulty<MagSample>,
+}
+
+/// The injected faults of the suite's sensors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SuiteFaults {
+    pub gyro: SensorFault,
+    pub accel: SensorFault,
+    pub baro: SensorFault,
+    pub mag: SensorFault,
 }
 
 impl SensorSuite {
@@ -41,16 +57,59 @@ impl SensorSuite {
             gps: Gps::new(cfg.gps, seed),
             baro: Baro::new(cfg.baro, seed),
             mag: Mag::new(cfg.mag, seed),
+            gyro_fault: Faulty::default(),
+            accel_fault: Faulty::default(),
+            baro_fault: Faulty::default(),
+            mag_fault: Faulty::default(),
+        }
+    }
+
+    pub fn set_faults(&mut self, f: SuiteFaults) {
+        self.gyro_fault.fault = f.gyro;
+        self.accel_fault.fault = f.accel;
+        self.baro_fault.fault = f.baro;
+        self.mag_fault.fault = f.mag;
+    }
+
+    pub fn faults(&self) -> SuiteFaults {
+        SuiteFaults {
+            gyro: self.gyro_fault.fault,
+            accel: self.accel_fault.fault,
+            baro: self.baro_fault.fault,
+            mag: self.mag_fault.fault,
         }
     }
 
     /// Samples every sensor that is due at `t_us`.
     pub fn sample(&mut self, t_us: u64, truth: &QuadState, imu_truth: &ImuTruth) -> Readings {
+        let imu = self.imu.sample(t_us, imu_truth);
+        // One IMU, two streams: a gyro or an accelerometer fault leaves the
+        // other half of the sample alone (either off drops the sample).
+        let gyro = self.gyro_fault.apply(imu, |h, s| {
+            *h = ImuSample {
+                gyro_flu: h.gyro_flu,
+                ..*s
+            }
+        });
+        let accel = self.accel_fault.apply(imu, |h, s| {
+            *h = ImuSample {
+                accel_flu: h.accel_flu,
+                ..*s
+            }
+        });
+        let imu = gyro.zip(accel).map(|(g, a)| ImuSample {
+            accel_flu: a.accel_flu,
+            ..g
+        });
         Readings {
-            imu: self.imu.sample(t_us, imu_truth),
+            imu,
             gps: self.gps.sample(t_us, truth),
-            baro: self.baro.sample(t_us, truth),
-            mag: self.mag.sample(t_us, truth),
+            baro: self
+                .baro_fault
+                .apply(self.baro.sample(t_us, truth), |h, s| h.t_us = s.t_us),
+            mag: self
+                .mag_fault
+                .apply(self.mag.sample(t_us, truth), |h, s| h.t_us = s.t_us),
         }
     }
 }

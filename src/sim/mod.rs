@@ -10,6 +10,7 @@
 //! a [`Fault`]. [`record`] is the one CSV schema of the loop.
 
 pub mod analyze;
+pub mod failure;
 pub mod nav;
 pub mod record;
 

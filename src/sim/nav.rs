@@ -10,10 +10,11 @@ use crate::estimator::{EkfConfig, Estimate, Estimator, Status, TestRatios};
 use crate::msg::QuadState;
 use crate::params::Params;
 use crate::sensors::baro::BaroSample;
+use crate::sensors::fault::SensorFault;
 use crate::sensors::gps::GpsSample;
 use crate::sensors::imu::{ImuSample, ImuTruth};
 use crate::sensors::mag::MagSample;
-use crate::sensors::suite::{SensorSuite, SuiteConfig};
+use crate::sensors::suite::{SensorSuite, SuiteConfig, SuiteFaults};
 
 /// Sensors, estimator and the newest sample of each sensor (telemetry
 /// streams the raw sensors: HIGHRES_IMU, GPS_RAW_INT, SCALED_PRESSURE).
@@ -41,10 +42,21 @@ fn ekf_config(p: &Params) -> EkfConfig {
     }
 }
 
+/// The sensor faults the parameters ask for (`SIM_*_FAIL`).
+fn suite_faults(p: &Params) -> SuiteFaults {
+    SuiteFaults {
+        gyro: SensorFault::from_param(p.get("SIM_GYRO_FAIL")),
+        accel: SensorFault::from_param(p.get("SIM_ACC_FAIL")),
+        baro: SensorFault::from_param(p.get("SIM_BARO_FAIL")),
+        mag: SensorFault::from_param(p.get("SIM_MAG_FAIL")),
+    }
+}
+
 impl Nav {
     pub fn new(p: &Params) -> Self {
         let mut suite = SensorSuite::new(&SuiteConfig::default(), p.get("SIM_SEED") as u64);
         suite.gps.set_off(p.get("SIM_GPS_OFF") != 0.0);
+        suite.set_faults(suite_faults(p));
         Self {
             suite,
             est: Estimator::new(ekf_config(p)),
@@ -60,6 +72,7 @@ impl Nav {
     /// start-up: the filter is built with them.
     pub fn apply_params(&mut self, p: &Params) {
         self.suite.gps.set_off(p.get("SIM_GPS_OFF") != 0.0);
+        self.suite.set_faults(suite_faults(p));
     }
 
     /// One physics step at sim time `t_us`: sample the sensors on the true
