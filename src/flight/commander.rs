@@ -949,6 +949,7 @@ impl Commander {
                 vel: s.vel_enu.into(),
                 rate: s.omega_flu.into(),
                 ref_vz: self.last_ref.map_or(0.0, |r| r.vel_enu.z),
+                ref_below: self.last_ref.map_or(0.0, |r| s.pos_enu.z - r.pos_enu.z),
             });
             if stage == Stage::Landed {
                 self.touch_down(inp);

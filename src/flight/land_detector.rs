@@ -5,8 +5,10 @@
 //! fraction of the hover thrust of the nominal model), the estimated
 //! velocity and body rates, and whether the reference asks for a climb.
 //!
-//! - **ground contact**: no vertical movement (|v_z| < [`Z_VEL_MAX`]), thrust
-//!   below [`GROUND_THRUST`] of hover and no climb demanded;
+//! - **ground contact**: a descent demanded (the reference sinks, or lies
+//!   more than [`PUSH_M`] under the estimate: PX4's "in descend") but no
+//!   vertical movement (|v_z| < [`Z_VEL_MAX`]), and thrust below
+//!   [`GROUND_THRUST`] of hover;
 //! - **maybe landed**: ground contact, and thrust below [`LOW_THRUST`] of
 //!   hover, no horizontal movement (< [`XY_VEL_MAX`]) and no rotation
 //!   (< [`ROT_MAX`]);
@@ -36,8 +38,11 @@ pub const GROUND_THRUST: f64 = 0.9;
 /// between minimum and hover thrust, about 0.5 of hover; the controllers
 /// here keep about 0.5 of hover while the reference sinks into the ground).
 pub const LOW_THRUST: f64 = 0.7;
-/// A reference vertical speed above this asks for a climb, m/s.
-pub const CLIMB_DEMAND: f64 = 0.1;
+/// A reference sinking faster than this demands a descent, m/s.
+pub const DESCENT_DEMAND: f64 = 0.1;
+/// A reference this far under the estimated position pushes the vehicle
+/// down (a position set-point under the ground), m.
+pub const PUSH_M: f64 = 0.1;
 
 /// What the detector reads each step (the autopilot's own knowledge).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,6 +58,8 @@ pub struct Observation {
     pub rate: [f64; 3],
     /// The reference's vertical speed, m/s (up positive).
     pub ref_vz: f64,
+    /// How far the reference lies under the estimated position, m.
+    pub ref_below: f64,
 }
 
 /// Stage reached.
@@ -115,8 +122,8 @@ impl LandDetector {
             o.t - s >= third
         };
         let [vx, vy, vz] = o.vel;
-        let contact_now =
-            vz.abs() < Z_VEL_MAX && o.thrust < GROUND_THRUST && o.ref_vz < CLIMB_DEMAND;
+        let descend = o.ref_vz < -DESCENT_DEMAND || o.ref_below > PUSH_M;
+        let contact_now = descend && vz.abs() < Z_VEL_MAX && o.thrust < GROUND_THRUST;
         let contact = held(&mut self.contact_since, contact_now);
         let rate = o.rate.iter().map(|w| w * w).sum::<f64>().sqrt();
         let maybe_now =
@@ -147,6 +154,7 @@ mod tests {
             vel: [0.0, 0.0, vz],
             rate: [0.0; 3],
             ref_vz: -0.5,
+            ref_below: 0.3,
         }
     }
 
@@ -173,14 +181,22 @@ mod tests {
 
     #[test]
     fn hovering_descending_or_climbing_is_not_landed() {
-        for (thrust, vz, ref_vz) in [(1.0, 0.0, 0.0), (0.5, -0.7, -0.7), (0.3, 0.0, 1.0)] {
+        // Hovering, descending, climbing, and the top of a vertical
+        // sinusoid (low thrust, no vertical speed, the reference with it).
+        for (thrust, vz, ref_vz, below) in [
+            (1.0, 0.0, 0.0, 0.3),
+            (0.5, -0.7, -0.7, 0.3),
+            (0.3, 0.0, 1.0, -1.0),
+            (0.3, 0.0, 0.0, 0.0),
+        ] {
             let mut d = LandDetector::new(1.0);
             for k in 0..3000 {
                 let mut o = obs(k as f64 * 0.001, thrust, vz);
                 o.ref_vz = ref_vz;
+                o.ref_below = below;
                 d.update(&o);
             }
-            assert_eq!(d.stage(), Stage::InAir, "{thrust} {vz} {ref_vz}");
+            assert_eq!(d.stage(), Stage::InAir, "{thrust} {vz} {ref_vz} {below}");
         }
         // Ground contact with some thrust left is not yet maybe landed.
         let mut d = LandDetector::new(1.0);
