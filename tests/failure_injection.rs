@@ -138,3 +138,31 @@ fn a_motor_off_in_flight_brings_the_vehicle_down() {
     assert_eq!(v.params().get("SIM_MOT_EFF1"), 1.0);
     assert!(v.inject_failure(unit::BARO, kind::STUCK, 0).is_err());
 }
+
+#[test]
+fn a_baro_off_delivers_nothing_and_a_mag_stuck_repeats_its_reading() {
+    let mut p = Params::default();
+    p.set("SIM_SENSORS", 1.0).unwrap();
+    p.set("SYS_FAILURE_EN", 1.0).unwrap();
+    let mut v = Vehicle::new(p, ControllerKind::ALL[0]).unwrap();
+    let fly = |v: &mut Vehicle, s: f64| {
+        for _ in 0..(s / v.dt()) as usize {
+            let _ = v.step(true);
+        }
+    };
+    fly(&mut v, 1.0);
+    v.inject_failure(unit::BARO, kind::OFF, 0).unwrap();
+    v.inject_failure(unit::MAG, kind::STUCK, 0).unwrap();
+    let before = v.status().nav.unwrap();
+    // A working magnetometer would differ sample to sample (its noise).
+    fly(&mut v, 1.0);
+    let after = v.status().nav.unwrap();
+    let (b0, b1) = (before.baro.unwrap(), after.baro.unwrap());
+    assert_eq!(b0.t_us, b1.t_us, "no barometer sample while off");
+    let (m0, m1) = (before.mag.unwrap(), after.mag.unwrap());
+    assert!(m1.t_us > m0.t_us, "a stuck magnetometer keeps its rate");
+    assert_eq!(m0.field_flu, m1.field_flu, "and repeats its reading");
+    v.inject_failure(unit::BARO, kind::OK, 0).unwrap();
+    fly(&mut v, 0.2);
+    assert!(v.status().nav.unwrap().baro.unwrap().t_us > b1.t_us);
+}
