@@ -42,11 +42,18 @@ def _fly_one_hop(m) -> float:
     m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
                             math.nan, 0, 0, math.nan, math.nan, math.nan, math.nan)
     assert _ack(m, mavlink.MAV_CMD_NAV_TAKEOFF).result == mavlink.MAV_RESULT_ACCEPTED
-    top = _recv(m, "LOCAL_POSITION_NED", 60 / SPEED + 10, lambda p: abs(p.z + TAKEOFF_ALT) < 0.1)
+    top = -_recv(m, "LOCAL_POSITION_NED", 60 / SPEED + 10, lambda p: abs(p.z + TAKEOFF_ALT) < 0.1).z
+    # Within 10 cm the takeoff reference may still be ramping: hover 3 s of
+    # sim time so the record holds the reached setpoint.
+    until = time.monotonic() + 3.0 / SPEED
+    while time.monotonic() < until:
+        p = m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+        if p is not None:
+            top = max(top, -p.z)
     _gcs_heartbeat(m)
     m.set_mode("LAND")
     _recv(m, "HEARTBEAT", 60 / SPEED + 15, lambda h: not h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-    return -top.z
+    return top
 
 
 def _ulogs(d) -> list[Path]:

@@ -23,6 +23,7 @@
 use nalgebra::Vector3;
 
 use super::commander::{Command, Commander, Inputs, Severity};
+use super::failsafe::Action;
 use super::modes::FlightMode;
 use crate::mission::fence::{self, Breach, Fence};
 use crate::params::Params;
@@ -148,6 +149,25 @@ impl Commander {
         }
         g.breaches += 1;
         let action = g.action;
+        // The failsafe priority (docs/failsafe.md): a breach yields to a
+        // failsafe in control that is at least as severe (a battery Land is
+        // not turned into a fence Hold).
+        let severity = match action {
+            GfAction::None | GfAction::Warn => Action::Warn,
+            GfAction::Hold => Action::Hold,
+            GfAction::Rtl => Action::Rtl,
+            GfAction::Land => Action::Land,
+            GfAction::Terminate => Action::Terminate,
+        };
+        if let Some((t, a)) = self.failsafe.active() {
+            if a >= severity {
+                self.event(
+                    Severity::Warning,
+                    format!("Geofence breach: {why} ({} by {})", a.name(), t.name()),
+                );
+                return;
+            }
+        }
         let back_to = g.last_ok;
         let name = match action {
             GfAction::None => return,

@@ -15,7 +15,9 @@
 //! [`crate::trajectory`].
 
 pub mod commander;
+pub mod failsafe;
 pub mod geofence;
+pub mod land_detector;
 pub mod modes;
 pub mod source;
 pub mod status;
@@ -53,6 +55,9 @@ pub struct Vehicle {
     /// (building it every step cost about 400 instructions, 7 % of a
     /// headless step).
     status: std::cell::OnceCell<VehicleStatus>,
+    /// Hover thrust of the nominal model (what the controller assumes, not
+    /// the plant), N: the land detector's thrust scale.
+    hover_n: f64,
 }
 
 impl Vehicle {
@@ -70,12 +75,14 @@ impl Vehicle {
     ) -> Result<Self, SetupError> {
         let commander = Commander::new(&params, initial.pos_enu);
         let sim = Sim::new(params, kind, initial)?;
+        let hover_n = hover_thrust(&sim.params);
         Ok(Self {
             sim,
             commander,
             kind,
             faults: 0,
             status: std::cell::OnceCell::new(),
+            hover_n,
         })
     }
 
@@ -130,7 +137,8 @@ impl Vehicle {
             let inp = Inputs {
                 t: sim.time(),
                 state: &sim.meas,
-                on_ground: plant.on_ground,
+                // Disarmed: the land detector is not consulted.
+                thrust: 0.0,
                 link_ok: true,
                 nav_ok: nav_ok(sim),
                 gps_lost: gps_lost(sim),
@@ -203,9 +211,11 @@ impl Vehicle {
         &self.sim.plant.state
     }
 
-    /// Measured state, ground contact and sim time: the commander's inputs.
-    fn snapshot(&self) -> (QuadState, bool, f64) {
-        (self.sim.meas, self.sim.plant.on_ground, self.sim.time())
+    /// Measured state, thrust set-point (over hover) and sim time: the
+    /// commander's inputs.
+    fn snapshot(&self) -> (QuadState, f64, f64) {
+        let thrust = self.sim.out.wrench_sp.thrust / self.hover_n;
+        (self.sim.meas, thrust, self.sim.time())
     }
 
     /// True when the state estimate is usable (always with the paper's
@@ -220,11 +230,11 @@ impl Vehicle {
     /// puts the vehicle back on the ground where it was, so the daemon keeps
     /// running; the reason and the sim time are returned in `Err`.
     pub fn step(&mut self, link_ok: bool) -> Result<Option<Reference>, StepFault> {
-        let (state, on_ground, t) = self.snapshot();
+        let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
             state: &state,
-            on_ground,
+            thrust,
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
@@ -269,11 +279,11 @@ impl Vehicle {
 
     /// Applies a command with the current state.
     pub fn command(&mut self, cmd: Command, link_ok: bool) -> Result<(), Denied> {
-        let (state, on_ground, t) = self.snapshot();
+        let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
             state: &state,
-            on_ground,
+            thrust,
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
@@ -351,17 +361,39 @@ impl Vehicle {
 
     /// Pre-arm check result now.
     pub fn prearm(&self) -> Result<(), Denied> {
-        let (state, on_ground, t) = self.snapshot();
+        let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
             state: &state,
-            on_ground,
+            thrust,
             link_ok: true,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
             battery: self.sim.plant.battery.remaining(),
         };
         self.commander.prearm(&inp)
+    }
+
+    /// MAV_CMD_INJECT_FAILURE: refused while `SYS_FAILURE_EN` is 0, else
+    /// the fault parameters of [`crate::sim::failure::plan`] are set (the
+    /// commander learns of the failure only through its sensors). Returns
+    /// the STATUSTEXT that says what was injected.
+    pub fn inject_failure(
+        &mut self,
+        unit: u32,
+        kind: u32,
+        instance: u32,
+    ) -> Result<String, crate::sim::failure::Refused> {
+        use crate::sim::failure::{plan, Refused};
+        if self.sim.params.get("SYS_FAILURE_EN") == 0.0 {
+            return Err(Refused::Disabled);
+        }
+        let p = plan(unit, kind, instance, self.sim.nav.is_some())?;
+        for (name, v) in &p.sets {
+            self.set_param(name, *v)
+                .map_err(|e| Refused::Unsupported(format!("{name}: {e}")))?;
+        }
+        Ok(p.text)
     }
 
     /// Sets a parameter and applies it live to what its table row names:
@@ -372,9 +404,15 @@ impl Vehicle {
         if applied.as_ref().is_ok_and(|a| a.flight_stack()) {
             self.commander.apply_params(&self.sim.params);
         }
+        self.hover_n = hover_thrust(&self.sim.params);
         self.publish();
         applied.map(|_| ())
     }
+}
+
+/// Hover thrust of the nominal model, N.
+fn hover_thrust(p: &Params) -> f64 {
+    p.get("SIM_MASS") * crate::model::G
 }
 
 /// Whether the loop's state estimate is usable.

@@ -24,7 +24,8 @@
 use nalgebra::Vector3;
 
 use super::commander::{Commander, Inputs, Severity};
-use super::modes::{FlightMode, ModeClass};
+use super::failsafe::{Action, Request, Trigger};
+use super::modes::ModeClass;
 use crate::math::wrap_pi;
 use crate::model::G;
 use crate::msg::{QuadState, Reference};
@@ -320,29 +321,18 @@ impl Commander {
     /// fall silent for `COM_RC_LOSS_T`, the `NAV_RCL_ACT` action (0 none, 1
     /// hold, 2 return, 3 land) with a STATUSTEXT. A vehicle never flown on
     /// sticks has no RC to lose.
-    pub(super) fn rc_failsafe(&mut self, inp: &Inputs) {
+    pub(super) fn rc_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         let m = &self.manual;
         if m.lost || !m.ever() || m.live(inp.t).is_some() {
-            return;
+            return None;
         }
         if !(self.armed() && self.in_air) || self.mode.info().class != ModeClass::Manual {
-            return;
+            return None;
         }
         self.manual.lost = true;
-        let action = match self.manual.cfg.loss_act {
-            1 => FlightMode::Hold,
-            2 => FlightMode::Rtl,
-            3 => FlightMode::Land,
-            _ => {
-                self.event(Severity::Warning, "Manual control lost");
-                return;
-            }
-        };
-        self.event(
-            Severity::Critical,
-            format!("Failsafe: manual control lost, {}", action.name()),
-        );
-        self.enter(action);
+        // NAV_RCL_ACT shares NAV_DLL_ACT's values (0 none, 1 hold, 2 return, 3 land).
+        let action = Action::from_nav_dll_act(self.manual.cfg.loss_act).unwrap_or(Action::Warn);
+        Some(Request::new(Trigger::Rc, action, "manual control lost"))
     }
 }
 

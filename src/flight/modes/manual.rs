@@ -6,7 +6,7 @@
 //! it off again. Physics rate, world ENU, SI units.
 
 use super::{hold, Behaviour};
-use crate::flight::commander::{Commander, Inputs, Severity};
+use crate::flight::commander::{Commander, Inputs};
 use crate::msg::Reference;
 
 pub(super) const POSITION: Behaviour = Behaviour {
@@ -52,15 +52,9 @@ fn altitude(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
     Some(r)
 }
 
-/// Ground contact while the sticks ask for no climb: the stick landing.
-/// The mode stays (a pilot lands in Position mode and takes off again).
-fn landed(c: &mut Commander, inp: &Inputs) -> bool {
-    if !(inp.on_ground && c.manual.descending_or_idle(inp.t)) {
-        return false;
-    }
-    c.in_air = false;
-    c.ground_since = inp.t;
-    c.manual.restart();
-    c.event(Severity::Info, "Landed");
-    true
+/// On the ground the sticks fly nothing until they ask for a climb (the
+/// commander's lift-off); the land detector decides the touchdown
+/// ([`Commander::touch_down`] keeps the manual mode).
+fn landed(c: &mut Commander, _inp: &Inputs) -> bool {
+    !c.in_air
 }

@@ -108,6 +108,9 @@ pub struct OffboardSource {
     last_t: Option<f64>,
     /// The attitude a rate stream has integrated so far (ENU Euler, rad).
     rate_att: Option<Vector3<f64>>,
+    /// Samples received (the commander's offboard-loss failsafe watches it
+    /// change, on sim time).
+    samples: u64,
 }
 
 impl OffboardSource {
@@ -121,6 +124,7 @@ impl OffboardSource {
             seed_from_state: false,
             last_t: None,
             rate_att: None,
+            samples: 0,
         }
     }
 
@@ -136,6 +140,12 @@ impl OffboardSource {
     pub fn set(&mut self, sp: Setpoint) {
         self.sp = sp;
         self.sp_t = None;
+        self.samples += 1;
+    }
+
+    /// Samples received so far.
+    pub fn samples(&self) -> u64 {
+        self.samples
     }
 
     pub fn setpoint(&self) -> Setpoint {
