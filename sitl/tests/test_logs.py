@@ -214,8 +214,14 @@ def test_forwarding_between_links_and_first_contact(daemon):
     gcs = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     api = mavutil.mavlink_connection(d.api_pymavlink, source_system=245, source_component=190)
     try:
-        gcs.wait_heartbeat(timeout=10)
+        # The API client first: while one client waits for a heartbeat the
+        # other's socket fills with telemetry (sim-clock rates at --speed 10
+        # are ~900 datagrams per wall second, past a default receive buffer
+        # within a second), and a full buffer drops what is forwarded next.
         api.wait_heartbeat(timeout=10)
+        gcs.wait_heartbeat(timeout=10)
+        while gcs.recv_match(blocking=False) is not None:
+            pass
         _gcs_heartbeat(gcs)  # the daemon learns the GCS peer's address
         api.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         api.mav.statustext_send(mavlink.MAV_SEVERITY_INFO, b"hello from the API link")
