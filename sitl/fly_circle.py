@@ -165,7 +165,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     sc = trajectory.load(args.scenario)
     args.duration = args.duration or sc.duration_s
-    with session.session(args, mavsdk=True) as (_d, url, v):
+    with session.session(args, mavsdk=True, params=session.startup_params(args, sc.params)) as (_d, url, v):
         result = asyncio.run(fly(url, v, sc, args, log=lambda s: print(s, flush=True)))
     return session.finish(result, args)
 

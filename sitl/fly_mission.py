@@ -156,7 +156,7 @@ def main(argv=None) -> int:
         return 2
     log = lambda s: print(s, flush=True)  # noqa: E731
     use_mavsdk = args.uploader == "mavsdk"
-    with session.session(args, mavsdk=use_mavsdk) as (_d, url, v):
+    with session.session(args, mavsdk=use_mavsdk, params=session.startup_params(args, {}, 0.0)) as (_d, url, v):
         if use_mavsdk:
             t0, t1 = asyncio.run(fly_mavsdk(url, v, args.mission, args, log))
         else:

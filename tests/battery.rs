@@ -14,6 +14,9 @@ use quadsitl::plant::battery::cell_ocv;
 fn hover_to_critical_takes_what_the_energy_balance_predicts_then_rtl_lands() {
     let mut p = Params::default();
     p.set("COM_LOW_BAT_ACT", 3.0).unwrap();
+    // The paper's measurement: the 0.1 m position checks are about the
+    // flight stack, not the GPS's metre-level error.
+    p.set("SIM_SENSORS", 0.0).unwrap();
     let mut v = Vehicle::new(p.clone(), ControllerKind::DEFAULT).unwrap();
     let fly = |v: &mut Vehicle, secs: f64| {
         for _ in 0..(secs / v.dt()).round() as usize {

@@ -83,7 +83,12 @@ fn mission_pp(file: &str) -> (f64, u64) {
         .unwrap();
     let mut pp = StillPp::default();
     let mut obs = |v: &Vehicle, r: &Reference| pp.sample(v.sim().time(), r, &v.sim().out.rotor_cmd);
-    let opt = FlyOptions::default();
+    // The law's own limit cycle, on the paper's measurement: the sensor
+    // suite's noise (the daemon's default) would add rotor jitter of its own.
+    let opt = FlyOptions {
+        overrides: vec![("SIM_SENSORS".into(), 0.0)],
+        ..Default::default()
+    };
     let rep = fly_mission(file, &m, &opt, MISSION_TIME_LIMIT_S, None, Some(&mut obs)).unwrap();
     assert!(rep.ok, "{file}: {:?}", rep.failure);
     pp.finish()
@@ -136,7 +141,11 @@ fn the_paper_sign_law_still_has_its_limit_cycle() {
     let mut pp = StillPp::default();
     let mut obs = |v: &Vehicle, r: &Reference| pp.sample(v.sim().time(), r, &v.sim().out.rotor_cmd);
     let opt = FlyOptions {
-        overrides: vec![("SMC_SW".into(), 0.0), ("CTL_CF_FF_TAU".into(), 0.0)],
+        overrides: vec![
+            ("SMC_SW".into(), 0.0),
+            ("CTL_CF_FF_TAU".into(), 0.0),
+            ("SIM_SENSORS".into(), 0.0),
+        ],
         ..Default::default()
     };
     fly_mission("w", &m, &opt, MISSION_TIME_LIMIT_S, None, Some(&mut obs)).unwrap();
@@ -150,12 +159,10 @@ fn the_paper_sign_law_still_has_its_limit_cycle() {
 fn takeoff_and_offboard_hover_without_a_limit_cycle() {
     // Takeoff (the trajectory generator) to 2.5 m, hold; then an offboard
     // position setpoint 1 m away, held.
-    let mut v = Vehicle::with_state(
-        Params::default(),
-        ControllerKind::DEFAULT,
-        QuadState::default(),
-    )
-    .unwrap();
+    let mut p = Params::default();
+    // The paper's measurement, as the missions above.
+    p.set("SIM_SENSORS", 0.0).unwrap();
+    let mut v = Vehicle::with_state(p, ControllerKind::DEFAULT, QuadState::default()).unwrap();
     v.command(Command::Arm { force: false }, true).unwrap();
     v.command(Command::Takeoff { alt_rel: Some(2.5) }, true)
         .unwrap();

@@ -11,14 +11,12 @@ use nalgebra::Vector3;
 
 #[test]
 fn arm_takeoff_hold_land_disarm_true_altitude() {
-    let (h, addr) = start(10.0);
+    // Centimetre checks of the true position: the paper's measurement.
+    let (h, addr) = start_with(10.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     // Arm (pymavlink sends compid 0 targets; accept those too).
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     let hb = c
         .wait(Duration::from_secs(2), |m| match m {
@@ -98,13 +96,11 @@ fn arm_takeoff_hold_land_disarm_true_altitude() {
 
 #[test]
 fn goto_and_return_to_launch_with_command_int() {
-    let (h, addr) = start(10.0);
+    // Centimetre checks of the true position: the paper's measurement.
+    let (h, addr) = start_with(10.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
-    c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    c.arm();
     // QGC style: takeoff to an AMSL altitude, 4 m above home.
     let amsl = quadsitl::daemon::DEFAULT_HOME.alt_m as f32 + 4.0;
     let a = c.command_long(
@@ -168,10 +164,7 @@ fn goto_and_return_to_launch_with_command_int() {
 
 fn take_off(h: &quadsitl::daemon::DaemonHandle, c: &mut Client) {
     c.heartbeat_of_vehicle();
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
@@ -253,10 +246,7 @@ fn a_plant_fault_disarms_reports_and_the_daemon_stays_up() {
         param_type: MavParamType::MAV_PARAM_TYPE_INT32,
     }));
     c.pump(Duration::from_millis(2500));
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
 }
 

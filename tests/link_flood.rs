@@ -28,10 +28,7 @@ fn a_spoofed_port_flood_neither_evicts_nor_delays_the_gcs() {
     let (h, addr) = start(1.0);
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
-    let arm = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let arm = c.arm();
     assert_eq!(arm.result, MavResult::MAV_RESULT_ACCEPTED);
     let to = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
     assert_eq!(to.result, MavResult::MAV_RESULT_ACCEPTED);

@@ -91,13 +91,11 @@ fn command_random_params(cmd: MavCmd, rng: &mut Rng) -> Vec<u8> {
 
 #[test]
 fn garbage_while_hovering_changes_nothing() {
-    let (h, addr) = start(5.0);
+    // Centimetre checks of the true track: the paper's measurement.
+    let (h, addr) = start_with(5.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
-    c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    c.arm();
     let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(5), |s| {

@@ -330,11 +330,7 @@ fn set_mode(c: &mut Client, main: u8, sub: u8) -> MavResult {
 }
 
 fn arm(c: &mut Client) -> MavResult {
-    c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    )
-    .result
+    c.arm().result
 }
 
 /// Radial error statistics of the true track around `centre` (radius `r`)
@@ -369,7 +365,8 @@ fn radial(samples: &[Vector3<f64>], centre: Vector3<f64>, r: f64) -> (f64, f64, 
 
 #[test]
 fn the_circle_mission_flies_to_completion_over_mavlink() {
-    let (h, addr) = start(10.0);
+    // Centimetre checks of the true track: the paper's measurement.
+    let (h, addr) = start_with(10.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     let all = shipped();
@@ -449,7 +446,8 @@ fn the_circle_mission_flies_to_completion_over_mavlink() {
 
 #[test]
 fn do_orbit_flies_the_papers_circle_with_status() {
-    let (h, addr) = start(10.0);
+    // Centimetre checks of the true track: the paper's measurement.
+    let (h, addr) = start_with(10.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
@@ -557,7 +555,8 @@ fn local_sp(mask: u16, p: Vector3<f64>, v: Vector3<f64>, a: Vector3<f64>) -> Mav
 
 #[test]
 fn offboard_stream_enters_tracks_and_times_out_to_hold() {
-    let (h, addr) = start(2.0);
+    // Centimetre checks of the true track: the paper's measurement.
+    let (h, addr) = start_with(2.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
@@ -701,7 +700,8 @@ fn it(seq: u16, frame: u8, cmd: u16, p: [f32; 4], n_m: f64, e_m: f64, z: f32) ->
 
 #[test]
 fn hold_pauses_the_mission_and_set_mode_resumes_it() {
-    let (h, addr) = start(5.0);
+    // Centimetre checks of the true track: the paper's measurement.
+    let (h, addr) = start_with(5.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     let items = vec![
@@ -856,7 +856,8 @@ fn wild_mission_and_offboard_messages_break_nothing() {
 
 #[test]
 fn offboard_global_int_positions_use_the_same_tangent_plane() {
-    let (h, addr) = start(5.0);
+    // Centimetre checks of the true track: the paper's measurement.
+    let (h, addr) = start_with(5.0, paper());
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);

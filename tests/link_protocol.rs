@@ -40,7 +40,8 @@ fn connect_and_heartbeat_rate_on_the_wall_clock() {
         .log
         .iter()
         .all(|(_, h, _)| h.system_id == 1 && h.component_id == 1));
-    let sys = msgs.iter().find_map(|m| match m {
+    // The newest: the first ones may predate the estimator's convergence.
+    let sys = msgs.iter().rev().find_map(|m| match m {
         MavMessage::SYS_STATUS(s) => Some(s.clone()),
         _ => None,
     });
@@ -506,10 +507,7 @@ fn a_speed_the_cpu_cannot_reach_counts_overruns_and_still_serves() {
         [1.0, 4.0, 2.0, 0.0, 0.0, 0.0, 0.0],
     );
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     // Commands are answered between physics batches (MAVSDK gives up after
     // 0.5 s of wall time), not once the loop has run every step it owes.
@@ -580,10 +578,7 @@ fn qgc_one_click_takeoff_from_disarmed() {
     assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| s.mode
         == Some(quadsitl::flight::FlightMode::Takeoff)
         && !s.armed));
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     let alt = quadsitl::params::Params::default().get("MIS_TAKEOFF_ALT");
     assert!(

@@ -32,8 +32,11 @@ fn load(name: &str, ext: &str) -> (MissionFile, Mission) {
 
 fn fly(name: &str, ext: &str, kind: ControllerKind, obs: Option<MissionObserver>) -> FlightReport {
     let (_, m) = load(name, ext);
+    // The paper's measurement: these are centimetre checks of the flight
+    // stack's paths, which the GPS's metre-level error would hide.
     let opt = FlyOptions {
         controller: kind,
+        overrides: vec![("SIM_SENSORS".into(), 0.0)],
         ..Default::default()
     };
     fly_mission(
@@ -223,6 +226,7 @@ fn cli_flies_a_mission_file_and_refuses_bad_ones() {
     let exe = env!("CARGO_BIN_EXE_quadsitl");
     let out = std::process::Command::new(exe)
         .args(["fly", "--json", "--controller", "pid"])
+        .args(["--param", "SIM_SENSORS=0"])
         .arg(path("hover", "waypoints"))
         .output()
         .unwrap();

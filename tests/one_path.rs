@@ -102,8 +102,11 @@ fn a_mission_headless_is_the_mission_the_daemon_flies() {
     // Headless: the true track of every step.
     let mut headless: Vec<(Vector3<f64>, Reference)> = Vec::new();
     let mut obs = |v: &Vehicle, r: &Reference| headless.push((v.truth().pos_enu, *r));
+    // The paper's measurement on both sides: with the estimator the
+    // daemon side would first wait for it to converge (tests/link_sensors.rs).
     let opt = FlyOptions {
         controller: kind,
+        overrides: vec![("SIM_SENSORS".into(), 0.0)],
         ..Default::default()
     };
     let report = fly_mission(
@@ -119,7 +122,9 @@ fn a_mission_headless_is_the_mission_the_daemon_flies() {
     assert!(headless.len() > 60_000, "{} steps", headless.len());
 
     // Daemon side: the same vehicle behind the real MAVLink handlers.
-    let mut v = Vehicle::new(Params::default(), kind).unwrap();
+    let mut p = Params::default();
+    p.set("SIM_SENSORS", 0.0).unwrap();
+    let mut v = Vehicle::new(p, kind).unwrap();
     let mut link = Link::new(Identity::new(1, Autopilot::Px4), file.home, Instant::now());
     let replies = upload_and_arm(&mut link, &mut v, &file);
     let accepted = replies.iter().any(|m| {

@@ -58,7 +58,18 @@ def parser(description: str, *, mavsdk: bool) -> argparse.ArgumentParser:
     ap.add_argument("--tlog", metavar="FILE", help="write the received telemetry as a .tlog (ground side)")
     ap.add_argument("--qgc", action="store_true", help="a started daemon also streams to QGC on 127.0.0.1:14550")
     ap.add_argument("--timeout", type=float, default=300.0, help="give up after this many wall seconds")
+    ap.add_argument("--sensors", type=int, choices=(0, 1),
+                    help=("SIM_SENSORS of a started daemon: 0 the paper's measurement (truth plus noise), "
+                          "1 the sensor suite and the EKF (default: what the scenario file sets; 0 for missions)"))
     return ap
+
+
+def startup_params(args, scenario_params: dict, default_sensors: float = 1.0) -> dict:
+    """Start-up parameters of a started daemon: the measurement the script
+    means (`--sensors`, else the scenario's SIM_SENSORS) said explicitly,
+    since the daemon's own default is the sensor suite."""
+    sensors = args.sensors if args.sensors is not None else scenario_params.get("SIM_SENSORS", default_sensors)
+    return {"SIM_SENSORS": float(sensors)}
 
 
 @contextlib.contextmanager

@@ -382,9 +382,18 @@ mod tests {
         }
     }
 
+    /// The paper's measurement (no estimator to wait for, and centimetre
+    /// figures not hidden by the GPS's metre-level error): these tests are
+    /// about the flight stack, `tests/closed_loop_ekf.rs` about the sensors.
+    fn paper_params() -> Params {
+        let mut p = Params::default();
+        p.set("SIM_SENSORS", 0.0).unwrap();
+        p
+    }
+
     #[test]
     fn closed_loop_takeoff_hold_land_on_the_real_plant() {
-        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        let mut v = Vehicle::new(paper_params(), ControllerKind::ALL[0]).unwrap();
         v.command(Command::Arm { force: false }, true).unwrap();
         v.command(Command::Takeoff { alt_rel: Some(3.0) }, true)
             .unwrap();
@@ -402,7 +411,7 @@ mod tests {
 
     #[test]
     fn the_status_is_published_after_each_step_and_command() {
-        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        let mut v = Vehicle::new(paper_params(), ControllerKind::ALL[0]).unwrap();
         assert_eq!(v.status().steps, 0);
         assert!(!v.status().armed && v.status().prearm_check);
         v.command(Command::Arm { force: false }, true).unwrap();
@@ -448,7 +457,7 @@ mod tests {
 
     #[test]
     fn a_plant_fault_disarms_and_resets_on_the_ground() {
-        let mut v = Vehicle::new(Params::default(), ControllerKind::ALL[0]).unwrap();
+        let mut v = Vehicle::new(paper_params(), ControllerKind::ALL[0]).unwrap();
         v.command(Command::Arm { force: false }, true).unwrap();
         v.command(Command::Takeoff { alt_rel: Some(5.0) }, true)
             .unwrap();

@@ -285,7 +285,7 @@ pub static PARAMS: &[ParamDef] = &[
     // ---- Flight stack, added with the daemon (issue 4) ----
     f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", FlightStack, "Auto-disarm when armed on the ground without taking off; 0 disables"),
     // ---- Sensors, estimator and motors (SPEC §10) ----
-    i("SIM_SENSORS", 0.0, 0.0, 1.0, "", "SIM", StartUp, "Measurement: 0 = true state plus SIM_NOISE_VAR white noise (the paper), 1 = IMU, GPS, baro and mag models fused by the EKF"),
+    i("SIM_SENSORS", 1.0, 0.0, 1.0, "", "SIM", StartUp, "Measurement: 0 = true state plus SIM_NOISE_VAR white noise (the paper; its scenarios set it), 1 = IMU, GPS, baro and mag models fused by the EKF (the daemon default)"),
     f("SIM_MOT_TAU", 0.0, 0.0, 0.5, "s", "SIM", Plant, "Motor time constant: rotor speed follows its command through a first-order lag (0 = instant, as the paper)"),
     i("SIM_GPS_OFF", 0.0, 0.0, 1.0, "", "SIM", Sensors, "GPS fault: 1 = the receiver delivers no fix"),
     f("EKF2_GPS_P_GATE", 5.0, 1.0, 100.0, "SD", "EKF2", StartUp, "GPS position innovation gate (normalised innovation above it is rejected)"),

@@ -198,6 +198,42 @@ impl Client {
         .expect("vehicle heartbeat")
     }
 
+    /// Waits until SYS_STATUS reports the pre-arm check healthy (with the
+    /// sensor suite, the daemon's default, once the estimator has
+    /// converged; QGC reads the same bit): true if it did within `timeout`.
+    pub fn wait_ready(&mut self, timeout: Duration) -> bool {
+        self.wait(timeout, |m| match m {
+            MavMessage::SYS_STATUS(s)
+                if s.onboard_control_sensors_health
+                    .contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK) =>
+            {
+                Some(())
+            }
+            _ => None,
+        })
+        .is_some()
+    }
+
+    /// Arms as a ground station does: once the vehicle reports itself ready
+    /// (at most 30 s of wall time; the estimator needs a few simulated
+    /// seconds), then MAV_CMD_COMPONENT_ARM_DISARM, asked again after a
+    /// refusal (the readiness bit may be a stream period old). The last ACK.
+    pub fn arm(&mut self) -> COMMAND_ACK_DATA {
+        assert!(
+            self.wait_ready(Duration::from_secs(30)),
+            "the vehicle never reported the pre-arm check healthy"
+        );
+        let mut ack = self.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        for _ in 0..5 {
+            if ack.result == MavResult::MAV_RESULT_ACCEPTED {
+                break;
+            }
+            self.pump(Duration::from_millis(300));
+            ack = self.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        }
+        ack
+    }
+
     /// Arrival times of the logged messages since `since` that match `f`.
     pub fn arrivals(&self, since: Instant, f: impl Fn(&MavMessage) -> bool) -> Vec<Instant> {
         self.log
@@ -224,6 +260,18 @@ impl Client {
 }
 
 pub const NAN: f32 = f32::NAN;
+
+/// MAV_CMD_COMPONENT_ARM_DISARM parameters that arm.
+pub const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+/// The paper's measurement (true state plus white noise, no estimator):
+/// for tests that check the flight stack to the centimetre, which the
+/// daemon's default sensor suite (GPS error of metres) would hide.
+pub fn paper() -> Params {
+    let mut p = Params::default();
+    p.set("SIM_SENSORS", 0.0).unwrap();
+    p
+}
 
 /// COMMAND_LONG to system 1 with parameters `p`.
 pub fn command_long_msg(cmd: MavCmd, p: [f32; 7], confirmation: u8) -> MavMessage {
