@@ -69,7 +69,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-land", action="store_true", help="stay in the air at the end")
     args = ap.parse_args(argv)
     sc = trajectory.load("hover")
-    with session.session(args, mavsdk=False, params={**sc.params, **session.startup_params(args, sc.params)}) as (_daemon, _url, v):
+    params = {**sc.params, **session.startup_params(args, sc.params)}
+    with session.session(args, mavsdk=False, params=params) as (_daemon, _url, v):
         result = fly(v, sc, args)
     return session.finish(result, args)
 

@@ -7,6 +7,7 @@ intervals of the differences), and the loop cost.
 
     cargo build --release
     python3 sitl/results.py [--bin target/release/quadsitl] [--seeds 20] > docs/results.md
+    python3 sitl/results.py --ekf-only   # just the sensor-suite / EKF section
 
 Standard library only. Deterministic: every flight is seeded (SIM_SEED,
 default 1; --seed for the Monte-Carlo rows); only the wall-clock columns
@@ -50,8 +51,8 @@ CASES = [
 ]
 
 
-def fly(binary, scenario, controller, params, seed=None):
-    cmd = [binary, "fly", scenario, "--controller", controller, "--json"]
+def fly(binary, scenario, controller, params, seed=None, extra=()):
+    cmd = [binary, "fly", scenario, "--controller", controller, "--json", *extra]
     for p in params:
         cmd += ["--param", p]
     if seed is not None:
@@ -101,11 +102,86 @@ def mean(v):
     return sum(v) / len(v) if v else None
 
 
+# The paper's three flights on the sensor suite and the EKF (issue 10):
+# (label, scenario, uncertainty %), each flown at +pct and −pct.
+EKF_CASES = [
+    ("hover-ekf", "hover-ekf", 20),
+    ("sinusoid-ekf (literal shock)", "sinusoid-ekf", 30),
+    ("circle-ekf", "circle-ekf", 20),
+]
+# The GPS's slow error alone reaches 3 m (95 % radius 3.1 m horizontally):
+# `ok`'s end-of-flight distance allows for it, as tests/closed_loop_ekf.rs.
+EKF_MAX_ERROR = ["--max-error", "6"]
+
+
+def ekf_tables(binary, n_seeds):
+    """The -ekf rows: every controller over `n_seeds` seeds and both signs,
+    then smdo-hinf against each baseline seed by seed."""
+    seeds = range(1, n_seeds + 1)
+    print(f"\n### On the sensor suite and the EKF (issue 10; `SIM_SENSORS=1`, {n_seeds} seeds)\n")
+    print("The same three flights as above, started at rest on the ground so the estimator can "
+          "align, flown on the IMU, GPS, barometer and magnetometer models and the EKF instead of "
+          "noise on the true state. Tracking RMS is the true error after the transient; est. = the "
+          "estimate's own error against the truth (position, velocity, attitude angle); excess = "
+          "tracking RMS − estimate position RMS (the issue's target: ≤ 20 mm). `--max-error 6` "
+          "(the GPS's slow error reaches 3 m). Means over the flights that are ok; worst = max.\n")
+    print("| scenario | controller | uncertainty | flights ok | mean RMS mm | worst RMS mm | "
+          "mean est. pos mm | worst excess mm | mean est. vel mm/s | mean est. att ° | "
+          "mean shock peak m | mean chatter rad/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    flown = {}
+    for label, sc, pct in EKF_CASES:
+        for vname, ctl, params in (VARIANTS[0], VARIANTS[3], VARIANTS[4]):
+            for sign in (1, -1):
+                ps = list(params) + [f"SIM_UNC_PCT={sign * pct}"]
+                rs = [fly(binary, sc, ctl, ps, seed=s, extra=EKF_MAX_ERROR) for s in seeds]
+                flown[(label, vname, sign)] = rs
+                good = [r for r in rs if r["ok"]]
+                rms = [r["pos_rms_m"] for r in good]
+                exc = [r["pos_rms_m"] - r["est_pos_rms_m"] for r in good]
+                shock = [r["shock_peak_m"] for r in good if r["shock_peak_m"] is not None]
+                print(f"| {label} | {vname} | {sign * pct:+d} % | {len(good)}/{len(rs)} | "
+                      f"{num(mean(rms), 1e3)} | {num(max(rms) if rms else None, 1e3)} | "
+                      f"{num(mean([r['est_pos_rms_m'] for r in good]), 1e3)} | "
+                      f"{num(max(exc) if exc else None, 1e3)} | "
+                      f"{num(mean([r['est_vel_rms_mps'] for r in good]), 1e3)} | "
+                      f"{num(mean([r['est_att_rms_deg'] for r in good]))} | "
+                      f"{num(mean(shock))} | "
+                      f"{num(mean([r['rotor_hf_rms_rad_s'] for r in good]))} |")
+    print(f"\nPer seed on the EKF, smdo-hinf against each baseline (same seed, same plant and "
+          f"sensor noise): wins = seeds on which smdo-hinf is lower; Δ = baseline − smdo-hinf, "
+          f"mean ± the 95 % confidence half-width (t, {n_seeds - 1} d.o.f.); Δ > 0 favours "
+          f"smdo-hinf.\n")
+    print("| scenario | uncertainty | baseline | RMS: wins, Δ mm | max: wins, Δ mm | "
+          "chatter: wins, Δ rad/s |")
+    print("|---|---|---|---|---|---|")
+    for label, _sc, pct in EKF_CASES:
+        for sign in (1, -1):
+            for bname in (VARIANTS[3][0], VARIANTS[4][0]):
+                o, b = flown[(label, VARIANTS[0][0], sign)], flown[(label, bname, sign)]
+                pairs = [(x, y) for x, y in zip(o, b) if x["ok"] and y["ok"]]
+                if len(pairs) < 2:
+                    print(f"| {label} | {sign * pct:+d} % | {bname} | – | – | – |")
+                    continue
+                oo, bb = [x for x, _ in pairs], [y for _, y in pairs]
+                cells = []
+                for key, scale in (("pos_rms_m", 1e3), ("pos_max_m", 1e3),
+                                   ("rotor_hf_rms_rad_s", 1.0)):
+                    w, n, m, h = paired(oo, bb, key)
+                    cells.append(f"{w}/{n}, {m * scale:+.3g} ± {h * scale:.2g}")
+                print(f"| {label} | {sign * pct:+d} % | {bname} | " + " | ".join(cells) + " |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", default="target/release/quadsitl")
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--ekf-only", action="store_true",
+                    help="print only the sensor-suite / EKF section (issue 10)")
     a = ap.parse_args()
+    if a.ekf_only:
+        ekf_tables(a.bin, a.seeds)
+        return
 
     print("## Results (issue 3)\n")
     print("Regenerate: `cargo build --release && python3 sitl/results.py > docs/results.md`.\n")
@@ -235,6 +311,8 @@ def main():
                     zs = [z for z in zs if z is not None]
                     cells.append(num(sum(zs) / len(zs) if zs else None, 1e3))
                 print(f"| {vname} | " + " | ".join(cells) + " |")
+
+    ekf_tables(a.bin, a.seeds)
 
     print("\n### Loop cost (`quadsitl bench`, circle with noise, best of 5; machine-dependent)\n")
     print("```")

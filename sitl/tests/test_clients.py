@@ -18,6 +18,11 @@ from quadsitl_gcs.trajectory import global_to_ned, ned_to_global
 
 mavlink = mavutil.mavlink
 
+# The paper's measurement (truth plus noise, no estimator) for the tests that
+# check positions to decimetres: the daemon's default sensor suite puts the
+# local position on a GPS whose slow error is about a metre.
+PAPER = {"SIM_SENSORS": 0}
+
 
 def _recv(m, mtype, timeout=5.0, cond=None):
     """recv_match until `mtype` (satisfying cond) or the wall-clock timeout."""
@@ -38,7 +43,8 @@ def _gcs_heartbeat(m):
 
 
 def test_pymavlink_heartbeat_arm_takeoff_modes_land(daemon):
-    d = daemon()
+    # Decimetre checks of the local position: the paper's measurement (PAPER).
+    d = daemon(params=PAPER)
     m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     try:
         hb = m.wait_heartbeat(timeout=10)
@@ -175,7 +181,8 @@ async def test_mavsdk_instance_ports_health_arm_takeoff_goto_rtl_params(daemon):
     from quadsitl_gcs.daemon import free_instance
 
     n = free_instance()
-    d = daemon(instance=n)
+    # Decimetre checks of the local position: the paper's measurement (PAPER).
+    d = daemon(instance=n, params=PAPER)
     async with mavsdk_system(f"udpin://0.0.0.0:{14540 + n}") as drone:
         act, tel, par = ActionAsync(drone), TelemetryAsync(drone), ParamAsync(drone)
         deadline = time.monotonic() + 15

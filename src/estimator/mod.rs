@@ -14,7 +14,8 @@
 //!   step compares the filter with the output state stored for the same time
 //!   and pulls the output towards it with time constants `tau_*` (a
 //!   complementary filter), so controllers get a smooth current-time
-//!   estimate without the filter's steps.
+//!   estimate without the filter's steps (time constants: see
+//!   [`EkfConfig::tau_pos_s`]).
 //! * **Fusion.** GPS horizontal position and 3D velocity, baro height and
 //!   magnetometer heading, each gated: a measurement whose test ratio
 //!   y²/(gate² S) exceeds 1 is rejected (`EKF2_GPS_P_GATE`, `EKF2_GPS_V_GATE`,
@@ -116,7 +117,14 @@ pub struct EkfConfig {
     pub init_accel_bias_sigma: f64,
     pub init_pos_sigma: f64,
     /// Output predictor time constants, s (EKF2_TAU_VEL, EKF2_TAU_POS; the
-    /// attitude one has no EKF2 parameter).
+    /// attitude one has no EKF2 parameter). PX4's 0.25 s by default. A long
+    /// position one (`EKF2_TAU_POS=5`) keeps the GPS error's wander
+    /// (σ√(2/τ) ≈ 0.23 m/√s, followed by the filter) out of the position
+    /// loops, which amplify it in their 1–3 rad/s band: the true tracking
+    /// error then exceeds the estimate's own by ≤ 1.7 cm RMS instead of up to
+    /// 4.2 cm (120 held-out flights), but the estimate lags the GPS-anchored
+    /// filter after the first fix, and on a fast circle (tests/estimator.rs,
+    /// seed 4) its horizontal RMS ends 2 % above the GPS's own error.
     pub tau_att_s: f64,
     pub tau_vel_s: f64,
     pub tau_pos_s: f64,

@@ -314,4 +314,7 @@ pub static PARAMS: &[ParamDef] = &[
     f("SE3_KI_XY", 3.0, 0.0, 25.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the horizontal position error (0: Lee 2010 as published)"),
     f("SE3_KI_Z", 10.0, 0.0, 130.0, "1/s^3", "SE3", Controller, "SE(3) baseline: integral gain on the vertical position error"),
     f("SE3_INT_LIM", 5.0, 0.0, 20.0, "m/s^2", "SE3", Controller, "SE(3) baseline: limit of the integral term per axis"),
+    // ---- Estimator output predictor (issue 10) ----
+    f("EKF2_TAU_VEL", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the velocity correction towards the delayed filter (PX4 default 0.25)"),
+    f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; 5 keeps the GPS error's wander out of the position loop, see src/estimator/mod.rs)"),
 ];

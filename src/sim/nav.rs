@@ -28,6 +28,9 @@ pub struct Nav {
     /// The estimate after the last fusion (one per sensor sample, not per
     /// reader: the quaternion-to-Euler conversion is not free).
     last: Option<Estimate>,
+    /// The status after the last fusion: the commander, the pre-arm check
+    /// and the published status each read it every step.
+    status: Status,
 }
 
 /// The estimator's configuration from the parameter table.
@@ -37,6 +40,8 @@ fn ekf_config(p: &Params) -> EkfConfig {
         gps_v_gate: p.get("EKF2_GPS_V_GATE"),
         baro_gate: p.get("EKF2_BARO_GATE"),
         mag_gate: p.get("EKF2_MAG_GATE"),
+        tau_vel_s: p.get("EKF2_TAU_VEL"),
+        tau_pos_s: p.get("EKF2_TAU_POS"),
         ..EkfConfig::default()
     }
 }
@@ -53,6 +58,7 @@ impl Nav {
             baro: None,
             mag: None,
             last: None,
+            status: Status::default(),
         }
     }
 
@@ -75,6 +81,7 @@ impl Nav {
         self.baro = r.baro.or(self.baro);
         self.mag = r.mag.or(self.mag);
         self.last = self.est.estimate();
+        self.status = self.est.status();
     }
 
     /// The estimate, once the filter is aligned.
@@ -83,7 +90,7 @@ impl Nav {
     }
 
     pub fn status(&self) -> Status {
-        self.est.status()
+        self.status
     }
 
     pub fn test_ratios(&self) -> TestRatios {
