@@ -97,6 +97,20 @@ def paired(ours, base, key):
     return sum(x > 0 for x in d), n, mean, t * sd / math.sqrt(n)
 
 
+def paired_cells(ours, base):
+    """Table cells of the paired comparison of two seed lists (the flights
+    both flew ok): RMS, max and chatter as `wins/n, Δ ± half-width`."""
+    pairs = [(x, y) for x, y in zip(ours, base) if x["ok"] and y["ok"]]
+    if len(pairs) < 2:
+        return ["–"] * 3
+    oo, bb = [x for x, _ in pairs], [y for _, y in pairs]
+    cells = []
+    for key, scale in (("pos_rms_m", 1e3), ("pos_max_m", 1e3), ("rotor_hf_rms_rad_s", 1.0)):
+        w, n, m, h = paired(oo, bb, key)
+        cells.append(f"{w}/{n}, {m * scale:+.3g} ± {h * scale:.2g}")
+    return cells
+
+
 def mean(v):
     """Mean of a list, None when empty."""
     return sum(v) / len(v) if v else None
@@ -159,17 +173,7 @@ def ekf_tables(binary, n_seeds):
         for sign in (1, -1):
             for bname in (VARIANTS[3][0], VARIANTS[4][0]):
                 o, b = flown[(label, VARIANTS[0][0], sign)], flown[(label, bname, sign)]
-                pairs = [(x, y) for x, y in zip(o, b) if x["ok"] and y["ok"]]
-                if len(pairs) < 2:
-                    print(f"| {label} | {sign * pct:+d} % | {bname} | – | – | – |")
-                    continue
-                oo, bb = [x for x, _ in pairs], [y for _, y in pairs]
-                cells = []
-                for key, scale in (("pos_rms_m", 1e3), ("pos_max_m", 1e3),
-                                   ("rotor_hf_rms_rad_s", 1.0)):
-                    w, n, m, h = paired(oo, bb, key)
-                    cells.append(f"{w}/{n}, {m * scale:+.3g} ± {h * scale:.2g}")
-                print(f"| {label} | {sign * pct:+d} % | {bname} | " + " | ".join(cells) + " |")
+                print(f"| {label} | {sign * pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b)) + " |")
 
 
 def main():
@@ -287,17 +291,7 @@ def main():
         for pct in (20, -20):
             for bname in (VARIANTS[3][0], VARIANTS[4][0]):
                 o, b = flown[(ours_name, pct)], flown[(bname, pct)]
-                pairs = [(x, y) for x, y in zip(o, b) if x["ok"] and y["ok"]]
-                if len(pairs) < 2:
-                    print(f"| {pct:+d} % | {bname} | – | – | – |")
-                    continue
-                oo, bb = [x for x, _ in pairs], [y for _, y in pairs]
-                cells = []
-                for key, scale in (("pos_rms_m", 1e3), ("pos_max_m", 1e3),
-                                   ("rotor_hf_rms_rad_s", 1.0)):
-                    w, n, m, h = paired(oo, bb, key)
-                    cells.append(f"{w}/{n}, {m * scale:+.3g} ± {h * scale:.2g}")
-                print(f"| {pct:+d} % | {bname} | " + " | ".join(cells) + " |")
+                print(f"| {pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b)) + " |")
         if noise == "0.01":
             print("\nSteady vertical bias at noise 0.01 (mean of ref_z − z after the transient, "
                   "seeds 1..5):\n")
