@@ -178,7 +178,10 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
     daemon takes it as a waypoint at home."""
     wp = _pick(WAYPOINTS)
     items, _ = missionfile.read_waypoints(wp)
-    d = daemon()
+    # The paper's measurement: the landed-altitude check reads the local
+    # position, which on the sensor suite carries the barometer's slow drift
+    # (metres over a long mission).
+    d = daemon(params={"SIM_SENSORS": 0})
     cmd = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={d.gcs_pymavlink}",
            "--no-state", "--cmd=set heartbeat 1"]
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
