@@ -285,7 +285,7 @@ pub static PARAMS: &[ParamDef] = &[
     // ---- Flight stack, added with the daemon (issue 4) ----
     f("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "COM", FlightStack, "Auto-disarm when armed on the ground without taking off; 0 disables"),
     // ---- Sensors, estimator and motors (SPEC §10) ----
-    i("SIM_SENSORS", 0.0, 0.0, 1.0, "", "SIM", StartUp, "Measurement: 0 = true state plus SIM_NOISE_VAR white noise (the paper), 1 = IMU, GPS, baro and mag models fused by the EKF"),
+    i("SIM_SENSORS", 1.0, 0.0, 1.0, "", "SIM", StartUp, "Measurement: 0 = true state plus SIM_NOISE_VAR white noise (the paper; its scenarios set it), 1 = IMU, GPS, baro and mag models fused by the EKF (the daemon default)"),
     f("SIM_MOT_TAU", 0.0, 0.0, 0.5, "s", "SIM", Plant, "Motor time constant: rotor speed follows its command through a first-order lag (0 = instant, as the paper)"),
     i("SIM_GPS_OFF", 0.0, 0.0, 1.0, "", "SIM", Sensors, "GPS fault: 1 = the receiver delivers no fix"),
     f("EKF2_GPS_P_GATE", 5.0, 1.0, 100.0, "SD", "EKF2", StartUp, "GPS position innovation gate (normalised innovation above it is rejected)"),
@@ -345,4 +345,7 @@ pub static PARAMS: &[ParamDef] = &[
     i("SIM_ACC_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Accelerometer fault (SIM_SENSORS 1): 0 ok, 1 off (no IMU samples), 2 stuck"),
     i("SIM_BARO_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Barometer fault (SIM_SENSORS 1): 0 ok, 1 off, 2 stuck"),
     i("SIM_MAG_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Magnetometer fault (SIM_SENSORS 1): 0 ok, 1 off, 2 stuck"),
+    // ---- Estimator output predictor (issue 10) ----
+    f("EKF2_TAU_VEL", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the velocity correction towards the delayed filter (PX4 default 0.25)"),
+    f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; 5 keeps the GPS error's wander out of the position loop, see src/estimator/mod.rs)"),
 ];
