@@ -24,8 +24,17 @@ fn fly(v: &mut Vehicle, secs: f64, mut each: impl FnMut(&mut Vehicle, f64)) {
     }
 }
 
-fn airborne(kind: ControllerKind, p: Params, alt: f64) -> Vehicle {
+/// A vehicle on the ground whose estimator has converged (the pre-arm
+/// check a ground station waits for).
+fn ready(kind: ControllerKind, p: Params) -> Vehicle {
     let mut v = Vehicle::new(p, kind).unwrap();
+    fly(&mut v, 30.0, |_, _| {});
+    assert!(v.nav_ok(), "the estimator converges on the ground");
+    v
+}
+
+fn airborne(kind: ControllerKind, p: Params, alt: f64) -> Vehicle {
+    let mut v = ready(kind, p);
     v.command(Command::Arm { force: false }, true).unwrap();
     v.command(Command::Takeoff { alt_rel: Some(alt) }, true)
         .unwrap();
@@ -40,6 +49,9 @@ fn stick(v: &mut Vehicle, s: Sticks) {
 #[test]
 fn a_square_on_sticks_comes_back_to_its_start() {
     let mut p = Params::default();
+    // The stick logic to the decimetre: the paper's measurement (the GPS's
+    // metre of wander over the 40 s flight is the estimator's tests' job).
+    p.set("SIM_SENSORS", 0.0).unwrap();
     // Full stick = 2 m/s, so 5 s of full stick is 10 m.
     p.set("MPC_VEL_MANUAL", 2.0).unwrap();
     for kind in [ControllerKind::SmdoHinf, ControllerKind::Pid] {
@@ -115,7 +127,7 @@ fn rc_loss_in_position_mode_returns_and_altitude_mode_holds_height() {
 
 #[test]
 fn throttle_lifts_off_in_position_mode_and_low_throttle_lands() {
-    let mut v = Vehicle::new(Params::default(), ControllerKind::DEFAULT).unwrap();
+    let mut v = ready(ControllerKind::DEFAULT, Params::default());
     stick(&mut v, Sticks::CENTRED);
     v.command(Command::SetMode(FlightMode::Position), true)
         .unwrap();
@@ -228,6 +240,7 @@ fn offboard_attitude_reaches_every_attitude_law() {
 #[test]
 fn follow_me_keeps_station_behind_a_moving_target() {
     let mut p = Params::default();
+    p.set("SIM_SENSORS", 0.0).unwrap();
     p.set("FLW_TGT_DST", 4.0).unwrap();
     p.set("FLW_TGT_RS", 0.02).unwrap();
     let mut v = airborne(ControllerKind::DEFAULT, p, 8.0);
