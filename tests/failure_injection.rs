@@ -114,6 +114,9 @@ fn injection_is_gated_unsupported_says_why_and_gps_off_lands() {
 #[test]
 fn a_motor_off_in_flight_brings_the_vehicle_down() {
     let mut p = Params::default();
+    // The paper's measurement: no sensor models, so (last check) their
+    // faults are refused.
+    p.set("SIM_SENSORS", 0.0).unwrap();
     p.set("SYS_FAILURE_EN", 1.0).unwrap();
     let mut v = Vehicle::new(p, ControllerKind::ALL[0]).unwrap();
     let fly = |v: &mut Vehicle, s: f64| {

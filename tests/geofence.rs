@@ -19,8 +19,21 @@ use quadsitl::params::Params;
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 
+/// The offboard client keeps streaming its setpoint at 20 Hz, as MAVSDK
+/// does (PX4 and the commander drop offboard after `COM_OF_LOSS_T` of
+/// silence).
+fn restream(v: &mut Vehicle, k: usize) {
+    if k % 50 == 0 {
+        if let Some(o) = v.commander.offboard_mut() {
+            let sp = o.setpoint().clone();
+            o.set(sp);
+        }
+    }
+}
+
 fn fly(v: &mut Vehicle, secs: f64, worst: &mut f64, fence: &Fence) {
-    for _ in 0..(secs / v.dt()).round() as usize {
+    for k in 0..(secs / v.dt()).round() as usize {
+        restream(v, k);
         v.step(true).expect("no fault");
         let d = fence.distance_outside(v.truth().pos_enu, Vector3::zeros());
         *worst = worst.max(d);
@@ -280,6 +293,9 @@ fn twenty_random_flights_never_end_up_beyond_nav_acc_rad_plus_1m_outside() {
 #[test]
 fn a_goto_outside_is_refused_and_rtl_lands_at_the_nearest_rally_point() {
     let mut p = Params::default();
+    // Which rally point, to the half metre: the paper's measurement (on
+    // the sensor suite the GPS's metre of error moves the touchdown too).
+    p.set("SIM_SENSORS", 0.0).unwrap();
     p.set("RTL_RETURN_ALT", 6.0).unwrap();
     let mut v = airborne(p);
     v.set_fence(vec![Zone {
@@ -352,7 +368,8 @@ fn east_past_max_hor(action: f64, secs: f64) -> (Vehicle, Vec<String>) {
     v.plug(Source::Offboard(src));
     v.command(Command::SetMode(FlightMode::Offboard), true)
         .unwrap();
-    for _ in 0..(secs / v.dt()).round() as usize {
+    for k in 0..(secs / v.dt()).round() as usize {
+        restream(&mut v, k);
         // Terminate drops the vehicle: a crash on landing is expected.
         let _ = v.step(true);
     }

@@ -168,22 +168,29 @@ fn take_off(h: &quadsitl::daemon::DaemonHandle, c: &mut Client) {
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    assert!(wait_status(h, c, Duration::from_secs(5), |s| {
-        s.mode == Some(quadsitl::flight::FlightMode::Hold) && s.in_air
-    }));
+    assert!(
+        wait_status(h, c, Duration::from_secs(5), |s| {
+            s.mode == Some(quadsitl::flight::FlightMode::Hold) && s.in_air
+        }),
+        "{:?} {:?}",
+        h.status().mode,
+        c.texts()
+    );
 }
 
 #[test]
 fn gcs_link_loss_lands_the_vehicle() {
     let mut p = quadsitl::params::Params::default();
     p.set("NAV_DLL_ACT", 3.0).unwrap();
-    p.set("COM_DL_LOSS_T", 1.0).unwrap();
+    // Twice the client's 1 Hz heartbeat period: at 1 s, one late beat on a
+    // loaded machine already counts as a loss.
+    p.set("COM_DL_LOSS_T", 2.0).unwrap();
     let (h, addr) = start_with(5.0, p);
     let mut c = Client::new(addr);
     take_off(&h, &mut c);
-    // The GCS goes quiet (still listening): after 1 s of wall time, Land.
+    // The GCS goes quiet (still listening): after 2 s of wall time, Land.
     c.silent = true;
-    assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| {
+    assert!(wait_status(&h, &mut c, Duration::from_secs(4), |s| {
         s.mode == Some(quadsitl::flight::FlightMode::Land)
     }));
     let hb = c.heartbeat_of_vehicle();

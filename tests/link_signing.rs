@@ -191,6 +191,8 @@ fn setup_signing_installs_a_key_that_only_its_holder_can_change() {
     let (h, addr) = start_cfg(1.0, keyed(&dir, None));
     let mut plain = Client::new(addr);
     plain.heartbeat_of_vehicle();
+    // The estimator converges before anyone may arm (pre-arm check).
+    assert!(plain.wait_ready(Duration::from_secs(30)));
     let now_ts = timestamp_of_unix(
         std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -288,6 +290,9 @@ fn flipped(frame: &[u8], bit: usize, recrc: bool) -> Vec<u8> {
 fn none_of_10000_unsigned_replayed_or_altered_commands_is_executed() {
     let mut params = Params::default();
     params.set("MAV_SIGN_CFG", 1.0).unwrap();
+    // The link is judged here, not the estimator: this vehicle is never
+    // stepped, so it flies the paper's measurement (no convergence wait).
+    params.set("SIM_SENSORS", 0.0).unwrap();
     let mut v = Vehicle::new(params, ControllerKind::ALL[0]).unwrap();
     let t0 = Instant::now();
     let mut link = Link::new(

@@ -96,10 +96,7 @@ fn max_runs_at_real_time_on_the_ground_and_keeps_wall_rates() {
     // Armed on the ground: COM_DISARM_PRFLT (10 s) runs in real seconds, so
     // the vehicle is still armed 3 s of wall time later (free-running, it
     // was disarmed within milliseconds).
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| s.armed));
     c.pump(Duration::from_secs(3));
@@ -130,10 +127,7 @@ fn at_a_fixed_speed_an_armed_vehicle_waits_for_its_takeoff_in_real_time() {
     // loaded client would see "Disarmed: no takeoff" before its takeoff.
     // Held at 1x between arm and takeoff, it is still armed 2 s later.
     let (h, mut c) = start_speed(Speed::Factor(20.0), false);
-    let a = c.command_long(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    );
+    let a = c.arm();
     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
     assert!(wait_status(&h, &mut c, Duration::from_secs(2), |s| s.armed));
     let s0 = h.status().sim_time;
