@@ -160,7 +160,7 @@ async def test_mission_import_with_rally_points_and_rtl_lands_at_the_nearest(dae
                 await asyncio.sleep(0.2)
             e, n, _ = v.position_enu()
             print(f"RTL landed at ({e:.2f}, {n:.2f}) m; rally point at (0, 12) m")
-            assert math.hypot(e, n - 12.0) < 1.0, (e, n)
+            assert math.hypot(e, n - 12.0) < 1.0, (e, n, _texts(v))
             assert "RTL: landing at rally point 0" in _texts(v), _texts(v)
 
 

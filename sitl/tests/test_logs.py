@@ -56,6 +56,15 @@ def _fly_one_hop(m) -> float:
     return top
 
 
+def _drain(m, secs: float) -> None:
+    """Wait `secs` while reading: telemetry on the sim clock at --speed 10
+    fills a client's receive buffer within a second, and a full buffer drops
+    the next ACK."""
+    end = time.monotonic() + secs
+    while time.monotonic() < end:
+        m.recv_match(blocking=True, timeout=0.05)
+
+
 def _ulogs(d) -> list[Path]:
     # The records are closed right after disarming; give the daemon a moment.
     deadline = time.monotonic() + 5
@@ -101,7 +110,10 @@ def _download(m, log_id: int, size: int, timeout=20.0) -> bytes:
 
 
 def test_ulog_and_log_protocol_with_pymavlink(daemon):
-    d = daemon()
+    # The paper's measurement: the record is checked against exact
+    # values (takeoff setpoint, heights), which the sensor suite's
+    # baro offset at arming (~0.2 m) would move.
+    d = daemon(params={"SIM_SENSORS": 0})
     m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     try:
         top = _fly_one_hop(m)
@@ -176,15 +188,18 @@ async def test_mavsdk_log_files_list_and_download(daemon, tmp_path):
     from mavsdk.asyncio.plugins.log_files import LogFilesAsync
     from mavsdk.plugins.log_files import LogFilesResult
 
-    d = daemon()
+    # The paper's measurement: the record is checked against exact
+    # values (takeoff setpoint, heights), which the sensor suite's
+    # baro offset at arming (~0.2 m) would move.
+    d = daemon(params={"SIM_SENSORS": 0})
     m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     try:
         _fly_one_hop(m)
-        time.sleep(0.5)
+        _drain(m, 0.5)
         _gcs_heartbeat(m)
         m.arducopter_arm()
         assert _ack(m, mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == mavlink.MAV_RESULT_ACCEPTED
-        time.sleep(1.0)
+        _drain(m, 1.0)
         m.arducopter_disarm()
         assert _ack(m, mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == mavlink.MAV_RESULT_ACCEPTED
     finally:
