@@ -394,7 +394,10 @@ mod tests {
         );
         let braking = stop.y - released.y;
         let ideal = v * v / (2.0 * m.cfg.acc_xy);
-        assert!(braking > ideal && braking < ideal + 3.0, "{braking} vs {ideal}");
+        assert!(
+            braking > ideal && braking < ideal + 3.0,
+            "{braking} vs {ideal}"
+        );
         for _ in 0..1000 {
             r = m.position(Some(Sticks::CENTRED), &state, DT);
         }
