@@ -3,7 +3,8 @@
 //! square flown on sticks alone comes back to its start, RC loss triggers
 //! `NAV_RCL_ACT`, Altitude mode holds the height while the sticks tilt, an
 //! attitude setpoint is flown by the attitude law, body rates turn the
-//! vehicle, and Follow Me keeps station behind a moving target.
+//! vehicle, and Follow Me keeps station behind a moving target (to the
+//! decimetre on the paper's measurement, in its own frame with the EKF).
 
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
@@ -11,6 +12,7 @@ use quadsitl::flight::source::{AttSetpoint, OffboardSource, Setpoint};
 use quadsitl::flight::sticks::Sticks;
 use quadsitl::flight::{Command, FlightMode, Source, Vehicle};
 use quadsitl::model::{VehicleParams, G};
+use quadsitl::msg::QuadState;
 use quadsitl::params::Params;
 
 fn fly(v: &mut Vehicle, secs: f64, mut each: impl FnMut(&mut Vehicle, f64)) {
@@ -237,42 +239,83 @@ fn offboard_attitude_reaches_every_attitude_law() {
     }
 }
 
-#[test]
-fn follow_me_keeps_station_behind_a_moving_target() {
-    let mut p = Params::default();
-    p.set("SIM_SENSORS", 0.0).unwrap();
+/// The target's walk: north at 1.5 m/s from 10 m east of home.
+const WALK: Vector3<f64> = Vector3::new(0.0, 1.5, 0.0);
+
+/// Follow Me behind the walking target for 25 s (station 4 m behind, 8 m
+/// up); returns the vehicle and the station point it should be at.
+fn follow_the_walk(p: &mut Params) -> (Vehicle, Vector3<f64>) {
     p.set("FLW_TGT_DST", 4.0).unwrap();
     p.set("FLW_TGT_RS", 0.02).unwrap();
-    let mut v = airborne(ControllerKind::DEFAULT, p, 8.0);
+    let mut v = airborne(ControllerKind::DEFAULT, p.clone(), 8.0);
     v.command(Command::SetMode(FlightMode::FollowTarget), true)
         .unwrap();
-    // Target walks north at 1.5 m/s from 10 m east of home.
-    let vel = Vector3::new(0.0, 1.5, 0.0);
-    fly(&mut v, 25.0, |v, t| {
-        let pos = Vector3::new(10.0, 0.0, 0.0) + vel * t;
+    let t = 25.0;
+    fly(&mut v, t, |v, t| {
+        let pos = Vector3::new(10.0, 0.0, 0.0) + WALK * t;
         v.command(
             Command::FollowTarget {
                 pos,
-                vel: Some(vel),
+                vel: Some(WALK),
             },
             true,
         )
         .unwrap();
     });
-    let t = 25.0;
-    let target = Vector3::new(10.0, 1.5 * t, 0.0);
-    let want = target + Vector3::new(0.0, -4.0, 8.0);
-    let s = *v.truth();
+    let target = Vector3::new(10.0, 0.0, 0.0) + WALK * t;
+    (v, target + Vector3::new(0.0, -4.0, 8.0))
+}
+
+/// `s` keeps station at `want` within `pos_tol` m, moves with the target
+/// within `vel_tol` m/s and faces it (north).
+fn assert_on_station(s: &QuadState, want: Vector3<f64>, pos_tol: f64, vel_tol: f64) {
     let err = (s.pos_enu - want).norm();
-    assert!(err < 1.0, "station error {err:.2} m: {s:?}");
-    assert!((s.vel_enu - vel).norm() < 0.3, "{s:?}");
-    // Facing the target (north).
+    assert!(err < pos_tol, "station error {err:.2} m: {s:?}");
+    assert!((s.vel_enu - WALK).norm() < vel_tol, "{s:?}");
     assert!(
         (s.euler.z - std::f64::consts::FRAC_PI_2).abs() < 0.1,
         "{s:?}"
     );
+}
+
+#[test]
+fn follow_me_keeps_station_behind_a_moving_target() {
+    // The mode's logic to the decimetre on the paper's measurement: with
+    // the sensors the GPS's slow error (1.27 m 1σ per axis, 60 s
+    // correlated) moves the true station by metres (seeds 1–10: 0.6–3.5 m)
+    // and the hover by 0.1–0.3 m/s; the next test flies the same walk
+    // with the estimator in the loop.
+    let mut p = Params::default();
+    p.set("SIM_SENSORS", 0.0).unwrap();
+    let (mut v, want) = follow_the_walk(&mut p);
+    assert_on_station(v.truth(), want, 1.0, 0.3);
     // The target falls silent: hold.
     fly(&mut v, 8.0, |_, _| {});
     assert!(v.truth().vel_enu.norm() < 0.1, "{:?}", v.truth());
     assert_eq!(v.status().mode, FlightMode::FollowTarget);
+}
+
+#[test]
+fn follow_me_with_the_estimator_keeps_station_in_its_own_frame() {
+    // Default sensors + EKF: the station is judged on the estimate the
+    // autopilot flies (the truth is off by the GPS error, which the
+    // estimator's tests bound). Seeds 1–10 measured: station 0.30–1.15 m,
+    // velocity 0.03–0.29 m/s, hold drift 0.25–0.36 m.
+    let (mut v, want) = follow_the_walk(&mut Params::default());
+    assert_on_station(v.measured(), want, 1.5, 0.4);
+    // Silent target: lost after 3 s, then the vehicle brakes and holds
+    // (still following, it would move 6 m in the 4 s window).
+    fly(&mut v, 4.0, |_, _| {});
+    let hold = v.measured().pos_enu;
+    let mut drift: f64 = 0.0;
+    fly(&mut v, 4.0, |v, _| {
+        drift = drift.max((v.measured().pos_enu - hold).norm());
+    });
+    assert!(drift < 0.5, "drift {drift:.2} m while holding");
+    assert_eq!(v.status().mode, FlightMode::FollowTarget);
+    let events = v.commander.take_events();
+    assert!(
+        events.iter().any(|e| e.text.contains("target lost")),
+        "{events:?}"
+    );
 }
