@@ -23,9 +23,9 @@ use rand::{Rng, SeedableRng};
 /// does (PX4 and the commander drop offboard after `COM_OF_LOSS_T` of
 /// silence).
 fn restream(v: &mut Vehicle, k: usize) {
-    if k % 50 == 0 {
+    if k.is_multiple_of(50) {
         if let Some(o) = v.commander.offboard_mut() {
-            let sp = o.setpoint().clone();
+            let sp = o.setpoint();
             o.set(sp);
         }
     }

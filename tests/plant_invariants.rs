@@ -269,3 +269,34 @@ fn uncertainty_mode_2_also_scales_the_rotor_coefficients() {
         assert!(t != n && (t / n - 1.0).abs() <= 0.2 + 1e-12, "{t} vs {n}");
     }
 }
+
+#[test]
+fn the_gyro_feels_the_ground_levelling_a_tilted_touchdown() {
+    let mut plant = Plant::new(&Params::default(), at_altitude(0.01));
+    plant.set_state(QuadState {
+        pos_enu: Vector3::new(0.0, 0.0, 0.01),
+        vel_enu: Vector3::new(0.1, 0.0, -0.5),
+        euler: Vector3::new(0.04, -0.03, 1.0),
+        ..Default::default()
+    });
+    let dt = 0.001;
+    let h = plant.params.hover_rotor_speed();
+    let mut before = plant.state.euler;
+    for k in 0..100 {
+        before = plant.state.euler;
+        plant.step(k as f64 * dt, dt, &[0.9 * h; 4]).unwrap();
+        if plant.on_ground {
+            break;
+        }
+    }
+    assert!(plant.on_ground);
+    // Old attitude turned by the measured rate over the step = level.
+    let turn = nalgebra::Rotation3::new(plant.angular_rate_flu() * dt);
+    let r = quadsitl::math::rot_zyx(&before) * turn.matrix();
+    let level = quadsitl::math::rot_zyx(&plant.state.euler);
+    assert!((r - level).amax() < 1e-12, "{r} vs {level}");
+    assert!(plant.state.euler.xy().norm() == 0.0);
+    // At rest afterwards the gyro reads nothing.
+    plant.step(1.0, dt, &[0.9 * h; 4]).unwrap();
+    assert_eq!(plant.angular_rate_flu(), Vector3::zeros());
+}

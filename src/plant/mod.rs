@@ -143,6 +143,11 @@ pub struct Plant {
     /// ENU, m/s² (the accelerometer feels the impact; without it an
     /// estimator keeps the descent speed it had).
     impact_enu: Vector3<f64>,
+    /// Body rate that levelled the vehicle in the step that touched down,
+    /// FLU, rad/s (the gyro feels the skids' rotation; without it an
+    /// estimator keeps the touchdown tilt and reads gravity as horizontal
+    /// acceleration, then rejects GPS and drifts on the ground).
+    level_rate_flu: Vector3<f64>,
     /// The flight battery, drained by the rotors.
     pub battery: battery::Battery,
     /// (sin, cos) of the current Euler angles, kept with the state so each
@@ -166,6 +171,7 @@ impl Plant {
             last_force: (0.0, Vector3::zeros(), Vector3::zeros()),
             on_ground: false,
             impact_enu: Vector3::zeros(),
+            level_rate_flu: Vector3::zeros(),
             battery: battery::Battery::new(p),
             trig: euler_trig(&initial.euler),
             inertia_inv: Vector3::zeros(),
@@ -204,6 +210,12 @@ impl Plant {
         let other = (force - vp.drag.component_mul(&(self.state.vel_enu - wind))) / vp.mass;
         let r = crate::math::rot_zyx(&self.state.euler);
         Vector3::new(0.0, 0.0, u1 / vp.mass) + r.transpose() * other
+    }
+
+    /// Body rate, FLU, rad/s: what a perfect gyro reads (in the step of
+    /// touchdown, the rotation by which the ground levelled the vehicle).
+    pub fn angular_rate_flu(&self) -> Vector3<f64> {
+        self.state.omega_flu + self.level_rate_flu
     }
 
     /// State derivative; `trig` holds (sin, cos) of the three Euler angles of `s`.
@@ -246,6 +258,7 @@ impl Plant {
     /// commands `rotor_cmd` (clipped to [0, Ω_max], failed rotors at 0).
     pub fn step(&mut self, t: f64, dt: f64, rotor_cmd: &[f64; 4]) -> Result<(), PlantFault> {
         self.impact_enu = Vector3::zeros();
+        self.level_rate_flu = Vector3::zeros();
         let mut omega = [0.0; 4];
         // Exact discretisation of the first-order motor lag over one step.
         let lag = (self.mot_tau > 0.0).then(|| 1.0 - (-dt / self.mot_tau).exp());
@@ -330,7 +343,11 @@ impl Plant {
                 });
             }
             self.impact_enu = -self.state.vel_enu / dt;
+            let before = crate::math::rot_zyx(&self.state.euler);
             self.rest_on_ground();
+            let after = crate::math::rot_zyx(&self.state.euler);
+            let turn = nalgebra::Rotation3::from_matrix(&(before.transpose() * after));
+            self.level_rate_flu = turn.scaled_axis() / dt;
         }
         Ok(())
     }

@@ -147,7 +147,7 @@ impl Sim {
         let t_us = self.time_us();
         if let Some(n) = &mut self.nav {
             let imu_truth = ImuTruth {
-                omega_flu: self.plant.state.omega_flu,
+                omega_flu: self.plant.angular_rate_flu(),
                 specific_force_flu: self.plant.specific_force_flu(),
             };
             n.step(t_us, &self.plant.state, &imu_truth);
