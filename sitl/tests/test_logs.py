@@ -38,7 +38,7 @@ def _fly_one_hop(m) -> float:
         if _ack(m, mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == mavlink.MAV_RESULT_ACCEPTED:
             break
         assert time.monotonic() < deadline, "arming refused for 15 s"
-        time.sleep(0.5)
+        _drain(m, 0.5)
     m.mav.command_long_send(m.target_system, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
                             math.nan, 0, 0, math.nan, math.nan, math.nan, math.nan)
     assert _ack(m, mavlink.MAV_CMD_NAV_TAKEOFF).result == mavlink.MAV_RESULT_ACCEPTED
@@ -175,7 +175,7 @@ def test_ulog_and_log_protocol_with_pymavlink(daemon):
 
         # Erase: the flight's records are gone and the list is empty.
         m.mav.log_erase_send(m.target_system, 1)
-        time.sleep(0.3)
+        _drain(m, 0.3)
         assert not list(Path(d.log_dir).iterdir())
         m.mav.log_request_list_send(m.target_system, 1, 0, 0xFFFF)
         e = m.recv_match(type="LOG_ENTRY", blocking=True, timeout=3)
