@@ -81,7 +81,12 @@ def test_pymavlink_heartbeat_arm_takeoff_modes_land(daemon):
             ack = _ack(m, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
             if ack.result == mavlink.MAV_RESULT_ACCEPTED or time.monotonic() > deadline:
                 break
-            time.sleep(0.5)  # pre-arm checks may need the first sensor data
+            # Pre-arm checks may need the first sensor data. Read while
+            # waiting: at sim-clock rates a client that sleeps overflows its
+            # socket, and the next ACK is dropped.
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                m.recv_match(blocking=True, timeout=0.05)
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         _recv(m, "HEARTBEAT", 3, lambda h: h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         assert m.motors_armed()
