@@ -19,11 +19,11 @@
 
 pub mod battery;
 pub mod disturbance;
+mod rk4;
 
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 
-use crate::math::sin_cos_shifted;
 use crate::math::trig::sin_cos;
 use crate::model::{VehicleParams, G};
 use crate::msg::QuadState;
@@ -218,42 +218,6 @@ impl Plant {
         self.state.omega_flu + self.level_rate_flu
     }
 
-    /// State derivative; `trig` holds (sin, cos) of the three Euler angles of `s`.
-    fn deriv(&self, s: &QuadState, trig: &[(f64, f64); 3], u: &StepInput) -> QuadState {
-        let vp = &self.params;
-        // The formulas of `math::EulerTrig::{thrust_axis, euler_rates}`,
-        // written out on the plant's (sin, cos) array: the version built on
-        // `EulerTrig` measured 6 % slower in `quadsitl bench` (2,800x vs 3,000x).
-        let [(sf, cf), (st, ct), (sp, cp)] = *trig;
-        let axis = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
-        let inv_m = 1.0 / vp.mass;
-        let acc = axis * (u.u1 * inv_m) - Vector3::new(0.0, 0.0, G)
-            + (u.force - vp.drag.component_mul(&(s.vel_enu - u.wind))) * inv_m;
-        let w = s.omega_flu;
-        let inv_ct = 1.0 / ct;
-        let tt = st * inv_ct;
-        let euler_dot = Vector3::new(
-            w.x + sf * tt * w.y + cf * tt * w.z,
-            cf * w.y - sf * w.z,
-            (sf * w.y + cf * w.z) * inv_ct,
-        );
-        let j = vp.inertia;
-        let jw = j.component_mul(&w);
-        // Rotors 1 and 3 spin about +z, 2 and 4 about −z (the yaw row of
-        // the mixer: their drag turns the body the other way), so the rotors
-        // carry h_r = −J_r Ω_r e3 and d(Jω + h_r)/dt = τ − ω×(Jω + h_r) gives
-        // +J_r ω×(0, 0, Ω_r) (CONTROL.md §2; total angular momentum is
-        // conserved, see tests/plant_invariants.rs).
-        let gyro = vp.jr * w.cross(&Vector3::new(0.0, 0.0, u.omega_r));
-        let torque = -w.cross(&jw) + gyro - vp.drag_rot * w + u.tau + u.torque;
-        QuadState {
-            pos_enu: s.vel_enu,
-            vel_enu: acc,
-            euler: euler_dot,
-            omega_flu: torque.component_mul(&self.inertia_inv),
-        }
-    }
-
     /// Advances the plant by `dt` seconds from sim time `t` with rotor speed
     /// commands `rotor_cmd` (clipped to [0, Ω_max], failed rotors at 0).
     pub fn step(&mut self, t: f64, dt: f64, rotor_cmd: &[f64; 4]) -> Result<(), PlantFault> {
@@ -306,27 +270,11 @@ impl Plant {
         }
         self.on_ground = false;
 
-        // Trigonometry dominates an RK4 stage: take sin/cos of the Euler
-        // angles once per step and shift them to each stage's angles.
-        let s0 = self.state;
-        let trig0 = self.trig;
-        let stage_trig = |k: &QuadState, h: f64| {
-            let mut t = trig0;
-            for (i, ti) in t.iter_mut().enumerate() {
-                *ti = sin_cos_shifted(*ti, s0.euler[i], k.euler[i] * h);
-            }
-            t
-        };
-        let k1 = self.deriv(&s0, &trig0, &input);
-        let k2 = self.deriv(&add(&s0, &k1, dt / 2.0), &stage_trig(&k1, dt / 2.0), &input);
-        let k3 = self.deriv(&add(&s0, &k2, dt / 2.0), &stage_trig(&k2, dt / 2.0), &input);
-        let k4 = self.deriv(&add(&s0, &k3, dt), &stage_trig(&k3, dt), &input);
-        let mut s = s0;
-        s.pos_enu += (k1.pos_enu + 2.0 * k2.pos_enu + 2.0 * k3.pos_enu + k4.pos_enu) * (dt / 6.0);
-        s.vel_enu += (k1.vel_enu + 2.0 * k2.vel_enu + 2.0 * k3.vel_enu + k4.vel_enu) * (dt / 6.0);
-        s.euler += (k1.euler + 2.0 * k2.euler + 2.0 * k3.euler + k4.euler) * (dt / 6.0);
-        s.omega_flu +=
-            (k1.omega_flu + 2.0 * k2.omega_flu + 2.0 * k3.omega_flu + k4.omega_flu) * (dt / 6.0);
+        // Trigonometry dominates an RK4 stage: the stages rotate the cached
+        // sin/cos of the step's Euler angles by their small increments.
+        let rates = rk4::Rates::new(&self.params, &self.inertia_inv, &input);
+        let x = rk4::step(&rates, &to_array(&self.state), &self.trig, dt);
+        let mut s = from_array(&x);
         // Yaw is an angle: keep it bounded so long flights do not lose precision.
         s.euler.z = crate::math::wrap_pi(s.euler.z);
         self.state = s;
@@ -377,11 +325,10 @@ impl Plant {
 
     fn check(&self) -> Result<(), PlantFault> {
         let s = &self.state;
-        let finite = s.pos_enu.iter().all(|x| x.is_finite())
-            && s.vel_enu.iter().all(|x| x.is_finite())
-            && s.euler.iter().all(|x| x.is_finite())
-            && s.omega_flu.iter().all(|x| x.is_finite());
-        if !finite {
+        // x·0 is 0 for every finite x and NaN for NaN and ±inf: one sum
+        // instead of twelve tests and branches.
+        let zero = s.pos_enu * 0.0 + s.vel_enu * 0.0 + s.euler * 0.0 + s.omega_flu * 0.0;
+        if zero.sum() != 0.0 {
             return Err(PlantFault::NotFinite);
         }
         if s.pos_enu.amax() > 1e5 || s.vel_enu.amax() > 500.0 {
@@ -404,12 +351,17 @@ fn euler_trig(e: &Vector3<f64>) -> [(f64, f64); 3] {
     [sin_cos(e.x), sin_cos(e.y), sin_cos(e.z)]
 }
 
-fn add(s: &QuadState, d: &QuadState, h: f64) -> QuadState {
+fn to_array(s: &QuadState) -> [f64; 12] {
+    let (p, v, e, w) = (s.pos_enu, s.vel_enu, s.euler, s.omega_flu);
+    [p.x, p.y, p.z, v.x, v.y, v.z, e.x, e.y, e.z, w.x, w.y, w.z]
+}
+
+fn from_array(x: &[f64; 12]) -> QuadState {
     QuadState {
-        pos_enu: s.pos_enu + d.pos_enu * h,
-        vel_enu: s.vel_enu + d.vel_enu * h,
-        euler: s.euler + d.euler * h,
-        omega_flu: s.omega_flu + d.omega_flu * h,
+        pos_enu: Vector3::new(x[0], x[1], x[2]),
+        vel_enu: Vector3::new(x[3], x[4], x[5]),
+        euler: Vector3::new(x[6], x[7], x[8]),
+        omega_flu: Vector3::new(x[9], x[10], x[11]),
     }
 }
 
