@@ -3,6 +3,7 @@
 
 pub mod filters;
 pub mod geo;
+pub mod normal;
 pub mod trig;
 
 use nalgebra::{Matrix3, Vector3};

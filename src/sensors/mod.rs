@@ -1,7 +1,8 @@
 //! Measurement model: the controller never sees the truth. Each of the 12
 //! states gets white Gaussian noise of variance `SIM_NOISE_VAR` per sample
 //! (CONTROL.md §6.3 reading (a)), from a generator seeded by `SIM_SEED`
-//! (xoshiro256++, rand's `SmallRng`: fast, and bit-stable on one platform), so
+//! (xoshiro256++, rand's `SmallRng`: fast, and bit-stable on one platform;
+//! N(0, 1) by the ziggurat of [`crate::math::normal`]), so
 //! the same seed gives the same flight bit for bit.
 
 pub mod baro;
@@ -14,7 +15,6 @@ pub mod suite;
 pub mod synthetic;
 
 use rand::SeedableRng;
-use rand_distr::{Distribution, StandardNormal};
 
 use crate::math::wrap_pi;
 use crate::msg::QuadState;
@@ -57,21 +57,15 @@ impl Sensors {
         }
         let mut m = *truth;
         let s = self.sigma;
-        let mut n = || -> f64 {
-            let z: f64 = StandardNormal.sample(&mut self.rng);
-            s * z
-        };
+        // The ziggurat of `math::normal`, twelve draws in one batch: exact
+        // N(0, 1) at about half of rand_distr's cost in this 1 kHz loop.
+        let mut z = [0.0; 12];
+        crate::math::normal::fill(&mut self.rng, &mut z);
         for i in 0..3 {
-            m.pos_enu[i] += n();
-        }
-        for i in 0..3 {
-            m.vel_enu[i] += n();
-        }
-        for i in 0..3 {
-            m.euler[i] += n();
-        }
-        for i in 0..3 {
-            m.omega_flu[i] += n();
+            m.pos_enu[i] += s * z[i];
+            m.vel_enu[i] += s * z[3 + i];
+            m.euler[i] += s * z[6 + i];
+            m.omega_flu[i] += s * z[9 + i];
         }
         m.euler.z = wrap_pi(m.euler.z);
         m
