@@ -105,6 +105,7 @@ impl Disturbance {
 
     /// Force (world) and torque (body) for the step starting at `t`;
     /// advances the gust process by `dt`.
+    #[inline]
     pub fn at(&mut self, t: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
         if self.gust_sigma > 0.0 {
             // Exact discretisation of a first-order Gauss–Markov process.

@@ -331,10 +331,13 @@ impl Plant {
         if zero.sum() != 0.0 {
             return Err(PlantFault::NotFinite);
         }
-        if s.pos_enu.amax() > 1e5 || s.vel_enu.amax() > 500.0 {
+        // `|` rather than `||`: six compares and one branch.
+        let beyond =
+            |v: &Vector3<f64>, lim: f64| (v.x.abs() > lim) | (v.y.abs() > lim) | (v.z.abs() > lim);
+        if beyond(&s.pos_enu, 1e5) | beyond(&s.vel_enu, 500.0) {
             return Err(PlantFault::Diverged("position or velocity out of bounds"));
         }
-        if s.omega_flu.amax() > 200.0 {
+        if beyond(&s.omega_flu, 200.0) {
             return Err(PlantFault::Diverged("body rate above 200 rad/s"));
         }
         // The Euler model is singular at θ = ±90° (CONTROL.md §9 risk 4).
