@@ -24,10 +24,14 @@
 //! place as block-row then block-column operations on 3×15 slices: about a
 //! sixth of the work of two dense 15×15 products.
 
-use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
-/// Number of error states.
-pub const N: usize = 15;
+/// Number of error states: the 15 navigation states and the 4 of the GPS's
+/// horizontal slow error (the error and the Gauss–Markov process that
+/// drives it, east and north).
+pub const N: usize = 19;
+/// Number of navigation error states (those of [`NavState`]).
+pub const NAV: usize = 15;
 /// Error covariance.
 pub type Cov = SMatrix<f64, N, N>;
 /// Error-state vector.
@@ -39,6 +43,11 @@ pub const IV: usize = 3;
 pub const ITH: usize = 6;
 pub const IBG: usize = 9;
 pub const IBA: usize = 12;
+/// GPS horizontal slow position error, east and north, m: a first-order
+/// lag (time constant τ_s) of `IGG`.
+pub const IGB: usize = 15;
+/// The Gauss–Markov process (correlation time τ) behind it, m.
+pub const IGG: usize = 17;
 
 /// Gravity in world ENU, m/s² (same magnitude as the plant's).
 pub fn gravity_enu() -> Vector3<f64> {
@@ -205,10 +214,34 @@ pub struct ProcessNoise {
     /// Accelerometer bias random walk, m/s²/√s.
     pub accel_bias: f64,
     /// Position random walk, horizontal and vertical, m/√s: not motion, but
-    /// the slow wander of the position references (GPS Gauss–Markov error,
-    /// baro drift) that the filter's position follows.
+    /// the slow wander of a position reference that is not a state of its
+    /// own (the baro drift) and that the filter's position follows.
     pub pos_h: f64,
     pub pos_v: f64,
+    /// The GPS's slow horizontal error b, per axis a Gauss–Markov process
+    /// g (correlation time τ) behind a first-order lag (τ_s), as the
+    /// receiver model makes it: stationary 1σ of b (m), τ and τ_s (s).
+    /// Over one step, with a = exp(−Δt/τ) and a_s = exp(−Δt/τ_s):
+    /// b⁺ = a_s b + (1 − a_s) g, g⁺ = a g + w, Var w = (1 − a²) σ_g²,
+    /// σ_g² = σ_b² (τ + τ_s)/τ (the lag's variance loss, undone).
+    pub gps_bias_sigma: f64,
+    pub gps_bias_tau_s: f64,
+    pub gps_bias_smooth_s: f64,
+}
+
+impl ProcessNoise {
+    /// Stationary variance of the slow error's driving process g, m².
+    fn gps_drive_var(&self) -> f64 {
+        let (t, ts) = (self.gps_bias_tau_s, self.gps_bias_smooth_s.max(0.0));
+        self.gps_bias_sigma.powi(2) * (t + ts) / t
+    }
+
+    /// (a_s, a) of one step of `dt`.
+    fn gps_decay(&self, dt: f64) -> (f64, f64) {
+        let ts = self.gps_bias_smooth_s;
+        let a_s = if ts > 0.0 { (-dt / ts).exp() } else { 0.0 };
+        (a_s, (-dt / self.gps_bias_tau_s).exp())
+    }
 }
 
 /// Result of one gated measurement.
@@ -223,13 +256,31 @@ pub struct Gated {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ekf {
     pub x: NavState,
+    /// Estimate of the GPS's slow horizontal error (east, north), m: a fix
+    /// measures pos.xy + gps_bias + white noise.
+    pub gps_bias: Vector2<f64>,
+    /// Estimate of the Gauss–Markov process behind it, m.
+    pub gps_drive: Vector2<f64>,
     pub p: Cov,
     pub noise: ProcessNoise,
 }
 
 impl Ekf {
     pub fn new(x: NavState, p: Cov, noise: ProcessNoise) -> Self {
-        Self { x, p, noise }
+        Self {
+            x,
+            gps_bias: Vector2::zeros(),
+            gps_drive: Vector2::zeros(),
+            p,
+            noise,
+        }
+    }
+
+    /// x ⊕ δx over all the error states.
+    fn correct(&mut self, dx: &ErrVec) {
+        self.x = self.x.inject(dx);
+        self.gps_bias += dx.fixed_rows::<2>(IGB);
+        self.gps_drive += dx.fixed_rows::<2>(IGG);
     }
 
     /// Propagates state and covariance over one EKF interval.
@@ -240,10 +291,24 @@ impl Ekf {
         let p = &mut self.p;
         f.apply_left(p);
         f.apply_right(p);
+        // The GPS error's lag and decay (its rows and columns are untouched
+        // by the navigation blocks): b ← a_s b + (1 − a_s) g, g ← a g.
+        let n = &self.noise;
+        let (a_s, a) = n.gps_decay(dt);
+        self.gps_bias = self.gps_bias * a_s + self.gps_drive * (1.0 - a_s);
+        self.gps_drive *= a;
+        let rows = p.fixed_rows::<2>(IGB) * a_s + p.fixed_rows::<2>(IGG) * (1.0 - a_s);
+        p.fixed_rows_mut::<2>(IGB).copy_from(&rows);
+        p.fixed_rows_mut::<2>(IGG).scale_mut(a);
+        let cols = p.fixed_columns::<2>(IGB) * a_s + p.fixed_columns::<2>(IGG) * (1.0 - a_s);
+        p.fixed_columns_mut::<2>(IGB).copy_from(&cols);
+        p.fixed_columns_mut::<2>(IGG).scale_mut(a);
         // Rounding (and the fusions since the last step) leave P slightly
         // asymmetric; mirroring once per step keeps that from growing.
         p.fill_lower_triangle_with_upper_triangle();
-        let n = &self.noise;
+        let qg = (1.0 - a * a) * n.gps_drive_var();
+        p[(IGG, IGG)] += qg;
+        p[(IGG + 1, IGG + 1)] += qg;
         p[(IP, IP)] += n.pos_h * n.pos_h * dt;
         p[(IP + 1, IP + 1)] += n.pos_h * n.pos_h * dt;
         p[(IP + 2, IP + 2)] += n.pos_v * n.pos_v * dt;
@@ -276,7 +341,7 @@ impl Ekf {
         let s = self.innovation_var(i, r);
         let pc: ErrVec = self.p.column(i).into();
         let k = pc / s;
-        self.x = self.x.inject(&(k * y));
+        self.correct(&(k * y));
         // P − K H P, with H P = row i of P (= column i, P symmetric).
         self.p -= k * pc.transpose();
     }
@@ -290,7 +355,7 @@ impl Ekf {
         let accepted = test_ratio <= 1.0;
         if accepted {
             let k = ph / s;
-            self.x = self.x.inject(&(k * y));
+            self.correct(&(k * y));
             self.p -= k * ph.transpose();
         }
         Gated {
@@ -316,11 +381,58 @@ impl Ekf {
     /// correlations (used when a state is re-initialised from a measurement).
     pub fn reset_block(&mut self, i0: usize, var: Vector3<f64>) {
         for i in i0..i0 + 3 {
-            for j in 0..N {
-                self.p[(i, j)] = 0.0;
-                self.p[(j, i)] = 0.0;
-            }
+            self.clear(i);
             self.p[(i, i)] = var[i - i0];
+        }
+    }
+
+    fn clear(&mut self, i: usize) {
+        self.p.row_mut(i).fill(0.0);
+        self.p.column_mut(i).fill(0.0);
+    }
+
+    /// Fuses a scalar measurement with Jacobian row `h` without gating.
+    pub fn fuse_row(&mut self, h: &ErrVec, y: f64, r: f64) {
+        let ph = self.p * h;
+        let k = ph / (h.dot(&ph) + r);
+        self.correct(&(k * y));
+        self.p -= k * ph.transpose();
+    }
+
+    /// Innovation variance of a measurement with Jacobian row `h`.
+    pub fn innovation_var_row(&self, h: &ErrVec, r: f64) -> f64 {
+        h.dot(&(self.p * h)) + r
+    }
+
+    /// Re-initialises horizontal position from a fix `z` (white noise
+    /// variance `r`): the fix is position plus the slow error, so the
+    /// position takes the fix and the slow error its stationary prior
+    /// (zero mean; Var b = Cov(b, g) = σ_b², Var g = σ_g²), and position is
+    /// anti-correlated with both (δp = −δb − w).
+    pub fn reset_horizontal_to_fix(&mut self, z: &Vector2<f64>, r: f64) {
+        let sb2 = self.noise.gps_bias_sigma.powi(2);
+        let sg2 = self.noise.gps_drive_var();
+        self.x.pos.x = z.x;
+        self.x.pos.y = z.y;
+        self.gps_bias = Vector2::zeros();
+        self.gps_drive = Vector2::zeros();
+        for i in 0..2 {
+            let (ip, ib, ig) = (IP + i, IGB + i, IGG + i);
+            for k in [ip, ib, ig] {
+                self.clear(k);
+            }
+            let m = [
+                (ip, ip, sb2 + r),
+                (ib, ib, sb2),
+                (ig, ig, sg2),
+                (ip, ib, -sb2),
+                (ip, ig, -sb2),
+                (ib, ig, sb2),
+            ];
+            for (j, k, v) in m {
+                self.p[(j, k)] = v;
+                self.p[(k, j)] = v;
+            }
         }
     }
 }
@@ -351,15 +463,16 @@ mod tests {
         // When each error state is perturbed by ±ε (central differences).
         let eps = 1e-6;
         let mut fd = Cov::zeros();
-        for j in 0..N {
+        for j in 0..NAV {
             let mut d = ErrVec::zeros();
             d[j] = eps;
             let plus = x.inject(&d).predict(&dth, &dv, dt).minus(&x1);
             let minus = x.inject(&(-d)).predict(&dth, &dv, dt).minus(&x1);
             fd.set_column(j, &((plus - minus) / (2.0 * eps)));
         }
-        // Then the analytic F agrees to the differencing error.
-        let err = (f - fd).amax();
+        // Then the analytic F agrees to the differencing error (the GPS
+        // error's rows are not the navigation state's: see the decay test).
+        let err = (f - fd).fixed_view::<NAV, NAV>(0, 0).amax();
         assert!(err < 1e-7, "max |F − F_fd| = {err}\n{f}\n{fd}");
         // And it is not trivially the identity.
         assert!((f - Cov::identity()).amax() > 1e-3);
@@ -378,6 +491,9 @@ mod tests {
             accel_bias: 1e-3,
             pos_h: 0.2,
             pos_v: 0.05,
+            gps_bias_sigma: 1.2,
+            gps_bias_tau_s: 60.0,
+            gps_bias_smooth_s: 10.0,
         };
         // A full, symmetric, positive-definite P.
         let a = Cov::from_fn(|i, j| {
@@ -386,7 +502,13 @@ mod tests {
         let p0 = a * a.transpose();
         let mut ekf = Ekf::new(x, p0, noise);
         ekf.predict(&dth, &dv, dt);
-        let f = transition(&x, &dth, &dv, dt);
+        let mut f = transition(&x, &dth, &dv, dt);
+        let (a_s, a) = noise.gps_decay(dt);
+        for i in 0..2 {
+            f[(IGB + i, IGB + i)] = a_s;
+            f[(IGB + i, IGG + i)] = 1.0 - a_s;
+            f[(IGG + i, IGG + i)] = a;
+        }
         let mut dense = f * p0 * f.transpose();
         for i in 0..N {
             let q = match i {
@@ -395,7 +517,10 @@ mod tests {
                 IV..=5 => noise.accel.powi(2),
                 ITH..=8 => noise.gyro.powi(2),
                 IBG..=11 => noise.gyro_bias.powi(2),
-                _ => noise.accel_bias.powi(2),
+                IBA..=14 => noise.accel_bias.powi(2),
+                IGB..=16 => 0.0,
+                // (1 − a²) σ_g², per unit of the dt below.
+                _ => (1.0 - a * a) * noise.gps_drive_var() / dt,
             };
             dense[(i, i)] += q * dt;
         }
@@ -405,7 +530,13 @@ mod tests {
     #[test]
     fn inject_and_minus_are_inverse() {
         let x = sample_state();
-        let d = ErrVec::from_fn(|i, _| 0.01 * (i as f64 - 7.0));
+        let d = ErrVec::from_fn(|i, _| {
+            if i < NAV {
+                0.01 * (i as f64 - 7.0)
+            } else {
+                0.0
+            }
+        });
         let back = x.inject(&d).minus(&x);
         assert!((back - d).amax() < 1e-12);
     }
@@ -419,6 +550,9 @@ mod tests {
             accel_bias: 0.0,
             pos_h: 0.0,
             pos_v: 0.0,
+            gps_bias_sigma: 1.0,
+            gps_bias_tau_s: 60.0,
+            gps_bias_smooth_s: 10.0,
         };
         let mut ekf = Ekf::new(sample_state(), Cov::identity(), noise);
         // S = 1 + 1 = 2; a 5σ gate passes |y| ≤ 5 √2.

@@ -66,16 +66,25 @@ pub struct EkfConfig {
     pub gyro_bias_noise: f64,
     /// Accelerometer bias random walk, m/s²/√s (EKF2_ACC_B_NOISE).
     pub accel_bias_noise: f64,
-    /// Horizontal position random walk, m/√s: the drift rate σ √(2/τ) of the
-    /// GPS's Gauss–Markov error, so the filter follows it instead of
-    /// reading it as acceleration (which would tilt the estimate). No EKF2
-    /// counterpart.
+    /// Horizontal position random walk, m/√s. 0 by default: the GPS's slow
+    /// error is a state of its own (`gps_bias_*`), so the position moves
+    /// only with the velocity. No EKF2 counterpart.
     pub pos_drift_h: f64,
     /// Vertical position random walk, m/√s: the baro drift rate, likewise.
     pub pos_drift_v: f64,
     /// GPS horizontal position noise, 1σ, m (EKF2_GPS_P_NOISE; the white
-    /// part of the GPS error, the slow part being `pos_drift_h`).
+    /// part of the GPS error, the slow part being `gps_bias_*`).
     pub gps_pos_noise: f64,
+    /// The GPS's slow horizontal error, modelled as a first-order
+    /// Gauss–Markov state per axis: stationary 1σ (m) and correlation time
+    /// (s). Without it the filter reads the slow error's wander
+    /// (≈ 5 cm/s) as position fixes to average, and pulls the position
+    /// (and so the vehicle) along with it for tens of seconds after every
+    /// GPS (re)start. No EKF2 counterpart (EKF2 inflates its GPS noise
+    /// instead).
+    pub gps_bias_sigma: f64,
+    pub gps_bias_tau_s: f64,
+    pub gps_bias_smooth_s: f64,
     /// GPS velocity noise, 1σ, m/s (EKF2_GPS_V_NOISE).
     pub gps_vel_noise: f64,
     /// Baro height noise, 1σ, m (EKF2_BARO_NOISE).
@@ -138,7 +147,12 @@ impl Default for EkfConfig {
         let gm_rate = |sigma: f64, tau: f64| sigma * (2.0 / tau).sqrt();
         Self {
             ekf_rate_hz: 100.0,
-            pos_drift_h: gm_rate(gps.pos_sigma_h, gps.pos_tau_s),
+            pos_drift_h: 0.0,
+            // The receiver's slow error: σ √(1 − white share), a τ
+            // Gauss–Markov process behind a τ_s lag.
+            gps_bias_sigma: gps.pos_sigma_h * (1.0 - gps.pos_white_share).sqrt(),
+            gps_bias_tau_s: gps.pos_tau_s,
+            gps_bias_smooth_s: gps.pos_smooth_s,
             pos_drift_v: gm_rate(baro.drift_sigma_m, baro.drift_tau_s),
             gyro_noise: imu.gyro_noise_density,
             accel_noise: imu.accel_noise_density,
@@ -596,6 +610,9 @@ impl Estimator {
             accel_bias: c.accel_bias_noise,
             pos_h: c.pos_drift_h,
             pos_v: c.pos_drift_v,
+            gps_bias_sigma: c.gps_bias_sigma,
+            gps_bias_tau_s: c.gps_bias_tau_s,
+            gps_bias_smooth_s: c.gps_bias_smooth_s,
         };
         self.ekf = Some(Ekf::new(x, p, noise));
         self.out = OutState {
@@ -610,6 +627,7 @@ impl Estimator {
     /// One filter step at the delayed horizon: predict over the interval,
     /// fuse the measurements that fall in it, correct the output predictor.
     fn filter_step(&mut self, c: &Chunk) {
+        let mut c = *c;
         let Some(ekf) = self.ekf.as_mut() else { return };
         ekf.predict(&c.dtheta, &c.dvel, c.dt);
         self.horizon_us = c.t_end_us;
@@ -632,9 +650,13 @@ impl Estimator {
                 break;
             }
             self.gps_buf.pop_front();
-            self.fuse_gps(t, &g);
+            if let Some((dp, dv)) = self.fuse_gps(t, &g) {
+                c.out.pos += dp;
+                c.out.vel += dv;
+                self.shift_output(&dp, &dv);
+            }
         }
-        self.correct_output(c);
+        self.correct_output(&c);
     }
 
     fn fuse_baro(&mut self, b: &BaroSample) {
@@ -675,12 +697,13 @@ impl Estimator {
         }
     }
 
-    fn fuse_gps(&mut self, t_meas: u64, s: &GpsSample) {
+    /// Fuses one fix; returns the position and velocity step of a reset.
+    fn fuse_gps(&mut self, t_meas: u64, s: &GpsSample) -> Option<(Vector3<f64>, Vector3<f64>)> {
         let cfg = self.cfg;
         if s.fix < FixType::Fix3d || s.satellites < cfg.gps_min_sats {
-            return;
+            return None;
         }
-        let Some(e) = self.ekf.as_mut() else { return };
+        let e = self.ekf.as_mut()?;
         let stale = self
             .last_gps_us
             .is_none_or(|t| t_meas.saturating_sub(t) as f64 * 1e-6 > cfg.gps_reset_timeout_s);
@@ -688,14 +711,13 @@ impl Estimator {
         let rv = cfg.gps_vel_noise.powi(2);
         if stale {
             // (Re)start of GPS aiding: take position and velocity from the fix.
-            e.x.pos.x = s.pos_enu.x;
-            e.x.pos.y = s.pos_enu.y;
+            let dp = Vector3::new(s.pos_enu.x - e.x.pos.x, s.pos_enu.y - e.x.pos.y, 0.0);
+            let dv = s.vel_enu - e.x.vel;
             e.x.vel = s.vel_enu;
             e.reset_block(IV, Vector3::repeat(rv));
-            let pz = e.p[(IP + 2, IP + 2)];
-            e.reset_block(IP, Vector3::new(rp, rp, pz));
+            e.reset_horizontal_to_fix(&s.pos_enu.xy(), rp);
             self.last_gps_us = Some(t_meas);
-            return;
+            return Some((dp, dv));
         }
         let yv = s.vel_enu - e.x.vel;
         let vr = (0..3)
@@ -712,15 +734,22 @@ impl Estimator {
         } else {
             self.rejected.gps_vel += 1;
         }
-        let yp = s.pos_enu - e.x.pos;
+        // A fix measures position plus the slow error: H = e_p + e_b.
+        let h = |i: usize| {
+            let mut h = ekf::ErrVec::zeros();
+            h[IP + i] = 1.0;
+            h[ekf::IGB + i] = 1.0;
+            h
+        };
+        let yp = s.pos_enu.xy() - e.x.pos.xy() - e.gps_bias;
         let pr = (0..2)
-            .map(|i| e.test_ratio(IP + i, yp[i], rp, cfg.gps_p_gate))
+            .map(|i| yp[i].powi(2) / (cfg.gps_p_gate.powi(2) * e.innovation_var_row(&h(i), rp)))
             .fold(0.0, f64::max);
         self.ratios.gps_pos_h = pr;
         if pr <= 1.0 {
             for i in 0..2 {
-                let y = s.pos_enu[i] - e.x.pos[i];
-                e.fuse(IP + i, y, rp);
+                let y = s.pos_enu[i] - e.x.pos[i] - e.gps_bias[i];
+                e.fuse_row(&h(i), y, rp);
             }
             accepted = true;
         } else {
@@ -728,6 +757,23 @@ impl Estimator {
         }
         if accepted {
             self.last_gps_us = Some(t_meas);
+        }
+        None
+    }
+
+    /// A reset of the filter's position / velocity moves the output
+    /// predictor by the same step at once (as EKF2's output predictor
+    /// does): left to the complementary correction, a metre-sized reset
+    /// would reach the controllers over several `tau_pos_s`, as an error
+    /// the filter no longer has.
+    fn shift_output(&mut self, dp: &Vector3<f64>, dv: &Vector3<f64>) {
+        let apply = |o: &mut OutState| {
+            o.pos += dp;
+            o.vel += dv;
+        };
+        apply(&mut self.out);
+        for ch in self.chunks.iter_mut() {
+            apply(&mut ch.out);
         }
     }
 
