@@ -33,6 +33,9 @@ fn filter_ops() {
         accel_bias: 1e-4,
         pos_h: 0.1,
         pos_v: 0.01,
+        gps_bias_sigma: 1.2,
+        gps_bias_tau_s: 60.0,
+        gps_bias_smooth_s: 10.0,
     };
     let mut e = Ekf::new(x, Cov::identity() * 0.01, noise);
     let n = 200_000;

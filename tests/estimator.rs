@@ -192,8 +192,13 @@ fn fly_circle(seed: u64, flight: &CircleFlight, cfg: &EkfConfig) {
     assert!(pos_h.get() <= gps_h.get(), "horizontal position RMS");
     assert!(nees_frac >= 0.85, "NEES consistency");
     // And the filter is not consistent merely by being pessimistic: the
-    // mean NEES of a consistent filter is the dimension, 6.
-    assert!(nees_mean > 1.5, "covariance far too large");
+    // mean NEES of a consistent filter is the dimension, 6; within a factor
+    // of two either way (measured 4.1-7.3 on these six flights, from 2.1-3.8
+    // before Q and R were set from the sensor figures).
+    assert!(
+        (3.0..=12.0).contains(&nees_mean),
+        "mean NEES {nees_mean:.2}: covariance off by more than 2x"
+    );
     assert!(lost_seen, "GPS loss not reported");
     assert!(!lost_after_return, "GPS not recovered");
     // Ten seconds on IMU + baro drift by less than the GPS's own 95 %

@@ -126,14 +126,11 @@ pub struct EkfConfig {
     pub init_accel_bias_sigma: f64,
     pub init_pos_sigma: f64,
     /// Output predictor time constants, s (EKF2_TAU_VEL, EKF2_TAU_POS; the
-    /// attitude one has no EKF2 parameter). PX4's 0.25 s by default. A long
-    /// position one (`EKF2_TAU_POS=5`) keeps the GPS error's wander
-    /// (σ√(2/τ) ≈ 0.23 m/√s, followed by the filter) out of the position
-    /// loops, which amplify it in their 1–3 rad/s band: the true tracking
-    /// error then exceeds the estimate's own by ≤ 1.7 cm RMS instead of up to
-    /// 4.2 cm (120 held-out flights), but the estimate lags the GPS-anchored
-    /// filter after the first fix, and on a fast circle (tests/estimator.rs,
-    /// seed 4) its horizontal RMS ends 2 % above the GPS's own error.
+    /// attitude one has no EKF2 parameter). PX4's 0.25 s by default. A
+    /// reset of the filter (GPS start) moves the output at once; the time
+    /// constants only smooth the filter's fusion steps. (A long position
+    /// one no longer helps the tracking: the GPS's slow error, which the
+    /// filter used to follow, is now a state of its own.)
     pub tau_att_s: f64,
     pub tau_vel_s: f64,
     pub tau_pos_s: f64,
@@ -158,8 +155,11 @@ impl Default for EkfConfig {
             accel_noise: imu.accel_noise_density,
             gyro_bias_noise: 3.0 * imu.gyro_bias_walk,
             accel_bias_noise: imu.accel_bias_walk,
-            gps_pos_noise: 0.5,
-            gps_vel_noise: 0.07,
+            // The sensors' own figures: a margin on them overstates the
+            // filter's uncertainty (mean NEES 2-3.7 of 6 with 0.5 m, 0.07 m/s
+            // and a 0.03 m/s² initial accelerometer bias).
+            gps_pos_noise: gps.pos_sigma_h * gps.pos_white_share.sqrt(),
+            gps_vel_noise: gps.vel_sigma,
             baro_noise: 0.6,
             mag_heading_noise: 0.03,
             gps_p_gate: 5.0,
@@ -177,7 +177,9 @@ impl Default for EkfConfig {
             earth_field_enu: home_field_enu(),
             init_vel_sigma: 0.5,
             init_gyro_bias_sigma: 2e-3,
-            init_accel_bias_sigma: 0.03,
+            // The levelled tilt and the accelerometer bias share this
+            // prior (see the alignment): the turn-on bias's own σ.
+            init_accel_bias_sigma: imu.accel_turn_on_bias,
             init_pos_sigma: 10.0,
             tau_att_s: 0.25,
             tau_vel_s: 0.25,

@@ -347,5 +347,5 @@ pub static PARAMS: &[ParamDef] = &[
     i("SIM_MAG_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Magnetometer fault (SIM_SENSORS 1): 0 ok, 1 off, 2 stuck"),
     // ---- Estimator output predictor (issue 10) ----
     f("EKF2_TAU_VEL", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the velocity correction towards the delayed filter (PX4 default 0.25)"),
-    f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; 5 keeps the GPS error's wander out of the position loop, see src/estimator/mod.rs)"),
+    f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; a filter reset moves the output at once)"),
 ];
