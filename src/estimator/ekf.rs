@@ -164,19 +164,26 @@ impl Blocks {
         rt += th;
     }
 
-    /// M ← M Fᵀ, in place, block column by block column.
-    fn apply_right(&self, m: &mut Cov) {
+    /// M ← M Fᵀ, in place, block column by block column, on the first
+    /// `R` rows only (rows of M from `R` on are left as they were).
+    fn apply_right_rows<const R: usize>(&self, m: &mut Cov) {
         let dt = self.dt;
-        let w_v = m.fixed_columns::<3>(ITH) * self.v_th.transpose()
-            + m.fixed_columns::<3>(IBA) * self.v_ba.transpose();
-        let th = m.fixed_columns::<3>(IBG) * self.th_bg.transpose();
-        let v = m.fixed_columns::<3>(IV).into_owned();
-        let mut cp = m.fixed_columns_mut::<3>(IP);
+        let w_v = m.fixed_view::<R, 3>(0, ITH) * self.v_th.transpose()
+            + m.fixed_view::<R, 3>(0, IBA) * self.v_ba.transpose();
+        let th = m.fixed_view::<R, 3>(0, IBG) * self.th_bg.transpose();
+        let v = m.fixed_view::<R, 3>(0, IV).into_owned();
+        let mut cp = m.fixed_view_mut::<R, 3>(0, IP);
         cp += v * dt + w_v * (0.5 * dt);
-        let mut cv = m.fixed_columns_mut::<3>(IV);
+        let mut cv = m.fixed_view_mut::<R, 3>(0, IV);
         cv += w_v;
-        let mut ct = m.fixed_columns_mut::<3>(ITH);
+        let mut ct = m.fixed_view_mut::<R, 3>(0, ITH);
         ct += th;
+    }
+
+    /// M ← M Fᵀ, in place (all rows).
+    #[cfg(test)]
+    fn apply_right(&self, m: &mut Cov) {
+        self.apply_right_rows::<N>(m);
     }
 
     /// The dense F (for tests and diagnostics).
@@ -239,7 +246,12 @@ impl Ekf {
         // F P Fᵀ without forming F: F is the identity but for five blocks.
         let p = &mut self.p;
         f.apply_left(p);
-        f.apply_right(p);
+        // Fᵀ changes only the columns of δp, δv, δθ (0..9), and the
+        // mirroring below takes the lower triangle from the upper one, so
+        // only rows 0..9 of those columns are wanted: the rows of δb_g, δb_a
+        // there are the transposes of (F P)'s final rows 0..9. Same P, bit
+        // for bit, as the full product, for 40 % fewer operations.
+        f.apply_right_rows::<IBG>(p);
         // Rounding (and the fusions since the last step) leave P slightly
         // asymmetric; mirroring once per step keeps that from growing.
         p.fill_lower_triangle_with_upper_triangle();
@@ -400,6 +412,27 @@ mod tests {
             dense[(i, i)] += q * dt;
         }
         assert!((ekf.p - dense).amax() < 1e-12);
+    }
+
+    #[test]
+    fn partial_right_product_gives_the_full_products_covariance_bit_for_bit() {
+        let x = sample_state();
+        let dt = 0.01;
+        let (_, f) = x.predict_with_blocks(
+            &(Vector3::new(0.8, -0.5, 1.2) * dt),
+            &(Vector3::new(1.5, -0.7, 9.81) * dt),
+            dt,
+        );
+        let a = Cov::from_fn(|i, j| ((i * 5 + j * 11) % 13) as f64 * 0.01 + (i == j) as u8 as f64);
+        let mut full = a * a.transpose();
+        let mut part = full;
+        f.apply_left(&mut full);
+        f.apply_right(&mut full);
+        full.fill_lower_triangle_with_upper_triangle();
+        f.apply_left(&mut part);
+        f.apply_right_rows::<IBG>(&mut part);
+        part.fill_lower_triangle_with_upper_triangle();
+        assert_eq!(full, part);
     }
 
     #[test]

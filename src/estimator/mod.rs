@@ -287,12 +287,18 @@ pub fn yaw_from_mag(field_flu: &Vector3<f64>, roll: f64, pitch: f64, earth: &Vec
 }
 
 /// ZYX Euler angles (φ, θ, ψ) of a body → world quaternion, from its
-/// components directly (no rotation matrix: this runs at the IMU rate).
+/// components directly (no rotation matrix: this runs at the IMU rate, so
+/// it uses [`crate::math::atan::atan2`], a third of libm's cost). Pitch is
+/// atan2(sin θ, cos θ) with cos θ = |(cos θ sin φ, cos θ cos φ)|, which,
+/// unlike asin(sin θ), stays well conditioned near ±90°.
 pub fn euler_zyx(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
+    use crate::math::atan::atan2;
     let (w, x, y, z) = (q.w, q.i, q.j, q.k);
-    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
-    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
-    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+    let (ct_sf, ct_cf) = (2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
+    let roll = atan2(ct_sf, ct_cf);
+    let st = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0);
+    let pitch = atan2(st, (ct_sf * ct_sf + ct_cf * ct_cf).sqrt());
+    let yaw = atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z));
     (roll, pitch, yaw)
 }
 

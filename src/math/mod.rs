@@ -1,6 +1,7 @@
 //! Small numerical helpers shared by plant and controllers: ZYX Euler
 //! kinematics (paper eq. 3–4), angle wrapping and discrete filters.
 
+pub mod atan;
 pub mod filters;
 pub mod geo;
 pub mod trig;

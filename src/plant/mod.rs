@@ -208,8 +208,18 @@ impl Plant {
         let (u1, force, wind) = self.last_force;
         let vp = &self.params;
         let other = (force - vp.drag.component_mul(&(self.state.vel_enu - wind))) / vp.mass;
-        let r = crate::math::rot_zyx(&self.state.euler);
-        Vector3::new(0.0, 0.0, u1 / vp.mass) + r.transpose() * other
+        // Rᵀ · other with R = rot_zyx(euler) built from the cached (sin, cos):
+        // three libm sin_cos calls were most of this function's cost, and the
+        // IMU truth is wanted every physics step.
+        let [(sf, cf), (st, ct), (sp, cp)] = self.trig;
+        let col0 = Vector3::new(cp * ct, sp * ct, -st);
+        let col1 = Vector3::new(cp * st * sf - sp * cf, sp * st * sf + cp * cf, ct * sf);
+        let col2 = Vector3::new(cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf);
+        Vector3::new(
+            col0.dot(&other),
+            col1.dot(&other),
+            u1 / vp.mass + col2.dot(&other),
+        )
     }
 
     /// Body rate, FLU, rad/s: what a perfect gyro reads (in the step of
@@ -448,5 +458,28 @@ mod tests {
         let mut plant = Plant::new(&p, airborne());
         plant.step(0.0, 0.001, &[300.0; 4]).unwrap();
         assert_eq!(plant.rotor_applied, [0.0, 300.0, 300.0, 300.0]);
+    }
+
+    #[test]
+    fn specific_force_is_the_force_sum_in_the_body_frame() {
+        // Given a tilted, yawed plant after one step with uneven rotors.
+        let p = Params::default();
+        let s = QuadState {
+            euler: Vector3::new(0.3, -0.2, 2.5),
+            vel_enu: Vector3::new(1.0, -2.0, 0.5),
+            ..airborne()
+        };
+        let mut plant = Plant::new(&p, s);
+        plant
+            .step(0.0, 0.001, &[300.0, 320.0, 310.0, 290.0])
+            .unwrap();
+        // Then it is Rᵀ (thrust + other forces) / m with R from libm's trigonometry.
+        let (u1, force, wind) = plant.last_force;
+        let vp = &plant.params;
+        let other = (force - vp.drag.component_mul(&(plant.state.vel_enu - wind))) / vp.mass;
+        let r = crate::math::rot_zyx(&plant.state.euler);
+        let want = Vector3::new(0.0, 0.0, u1 / vp.mass) + r.transpose() * other;
+        assert!((plant.specific_force_flu() - want).amax() < 1e-12);
+        assert!(want.z > 5.0);
     }
 }

@@ -32,6 +32,8 @@ pub struct Nav {
     /// The status after the last fusion: the commander, the pre-arm check
     /// and the published status each read it every step.
     status: Status,
+    /// Filter horizon (µs) that `status` was computed at (None: not aligned).
+    status_horizon_us: Option<u64>,
 }
 
 /// The estimator's configuration from the parameter table.
@@ -71,6 +73,7 @@ impl Nav {
             mag: None,
             last: None,
             status: Status::default(),
+            status_horizon_us: None,
         }
     }
 
@@ -89,12 +92,28 @@ impl Nav {
             return;
         }
         self.est.update(&r);
-        self.imu = r.imu.or(self.imu);
-        self.gps = r.gps.or(self.gps);
-        self.baro = r.baro.or(self.baro);
-        self.mag = r.mag.or(self.mag);
+        if let Some(s) = r.imu {
+            self.imu = Some(s);
+        }
+        if let Some(s) = r.gps {
+            self.gps = Some(s);
+        }
+        if let Some(s) = r.baro {
+            self.baro = Some(s);
+        }
+        if let Some(s) = r.mag {
+            self.mag = Some(s);
+        }
         self.last = self.est.estimate();
-        self.status = self.est.status();
+        // The status is a function of the filter (its covariance, horizon
+        // and fusion times), which moves only when a filter step runs (at
+        // `EKF2` rate, 100 Hz) or the alignment completes: recomputing it
+        // after every IMU sample cost about 100 instructions per step.
+        let horizon = self.est.filter().map(|(_, _, t)| t);
+        if horizon != self.status_horizon_us {
+            self.status_horizon_us = horizon;
+            self.status = self.est.status();
+        }
     }
 
     /// The estimate, once the filter is aligned.

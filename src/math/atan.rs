@@ -1,0 +1,167 @@
+//! atan2 for the estimator's 1 kHz quaternion → Euler conversion: about a
+//! third of libm's instructions (libm's `atan2` measured about 135 per call
+//! in callgrind, `quadsitl bench --scenario circle-ekf`, where the output
+//! predictor's attitude is turned into Euler angles after every IMU sample).
+//!
+//! Method: fold the arguments to t = min/max of |y|, |x| in [0, 1]; pick the
+//! nearest of c_j = tan(jπ/12), j = 0..3 (breakpoints tan((2j−1)π/24)) and
+//! use atan t = atan c_j + atan u, u = (t − c_j)/(1 + t c_j), |u| ≤
+//! tan(π/24) = 0.1317; atan u by its Taylor series through u¹⁷/17 (the
+//! first dropped term, u¹⁹/19, is below 8e-18 of u: under a tenth of an
+//! ulp); then unfold with π/2 − · and π − · (two-part constants for atan c_j,
+//! π/2 and π, so each unfolding rounds once). Measured against libm over
+//! 2·10⁶ argument pairs in tests: within 2 ulp.
+//!
+//! Not a replacement for libm where results must stay bit-identical (the
+//! paper-mode loop keeps libm): the estimator's attitude carries noise of
+//! 10⁻³ rad, so a difference of an ulp there is irrelevant. Non-finite
+//! arguments and (0, 0) go to libm, so the edge cases are libm's.
+
+/// atan c_j (high part, low part) for c_j = tan(jπ/12) rounded to f64;
+/// the parts are atan of the rounded c_j, so no error comes from rounding c.
+const ATAN_C: [(f64, f64, f64); 4] = [
+    (0.0, 0.0, 0.0),
+    (
+        0.267_949_192_431_122_7,
+        0.261_799_387_799_149_4,
+        1.875_249_911_417_4e-17,
+    ),
+    (
+        0.577_350_269_189_625_7,
+        0.523_598_775_598_298_8,
+        3.233_050_358_544_384_5e-17,
+    ),
+    (1.0, std::f64::consts::FRAC_PI_4, 3.061_616_997_868_383e-17),
+];
+/// tan((2j−1)π/24), j = 1, 2, 3: where the nearest c_j changes.
+const BREAK: [f64; 3] = [
+    0.131_652_497_587_395_86,
+    0.414_213_562_373_095_03,
+    0.767_326_987_978_960_4,
+];
+const PIO2_HI: f64 = std::f64::consts::FRAC_PI_2;
+const PIO2_LO: f64 = 6.123_233_995_736_766e-17;
+const PI_HI: f64 = std::f64::consts::PI;
+const PI_LO: f64 = 1.224_646_799_147_353_2e-16;
+
+/// atan u for |u| ≤ 0.1317, as (u, tail) with atan u = u + tail.
+#[inline(always)]
+fn kernel(u: f64) -> (f64, f64) {
+    let z = u * u;
+    let p = -1.0 / 15.0 + z * (1.0 / 17.0);
+    let p = 1.0 / 13.0 + z * p;
+    let p = -1.0 / 11.0 + z * p;
+    let p = 1.0 / 9.0 + z * p;
+    let p = -1.0 / 7.0 + z * p;
+    let p = 1.0 / 5.0 + z * p;
+    let p = -1.0 / 3.0 + z * p;
+    (u, u * z * p)
+}
+
+/// atan(y / x) in the quadrant of (x, y), radians in [−π, π].
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    if !(x.is_finite() && y.is_finite()) || (x == 0.0 && y == 0.0) {
+        return y.atan2(x);
+    }
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let t = if swap { ax / ay } else { ay / ax };
+    let j = (t > BREAK[0]) as usize + (t > BREAK[1]) as usize + (t > BREAK[2]) as usize;
+    let (c, hi, lo) = ATAN_C[j];
+    let (u, tail) = if j == 0 {
+        kernel(t)
+    } else {
+        kernel((t - c) / (1.0 + t * c))
+    };
+    // r = atan t as hi + (lo + u + tail), summed small to large.
+    let (mut hi, mut lo) = (hi, lo + tail + u);
+    if swap {
+        // π/2 − r.
+        hi = PIO2_HI - hi;
+        lo = PIO2_LO - lo;
+    }
+    if x < 0.0 {
+        // π − r.
+        hi = PI_HI - hi;
+        lo = PI_LO - lo;
+    }
+    let r = hi + lo;
+    if y.is_sign_negative() {
+        -r
+    } else {
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn ulps(a: f64, b: f64) -> u64 {
+        if a == b {
+            return 0;
+        }
+        if a.signum() != b.signum() {
+            return u64::MAX;
+        }
+        (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
+    }
+
+    #[test]
+    fn matches_libm_within_two_ulp() {
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(42);
+        let mut worst = 0;
+        for k in 0..2_000_000 {
+            // Uniform pairs, and pairs spread over many magnitudes (the
+            // quaternion arguments run from 1e-9 to 1).
+            let (y, x) = if k % 2 == 0 {
+                (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+            } else {
+                let e = |r: &mut rand::rngs::SmallRng| {
+                    let s = if r.random_bool(0.5) { 1.0 } else { -1.0 };
+                    s * 10f64.powf(r.random_range(-12.0..3.0))
+                };
+                (e(&mut rng), e(&mut rng))
+            };
+            let d = ulps(atan2(y, x), y.atan2(x));
+            assert!(
+                d <= 2,
+                "atan2({y:e}, {x:e}): {} vs {}",
+                atan2(y, x),
+                y.atan2(x)
+            );
+            worst = worst.max(d);
+        }
+        assert!(worst >= 1, "not trivially libm");
+    }
+
+    #[test]
+    fn axes_breakpoints_and_edges() {
+        for &(y, x) in &[
+            (0.0, 1.0),
+            (1.0, 0.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (-1.0, 0.0),
+            (1.0, 1.0),
+            (-1.0, -1.0),
+            (BREAK[0], 1.0),
+            (BREAK[1], 1.0),
+            (BREAK[2], 1.0),
+            (1.0, BREAK[2]),
+            (1e-300, 1.0),
+            (1.0, 1e-300),
+            (0.0, 0.0),
+            (0.0, -0.0),
+            (-0.0, -0.0),
+            (f64::INFINITY, 1.0),
+            (1.0, f64::NEG_INFINITY),
+        ] {
+            let (a, b) = (atan2(y, x), y.atan2(x));
+            assert!(ulps(a, b) <= 2, "atan2({y}, {x}): {a} vs {b}");
+        }
+        assert!(atan2(f64::NAN, 1.0).is_nan());
+    }
+}
