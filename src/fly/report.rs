@@ -290,9 +290,7 @@ impl Metrics {
         self.hf.sample(t, &sim.out.rotor_cmd);
         if t >= self.transient - 1e-9 {
             if let Some(e) = sim.nav.as_ref().and_then(|n| n.estimate()) {
-                let q_true =
-                    nalgebra::UnitQuaternion::from_euler_angles(s.euler.x, s.euler.y, s.euler.z);
-                let att = e.q_enu_flu.angle_to(&q_true);
+                let att = crate::sim::nav::attitude_error_rad(&e.q_enu_flu, &s.euler);
                 self.est_sum[0] += (e.pos_enu - s.pos_enu).norm_squared();
                 self.est_sum[1] += (e.vel_enu - s.vel_enu).norm_squared();
                 self.est_sum[2] += att * att;

@@ -42,6 +42,13 @@ impl<S> Default for Faulty<S> {
 }
 
 impl<S: Copy> Faulty<S> {
+    /// Records a good reading that passed unchanged (the fast path of a
+    /// sensor without a fault; what [`Self::apply`] does when `Ok`).
+    #[inline]
+    pub fn keep(&mut self, s: &S) {
+        self.last = Some(*s);
+    }
+
     /// What the sensor delivers instead of `sample` (the due reading, if
     /// any); `restamp` puts the current time on a repeated reading.
     pub fn apply(&mut self, sample: Option<S>, restamp: impl Fn(&mut S, &S)) -> Option<S> {

@@ -83,6 +83,32 @@ impl SensorSuite {
     /// Samples every sensor that is due at `t_us`.
     pub fn sample(&mut self, t_us: u64, truth: &QuadState, imu_truth: &ImuTruth) -> Readings {
         let imu = self.imu.sample(t_us, imu_truth);
+        let imu = if self.gyro_fault.fault == SensorFault::Ok
+            && self.accel_fault.fault == SensorFault::Ok
+        {
+            // No IMU fault (every flight but a failure test): skip the
+            // per-half merge below, a few dozen instructions per 1 kHz sample.
+            if let Some(s) = &imu {
+                self.gyro_fault.keep(s);
+                self.accel_fault.keep(s);
+            }
+            imu
+        } else {
+            self.faulty_imu(imu)
+        };
+        Readings {
+            imu,
+            gps: self.gps.sample(t_us, truth),
+            baro: self
+                .baro_fault
+                .apply(self.baro.sample(t_us, truth), |h, s| h.t_us = s.t_us),
+            mag: self
+                .mag_fault
+                .apply(self.mag.sample(t_us, truth), |h, s| h.t_us = s.t_us),
+        }
+    }
+
+    fn faulty_imu(&mut self, imu: Option<ImuSample>) -> Option<ImuSample> {
         // One IMU, two streams: a gyro or an accelerometer fault leaves the
         // other half of the sample alone (either off drops the sample).
         let gyro = self.gyro_fault.apply(imu, |h, s| {
@@ -97,19 +123,49 @@ impl SensorSuite {
                 ..*s
             }
         });
-        let imu = gyro.zip(accel).map(|(g, a)| ImuSample {
+        gyro.zip(accel).map(|(g, a)| ImuSample {
             accel_flu: a.accel_flu,
             ..g
-        });
-        Readings {
-            imu,
-            gps: self.gps.sample(t_us, truth),
-            baro: self
-                .baro_fault
-                .apply(self.baro.sample(t_us, truth), |h, s| h.t_us = s.t_us),
-            mag: self
-                .mag_fault
-                .apply(self.mag.sample(t_us, truth), |h, s| h.t_us = s.t_us),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn a_stuck_gyro_holds_the_last_good_rate_and_the_accelerometer_goes_on() {
+        // Given a suite sampled without faults, then with the gyro stuck.
+        let mut suite = SensorSuite::new(&SuiteConfig::default(), 3);
+        let state = QuadState::default();
+        let truth = |k: u64| ImuTruth {
+            omega_flu: Vector3::new(0.1 * k as f64, 0.0, 0.0),
+            specific_force_flu: Vector3::new(0.0, 0.0, 9.81 + k as f64),
+        };
+        let mut last = None;
+        for k in 0..5 {
+            last = suite.sample(k * 1000, &state, &truth(k)).imu;
         }
+        let good = last.expect("1 kHz samples");
+        suite.set_faults(SuiteFaults {
+            gyro: SensorFault::Stuck,
+            ..Default::default()
+        });
+        let held = suite
+            .sample(5000, &state, &truth(50))
+            .imu
+            .expect("a stuck gyro still delivers");
+        // Then the gyro half is the last good one and the accelerometer moved on.
+        assert_eq!(held.gyro_flu, good.gyro_flu);
+        assert_eq!(held.t_us, 5000);
+        assert!((held.accel_flu.z - (9.81 + 50.0)).abs() < 0.5);
+        // And an accelerometer that is off drops the whole sample.
+        suite.set_faults(SuiteFaults {
+            accel: SensorFault::Off,
+            ..Default::default()
+        });
+        assert!(suite.sample(6000, &state, &truth(6)).imu.is_none());
     }
 }

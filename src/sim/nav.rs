@@ -6,6 +6,8 @@
 //! corrected body rate) instead of the truth. Sim time in µs, world ENU,
 //! body FLU, SI units.
 
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
 use crate::estimator::{EkfConfig, Estimate, Estimator, Status, TestRatios};
 use crate::msg::QuadState;
 use crate::params::Params;
@@ -127,5 +129,60 @@ impl Nav {
 
     pub fn test_ratios(&self) -> TestRatios {
         self.est.test_ratios()
+    }
+}
+
+/// Angle (rad, in [0, π]) of the rotation between an estimated attitude and
+/// the true ZYX Euler angles: what nalgebra's
+/// `q.angle_to(&UnitQuaternion::from_euler_angles(..))` gives, for the flight
+/// metrics' estimator error at every physics step, with the crate's
+/// `sin_cos` and `atan2` in place of libm's (about 250 instructions instead
+/// of 470 per call).
+pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, euler_true: &Vector3<f64>) -> f64 {
+    use crate::math::{atan::atan2, trig::sin_cos};
+    let (sr, cr) = sin_cos(euler_true.x * 0.5);
+    let (sp, cp) = sin_cos(euler_true.y * 0.5);
+    let (sy, cy) = sin_cos(euler_true.z * 0.5);
+    let q_true = Quaternion::new(
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    );
+    let d = q_est.quaternion().conjugate() * q_true;
+    2.0 * atan2(d.imag().norm(), d.w.abs())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn attitude_error_is_nalgebras_angle_to() {
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(5);
+        let pi = std::f64::consts::PI;
+        for k in 0..100_000 {
+            let e = Vector3::new(
+                rng.random_range(-pi..pi),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-pi..pi),
+            );
+            // Errors from 1e-9 rad (a converged filter) to anything.
+            let scale = 10f64.powi(-(k % 10));
+            let d = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ) * scale;
+            let q_true = UnitQuaternion::from_euler_angles(e.x, e.y, e.z);
+            let q_est = UnitQuaternion::from_scaled_axis(d) * q_true;
+            let want = q_est.angle_to(&q_true);
+            let got = attitude_error_rad(&q_est, &e);
+            assert!(
+                (got - want).abs() <= 1e-14 + 1e-12 * want,
+                "{e} {d}: {got} vs {want}"
+            );
+        }
     }
 }
