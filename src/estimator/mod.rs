@@ -520,12 +520,17 @@ impl Estimator {
             self.acc_dvel = Vector3::zeros();
             self.acc_dt = 0.0;
         }
-        while let Some(c) = self.chunks.front().copied() {
-            if c.t_end_us + self.delay_us > s.t_us {
-                break;
+        // Test the oldest interval's time in place: copying the whole chunk
+        // (its output state included) out of the deque after every IMU
+        // sample only to find it not yet due cost more than the test.
+        while self
+            .chunks
+            .front()
+            .is_some_and(|c| c.t_end_us + self.delay_us <= s.t_us)
+        {
+            if let Some(c) = self.chunks.pop_front() {
+                self.filter_step(&c);
             }
-            self.chunks.pop_front();
-            self.filter_step(&c);
         }
     }
 

@@ -59,7 +59,7 @@ fn kernel(u: f64) -> (f64, f64) {
 }
 
 /// atan(y / x) in the quadrant of (x, y), radians in [−π, π].
-#[inline]
+#[inline(always)]
 pub fn atan2(y: f64, x: f64) -> f64 {
     if !(x.is_finite() && y.is_finite()) || (x == 0.0 && y == 0.0) {
         return y.atan2(x);
