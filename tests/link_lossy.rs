@@ -140,6 +140,15 @@ fn command_with_retries(
     None
 }
 
+/// The proxy's seed: `QUADSITL_LOSSY_SEED` when set (to measure several),
+/// else each test's own.
+fn seed_or(default: u64) -> u64 {
+    std::env::var("QUADSITL_LOSSY_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 fn through(loss: f64, seed: u64) -> (DaemonHandle, LossyProxy, Client) {
     let (h, addr) = start(1.0);
     let proxy = LossyProxy::start(addr, Impair::loss(loss, seed));
@@ -174,7 +183,7 @@ fn mission_round_trips(loss: f64, seed: u64, allowed_failures: usize) {
     let (up_seen, up_drop) = proxy.seen_dropped(0);
     let (dn_seen, dn_drop) = proxy.seen_dropped(1);
     eprintln!(
-        "loss {:.0} %: {}/{n} round trips of 50 items in {:.1} s (dropped {up_drop}/{up_seen} up, {dn_drop}/{dn_seen} down) {failures:?}",
+        "loss {:.0} % seed {seed}: {}/{n} round trips of 50 items in {:.1} s (dropped {up_drop}/{up_seen} up, {dn_drop}/{dn_seen} down) {failures:?}",
         loss * 100.0,
         n - failures.len(),
         t0.elapsed().as_secs_f64()
@@ -194,7 +203,7 @@ fn mission_round_trips_at_15_percent_loss() {
     // (0.4 % per upload, 50 × 0.15⁵) is let through, so that a 1-in-100 roll
     // of the client's own retry limit does not fail the build.
     let n = rounds();
-    mission_round_trips(0.15, 15, if n >= 20 { 0 } else { 1 });
+    mission_round_trips(0.15, seed_or(15), if n >= 20 { 0 } else { 1 });
 }
 
 #[test]
@@ -203,7 +212,7 @@ fn mission_round_trips_at_25_percent_loss() {
     // 5 times, so at 25 % loss a 50-item upload fails with probability
     // 50 * 0.25^5 = 5 % whatever the vehicle does: one failure is allowed
     // in fewer than 20 rounds too, or the test would fail by chance.
-    mission_round_trips(0.25, 25, (rounds() / 20).max(1));
+    mission_round_trips(0.25, seed_or(25), (rounds() / 20).max(1));
 }
 
 #[test]
@@ -277,4 +286,29 @@ fn a_re_sent_command_is_acked_again_not_run_twice() {
     assert_eq!(send(&mut c, 0), Some(MavResult::MAV_RESULT_DENIED));
     c.pump(Duration::from_millis(200));
     assert_eq!(denials(&c), 2, "{:?}", c.texts());
+}
+
+#[test]
+fn an_item_lost_more_often_than_mavsdk_resends_it_still_arrives() {
+    // MAVSDK sends an item at most 5 times before it gives up, unless a
+    // request for the item after the one it sent last starts its count
+    // afresh. The vehicle's every second re-request asks for the item
+    // before the awaited one first, which makes the awaited one's request
+    // such a fresh start: item 7 lost on its first 8 sends still arrives
+    // (with plain re-requests MAVSDK gives up after the fifth).
+    let (_h, addr) = start(1.0);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    let items = mission50(0);
+    let mut sends = std::collections::HashMap::<u16, u32>::new();
+    mavsdk_upload_losing(&mut c, &items, |seq| {
+        let k = sends.entry(seq).or_default();
+        *k += 1;
+        seq == 7 && *k <= 8
+    })
+    .expect("upload through 8 losses of one item");
+    assert_eq!(sends[&7], 9, "item 7 sent until it got through");
+    let back = mavsdk_download(&mut c).expect("download");
+    assert_eq!(back.len(), items.len());
+    assert!(back.iter().zip(&items).all(|(a, b)| same(a, b)));
 }

@@ -170,8 +170,11 @@ fn an_interrupted_upload_keeps_the_old_mission() {
     let result = loop {
         match next(&mut c, Duration::from_secs(6)).expect("re-requests then a cancel") {
             Got::Request(seq, _) => {
-                assert_eq!(seq as usize, half, "re-requests the awaited item");
-                rerequests += 1;
+                // Every second re-request asks for the item before first
+                // (MAVSDK's fresh start, `resync` in src/link/mission.rs).
+                let seq = seq as usize;
+                assert!(seq == half || seq + 1 == half, "re-requests {seq}");
+                rerequests += (seq == half) as usize;
             }
             Got::Ack(r) => break r,
         }

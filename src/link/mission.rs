@@ -14,9 +14,10 @@
 //!   requester's frames go missing ([`super::LossMeter`]) the vehicle also
 //!   keeps it moving: when the next request does not come within a
 //!   re-request interval, the last item asked for is sent again together
-//!   with the one after it. A client that lost the item takes the first, one
-//!   whose request was lost takes the second, and MAVSDK and QGC ignore the
-//!   one they do not await; MAVSDK would otherwise wait 0.5 s per loss and
+//!   with the two after it ([`SERVE_WINDOW`]). A client that lost the item
+//!   takes the first, one whose request was lost the second, one that took
+//!   the second and lost its next request the third; MAVSDK ignores the
+//!   ones it does not await; MAVSDK would otherwise wait 0.5 s per loss and
 //!   give up after 5 in a row. Before the first request it is the
 //!   MISSION_COUNT that is sent again. Never on a clean link, where a naive script
 //!   reading 'the next MISSION_ITEM' must not see one it did not ask for.
@@ -46,7 +47,10 @@
 //!   sent against 5 sends per item, so a spurious re-request costs as much
 //!   as a lost item; why well under 500 ms: MAVSDK waits 0.5 s for each
 //!   request and counts every such wait against the same 5, so a
-//!   re-request must reach it within 0.5 s even when one is lost.
+//!   re-request must reach it within 0.5 s even when one is lost. Every
+//!   second re-request asks for the item before the awaited one first
+//!   ([`resync`]): MAVSDK starts its count of 5 afresh on that.
+//!   The final ACK is repeated to a lossy client ([`ACK_REPEATS`]).
 //!   After [`UPLOAD_TIMEOUT`] without progress the upload is cancelled
 //!   (ACK OPERATION_CANCELLED).
 //!   Duplicates of received items are ignored; out-of-order items are
@@ -143,8 +147,13 @@ const MAX_FINISHED: usize = 64;
 /// Uploads in flight at once (one per peer; a flood of peers is refused).
 const MAX_UPLOADS: usize = 16;
 
-/// Extra copies of an upload's final ACK.
-pub const ACK_REPEATS: u8 = 3;
+/// Extra copies of an upload's final ACK, [`ACK_REPEAT_EVERY`] apart: they
+/// span 1.5 s of MAVSDK's 2.5 s wait for it (5 × 0.5 s), so all copies are
+/// lost with probability 0.25⁷ at 25 % loss rather than 0.25⁴ (0.4 % of
+/// uploads) with three copies a re-request interval apart.
+pub const ACK_REPEATS: u8 = 6;
+/// Spacing of the final ACK's copies.
+pub const ACK_REPEAT_EVERY: Duration = Duration::from_millis(250);
 
 /// A final ACK still to be repeated.
 #[derive(Debug, Clone)]
@@ -175,6 +184,15 @@ struct Serving {
 
 /// Unrequested sends per item before the vehicle stops pushing.
 const SERVE_TRIES: u32 = 10;
+/// Items pushed each time, from the last one asked for: that one (its
+/// answer lost), the next (the request for it lost), and the one after,
+/// for a client that took the pushed next item and whose request for the
+/// one after was lost too: every pushed item restarts MAVSDK's 0.5 s
+/// wait, so without it MAVSDK asks for nothing until the pushes stop. A
+/// Monte Carlo of MAVSDK's download at 25 % loss each way
+/// (`sitl/lossy_model.py`): 2 items lose 1.3 % of 50-item downloads,
+/// 3 items 0.2 % (and halve its median time, 6.9 → 3.0 s).
+const SERVE_WINDOW: u16 = 3;
 
 /// Who an upload belongs to.
 type PeerKey = (PeerId, u8, u8);
@@ -380,6 +398,9 @@ pub fn handle_mission_request_list(
     m: &MISSION_REQUEST_LIST_DATA,
 ) {
     link.mission.serving.remove(&key(s));
+    // A client that starts a download is done with its upload: no more
+    // copies of that upload's ACK.
+    link.mission.repeats.retain(|r| key(&r.to) != key(s));
     let n = link.mission.stored(m.mission_type).len() as u16;
     let msg = count_msg(s, m.mission_type, n, link.mission.mission_id);
     if n > 0 && link.loss.lossy(s) {
@@ -694,6 +715,28 @@ fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, floa
     finish_upload(link, ctx, s, u);
 }
 
+/// Whether the `backoff`-th re-request of item `awaited` (of `count`) is
+/// preceded by a request for the item before it (already received; its
+/// duplicate is ignored). MAVSDK counts every send of the item it is on, and
+/// every 0.5 s wait, against 5 per item, and starts that count afresh only
+/// on a request for the item after the one it sent last
+/// (`mavlink_mission_transfer_client.cpp`, `process_mission_request_int`):
+/// asking for `awaited - 1` first makes the request for `awaited` that
+/// fresh start, so a run of lost items or lost requests no longer uses up
+/// its 5 sends. Every second re-request only: on the others a lost request
+/// costs MAVSDK nothing, and alternating is what a Monte Carlo of MAVSDK's
+/// upload at 25 % loss each way found best (`sitl/lossy_model.py`: 6.6 %
+/// of 50-item uploads lost with plain re-requests, 1.1 % alternating,
+/// 5.4 % asking for the item before on every one).
+/// Never for item 0 (there is none before it) nor the last item (a late
+/// duplicate of the one before would put MAVSDK one item back when our
+/// final ACK arrives, and it would read the ACK as a protocol error). QGC
+/// (`PlanManager::_handleMissionRequest`) and pymavlink scripts answer any
+/// request, so the extra one costs them one item sent twice.
+fn resync(backoff: u32, awaited: u16, count: u16) -> bool {
+    backoff.is_multiple_of(2) && awaited > 0 && awaited + 1 < count
+}
+
 /// True for the home row 0 of a WPL file as `wp load` sends it.
 fn is_wpl_home_row(it: &MissionItem, home: &Geodetic) -> bool {
     if !(it.seq == 0
@@ -806,8 +849,8 @@ pub fn handle_unknown_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: &Unkn
 }
 
 /// The ACK that ends an upload, sent now and, to a sender whose frames go
-/// missing ([`super::LossMeter`]), [`ACK_REPEATS`] more times a re-request
-/// interval apart: a client (MAVSDK) whose last item was answered by a lost
+/// missing ([`super::LossMeter`]), [`ACK_REPEATS`] more times
+/// [`ACK_REPEAT_EVERY`] apart: a client (MAVSDK) whose last item was answered by a lost
 /// ACK gets no request to answer and only times out, so the one message
 /// nothing else recovers is sent redundantly. A new COUNT from the peer
 /// stops the repeats. Never on a clean link, where a script waiting for
@@ -821,7 +864,7 @@ fn final_ack(
 ) {
     let msg = ack(s, kind, code, link.mission.mission_id);
     ctx.reply(s, msg.clone());
-    let every = link.mission.rtt.interval(0);
+    let every = ACK_REPEAT_EVERY;
     link.mission.repeats.retain(|r| key(&r.to) != key(s));
     if link.loss.lossy(s) && link.mission.repeats.len() < MAX_UPLOADS {
         link.mission.repeats.push(Repeat {
@@ -1098,8 +1141,11 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
         }
         u.backoff += 1;
         u.deadline = now + u.rtt.interval(u.backoff);
-        let msg = request(u, u.items.len() as u16);
-        ctx.send(Dest::Peer(u.sender.peer), msg);
+        let awaited = u.items.len() as u16;
+        if resync(u.backoff, awaited, u.count) {
+            ctx.send(Dest::Peer(u.sender.peer), request(u, awaited - 1));
+        }
+        ctx.send(Dest::Peer(u.sender.peer), request(u, awaited));
     }
     for k in cancelled {
         if let Some(u) = link.mission.uploads.remove(&k) {
@@ -1144,7 +1190,7 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             ctx.send(Dest::Peer(d.sender.peer), c.clone());
             continue;
         }
-        for seq in [d.seq, d.seq.wrapping_add(1)] {
+        for seq in (0..SERVE_WINDOW).map(|k| d.seq.wrapping_add(k)) {
             if let Some(it) = link.mission.stored(d.kind).get(seq as usize) {
                 let msg = if d.float {
                     item_float(it, &d.sender)
@@ -1190,6 +1236,16 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_second_re_request_but_of_the_first_and_last_item_resyncs() {
+        // Item 7 of 50: re-requests 2, 4, ... ask for item 6 first.
+        let asks: Vec<bool> = (1..=6).map(|b| resync(b, 7, 50)).collect();
+        assert_eq!(asks, [false, true, false, true, false, true]);
+        assert!(!resync(2, 0, 50), "no item before the first");
+        assert!(!resync(2, 49, 50), "not for the last");
+        assert!(resync(2, 48, 50));
+    }
 
     #[test]
     fn re_request_interval_follows_the_round_trip_within_bounds() {

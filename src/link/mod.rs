@@ -266,15 +266,21 @@ pub struct Changed {
 /// numbers (every client numbers its frames 0..255 in order): each missing
 /// frame is a sample 1, each received one a sample 0, smoothed with gain
 /// [`LOSS_GAIN`]. A jump back (reordered or duplicated frame) is ignored.
+/// A sender counts as lossy from above [`LOSSY_ABOVE`] until below
+/// [`LOSSY_BELOW`]: at 25 % loss the estimate alone dips under 2 % after
+/// 18 frames in a row got through (0.75¹⁸, a few times per 50-item
+/// download), and each dip stopped the vehicle's help with a download.
 #[derive(Debug, Default)]
 pub struct LossMeter {
-    senders: std::collections::HashMap<(PeerId, u8, u8), (u8, f64)>,
+    senders: std::collections::HashMap<(PeerId, u8, u8), (u8, f64, bool)>,
 }
 
 /// Gain of the loss estimate per frame.
 pub const LOSS_GAIN: f64 = 0.05;
 /// Estimated loss above which a sender's link counts as lossy.
 pub const LOSSY_ABOVE: f64 = 0.02;
+/// ... and below which it no longer does (45 frames in a row after a loss).
+pub const LOSSY_BELOW: f64 = 0.005;
 /// Senders tracked (cleared when full: a flood of spoofed ports).
 const MAX_METERED: usize = 64;
 
@@ -285,10 +291,11 @@ impl LossMeter {
         {
             self.senders.clear();
         }
-        let e = self
-            .senders
-            .entry((s.peer, s.sysid, s.compid))
-            .or_insert((seq.wrapping_sub(1), 0.0));
+        let e = self.senders.entry((s.peer, s.sysid, s.compid)).or_insert((
+            seq.wrapping_sub(1),
+            0.0,
+            false,
+        ));
         let gap = seq.wrapping_sub(e.0).wrapping_sub(1);
         if gap >= 128 {
             return;
@@ -298,6 +305,11 @@ impl LossMeter {
         }
         e.1 *= 1.0 - LOSS_GAIN;
         e.0 = seq;
+        if e.1 > LOSSY_ABOVE {
+            e.2 = true;
+        } else if e.1 < LOSSY_BELOW {
+            e.2 = false;
+        }
     }
 
     /// Estimated fraction of `s`'s frames lost on the way in.
@@ -308,7 +320,9 @@ impl LossMeter {
     }
 
     pub fn lossy(&self, s: &Sender) -> bool {
-        self.loss(s) > LOSSY_ABOVE
+        self.senders
+            .get(&(s.peer, s.sysid, s.compid))
+            .is_some_and(|e| e.2)
     }
 }
 
@@ -662,6 +676,41 @@ impl Link {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lossy_sender_stays_lossy_through_a_run_of_good_frames() {
+        let s = Sender {
+            peer: PeerId {
+                link: 0,
+                addr: "127.0.0.1:1".parse().unwrap(),
+            },
+            sysid: 245,
+            compid: 190,
+        };
+        let mut m = LossMeter::default();
+        let mut seq = 0u8;
+        let mut feed = |m: &mut LossMeter, n: usize, skip: u8| {
+            for _ in 0..n {
+                seq = seq.wrapping_add(1 + skip);
+                m.frame(&s, seq);
+            }
+        };
+        feed(&mut m, 100, 0);
+        assert!(!m.lossy(&s), "a clean link");
+        // One frame in five lost.
+        for _ in 0..20 {
+            feed(&mut m, 3, 0);
+            feed(&mut m, 1, 1);
+        }
+        assert!(m.lossy(&s));
+        // 50 good frames: the estimate is under 2 %, the link still lossy.
+        feed(&mut m, 50, 0);
+        assert!(m.loss(&s) < LOSSY_ABOVE, "{}", m.loss(&s));
+        assert!(m.lossy(&s));
+        // Clean for long: no longer.
+        feed(&mut m, 100, 0);
+        assert!(!m.lossy(&s));
+    }
 
     #[test]
     fn urls_parse() {

@@ -213,6 +213,16 @@ fn transfer_msg(c: &mut Client, until: std::time::Instant) -> Option<MavMessage>
 /// sending items only counts (MAVSDK resends nothing, the vehicle must
 /// re-request); the ACK ends it.
 pub fn mavsdk_upload(c: &mut Client, items: &[MissionItem]) -> Result<(), String> {
+    mavsdk_upload_losing(c, items, |_| false)
+}
+
+/// [`mavsdk_upload`] on a link that loses the item sends for which
+/// `lose(seq)` is true (called once per send of an item).
+pub fn mavsdk_upload_losing(
+    c: &mut Client,
+    items: &[MissionItem],
+    mut lose: impl FnMut(u16) -> bool,
+) -> Result<(), String> {
     use std::time::Instant;
     let mut retries = 0u32;
     let mut counting = true;
@@ -238,7 +248,9 @@ pub fn mavsdk_upload(c: &mut Client, items: &[MissionItem]) -> Result<(), String
                 let it = items
                     .get(next as usize)
                     .ok_or_else(|| format!("request for item {next} out of range"))?;
-                c.send(&MavMessage::MISSION_ITEM_INT(wire(it)));
+                if !lose(next) {
+                    c.send(&MavMessage::MISSION_ITEM_INT(wire(it)));
+                }
                 next += 1;
                 retries += 1;
             }
