@@ -55,9 +55,9 @@ fn injection_is_gated_unsupported_says_why_and_gps_off_lands() {
     c.pump(Duration::from_millis(200));
     // What is not simulated is UNSUPPORTED, with the reason.
     for (u, k) in [
-        (unit::BATTERY, kind::OFF),
+        (unit::BATTERY, kind::STUCK),
         (unit::GPS, 4),
-        (unit::RC_SIGNAL, kind::OFF),
+        (unit::RC_SIGNAL, kind::WRONG),
     ] {
         assert_eq!(inject(&mut c, u, k, 0.0), MavResult::MAV_RESULT_UNSUPPORTED);
     }
@@ -129,7 +129,7 @@ fn a_motor_off_in_flight_brings_the_vehicle_down() {
         .unwrap();
     fly(&mut v, 8.0);
     assert!(v.truth().pos_enu.z > 3.5);
-    let text = v.inject_failure(unit::MOTOR, kind::OFF, 1).unwrap();
+    let text = v.inject_failure(unit::MOTOR, kind::OFF, 1).unwrap().text;
     assert_eq!(text, "Failure injected: motor 1 off");
     assert_eq!(v.params().get("SIM_MOT_EFF1"), 0.0);
     // A quadrotor cannot hold attitude on three rotors: it comes down.
@@ -168,4 +168,164 @@ fn a_baro_off_delivers_nothing_and_a_mag_stuck_repeats_its_reading() {
     v.inject_failure(unit::BARO, kind::OK, 0).unwrap();
     fly(&mut v, 0.2);
     assert!(v.status().nav.unwrap().baro.unwrap().t_us > b1.t_us);
+}
+
+/// A daemon with failure injection enabled and `sets` applied, on the
+/// paper's measurement (no estimator to wait for: these faults are not the
+/// sensors'), and a client that sees it flying in Hold.
+fn flying(sets: &[(&str, f64)]) -> (quadsitl::daemon::DaemonHandle, Client) {
+    let mut p = paper();
+    p.set("SYS_FAILURE_EN", 1.0).unwrap();
+    for (n, v) in sets {
+        p.set(n, *v).unwrap();
+    }
+    let (h, addr) = start_with(5.0, p);
+    let mut c = Client::new(addr);
+    c.heartbeat_of_vehicle();
+    airborne(&h, &mut c, Duration::from_secs(6));
+    (h, c)
+}
+
+fn battery_remaining(c: &mut Client) -> i8 {
+    c.wait(Duration::from_secs(2), |m| match m {
+        MavMessage::BATTERY_STATUS(b) => Some(b.battery_remaining),
+        _ => None,
+    })
+    .expect("BATTERY_STATUS")
+}
+
+#[test]
+fn a_battery_off_reads_empty_and_lands_a_wrong_one_reads_half() {
+    let (h, mut c) = flying(&[("COM_LOW_BAT_ACT", 3.0)]);
+    assert!(battery_remaining(&mut c) > 90);
+    // Wrong: the power module reads half the charge (the pack is ~full).
+    assert_eq!(
+        inject(&mut c, unit::BATTERY, kind::WRONG, 0.0),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    c.pump(Duration::from_millis(300));
+    let r = battery_remaining(&mut c);
+    assert!((45..=51).contains(&r), "wrong reads {r}%");
+    assert_eq!(
+        h.status().mode,
+        Some(FlightMode::Hold),
+        "50 % is no failsafe"
+    );
+    // Off: reads empty, and the emergency-battery failsafe lands.
+    assert_eq!(
+        inject(&mut c, unit::BATTERY, kind::OFF, 0.0),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert!(wait_status(&h, &mut c, Duration::from_secs(1), |s| {
+        s.mode == Some(FlightMode::Land)
+    }));
+    c.pump(Duration::from_millis(300));
+    assert_eq!(battery_remaining(&mut c), 0);
+    let texts = c.texts();
+    for want in [
+        "Failure injected: battery wrong",
+        "Failure injected: battery off",
+        "Failsafe: Emergency battery (0% left), Land",
+    ] {
+        assert!(texts.iter().any(|t| t == want), "{want}: {texts:?}");
+    }
+    // Back to ok: the true charge again.
+    assert_eq!(
+        inject(&mut c, unit::BATTERY, kind::OK, 0.0),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    c.pump(Duration::from_millis(300));
+    assert!(battery_remaining(&mut c) > 90);
+    h.stop();
+}
+
+#[test]
+fn an_rc_signal_off_makes_the_rc_loss_failsafe_return() {
+    let (h, mut c) = flying(&[]);
+    let centred = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        x: 0,
+        y: 0,
+        z: 500,
+        r: 0,
+        buttons: 0,
+        target: 1,
+        ..Default::default()
+    });
+    // Sticks at 20 Hz for `secs` of wall time.
+    let sticks = |c: &mut Client, secs: f64| {
+        for _ in 0..(secs * 20.0) as usize {
+            c.send(&centred);
+            c.pump(Duration::from_millis(50));
+        }
+    };
+    sticks(&mut c, 0.3);
+    // Position mode (PX4 POSCTL, custom main mode 3), flown on the sticks.
+    let a = c.command_long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    sticks(&mut c, 0.5);
+    assert_eq!(h.status().mode, Some(FlightMode::Position));
+    assert_eq!(
+        inject(&mut c, unit::RC_SIGNAL, kind::OFF, 0.0),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    // The client keeps sending; the radio delivers none of it: RC loss
+    // (COM_RC_LOSS_T 0.5 s of sim time, 0.1 s of wall at 5x) and
+    // NAV_RCL_ACT 2 returns.
+    let mut returned = false;
+    for _ in 0..20 {
+        sticks(&mut c, 0.05);
+        if h.status().mode == Some(FlightMode::Rtl) {
+            returned = true;
+            break;
+        }
+    }
+    assert!(returned, "mode {:?}: {:?}", h.status().mode, c.texts());
+    c.pump(Duration::from_millis(200));
+    let texts = c.texts();
+    for want in [
+        "Failure injected: RC signal off",
+        "Failsafe: manual control lost, Return",
+    ] {
+        assert!(texts.iter().any(|t| t == want), "{want}: {texts:?}");
+    }
+    h.stop();
+}
+
+#[test]
+fn a_mavlink_signal_off_silences_the_link_and_the_link_loss_failsafe_lands() {
+    let (h, mut c) = flying(&[("NAV_DLL_ACT", 3.0), ("COM_DL_LOSS_T", 1.0)]);
+    let a = inject(&mut c, unit::MAVLINK_SIGNAL, kind::OFF, 0.0);
+    assert_eq!(a, MavResult::MAV_RESULT_ACCEPTED, "the OFF is still ACKed");
+    // Whatever was already on its way, then nothing, however the client
+    // heartbeats and asks.
+    c.pump(Duration::from_millis(100));
+    let quiet = std::time::Instant::now();
+    c.send(&command_long_msg(
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        0,
+    ));
+    assert!(wait_status(&h, &mut c, Duration::from_secs(3), |s| {
+        s.mode == Some(FlightMode::Land)
+    }));
+    let heard = c.arrivals(quiet, |_| true).len();
+    assert_eq!(heard, 0, "the silenced link sent {heard} messages");
+    // The way back: INJECT_FAILURE for the MAVLink signal is still heard.
+    assert_eq!(
+        inject(&mut c, unit::MAVLINK_SIGNAL, kind::OK, 0.0),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    c.pump(Duration::from_millis(1500));
+    let texts = c.texts();
+    assert!(
+        texts.iter().any(|t| t == "GCS link regained"),
+        "telemetry and texts again: {texts:?}"
+    );
+    assert!(!c
+        .arrivals(quiet, |m| matches!(m, MavMessage::HEARTBEAT(_)))
+        .is_empty());
+    h.stop();
 }

@@ -970,7 +970,7 @@ impl State {
     fn forward(&mut self) {
         for (from_link, bytes) in self.link.take_forward() {
             for (k, ep) in self.endpoints.iter().enumerate() {
-                if k == from_link {
+                if k == from_link || self.link.silenced(k) {
                     continue;
                 }
                 for addr in ep.peers.targets() {
@@ -997,7 +997,7 @@ impl State {
                 Dest::All => {
                     let mut recorded = false;
                     for (k, ep) in self.endpoints.iter_mut().enumerate() {
-                        if ep.peers.is_empty() {
+                        if ep.peers.is_empty() || !self.link.may_send(k, o.mav()) {
                             continue;
                         }
                         let mut bytes = o.encode(&self.link.ident, ep.seq);
@@ -1015,6 +1015,9 @@ impl State {
                     }
                 }
                 Dest::Peer(p) => {
+                    if !self.link.may_send(p.link, o.mav()) {
+                        continue;
+                    }
                     if let Some(ep) = self.endpoints.get_mut(p.link) {
                         let mut bytes = o.encode(&self.link.ident, ep.seq);
                         ep.seq = ep.seq.wrapping_add(1);

@@ -58,6 +58,26 @@ pub struct Vehicle {
     /// Hover thrust of the nominal model (what the controller assumes, not
     /// the plant), N: the land detector's thrust scale.
     hover_n: f64,
+    /// The injected world faults the flight stack's inputs pass through
+    /// (`SIM_BAT_FAIL`, `SIM_RC_FAIL`).
+    world: WorldFaults,
+}
+
+/// Faults between the world and the autopilot's inputs that are not a
+/// sensor model's: the power module's reading and the RC radio.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct WorldFaults {
+    battery: crate::sensors::fault::BatteryFault,
+    rc_off: bool,
+}
+
+impl WorldFaults {
+    fn from_params(p: &Params) -> Self {
+        Self {
+            battery: crate::sensors::fault::BatteryFault::from_param(p.get("SIM_BAT_FAIL")),
+            rc_off: p.get("SIM_RC_FAIL") != 0.0,
+        }
+    }
 }
 
 impl Vehicle {
@@ -76,6 +96,7 @@ impl Vehicle {
         let commander = Commander::new(&params, initial.pos_enu);
         let sim = Sim::new(params, kind, initial)?;
         let hover_n = hover_thrust(&sim.params);
+        let world = WorldFaults::from_params(&sim.params);
         Ok(Self {
             sim,
             commander,
@@ -83,13 +104,14 @@ impl Vehicle {
             faults: 0,
             status: std::cell::OnceCell::new(),
             hover_n,
+            world,
         })
     }
 
     /// The published status (as of the last step, command or parameter change).
     pub fn status(&self) -> &VehicleStatus {
         self.status
-            .get_or_init(|| Self::status_of(&self.sim, &self.commander, self.faults))
+            .get_or_init(|| Self::status_of(&self.sim, &self.commander, self.faults, self.world))
     }
 
     /// The parameter table (PARAM_* messages read and write it).
@@ -129,7 +151,7 @@ impl Vehicle {
         self.status.take();
     }
 
-    fn status_of(sim: &Sim, c: &Commander, faults: u32) -> VehicleStatus {
+    fn status_of(sim: &Sim, c: &Commander, faults: u32, world: WorldFaults) -> VehicleStatus {
         let plant = &sim.plant;
         let armed = c.armed();
         // PREARM_CHECK health: only worth evaluating while disarmed.
@@ -142,7 +164,7 @@ impl Vehicle {
                 link_ok: true,
                 nav_ok: nav_ok(sim),
                 gps_lost: gps_lost(sim),
-                battery: sim.plant.battery.remaining(),
+                battery: battery_reading(sim, world).0,
             };
             c.prearm(&inp).is_ok()
         };
@@ -174,10 +196,11 @@ impl Vehicle {
                 .map(|m| m.progress(c.mode() == FlightMode::Mission)),
             battery: {
                 let b = &plant.battery;
+                let (remaining, voltage) = battery_reading(sim, world);
                 status::BatteryStatus {
-                    voltage: b.voltage,
+                    voltage,
                     current: b.current,
-                    remaining: b.remaining(),
+                    remaining,
                     drawn_mah: b.drawn_c / 3.6,
                     cells: b.cells(),
                     finite: b.finite(),
@@ -238,7 +261,7 @@ impl Vehicle {
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
-            battery: self.sim.plant.battery.remaining(),
+            battery: battery_reading(&self.sim, self.world).0,
         };
         let r = self.commander.update(&inp, self.sim.dt);
         if let Err(e) = self.sim.step(r.as_ref()) {
@@ -277,8 +300,12 @@ impl Vehicle {
         }
     }
 
-    /// Applies a command with the current state.
+    /// Applies a command with the current state. With the RC signal failed
+    /// (`SIM_RC_FAIL`) stick samples never reach the commander.
     pub fn command(&mut self, cmd: Command, link_ok: bool) -> Result<(), Denied> {
+        if self.world.rc_off && matches!(cmd, Command::Sticks(_)) {
+            return Ok(());
+        }
         let (state, thrust, t) = self.snapshot();
         let inp = Inputs {
             t,
@@ -287,7 +314,7 @@ impl Vehicle {
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
-            battery: self.sim.plant.battery.remaining(),
+            battery: battery_reading(&self.sim, self.world).0,
         };
         let res = self.commander.handle(cmd, &inp);
         self.publish();
@@ -369,7 +396,7 @@ impl Vehicle {
             link_ok: true,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
-            battery: self.sim.plant.battery.remaining(),
+            battery: battery_reading(&self.sim, self.world).0,
         };
         self.commander.prearm(&inp)
     }
@@ -377,13 +404,14 @@ impl Vehicle {
     /// MAV_CMD_INJECT_FAILURE: refused while `SYS_FAILURE_EN` is 0, else
     /// the fault parameters of [`crate::sim::failure::plan`] are set (the
     /// commander learns of the failure only through its sensors). Returns
-    /// the STATUSTEXT that says what was injected.
+    /// the plan: its STATUSTEXT, and for the MAVLink signal what the link
+    /// layer must do (a vehicle has no link of its own).
     pub fn inject_failure(
         &mut self,
         unit: u32,
         kind: u32,
         instance: u32,
-    ) -> Result<String, crate::sim::failure::Refused> {
+    ) -> Result<crate::sim::failure::Plan, crate::sim::failure::Refused> {
         use crate::sim::failure::{plan, Refused};
         if self.sim.params.get("SYS_FAILURE_EN") == 0.0 {
             return Err(Refused::Disabled);
@@ -393,7 +421,7 @@ impl Vehicle {
             self.set_param(name, *v)
                 .map_err(|e| Refused::Unsupported(format!("{name}: {e}")))?;
         }
-        Ok(p.text)
+        Ok(p)
     }
 
     /// Sets a parameter and applies it live to what its table row names:
@@ -405,6 +433,7 @@ impl Vehicle {
             self.commander.apply_params(&self.sim.params);
         }
         self.hover_n = hover_thrust(&self.sim.params);
+        self.world = WorldFaults::from_params(&self.sim.params);
         self.publish();
         applied.map(|_| ())
     }
@@ -413,6 +442,17 @@ impl Vehicle {
 /// Hover thrust of the nominal model, N.
 fn hover_thrust(p: &Params) -> f64 {
     p.get("SIM_MASS") * crate::model::G
+}
+
+/// What the power module reports: (remaining 0..1, voltage V).
+fn battery_reading(sim: &Sim, world: WorldFaults) -> (f64, f64) {
+    let b = &sim.plant.battery;
+    if world.battery == crate::sensors::fault::BatteryFault::Ok {
+        return (b.remaining(), b.voltage);
+    }
+    world
+        .battery
+        .read(b.remaining(), b.voltage, f64::from(b.cells()))
 }
 
 /// Whether the loop's state estimate is usable.

@@ -180,7 +180,7 @@ pub fn handle_command_long(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &COMMA
             return;
         }
     }
-    let r = run(link, ctx, m.command, &a);
+    let r = run(link, ctx, s, m.command, &a);
     let result = match &r {
         Reply::Done(res) => Some(*res),
         Reply::Denied(_) => Some(MavResult::MAV_RESULT_DENIED),
@@ -206,7 +206,7 @@ pub fn handle_command_int(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &COMMAN
         z: m.z,
         frame: m.frame,
     };
-    let r = run(link, ctx, m.command, &a);
+    let r = run(link, ctx, s, m.command, &a);
     finish(link, ctx, s, m.command, r);
 }
 
@@ -257,7 +257,7 @@ fn deny(r: Result<(), Denied>) -> Reply {
     }
 }
 
-fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
+fn run(link: &mut Link, ctx: &mut Ctx, s: &Sender, cmd: MavCmd, a: &Args) -> Reply {
     let v = &mut *ctx.vehicle;
     match cmd {
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
@@ -334,7 +334,7 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
             }
         }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => request_message(link, ctx, a),
-        MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(link, ctx, a),
+        MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(link, ctx, s, a),
         MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
             Reply::With(vec![identity::autopilot_version(link)])
         }
@@ -345,8 +345,10 @@ fn run(link: &mut Link, ctx: &mut Ctx, cmd: MavCmd, a: &Args) -> Reply {
 /// MAV_CMD_INJECT_FAILURE (420): p1 failure unit, p2 failure type, p3
 /// instance (0 = all), as PX4. DENIED while `SYS_FAILURE_EN` is 0,
 /// UNSUPPORTED (with a STATUSTEXT naming why) for what the simulation does
-/// not model; an accepted injection is announced by STATUSTEXT too.
-fn inject_failure(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
+/// not model; an accepted injection is announced by STATUSTEXT too. A
+/// MAVLink-signal failure silences the link the command came on
+/// ([`Link::silenced`]).
+fn inject_failure(link: &mut Link, ctx: &mut Ctx, s: &Sender, a: &Args) -> Reply {
     use crate::sim::failure::Refused;
     let int = |x: f32| (x.is_finite() && x >= 0.0 && x.fract() == 0.0).then_some(x as u32);
     let (Some(unit), Some(kind)) = (int(a.p1), int(a.p2)) else {
@@ -357,9 +359,15 @@ fn inject_failure(link: &mut Link, ctx: &mut Ctx, a: &Args) -> Reply {
         return Reply::Denied("failure injection denied: bad instance".into());
     };
     match ctx.vehicle.inject_failure(unit, kind, instance) {
-        Ok(text) => {
+        Ok(plan) => {
+            let text = plan.text;
             tracing::warn!("{text}");
+            // Told before the link goes quiet (the other links and the
+            // flight record hear it either way).
             link.statustext(ctx, MavSeverity::MAV_SEVERITY_WARNING, &text);
+            if let Some(off) = plan.link {
+                link.silence(s.peer.link, off);
+            }
             Reply::Done(MavResult::MAV_RESULT_ACCEPTED)
         }
         Err(e @ Refused::Disabled) => Reply::Denied(e.to_string()),

@@ -42,7 +42,7 @@ use std::net::SocketAddr;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::common::{MavMessage, MavSeverity, STATUSTEXT_DATA};
+use mavlink::dialects::common::{MavCmd, MavMessage, MavSeverity, STATUSTEXT_DATA};
 
 use crate::flight::{Severity, Vehicle, VehicleStatus};
 pub use crate::frames::{Geo, Ltp};
@@ -330,6 +330,21 @@ pub fn forwarded(ident: &Identity, sysid: u8, compid: u8, m: &MavMessage) -> boo
     !(ts == ident.sysid && tc == ident.compid)
 }
 
+/// MAV_CMD_INJECT_FAILURE for the MAVLink signal: the one command a
+/// silenced link still hears.
+fn restores_signal(msg: &MavMessage) -> bool {
+    let unit = crate::sim::failure::unit::MAVLINK_SIGNAL as f32;
+    match msg {
+        MavMessage::COMMAND_LONG(c) => {
+            c.command == MavCmd::MAV_CMD_INJECT_FAILURE && c.param1 == unit
+        }
+        MavMessage::COMMAND_INT(c) => {
+            c.command == MavCmd::MAV_CMD_INJECT_FAILURE && c.param1 == unit
+        }
+        _ => false,
+    }
+}
+
 /// Per-call context of a handler.
 pub struct Ctx<'a> {
     pub vehicle: &'a mut Vehicle,
@@ -392,6 +407,8 @@ pub struct Link {
     pub signing: signing::Signing,
     signing_reported: (Option<Instant>, u64),
     last_gcs_heartbeat: Option<Instant>,
+    /// Links whose MAVLink signal an injected failure turned off.
+    silenced: Vec<usize>,
     last_mode: Option<(u32, bool)>,
     statustext_id: u16,
     started: Instant,
@@ -425,6 +442,7 @@ impl Link {
             signing: signing::Signing::new(now, 0),
             signing_reported: (None, 0),
             last_gcs_heartbeat: None,
+            silenced: Vec::new(),
             last_mode: None,
             statustext_id: 0,
             started: now,
@@ -450,17 +468,21 @@ impl Link {
             compid,
         };
         for unk in d.unknown_commands {
-            if ours(unk.target_system) {
+            if ours(unk.target_system) && !self.silenced(peer.link) {
                 command::ack_unknown(ctx, &from(unk.sysid, unk.compid), unk.command);
             }
         }
         for unk in d.unknown_items {
-            if ours(unk.target_system) {
+            if ours(unk.target_system) && !self.silenced(peer.link) {
                 mission::handle_unknown_item(self, ctx, &from(unk.sysid, unk.compid), &unk);
             }
         }
+        let deaf = self.silenced(peer.link);
         for ((hdr, msg), raw) in d.frames.into_iter().zip(d.raw) {
             self.stats.frames += 1;
+            if deaf && !restores_signal(&msg) {
+                continue;
+            }
             let Ok(sysid) = u8::try_from(hdr.system_id) else {
                 continue;
             };
@@ -486,6 +508,30 @@ impl Link {
     /// The changes to persist since the last call.
     pub fn take_changed(&mut self) -> Changed {
         std::mem::take(&mut self.changed)
+    }
+
+    /// Turns link `k`'s MAVLink signal off (an injected failure) or back on.
+    /// Silenced, the link hears nothing but MAV_CMD_INJECT_FAILURE for the
+    /// MAVLink signal (the simulation's way back) and sends nothing but
+    /// that command's COMMAND_ACK ([`Link::may_send`]), so its GCS's
+    /// heartbeats stop counting and the link-loss failsafe fires.
+    pub fn silence(&mut self, k: usize, off: bool) {
+        self.silenced.retain(|&l| l != k);
+        if off {
+            self.silenced.push(k);
+        }
+    }
+
+    /// True while link `k`'s MAVLink signal is off.
+    pub fn silenced(&self, k: usize) -> bool {
+        self.silenced.contains(&k)
+    }
+
+    /// Whether `msg` may go out on link `k` (see [`Link::silence`]).
+    pub fn may_send(&self, k: usize, msg: Option<&MavMessage>) -> bool {
+        !self.silenced(k)
+            || matches!(msg, Some(MavMessage::COMMAND_ACK(a))
+                if a.command == MavCmd::MAV_CMD_INJECT_FAILURE)
     }
 
     /// Records a GCS heartbeat (for the link-loss failsafe).

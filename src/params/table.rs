@@ -348,4 +348,7 @@ pub static PARAMS: &[ParamDef] = &[
     // ---- Estimator output predictor (issue 10) ----
     f("EKF2_TAU_VEL", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the velocity correction towards the delayed filter (PX4 default 0.25)"),
     f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; 5 keeps the GPS error's wander out of the position loop, see src/estimator/mod.rs)"),
+    // ---- Failure injection: battery and RC signal (issue 13) ----
+    i("SIM_BAT_FAIL", 0.0, 0.0, 2.0, "", "SIM", Plant, "Power module fault: 0 ok, 1 off (reads empty: 0 % and the empty voltage), 2 wrong (reads half the remaining charge)"),
+    i("SIM_RC_FAIL", 0.0, 0.0, 1.0, "", "SIM", Link, "RC signal fault: 1 = the radio delivers no MANUAL_CONTROL (the RC-loss failsafe fires COM_RC_LOSS_T later)"),
 ];

@@ -4,6 +4,10 @@
 //! nothing; one that is **stuck** keeps delivering its last good reading,
 //! newly time-stamped, at its own rate. Applied to each sample as the suite
 //! produces it (sim time in µs).
+//!
+//! The power module has `SIM_BAT_FAIL` ([`BatteryFault`]): what the
+//! autopilot reads of the pack (remaining charge 0..1, terminal voltage V),
+//! while the plant's pack drains on as it does.
 
 /// State of one sensor (the parameter's value).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -61,9 +65,56 @@ impl<S: Copy> Faulty<S> {
     }
 }
 
+/// The power module's fault (`SIM_BAT_FAIL`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BatteryFault {
+    #[default]
+    Ok,
+    /// Reads empty: 0 % and the empty pack's voltage (a collapsed pack).
+    Off,
+    /// Reads half the remaining charge, and the voltage that goes with it.
+    Wrong,
+}
+
+impl BatteryFault {
+    /// From a `SIM_BAT_FAIL` value: 0 ok, 1 off, 2 wrong.
+    pub fn from_param(v: f64) -> Self {
+        match v as u8 {
+            1 => BatteryFault::Off,
+            2 => BatteryFault::Wrong,
+            _ => BatteryFault::Ok,
+        }
+    }
+
+    /// What the power module reports of a pack of `cells` cells at
+    /// `remaining` (0..1) and terminal `voltage` (V): (remaining, voltage).
+    pub fn read(self, remaining: f64, voltage: f64, cells: f64) -> (f64, f64) {
+        use crate::plant::battery::cell_ocv;
+        // The load's sag (open circuit minus terminal) stays in the reading.
+        let sag = cells * cell_ocv(remaining) - voltage;
+        let at = |soc: f64| (soc, cells * cell_ocv(soc) - sag);
+        match self {
+            BatteryFault::Ok => (remaining, voltage),
+            BatteryFault::Off => (0.0, cells * cell_ocv(0.0)),
+            BatteryFault::Wrong => at(remaining * 0.5),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_battery_off_reads_empty_a_wrong_one_half_its_charge() {
+        let ok = BatteryFault::from_param(0.0).read(0.8, 11.5, 3.0);
+        assert_eq!(ok, (0.8, 11.5));
+        let (r, v) = BatteryFault::from_param(1.0).read(0.8, 11.5, 3.0);
+        assert_eq!((r, v), (0.0, 9.9));
+        let (r, v) = BatteryFault::from_param(2.0).read(0.8, 11.5, 3.0);
+        assert_eq!(r, 0.4);
+        assert!(v < 11.5 && v > 9.9, "{v}");
+    }
 
     #[test]
     fn off_delivers_nothing_stuck_repeats_the_last_good_reading_with_new_times() {

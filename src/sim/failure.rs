@@ -9,11 +9,18 @@
 //! | motor (instance 0 = all, 1..4) | yes | yes | – | `SIM_MOT_EFFn` 1 / 0 |
 //! | GPS | yes | yes | – | `SIM_GPS_OFF` |
 //! | gyro, accel, mag, baro | yes | yes | yes | `SIM_GYRO_FAIL`, `SIM_ACC_FAIL`, `SIM_MAG_FAIL`, `SIM_BARO_FAIL` |
+//! | battery | yes | yes (reads empty) | – (wrong: reads half its charge) | `SIM_BAT_FAIL` 0 / 1 / 2 |
+//! | RC signal | yes | yes (the radio delivers no MANUAL_CONTROL) | – | `SIM_RC_FAIL` |
+//! | MAVLink signal | yes | yes (the link it came on goes deaf and mute) | – | [`Plan::link`] |
 //!
-//! Everything else (battery, RC and MAVLink signal, garbage, wrong, slow,
-//! delayed, intermittent, drift, the units a quadrotor here does not have)
-//! is refused as unsupported with the reason. Sensor faults need the sensor
-//! models (`SIM_SENSORS` 1). Pure: returns the parameter writes.
+//! As PX4 SITL's simulators: a battery that is off reads empty (its
+//! failsafe lands), a wrong one misreports; an RC signal that is off makes
+//! the RC-loss failsafe fire `COM_RC_LOSS_T` later; a MAVLink signal that is
+//! off is the radio link failing, and the GCS link-loss failsafe fires
+//! `COM_DL_LOSS_T` later. Everything else (garbage, slow, delayed,
+//! intermittent, drift, the units a quadrotor here does not have) is refused
+//! as unsupported with the reason. Sensor faults need the sensor models
+//! (`SIM_SENSORS` 1). Pure: returns the parameter writes.
 
 /// MAVLink FAILURE_UNIT values.
 pub mod unit {
@@ -33,6 +40,7 @@ pub mod kind {
     pub const OK: u32 = 0;
     pub const OFF: u32 = 1;
     pub const STUCK: u32 = 2;
+    pub const WRONG: u32 = 4;
 }
 
 /// Number of motors of the quadrotor.
@@ -42,6 +50,10 @@ const MOTORS: u32 = 4;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
     pub sets: Vec<(&'static str, f64)>,
+    /// MAVLink signal: `Some(true)` silences the link the command came on,
+    /// `Some(false)` restores it (the link layer does it; not a parameter,
+    /// since it is one link's, not the world's).
+    pub link: Option<bool>,
     pub text: String,
 }
 
@@ -145,8 +157,32 @@ pub fn plan(unit: u32, kind: u32, instance: u32, sensors: bool) -> Result<Plan, 
             };
             vec![(name, v)]
         }
+        unit::BATTERY | unit::RC_SIGNAL => {
+            if instance > 1 {
+                return Err(Refused::Unsupported(format!(
+                    "{uname} {instance}: the vehicle has one"
+                )));
+            }
+            let v = match (unit, kind) {
+                (_, kind::OK) => 0.0,
+                (_, kind::OFF) => 1.0,
+                (unit::BATTERY, kind::WRONG) => 2.0,
+                _ => return Err(unsupported()),
+            };
+            let name = if unit == unit::BATTERY {
+                "SIM_BAT_FAIL"
+            } else {
+                "SIM_RC_FAIL"
+            };
+            vec![(name, v)]
+        }
+        unit::MAVLINK_SIGNAL => match kind {
+            kind::OK | kind::OFF => Vec::new(),
+            _ => return Err(unsupported()),
+        },
         _ => return Err(unsupported()),
     };
+    let link = (unit == unit::MAVLINK_SIGNAL).then_some(kind == kind::OFF);
     let which = if unit == unit::MOTOR && instance > 0 {
         format!("{uname} {instance}")
     } else {
@@ -157,7 +193,7 @@ pub fn plan(unit: u32, kind: u32, instance: u32, sensors: bool) -> Result<Plan, 
     } else {
         format!("Failure injected: {which} {kname}")
     };
-    Ok(Plan { sets, text })
+    Ok(Plan { sets, link, text })
 }
 
 #[cfg(test)]
@@ -185,6 +221,29 @@ mod tests {
             plan(unit::BARO, kind::OFF, 1, true).unwrap().sets,
             vec![("SIM_BARO_FAIL", 1.0)]
         );
+        // Battery, RC and MAVLink signal need no sensor models.
+        assert_eq!(
+            plan(unit::BATTERY, kind::OFF, 0, false).unwrap().sets,
+            vec![("SIM_BAT_FAIL", 1.0)]
+        );
+        let w = plan(unit::BATTERY, kind::WRONG, 0, false).unwrap();
+        assert_eq!(w.sets, vec![("SIM_BAT_FAIL", 2.0)]);
+        assert_eq!(w.text, "Failure injected: battery wrong");
+        assert_eq!(
+            plan(unit::RC_SIGNAL, kind::OFF, 0, false).unwrap().sets,
+            vec![("SIM_RC_FAIL", 1.0)]
+        );
+        assert_eq!(
+            plan(unit::RC_SIGNAL, kind::OK, 0, false).unwrap().sets,
+            vec![("SIM_RC_FAIL", 0.0)]
+        );
+        let l = plan(unit::MAVLINK_SIGNAL, kind::OFF, 0, false).unwrap();
+        assert_eq!((l.sets.len(), l.link), (0, Some(true)));
+        assert_eq!(
+            plan(unit::MAVLINK_SIGNAL, kind::OK, 0, false).unwrap().link,
+            Some(false)
+        );
+        assert_eq!(plan(unit::GPS, kind::OFF, 0, true).unwrap().link, None);
     }
 
     #[test]
@@ -193,9 +252,10 @@ mod tests {
             (unit::GPS, kind::STUCK, 0, true),
             (unit::MOTOR, 5, 1, true),
             (unit::MOTOR, kind::OFF, 5, true),
-            (unit::BATTERY, kind::OFF, 0, true),
-            (unit::RC_SIGNAL, kind::OFF, 0, true),
-            (unit::MAVLINK_SIGNAL, kind::OFF, 0, true),
+            (unit::BATTERY, kind::STUCK, 0, true),
+            (unit::BATTERY, kind::OFF, 2, true),
+            (unit::RC_SIGNAL, kind::WRONG, 0, true),
+            (unit::MAVLINK_SIGNAL, kind::STUCK, 0, true),
             (unit::MAG, kind::OFF, 0, false),
             (unit::MAG, kind::OFF, 2, true),
             (8, kind::OFF, 0, true),

@@ -319,6 +319,22 @@ pub fn assert_period(stamps: &[Instant], nominal: Duration, what: &str) {
     );
 }
 
+/// Arms (once ready), takes off to `MIS_TAKEOFF_ALT` and waits (at most
+/// `timeout` of wall time) for the vehicle to hover in Hold: the start of
+/// every test that needs a flying vehicle.
+pub fn airborne(h: &DaemonHandle, c: &mut Client, timeout: Duration) {
+    let a = c.arm();
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED, "{:?}", c.texts());
+    let a = c.command_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [NAN; 7]);
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED, "{:?}", c.texts());
+    assert!(
+        wait_status(h, c, timeout, |s| s.in_air
+            && s.mode == Some(quadsitl::flight::FlightMode::Hold)),
+        "never hovering in Hold: {:?}",
+        c.texts()
+    );
+}
+
 /// Polls `f` on the daemon status until it holds or `timeout` passes.
 pub fn wait_status(
     h: &DaemonHandle,
