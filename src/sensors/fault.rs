@@ -110,7 +110,8 @@ mod tests {
         let ok = BatteryFault::from_param(0.0).read(0.8, 11.5, 3.0);
         assert_eq!(ok, (0.8, 11.5));
         let (r, v) = BatteryFault::from_param(1.0).read(0.8, 11.5, 3.0);
-        assert_eq!((r, v), (0.0, 9.9));
+        assert_eq!(r, 0.0);
+        assert!((v - 9.9).abs() < 1e-9, "{v}");
         let (r, v) = BatteryFault::from_param(2.0).read(0.8, 11.5, 3.0);
         assert_eq!(r, 0.4);
         assert!(v < 11.5 && v > 9.9, "{v}");
