@@ -396,7 +396,7 @@ fn warning_only_warns_once_and_terminate_cuts_the_motors() {
     let (v, t) = east_past_max_hor(4.0, 6.0);
     assert!(
         t.iter()
-            .any(|t| t == "Failsafe: fence breach, terminate: over GF_MAX_HOR_DIST 15 m"),
+            .any(|t| t == "Failsafe: fence breach: over GF_MAX_HOR_DIST 15 m, Terminate"),
         "{t:?}"
     );
     assert!(!v.status().armed, "flight termination disarms");

@@ -1,7 +1,8 @@
 """Failure injection and failsafes through MAVSDK-Python 4.x, the flow of
 MAVSDK's official `failure_injection.py` (enable SYS_FAILURE_EN, arm, take
-off, switch the GPS off), checked where its users look: the failure plugin's
-result, `telemetry.status_text`, the landing, and the flight record (`.tlog`)."""
+off, switch the GPS off; then the battery off), checked where its users
+look: the failure plugin's result, `telemetry.status_text`,
+`telemetry.battery`, the landing, and the flight record (`.tlog`)."""
 
 from __future__ import annotations
 
@@ -73,9 +74,9 @@ async def test_mavsdk_gps_failure_is_gated_fires_the_failsafe_and_is_recorded(da
             fail = FailureAsync(drone)
             # Not simulated: UNSUPPORTED, with the reason in a STATUSTEXT.
             with pytest.raises(FailureError) as e:
-                await fail.inject(FailureUnit.SYSTEM_BATTERY, FailureType.OFF, 0)
+                await fail.inject(FailureUnit.SYSTEM_BATTERY, FailureType.STUCK, 0)
             assert e.value.result == FailureResult.UNSUPPORTED
-            await _wait_for(lambda: any("battery off not simulated" in t for t in texts),
+            await _wait_for(lambda: any("battery stuck not simulated" in t for t in texts),
                             "reason for the unsupported injection", 5, texts)
 
             await act.arm()
@@ -97,4 +98,43 @@ async def test_mavsdk_gps_failure_is_gated_fires_the_failsafe_and_is_recorded(da
     await asyncio.sleep(0.5)
     recorded = _tlog_texts(d.records("*.tlog"))
     for want in ("Failure injected: GPS off", "Failsafe: GPS lost, Land"):
+        assert want in recorded, f"{want!r} not in the tlog: {recorded}"
+
+
+async def test_mavsdk_battery_off_reads_empty_and_the_battery_failsafe_lands(daemon):
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.failure import FailureAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from mavsdk.plugins.failure import FailureType, FailureUnit
+
+    # Battery faults need no sensor models: the paper's measurement.
+    d = daemon(params={"SIM_SENSORS": 0, "SYS_FAILURE_EN": 1, "COM_LOW_BAT_ACT": 3})
+    async with mavsdk_system(d.api_mavsdk) as drone:
+        act, tel, fail = ActionAsync(drone), TelemetryAsync(drone), FailureAsync(drone)
+        texts: list[str] = []
+        collector = asyncio.create_task(_collect_texts(tel, texts))
+        await asyncio.sleep(0.5)
+        try:
+            await act.arm()
+            await act.takeoff()
+            await _wait_for(lambda: "Takeoff complete" in texts, "takeoff", 60 / SPEED + 15, texts)
+            async for b in tel.subscribe_battery():
+                assert b.remaining_percent > 90, b
+                break
+            await fail.inject(FailureUnit.SYSTEM_BATTERY, FailureType.OFF, 0)
+            await _wait_for(lambda: "Failsafe: Emergency battery (0% left), Land" in texts,
+                            "battery failsafe", 5, texts)
+            async for b in tel.subscribe_battery():
+                if b.remaining_percent < 1:
+                    break
+            async for armed in tel.subscribe_armed():
+                if not armed:
+                    break
+            assert texts.index("Failure injected: battery off") < texts.index(
+                "Failsafe: Emergency battery (0% left), Land")
+        finally:
+            collector.cancel()
+    await asyncio.sleep(0.5)
+    recorded = _tlog_texts(d.records("*.tlog"))
+    for want in ("Failure injected: battery off", "Failsafe: Emergency battery (0% left), Land"):
         assert want in recorded, f"{want!r} not in the tlog: {recorded}"

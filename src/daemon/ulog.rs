@@ -16,7 +16,9 @@
 //! `vehicle_angular_velocity`, `vehicle_global_position`,
 //! `vehicle_local_position_setpoint` (the reference), `actuator_outputs`
 //! (rotor speeds in rad/s, not PWM), `actuator_motors` (rotor speed / limit,
-//! 0..1) and `vehicle_status` (arming state and PX4 `nav_state`).
+//! 0..1) and `vehicle_status` (arming state, PX4 `nav_state` and
+//! `failsafe`; ours: `failsafe_trigger`, the failsafe in control as the
+//! flight-record CSV's `failsafe` column codes it, and `fence_breaches`).
 
 use std::io::{self, Write};
 
@@ -277,7 +279,13 @@ const SETPOINT: &[(&str, &str)] = &[
 ];
 const ACTUATOR_OUTPUTS: &[(&str, &str)] = &[("uint32_t", "noutputs"), ("float[16]", "output")];
 const ACTUATOR_MOTORS: &[(&str, &str)] = &[("float[12]", "control")];
-const STATUS: &[(&str, &str)] = &[("uint8_t", "arming_state"), ("uint8_t", "nav_state")];
+const STATUS: &[(&str, &str)] = &[
+    ("uint8_t", "arming_state"),
+    ("uint8_t", "nav_state"),
+    ("bool", "failsafe"),
+    ("uint8_t", "failsafe_trigger"),
+    ("uint32_t", "fence_breaches"),
+];
 
 /// The topics in subscription order (the order of `FlightLog::subs`).
 const TOPICS: [(&str, &[(&str, &str)]); 8] = [
@@ -381,7 +389,10 @@ impl<W: Write> FlightLog<W> {
         // PX4's arming_state: 1 standby, 2 armed.
         let status = Pack::default()
             .u8(if st.armed { 2 } else { 1 })
-            .u8(nav_state(st.mode));
+            .u8(nav_state(st.mode))
+            .u8(st.failsafe.is_some() as u8)
+            .u8(st.failsafe.map_or(0, |(t, _)| t.code()))
+            .u32(st.fence_breaches);
         self.w.data(self.subs[7], t, &status.0)
     }
 

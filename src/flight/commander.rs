@@ -764,15 +764,18 @@ impl Commander {
             self.gps_failsafe(inp),
             self.battery_failsafe(inp),
             self.rc_failsafe(inp),
+            self.geofence_failsafe(inp),
         ];
         // Almost every step asks for nothing: no list to build then (it cost
         // about 200 instructions per 1 kHz step, 4 % of the headless loop).
         if requests.iter().any(Option::is_some) {
+            let fence = requests[5].is_some();
             self.run_failsafes(requests.into_iter().flatten().collect());
+            if fence {
+                // Applied or outranked, this breach is being handled.
+                self.geofence_handled();
+            }
         }
-        // After the priority pass: a breach's Hold flies back to the last
-        // point inside, and it yields to a more severe failsafe in control.
-        self.geofence_failsafe(inp);
         let r = if self.armed {
             self.armed_step(inp, dt)
         } else {
@@ -812,7 +815,7 @@ impl Commander {
                         Severity::Critical,
                         format!("Failsafe: {what}, {}", a.name()),
                     );
-                    self.take_action(a);
+                    self.take_action(a, r.target);
                 }
                 Verdict::Report { outranked_by } if flying && r.action > Action::Warn => {
                     self.event(
@@ -829,12 +832,23 @@ impl Commander {
         }
     }
 
-    fn take_action(&mut self, a: Action) {
+    /// Takes action `a`; a Hold holds at `target`, a Land lands under it.
+    fn take_action(&mut self, a: Action, target: Option<Vector3<f64>>) {
         match a {
             Action::Warn => {}
-            Action::Hold => self.enter(FlightMode::Hold),
+            Action::Hold => {
+                self.enter(FlightMode::Hold);
+                if let Some(p) = target {
+                    self.gen.set_target(p);
+                }
+            }
             Action::Rtl => self.enter(FlightMode::Rtl),
-            Action::Land => self.enter(FlightMode::Land),
+            Action::Land => {
+                self.enter(FlightMode::Land);
+                if let Some(p) = target {
+                    self.gen.set_target_descend(p.xy(), -self.cfg.land_speed);
+                }
+            }
             Action::Disarm | Action::Terminate => {
                 self.do_disarm(&format!("{}: motors off", a.name()));
             }

@@ -9,10 +9,14 @@
 //! counts too: a vehicle landing (Land, or RTL's final descent) is not sent
 //! back up by a battery RTL.
 //!
-//! Adding a failsafe (RC loss, geofence breach) means one [`Trigger`]
-//! variant with its name, and a request built from its parameter's action
+//! Adding a failsafe means one [`Trigger`] variant with its name and its
+//! flight-record code, and a request built from its parameter's action
 //! (`Action::from_*`) where its condition is judged (the commander, each
-//! physics step at 1 kHz on sim time). Pure: no clock, no I/O.
+//! physics step at 1 kHz on sim time). A request may carry where to go
+//! (the geofence's Hold and Land go to the last point inside). Pure: no
+//! clock, no I/O.
+
+use nalgebra::Vector3;
 
 /// What fired.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -28,6 +32,8 @@ pub enum Trigger {
     /// MANUAL_CONTROL silent for `COM_RC_LOSS_T` while flying on sticks
     /// (`NAV_RCL_ACT`).
     Rc,
+    /// The geofence is (about to be) breached (`GF_ACTION`).
+    Geofence,
 }
 
 impl Trigger {
@@ -39,6 +45,19 @@ impl Trigger {
             Trigger::Gps => "GPS lost",
             Trigger::Battery => "battery",
             Trigger::Rc => "manual control lost",
+            Trigger::Geofence => "fence breach",
+        }
+    }
+
+    /// The flight record's `failsafe` column (0: none in control).
+    pub fn code(self) -> u8 {
+        match self {
+            Trigger::GcsLink => 1,
+            Trigger::Offboard => 2,
+            Trigger::Gps => 3,
+            Trigger::Battery => 4,
+            Trigger::Rc => 5,
+            Trigger::Geofence => 6,
         }
     }
 }
@@ -107,6 +126,9 @@ pub struct Request {
     pub trigger: Trigger,
     pub action: Action,
     pub detail: String,
+    /// Where a Hold holds, or a Land lands (ENU, m; `None`: where the
+    /// vehicle is).
+    pub target: Option<Vector3<f64>>,
 }
 
 impl Request {
@@ -115,7 +137,14 @@ impl Request {
             trigger,
             action,
             detail: detail.into(),
+            target: None,
         }
+    }
+
+    /// The same request, holding or landing at `target`.
+    pub fn at(mut self, target: Option<Vector3<f64>>) -> Self {
+        self.target = target;
+        self
     }
 }
 

@@ -11,10 +11,13 @@
 //!   the last stop point that was inside, so the vehicle comes to rest
 //!   inside the allowed area (within its tracking error).
 //! - `GF_ACTION` (PX4): 0 none, 1 warning, 2 Hold, 3 RTL, 4 terminate
-//!   (motors off), 5 Land. Each breach gives one STATUSTEXT; the action is
-//!   taken once per breach: again only after the vehicle was back inside,
-//!   or after the mode was changed by someone else. Not checked on the
-//!   ground, in RTL and in Land (the failsafe's own way out, as PX4).
+//!   (motors off), 5 Land. A breach is a [`Trigger::Geofence`] request in
+//!   the failsafe priority pass with the other failsafes (it yields to a
+//!   more severe one in control). Each breach gives one STATUSTEXT; the
+//!   action is taken once per breach: again only after the vehicle was
+//!   back inside, or after the mode was changed by someone else. Not
+//!   checked on the ground, in RTL and in Land (the failsafe's own way
+//!   out, as PX4).
 //! - A goto (DO_REPOSITION, SET_POSITION_TARGET_GLOBAL_INT via Hold) whose
 //!   target is outside is refused, as PX4's navigator refuses one.
 //! - RTL goes to the nearest of home and the rally points
@@ -22,8 +25,8 @@
 
 use nalgebra::Vector3;
 
-use super::commander::{Command, Commander, Inputs, Severity};
-use super::failsafe::Action;
+use super::commander::{Commander, Inputs};
+use super::failsafe::{Action, Request, Trigger};
 use super::modes::FlightMode;
 use crate::mission::fence::{self, Breach, Fence};
 use crate::params::Params;
@@ -109,18 +112,20 @@ impl Geofence {
 }
 
 impl Commander {
-    /// The geofence failsafe (module doc); called each step before the mode
-    /// steps.
-    pub(super) fn geofence_failsafe(&mut self, inp: &Inputs) {
+    /// The geofence failsafe (module doc), judged each step with the other
+    /// failsafes: a request for `GF_ACTION`, its Hold or Land at the last
+    /// point inside, decided in the one priority pass
+    /// ([`super::failsafe`]).
+    pub(super) fn geofence_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         let flying = self.armed() && self.in_air;
         let g = &mut self.geofence;
         if !flying || g.fence.is_empty() || g.action == GfAction::None {
             g.latched = None;
             g.last_ok = None;
-            return;
+            return None;
         }
         if matches!(self.mode, FlightMode::Rtl | FlightMode::Land) {
-            return;
+            return None;
         }
         let home = self.home;
         let predicted = if g.predict {
@@ -142,69 +147,31 @@ impl Commander {
                 g.latched = None;
             }
             g.last_ok = Some(predicted);
-            return;
+            return None;
         };
         if handled {
-            return;
+            return None;
         }
         g.breaches += 1;
-        let action = g.action;
-        // The failsafe priority (docs/failsafe.md): a breach yields to a
-        // failsafe in control that is at least as severe (a battery Land is
-        // not turned into a fence Hold).
-        let severity = match action {
-            GfAction::None | GfAction::Warn => Action::Warn,
-            GfAction::Hold => Action::Hold,
-            GfAction::Rtl => Action::Rtl,
-            GfAction::Land => Action::Land,
-            GfAction::Terminate => Action::Terminate,
+        let (action, detail) = match g.action {
+            GfAction::None => return None,
+            GfAction::Warn => (Action::Warn, format!("Geofence breach: {why}")),
+            GfAction::Hold => (Action::Hold, format!("fence breach: {why}")),
+            GfAction::Rtl => (Action::Rtl, format!("fence breach: {why}")),
+            GfAction::Land => (Action::Land, format!("fence breach: {why}")),
+            GfAction::Terminate => (Action::Terminate, format!("fence breach: {why}")),
         };
-        if let Some((t, a)) = self.failsafe.active() {
-            if a >= severity {
-                self.event(
-                    Severity::Warning,
-                    format!("Geofence breach: {why} ({} by {})", a.name(), t.name()),
-                );
-                return;
-            }
-        }
-        let back_to = g.last_ok;
-        let name = match action {
-            GfAction::None => return,
-            GfAction::Warn => {
-                self.event(Severity::Warning, format!("Geofence breach: {why}"));
-                self.geofence.latched = Some((self.mode, self.gen.target()));
-                return;
-            }
-            GfAction::Hold => "Hold",
-            GfAction::Rtl => "RTL",
-            GfAction::Terminate => "terminate",
-            GfAction::Land => "Land",
-        };
-        self.event(
-            Severity::Critical,
-            format!("Failsafe: fence breach, {name}: {why}"),
-        );
-        match action {
-            GfAction::Hold => {
-                self.enter(FlightMode::Hold);
-                if let Some(p) = back_to {
-                    self.gen.set_target(p);
-                }
-            }
-            GfAction::Land => {
-                self.enter(FlightMode::Land);
-                if let Some(p) = back_to {
-                    self.gen.set_target_descend(p.xy(), -self.cfg.land_speed);
-                }
-            }
-            GfAction::Rtl => self.enter(FlightMode::Rtl),
-            GfAction::Terminate => {
-                // Flight termination: motors off wherever the vehicle is.
-                let _ = self.handle(Command::Disarm { force: true }, inp);
-            }
-            GfAction::None | GfAction::Warn => {}
-        }
+        Some(Request::new(Trigger::Geofence, action, detail).at(g.last_ok))
+    }
+
+    /// After the priority pass decided a breach: it stays handled while the
+    /// vehicle does what the pass left it doing.
+    pub(super) fn geofence_handled(&mut self) {
         self.geofence.latched = Some((self.mode, self.gen.target()));
+    }
+
+    /// Fence breaches so far (the flight record's `fence_breaches`).
+    pub fn fence_breaches(&self) -> u32 {
+        self.geofence.breaches
     }
 }

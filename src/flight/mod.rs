@@ -131,14 +131,24 @@ impl Vehicle {
     }
 
     /// The current loop state as one flight-record row (truth, measurement,
-    /// reference, controller outputs, injected disturbance; the
-    /// [`crate::sim::record`] columns). Without a reference, the row holds the true pose.
+    /// reference, controller outputs, injected disturbance, the failsafe in
+    /// control and the fence breaches; the [`crate::sim::record`] columns).
+    /// Without a reference, the row holds the true pose.
     pub fn record_row(&self) -> Row {
         let r = self
             .commander
             .last_reference()
             .unwrap_or_else(|| Reference::hold(self.truth().pos_enu, self.truth().euler.z));
-        loop_row(&self.sim, &r)
+        self.row_with(&r)
+    }
+
+    /// [`Vehicle::record_row`] against reference `r`.
+    pub fn row_with(&self, r: &Reference) -> Row {
+        let mut row = loop_row(&self.sim, r);
+        let k = crate::sim::record::FAILSAFE_COLUMN;
+        row[k] = self.commander.failsafe().map_or(0, |(t, _)| t.code()) as f64;
+        row[k + 1] = self.commander.fence_breaches() as f64;
+        row
     }
 
     /// Refreshes [`Vehicle::status`] from the sim and the commander. `step`,
@@ -185,6 +195,8 @@ impl Vehicle {
             reference: c.last_reference(),
             fault: c.fault().is_some(),
             link_lost: c.link_lost(),
+            failsafe: c.failsafe(),
+            fence_breaches: c.fence_breaches(),
             prearm_check,
             throttle: sim.out.wrench_sp.thrust / thrust_max,
             rotor_speed: plant.rotor_applied,

@@ -47,6 +47,10 @@ pub struct VehicleStatus {
     pub fault: bool,
     /// A link-loss failsafe has taken control.
     pub link_lost: bool,
+    /// The failsafe in control and its action, if any.
+    pub failsafe: Option<(super::failsafe::Trigger, super::failsafe::Action)>,
+    /// Geofence breaches so far.
+    pub fence_breaches: u32,
     /// SYS_STATUS PREARM_CHECK health: armed, or arming would be accepted now.
     pub prearm_check: bool,
     /// Collective thrust setpoint as a share of the rotors' maximum thrust

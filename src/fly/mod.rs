@@ -33,7 +33,7 @@ use crate::mission::Mission;
 use crate::msg::{QuadState, Reference};
 use crate::params::Params;
 use crate::scenario::Scenario;
-use crate::sim::record::{loop_row, write_csv_row, Row, CSV_HEADER};
+use crate::sim::record::{write_row, Row, CSV_HEADER};
 use crate::sim::SetupError;
 use report::Metrics;
 
@@ -155,12 +155,12 @@ pub fn fly_recorded(
         m.sample(sim, &r_after);
         if let Some(s) = samples.as_deref_mut() {
             if sim.steps.is_multiple_of(plot_every) {
-                s.push(loop_row(sim, &r_after));
+                s.push(v.row_with(&r_after));
             }
         }
         if let Some(w) = csv.as_deref_mut() {
             if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
-                write_csv_row(w, sim, &r_after).map_err(|e| FlyError::Io(e.to_string()))?;
+                write_row(w, &v.row_with(&r_after)).map_err(|e| FlyError::Io(e.to_string()))?;
             }
         }
     }
@@ -251,7 +251,7 @@ pub fn fly_mission(
         }
         if let Some(w) = csv.as_deref_mut() {
             if v.sim().steps.is_multiple_of(opt.csv_every.max(1)) {
-                write_csv_row(w, v.sim(), &r).map_err(|e| FlyError::Io(e.to_string()))?;
+                write_row(w, &v.row_with(&r)).map_err(|e| FlyError::Io(e.to_string()))?;
             }
         }
         if done {

@@ -6,6 +6,7 @@
 
 pub mod lossy;
 pub mod mission;
+pub mod vehicle;
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};

@@ -1,0 +1,44 @@
+//! The in-process vehicle of the headless tests (`flight::Vehicle`, the
+//! real plant, no link): stepping, waiting for the estimator, and getting
+//! airborne, shared by the tests that fly one.
+
+use quadsitl::control::ControllerKind;
+use quadsitl::flight::{Command, FlightMode, Vehicle};
+use quadsitl::params::Params;
+
+/// Steps `v` for `secs` of sim time; `each` runs every 50 steps (20 Hz, as
+/// clients send sticks and setpoints) with the time since the start, s.
+pub fn fly(v: &mut Vehicle, secs: f64, mut each: impl FnMut(&mut Vehicle, f64)) {
+    let n = (secs / v.dt()).round() as usize;
+    for k in 0..n {
+        if k % 50 == 0 {
+            each(v, k as f64 * v.dt());
+        }
+        v.step(true).expect("no fault");
+    }
+}
+
+/// A disarmed vehicle of controller `kind` on the ground whose estimator
+/// (if any) has converged: the pre-arm check a ground station waits for.
+pub fn ready(kind: ControllerKind, p: Params) -> Vehicle {
+    let mut v = Vehicle::new(p, kind).unwrap();
+    for _ in 0..60_000 {
+        if v.nav_ok() {
+            break;
+        }
+        v.step(true).expect("no fault");
+    }
+    assert!(v.nav_ok(), "the estimator converges on the ground");
+    v
+}
+
+/// [`ready`], armed, taken off to `alt` m and hovering in Hold (8 s).
+pub fn airborne(kind: ControllerKind, p: Params, alt: f64) -> Vehicle {
+    let mut v = ready(kind, p);
+    v.command(Command::Arm { force: false }, true).unwrap();
+    v.command(Command::Takeoff { alt_rel: Some(alt) }, true)
+        .unwrap();
+    fly(&mut v, 8.0, |_, _| {});
+    assert_eq!(v.commander.mode(), FlightMode::Hold, "hovering");
+    v
+}
