@@ -402,3 +402,63 @@ fn warning_only_warns_once_and_terminate_cuts_the_motors() {
     assert!(!v.status().armed, "flight termination disarms");
     assert!(v.truth().pos_enu.x < 15.0 + 1.3, "{:?}", v.truth().pos_enu);
 }
+
+#[test]
+fn a_mission_rtl_item_lands_at_the_nearest_rally_point() {
+    let mut p = Params::default();
+    // Which rally point, to the half metre: the paper's measurement.
+    p.set("SIM_SENSORS", 0.0).unwrap();
+    p.set("RTL_RETURN_ALT", 6.0).unwrap();
+    let mut v = converged(p);
+    let step = |seq, action| Step {
+        seq,
+        autocontinue: true,
+        action,
+    };
+    v.load_mission(Mission {
+        home: Geodetic::new(47.397742, 8.545594, 488.0),
+        steps: vec![
+            step(
+                0,
+                Action::Takeoff {
+                    alt_m: Some(5.0),
+                    yaw: None,
+                },
+            ),
+            step(
+                1,
+                Action::Waypoint {
+                    pos: Vector3::new(30.0, 0.0, 5.0),
+                    hold_s: 0.0,
+                    accept_radius_m: None,
+                    yaw: None,
+                },
+            ),
+            step(2, Action::ReturnToLaunch),
+        ],
+    });
+    // Rally points after the mission, as a ground station uploads them:
+    // home is 30 m from the last waypoint, rally point 1 about 7 m.
+    v.set_rally(vec![
+        Vector3::new(-30.0, 0.0, 0.0),
+        Vector3::new(25.0, 5.0, 0.0),
+    ]);
+    v.command(Command::SetMode(FlightMode::Mission), true)
+        .unwrap();
+    v.command(Command::Arm { force: false }, true).unwrap();
+    let (mut w, f) = (0.0, Fence::default());
+    let mut flew = false;
+    for _ in 0..90 {
+        fly(&mut v, 1.0, &mut w, &f);
+        flew |= v.status().in_air;
+        if flew && !v.status().armed {
+            break;
+        }
+    }
+    let pos = v.truth().pos_enu;
+    assert!(flew && !v.status().armed, "landed and disarmed");
+    assert!(
+        (pos.xy() - Vector2::new(25.0, 5.0)).norm() < 0.5,
+        "landed at {pos:?}"
+    );
+}

@@ -435,9 +435,24 @@ impl Commander {
         });
     }
 
-    /// Plugs in a setpoint source, replacing one of the same kind.
+    /// Plugs in a setpoint source, replacing one of the same kind (a
+    /// mission gets the rally points its NAV_RETURN_TO_LAUNCH chooses from).
     pub fn set_source(&mut self, src: Source) {
         self.sources.put(src);
+        self.share_rally();
+    }
+
+    /// Replaces the rally points (ENU, m) RTL mode and a mission's
+    /// NAV_RETURN_TO_LAUNCH go to.
+    pub fn set_rally(&mut self, points: Vec<Vector3<f64>>) {
+        self.geofence.rally = points;
+        self.share_rally();
+    }
+
+    fn share_rally(&mut self) {
+        if let Some(m) = self.sources.mission.as_mut() {
+            m.exec.set_rally(self.geofence.rally.clone());
+        }
     }
 
     /// Removes a setpoint source. Removing the one the current mode follows

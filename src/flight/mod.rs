@@ -372,7 +372,7 @@ impl Vehicle {
 
     /// Replaces the rally points (ENU, m) an RTL may go to.
     pub fn set_rally(&mut self, points: Vec<Vector3<f64>>) {
-        self.commander.geofence.rally = points;
+        self.commander.set_rally(points);
         self.publish();
     }
 

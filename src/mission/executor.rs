@@ -11,7 +11,8 @@
 //! - NAV_TAKEOFF: climb vertically to the altitude (MIS_TAKEOFF_ALT if 0).
 //! - NAV_LAND: fly to the point (if given) at the current altitude, descend
 //!   at MPC_LAND_SPEED until landed (low, still, for [`LAND_DETECT_S`]).
-//! - NAV_RETURN_TO_LAUNCH: climb to RTL_RETURN_ALT if lower, fly home, land.
+//! - NAV_RETURN_TO_LAUNCH: climb to RTL_RETURN_ALT if lower, fly to the
+//!   nearest of home and the rally points (as RTL mode does), land there.
 //! - NAV_LOITER_UNLIM / NAV_LOITER_TIME: hover at the point (the radius of
 //!   a fixed-wing loiter does not apply), forever / p1 s.
 //! - NAV_LOITER_TURNS: a circle of radius |p3| (p3 > 0 clockwise seen from
@@ -174,6 +175,8 @@ pub struct Executor {
     /// The mission has disarmed the vehicle (landed); a following item
     /// starts from where it stands.
     landed: bool,
+    /// Rally points (local ENU, m) a NAV_RETURN_TO_LAUNCH may go to.
+    rally: Vec<Vector3<f64>>,
 }
 
 impl Executor {
@@ -194,7 +197,13 @@ impl Executor {
             jumps: vec![None; n],
             events: Vec::new(),
             landed: false,
+            rally: Vec::new(),
         }
+    }
+
+    /// The rally points (local ENU, m) a NAV_RETURN_TO_LAUNCH chooses from.
+    pub fn set_rally(&mut self, rally: Vec<Vector3<f64>>) {
+        self.rally = rally;
     }
 
     pub fn mission(&self) -> &Mission {
@@ -540,6 +549,7 @@ impl Executor {
                 self.push_descent(xy);
             }
             Action::ReturnToLaunch => {
+                let (dest, _) = super::fence::rtl_destination(here, Vector3::zeros(), &self.rally);
                 let z = here.z.max(self.cfg.rtl_alt);
                 if z > here.z + 1e-3 {
                     self.traj().push(Cmd::Goto {
@@ -549,11 +559,11 @@ impl Executor {
                     });
                 }
                 self.traj().push(Cmd::Goto {
-                    pos: Vector3::new(0.0, 0.0, z),
+                    pos: Vector3::new(dest.x, dest.y, z),
                     yaw: YawCmd::Travel,
                     limits: lim,
                 });
-                self.push_descent(nalgebra::Vector2::zeros());
+                self.push_descent(dest.xy());
             }
             Action::LoiterUnlimited { target } | Action::LoiterTime { target, .. } => {
                 let pos = self.resolve(&target);
@@ -868,6 +878,27 @@ mod tests {
         let end = follow(&run.refs.last().unwrap().1);
         assert!(end.pos_enu.norm() < 1e-9, "{}", end.pos_enu);
         assert_eq!(reached(&run), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn rtl_lands_at_the_nearest_rally_point() {
+        let mut ex = Executor::new(
+            mission(&[takeoff(5.0), wp(40.0, 0.0, 5.0), Action::ReturnToLaunch]),
+            &Params::default(),
+        );
+        // Home is 40 m away, the first rally point 10 m, the second 60 m.
+        ex.set_rally(vec![
+            Vector3::new(30.0, 0.0, 0.0),
+            Vector3::new(-20.0, 0.0, 0.0),
+        ]);
+        let run = fly(&mut ex, at_home(), 300.0, 1.0);
+        assert!(ex.is_complete());
+        let end = follow(&run.refs.last().unwrap().1);
+        assert!(
+            (end.pos_enu - Vector3::new(30.0, 0.0, 0.0)).norm() < 1e-6,
+            "{}",
+            end.pos_enu
+        );
     }
 
     #[test]
