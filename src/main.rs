@@ -9,12 +9,13 @@ use clap::{Parser, Subcommand};
 
 use quadsitl::control::ControllerKind;
 use quadsitl::daemon::Speed;
-use quadsitl::fly::{fly, fly_mission, fly_recorded, plot_svg, FlyError, FlyOptions};
+use quadsitl::fly::{
+    fly, fly_mission_in, fly_recorded, plot_svg, FlyError, FlyOptions, MissionArea,
+};
 use quadsitl::link::{check_instance, Autopilot, MAX_INSTANCE};
 use quadsitl::mission::{FileFormat, MissionFile};
 use quadsitl::params::Params;
 use quadsitl::scenario::Scenario;
-use quadsitl::sim::record::loop_row;
 
 #[derive(Parser)]
 #[command(
@@ -392,7 +393,7 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
     // A mission file by extension (a built-in scenario name never has one).
     let path = std::path::Path::new(&a.scenario);
     let mission = match FileFormat::of(path) {
-        Some(_) => match MissionFile::load(path).and_then(|f| f.validate(&a.scenario)) {
+        Some(_) => match MissionFile::load(path).and_then(|f| Ok((f.validate(&a.scenario)?, f))) {
             Ok(m) => Some(m),
             Err(e) => return bad(e.to_string()),
         },
@@ -427,6 +428,14 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
         csv_every: a.csv_every,
         max_error_m: a.max_error,
     };
+    // A .plan's geofence and rally points, enforced as the daemon does.
+    let area = match &mission {
+        Some((m, f)) => match MissionArea::of(f, m, &opt) {
+            Ok(area) => area,
+            Err(e) => return bad(format!("{}: {e}", a.scenario)),
+        },
+        None => MissionArea::default(),
+    };
     let mut file = match &a.csv {
         Some(path) => match std::fs::File::create(path) {
             Ok(f) => Some(std::io::BufWriter::new(f)),
@@ -438,14 +447,14 @@ fn cmd_fly(a: FlyArgs) -> ExitCode {
     let mut samples = Vec::new();
     let want_plot = a.plot.is_some();
     let result = match (&mission, &sc) {
-        (Some(m), _) => {
+        (Some((m, _)), _) => {
             // Sample the mission flight at 100 Hz for the plot.
             let mut record = |v: &quadsitl::flight::Vehicle, r: &quadsitl::msg::Reference| {
                 if want_plot && v.sim().steps.is_multiple_of(10) {
-                    samples.push(loop_row(v.sim(), r));
+                    samples.push(v.row_with(r));
                 }
             };
-            fly_mission(&name, m, &opt, a.time_limit, csv, Some(&mut record))
+            fly_mission_in(&name, m, &area, &opt, a.time_limit, csv, Some(&mut record))
         }
         (None, Some(sc)) => fly_recorded(sc, &opt, csv, want_plot.then_some(&mut samples)),
         (None, None) => return bad(format!("{}: nothing to fly", a.scenario)),

@@ -260,3 +260,108 @@ fn cli_flies_a_mission_file_and_refuses_bad_ones() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A `.plan` around `home`: takeoff to 5 m, a waypoint at `wp` (east,
+/// north, m), RTL; an inclusion circle of `radius` m at home, an exclusion
+/// circle of 5 m at (15, 0) if `exclusion`, and one rally point at (25, 5).
+fn fenced_plan(dir: &Path, wp: (f64, f64), radius: f32, exclusion: bool) -> PathBuf {
+    use quadsitl::math::geo::Geodetic;
+    use quadsitl::mission::fence::{cmd as fcmd, kind};
+    use quadsitl::mission::{cmd, frame, MissionItem};
+    let home = Geodetic::new(47.397742, 8.545594, 488.0);
+    let deg = |e: f64, n: f64| {
+        let lat = home.lat_deg + n / 111_320.0;
+        let lon = home.lon_deg + e / (111_320.0 * home.lat_deg.to_radians().cos());
+        ((lat * 1e7).round() as i32, (lon * 1e7).round() as i32)
+    };
+    let at = |seq, command, (e, n): (f64, f64), z: f32| {
+        let mut it = MissionItem::new(seq, frame::GLOBAL_RELATIVE_ALT, command);
+        (it.x, it.y) = deg(e, n);
+        it.z = z;
+        it
+    };
+    let mut take = MissionItem::new(0, frame::GLOBAL_RELATIVE_ALT, cmd::NAV_TAKEOFF);
+    take.z = 5.0;
+    let items = vec![
+        take,
+        at(1, cmd::NAV_WAYPOINT, wp, 5.0),
+        MissionItem::new(2, frame::GLOBAL_RELATIVE_ALT, cmd::NAV_RETURN_TO_LAUNCH),
+    ];
+    let mut fence = vec![at(0, fcmd::FENCE_CIRCLE_INCLUSION, (0.0, 0.0), 0.0)];
+    fence[0].param1 = radius;
+    if exclusion {
+        let mut x = at(1, fcmd::FENCE_CIRCLE_EXCLUSION, (15.0, 0.0), 0.0);
+        x.param1 = 5.0;
+        fence.push(x);
+    }
+    for f in &mut fence {
+        f.mission_type = kind::FENCE;
+    }
+    let mut rally = at(0, fcmd::RALLY_POINT, (25.0, 5.0), 0.0);
+    rally.mission_type = kind::RALLY;
+    let mut f = MissionFile::new(home, items);
+    f.fence = fence;
+    f.rally = vec![rally];
+    let p = dir.join(format!("fenced-{radius}-{exclusion}.plan"));
+    f.save(&p).unwrap();
+    p
+}
+
+#[test]
+fn fly_plan_enforces_its_geofence_and_returns_to_its_rally_point() {
+    let exe = env!("CARGO_BIN_EXE_quadsitl");
+    let dir = std::env::temp_dir().join(format!("quadsitl-fenced-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fly = |plan: &Path, csv: &Path| {
+        std::process::Command::new(exe)
+            .arg("fly")
+            .arg(plan)
+            .args(["--param", "SIM_SENSORS=0", "--csv"])
+            .arg(csv)
+            .output()
+            .unwrap()
+    };
+    let last_xy = |csv: &Path| {
+        let text = std::fs::read_to_string(csv).unwrap();
+        let row: Vec<f64> = text
+            .lines()
+            .last()
+            .unwrap()
+            .split(',')
+            .map(|x| x.parse().unwrap())
+            .collect();
+        (row[1], row[2])
+    };
+    // Inside the fence: the RTL item lands at the plan's rally point, not
+    // at home.
+    let csv = dir.join("inside.csv");
+    let out = fly(&fenced_plan(&dir, (30.0, 0.0), 100.0, false), &csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (x, y) = last_xy(&csv);
+    assert!(
+        (x - 25.0).hypot(y - 5.0) < 1.0,
+        "landed at ({x:.2}, {y:.2})"
+    );
+    // A waypoint beyond the inclusion circle (20 m): the flight is refused
+    // before it starts, naming the item, as an upload is.
+    let out = fly(&fenced_plan(&dir, (30.0, 0.0), 20.0, false), &csv);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("mission item 1") && err.contains("geofence"),
+        "{err}"
+    );
+    // Through the exclusion circle at (15, 0): refused too.
+    let out = fly(&fenced_plan(&dir, (30.0, 0.0), 100.0, true), &csv);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("mission item 1") && err.contains("exclusion"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

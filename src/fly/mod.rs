@@ -197,6 +197,55 @@ pub fn fly_mission(
     mission: &Mission,
     opt: &FlyOptions,
     time_limit_s: f64,
+    csv: Option<&mut dyn Write>,
+    observer: Option<MissionObserver>,
+) -> Result<FlightReport, FlyError> {
+    let area = MissionArea::default();
+    fly_mission_in(name, mission, &area, opt, time_limit_s, csv, observer)
+}
+
+/// The geofence zones and rally points a mission file carries (a `.plan`'s
+/// `geoFence` and `rallyPoints`), local ENU around the mission's home, m.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MissionArea {
+    pub zones: Vec<crate::mission::fence::Zone>,
+    pub rally: Vec<nalgebra::Vector3<f64>>,
+}
+
+impl MissionArea {
+    /// The fence and rally items of `file`, validated as an upload of them
+    /// is; and `mission` checked against the fence as a mission upload is
+    /// (refused naming the item whose path leaves the allowed area).
+    pub fn of(
+        file: &crate::mission::MissionFile,
+        mission: &Mission,
+        opt: &FlyOptions,
+    ) -> Result<Self, String> {
+        use crate::mission::fence;
+        let zones =
+            fence::parse_fence(&file.fence, file.home).map_err(|e| format!("fence: {e}"))?;
+        let rally =
+            fence::parse_rally(&file.rally, file.home).map_err(|e| format!("rally: {e}"))?;
+        let p = mission_params(opt)?;
+        let mut f = crate::flight::geofence::Geofence::new(&p);
+        f.set_zones(zones.clone());
+        let home = nalgebra::Vector3::zeros();
+        let (takeoff, rtl) = (p.get("MIS_TAKEOFF_ALT"), p.get("RTL_RETURN_ALT"));
+        if let Some((seq, why)) = fence::mission_violation(mission, &f.fence, home, takeoff, rtl) {
+            return Err(format!("mission item {seq} leaves the geofence: {why}"));
+        }
+        Ok(Self { zones, rally })
+    }
+}
+
+/// [`fly_mission`] inside `area`: its fence enforced (`GF_ACTION`) and its
+/// rally points used by RTL, as the daemon does after the uploads.
+pub fn fly_mission_in(
+    name: &str,
+    mission: &Mission,
+    area: &MissionArea,
+    opt: &FlyOptions,
+    time_limit_s: f64,
     mut csv: Option<&mut dyn Write>,
     mut observer: Option<MissionObserver>,
 ) -> Result<FlightReport, FlyError> {
@@ -204,6 +253,8 @@ pub fn fly_mission(
     let mut v = Vehicle::with_state(params, opt.controller, QuadState::default())
         .map_err(FlyError::Setup)?;
     v.load_mission(mission.clone());
+    v.set_fence(area.zones.clone());
+    v.set_rally(area.rally.clone());
     v.command(Command::SetMode(FlightMode::Mission), true)
         .map_err(|e| FlyError::Input(e.to_string()))?;
     let mut armed = false;
