@@ -223,22 +223,10 @@ impl Pack {
     }
 }
 
-/// PX4's `vehicle_status.nav_state` for a mode (NAVIGATION_STATE_*).
+/// PX4's `vehicle_status.nav_state` for a mode (NAVIGATION_STATE_*; the
+/// mode table's column).
 pub fn nav_state(m: FlightMode) -> u8 {
-    match m {
-        FlightMode::Altitude => 1,
-        FlightMode::Position => 2,
-        FlightMode::Mission => 3,
-        FlightMode::Hold => 4,
-        FlightMode::Rtl => 5,
-        FlightMode::Offboard => 14,
-        FlightMode::Takeoff => 17,
-        FlightMode::Land => 18,
-        FlightMode::FollowTarget => 19,
-        FlightMode::Orbit => 21,
-        // A paper scenario's reference is an external setpoint stream.
-        FlightMode::Scenario => 14,
-    }
+    m.info().px4_nav_state
 }
 
 /// The daemon's topics: definitions once, then one sample of each per

@@ -83,6 +83,8 @@ pub struct ModeInfo {
     pub px4_main: u8,
     /// PX4 sub-mode (bits 24–31).
     pub px4_sub: u8,
+    /// PX4 `vehicle_status.nav_state` (NAVIGATION_STATE_*), for the ULog.
+    pub px4_nav_state: u8,
     /// MAVLink standard mode (AVAILABLE_MODES, CURRENT_MODE).
     pub standard: MavStandardMode,
     /// Offered in the mode menu (AVAILABLE_MODES); a mode that is not is
@@ -129,6 +131,7 @@ const POSITION: ModeInfo = ModeInfo {
     name: "Position",
     px4_main: PX4_MAIN_POSCTL,
     px4_sub: 0,
+    px4_nav_state: 2,
     standard: MavStandardMode::MAV_STANDARD_MODE_POSITION_HOLD,
     selectable: true,
     on_link: true,
@@ -146,6 +149,7 @@ const HOLD: ModeInfo = ModeInfo {
     name: "Hold",
     px4_main: PX4_MAIN_AUTO,
     px4_sub: PX4_AUTO_LOITER,
+    px4_nav_state: 4,
     standard: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
     class: ModeClass::Auto,
     behaviour: hold::BEHAVIOUR,
@@ -157,6 +161,7 @@ const ALTITUDE: ModeInfo = ModeInfo {
     name: "Altitude",
     px4_main: PX4_MAIN_ALTCTL,
     px4_sub: 0,
+    px4_nav_state: 1,
     standard: MavStandardMode::MAV_STANDARD_MODE_ALTITUDE_HOLD,
     // Height from the barometer; no horizontal position needed.
     needs_position: false,
@@ -169,6 +174,7 @@ const FOLLOW_TARGET: ModeInfo = ModeInfo {
     name: "Follow Me",
     px4_main: PX4_MAIN_AUTO,
     px4_sub: PX4_AUTO_FOLLOW_TARGET,
+    px4_nav_state: 19,
     standard: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
     // MAVSDK sends FOLLOW_TARGET only once the mode is on: no source needed
     // to enter it (it holds until the first sample).
@@ -184,6 +190,7 @@ const TAKEOFF: ModeInfo = ModeInfo {
     name: "Takeoff",
     px4_main: PX4_MAIN_AUTO,
     px4_sub: PX4_AUTO_TAKEOFF,
+    px4_nav_state: 17,
     standard: MavStandardMode::MAV_STANDARD_MODE_TAKEOFF,
     hold_on_disarm: true,
     class: ModeClass::Auto,
@@ -196,6 +203,7 @@ const LAND: ModeInfo = ModeInfo {
     name: "Land",
     px4_main: PX4_MAIN_AUTO,
     px4_sub: PX4_AUTO_LAND,
+    px4_nav_state: 18,
     standard: MavStandardMode::MAV_STANDARD_MODE_LAND,
     armable: false,
     hold_on_disarm: true,
@@ -209,6 +217,7 @@ const RTL: ModeInfo = ModeInfo {
     name: "Return",
     px4_main: PX4_MAIN_AUTO,
     px4_sub: PX4_AUTO_RTL,
+    px4_nav_state: 5,
     standard: MavStandardMode::MAV_STANDARD_MODE_SAFE_RECOVERY,
     armable: false,
     hold_on_disarm: true,
@@ -222,6 +231,7 @@ const MISSION: ModeInfo = ModeInfo {
     name: "Mission",
     px4_main: PX4_MAIN_AUTO,
     px4_sub: PX4_AUTO_MISSION,
+    px4_nav_state: 3,
     standard: MavStandardMode::MAV_STANDARD_MODE_MISSION,
     source: Some(SourceKind::Mission),
     lifts_off: true,
@@ -235,6 +245,7 @@ const OFFBOARD: ModeInfo = ModeInfo {
     name: "Offboard",
     px4_main: PX4_MAIN_OFFBOARD,
     px4_sub: 0,
+    px4_nav_state: 14,
     standard: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
     source: Some(SourceKind::Offboard),
     class: ModeClass::Guided,
@@ -246,6 +257,7 @@ const ORBIT: ModeInfo = ModeInfo {
     name: "Orbit",
     px4_main: PX4_MAIN_POSCTL,
     px4_sub: PX4_POSCTL_ORBIT,
+    px4_nav_state: 21,
     standard: MavStandardMode::MAV_STANDARD_MODE_ORBIT,
     // Entered by DO_ORBIT (it needs a centre), not from a mode menu.
     selectable: false,
@@ -261,6 +273,8 @@ const SCENARIO: ModeInfo = ModeInfo {
     // Never on the wire; PX4 has no such mode.
     px4_main: 0,
     px4_sub: 0,
+    // A paper scenario's reference is an external setpoint stream.
+    px4_nav_state: 14,
     standard: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
     selectable: false,
     on_link: false,
