@@ -8,6 +8,9 @@
 //! a goto outside the fence is refused, and RTL lands at the nearest rally
 //! point.
 
+mod common;
+
+use common::vehicle;
 use nalgebra::{Vector2, Vector3};
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::source::{OffboardSource, Setpoint};
@@ -62,25 +65,12 @@ fn to_boundary(v: &Vehicle, fence: &Fence) -> f64 {
 
 /// Steps a disarmed vehicle until the estimator (if any) has converged.
 fn converged(p: Params) -> Vehicle {
-    let mut v = Vehicle::new(p, ControllerKind::DEFAULT).unwrap();
-    for _ in 0..60_000 {
-        if v.nav_ok() {
-            break;
-        }
-        v.step(true).expect("no fault");
-    }
-    assert!(v.nav_ok(), "the estimator converges on the ground");
-    v
+    vehicle::ready(ControllerKind::DEFAULT, p)
 }
 
+/// Hovering at 5 m in Hold.
 fn airborne(p: Params) -> Vehicle {
-    let mut v = converged(p);
-    v.command(Command::Arm { force: false }, true).unwrap();
-    v.command(Command::Takeoff { alt_rel: Some(5.0) }, true)
-        .unwrap();
-    let mut w = 0.0;
-    fly(&mut v, 8.0, &mut w, &Fence::default());
-    v
+    vehicle::airborne(ControllerKind::DEFAULT, p, 5.0)
 }
 
 /// A convex polygon of `n` vertices at radius `r` (±20 %) around `c`.

@@ -6,6 +6,9 @@
 //! vehicle, and Follow Me keeps station behind a moving target (to the
 //! decimetre on the paper's measurement, in its own frame with the EKF).
 
+mod common;
+
+use common::vehicle::{airborne, fly, ready};
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::source::{AttSetpoint, OffboardSource, Setpoint};
@@ -14,35 +17,6 @@ use quadsitl::flight::{Command, FlightMode, Source, Vehicle};
 use quadsitl::model::{VehicleParams, G};
 use quadsitl::msg::QuadState;
 use quadsitl::params::Params;
-
-fn fly(v: &mut Vehicle, secs: f64, mut each: impl FnMut(&mut Vehicle, f64)) {
-    let n = (secs / v.dt()).round() as usize;
-    for k in 0..n {
-        // Sticks and setpoints at 20 Hz, as the clients send them.
-        if k % 50 == 0 {
-            each(v, k as f64 * v.dt());
-        }
-        v.step(true).expect("no fault");
-    }
-}
-
-/// A vehicle on the ground whose estimator has converged (the pre-arm
-/// check a ground station waits for).
-fn ready(kind: ControllerKind, p: Params) -> Vehicle {
-    let mut v = Vehicle::new(p, kind).unwrap();
-    fly(&mut v, 30.0, |_, _| {});
-    assert!(v.nav_ok(), "the estimator converges on the ground");
-    v
-}
-
-fn airborne(kind: ControllerKind, p: Params, alt: f64) -> Vehicle {
-    let mut v = ready(kind, p);
-    v.command(Command::Arm { force: false }, true).unwrap();
-    v.command(Command::Takeoff { alt_rel: Some(alt) }, true)
-        .unwrap();
-    fly(&mut v, 8.0, |_, _| {});
-    v
-}
 
 fn stick(v: &mut Vehicle, s: Sticks) {
     v.command(Command::Sticks(s), true).unwrap();

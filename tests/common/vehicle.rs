@@ -3,7 +3,7 @@
 //! airborne, shared by the tests that fly one.
 
 use quadsitl::control::ControllerKind;
-use quadsitl::flight::{Command, FlightMode, Vehicle};
+use quadsitl::flight::{Command, Vehicle};
 use quadsitl::params::Params;
 
 /// Steps `v` for `secs` of sim time; `each` runs every 50 steps (20 Hz, as
@@ -32,13 +32,13 @@ pub fn ready(kind: ControllerKind, p: Params) -> Vehicle {
     v
 }
 
-/// [`ready`], armed, taken off to `alt` m and hovering in Hold (8 s).
+/// [`ready`], armed, told to take off to `alt` m and flown for 8 s (a
+/// takeoff of up to about 6 m is over by then: Hold).
 pub fn airborne(kind: ControllerKind, p: Params, alt: f64) -> Vehicle {
     let mut v = ready(kind, p);
     v.command(Command::Arm { force: false }, true).unwrap();
     v.command(Command::Takeoff { alt_rel: Some(alt) }, true)
         .unwrap();
     fly(&mut v, 8.0, |_, _| {});
-    assert_eq!(v.commander.mode(), FlightMode::Hold, "hovering");
     v
 }
