@@ -8,6 +8,9 @@
 //! a goto outside the fence is refused, and RTL lands at the nearest rally
 //! point.
 
+mod common;
+
+use common::vehicle;
 use nalgebra::{Vector2, Vector3};
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::source::{OffboardSource, Setpoint};
@@ -62,25 +65,12 @@ fn to_boundary(v: &Vehicle, fence: &Fence) -> f64 {
 
 /// Steps a disarmed vehicle until the estimator (if any) has converged.
 fn converged(p: Params) -> Vehicle {
-    let mut v = Vehicle::new(p, ControllerKind::DEFAULT).unwrap();
-    for _ in 0..60_000 {
-        if v.nav_ok() {
-            break;
-        }
-        v.step(true).expect("no fault");
-    }
-    assert!(v.nav_ok(), "the estimator converges on the ground");
-    v
+    vehicle::ready(ControllerKind::DEFAULT, p)
 }
 
+/// Hovering at 5 m in Hold.
 fn airborne(p: Params) -> Vehicle {
-    let mut v = converged(p);
-    v.command(Command::Arm { force: false }, true).unwrap();
-    v.command(Command::Takeoff { alt_rel: Some(5.0) }, true)
-        .unwrap();
-    let mut w = 0.0;
-    fly(&mut v, 8.0, &mut w, &Fence::default());
-    v
+    vehicle::airborne(ControllerKind::DEFAULT, p, 5.0)
 }
 
 /// A convex polygon of `n` vertices at radius `r` (±20 %) around `c`.
@@ -396,9 +386,69 @@ fn warning_only_warns_once_and_terminate_cuts_the_motors() {
     let (v, t) = east_past_max_hor(4.0, 6.0);
     assert!(
         t.iter()
-            .any(|t| t == "Failsafe: fence breach, terminate: over GF_MAX_HOR_DIST 15 m"),
+            .any(|t| t == "Failsafe: fence breach: over GF_MAX_HOR_DIST 15 m, Terminate"),
         "{t:?}"
     );
     assert!(!v.status().armed, "flight termination disarms");
     assert!(v.truth().pos_enu.x < 15.0 + 1.3, "{:?}", v.truth().pos_enu);
+}
+
+#[test]
+fn a_mission_rtl_item_lands_at_the_nearest_rally_point() {
+    let mut p = Params::default();
+    // Which rally point, to the half metre: the paper's measurement.
+    p.set("SIM_SENSORS", 0.0).unwrap();
+    p.set("RTL_RETURN_ALT", 6.0).unwrap();
+    let mut v = converged(p);
+    let step = |seq, action| Step {
+        seq,
+        autocontinue: true,
+        action,
+    };
+    v.load_mission(Mission {
+        home: Geodetic::new(47.397742, 8.545594, 488.0),
+        steps: vec![
+            step(
+                0,
+                Action::Takeoff {
+                    alt_m: Some(5.0),
+                    yaw: None,
+                },
+            ),
+            step(
+                1,
+                Action::Waypoint {
+                    pos: Vector3::new(30.0, 0.0, 5.0),
+                    hold_s: 0.0,
+                    accept_radius_m: None,
+                    yaw: None,
+                },
+            ),
+            step(2, Action::ReturnToLaunch),
+        ],
+    });
+    // Rally points after the mission, as a ground station uploads them:
+    // home is 30 m from the last waypoint, rally point 1 about 7 m.
+    v.set_rally(vec![
+        Vector3::new(-30.0, 0.0, 0.0),
+        Vector3::new(25.0, 5.0, 0.0),
+    ]);
+    v.command(Command::SetMode(FlightMode::Mission), true)
+        .unwrap();
+    v.command(Command::Arm { force: false }, true).unwrap();
+    let (mut w, f) = (0.0, Fence::default());
+    let mut flew = false;
+    for _ in 0..90 {
+        fly(&mut v, 1.0, &mut w, &f);
+        flew |= v.status().in_air;
+        if flew && !v.status().armed {
+            break;
+        }
+    }
+    let pos = v.truth().pos_enu;
+    assert!(flew && !v.status().armed, "landed and disarmed");
+    assert!(
+        (pos.xy() - Vector2::new(25.0, 5.0)).norm() < 0.5,
+        "landed at {pos:?}"
+    );
 }

@@ -16,7 +16,9 @@
 //! `vehicle_angular_velocity`, `vehicle_global_position`,
 //! `vehicle_local_position_setpoint` (the reference), `actuator_outputs`
 //! (rotor speeds in rad/s, not PWM), `actuator_motors` (rotor speed / limit,
-//! 0..1) and `vehicle_status` (arming state and PX4 `nav_state`).
+//! 0..1) and `vehicle_status` (arming state, PX4 `nav_state` and
+//! `failsafe`; ours: `failsafe_trigger`, the failsafe in control as the
+//! flight-record CSV's `failsafe` column codes it, and `fence_breaches`).
 
 use std::io::{self, Write};
 
@@ -221,22 +223,10 @@ impl Pack {
     }
 }
 
-/// PX4's `vehicle_status.nav_state` for a mode (NAVIGATION_STATE_*).
+/// PX4's `vehicle_status.nav_state` for a mode (NAVIGATION_STATE_*; the
+/// mode table's column).
 pub fn nav_state(m: FlightMode) -> u8 {
-    match m {
-        FlightMode::Altitude => 1,
-        FlightMode::Position => 2,
-        FlightMode::Mission => 3,
-        FlightMode::Hold => 4,
-        FlightMode::Rtl => 5,
-        FlightMode::Offboard => 14,
-        FlightMode::Takeoff => 17,
-        FlightMode::Land => 18,
-        FlightMode::FollowTarget => 19,
-        FlightMode::Orbit => 21,
-        // A paper scenario's reference is an external setpoint stream.
-        FlightMode::Scenario => 14,
-    }
+    m.info().px4_nav_state
 }
 
 /// The daemon's topics: definitions once, then one sample of each per
@@ -277,7 +267,13 @@ const SETPOINT: &[(&str, &str)] = &[
 ];
 const ACTUATOR_OUTPUTS: &[(&str, &str)] = &[("uint32_t", "noutputs"), ("float[16]", "output")];
 const ACTUATOR_MOTORS: &[(&str, &str)] = &[("float[12]", "control")];
-const STATUS: &[(&str, &str)] = &[("uint8_t", "arming_state"), ("uint8_t", "nav_state")];
+const STATUS: &[(&str, &str)] = &[
+    ("uint8_t", "arming_state"),
+    ("uint8_t", "nav_state"),
+    ("bool", "failsafe"),
+    ("uint8_t", "failsafe_trigger"),
+    ("uint32_t", "fence_breaches"),
+];
 
 /// The topics in subscription order (the order of `FlightLog::subs`).
 const TOPICS: [(&str, &[(&str, &str)]); 8] = [
@@ -381,7 +377,10 @@ impl<W: Write> FlightLog<W> {
         // PX4's arming_state: 1 standby, 2 armed.
         let status = Pack::default()
             .u8(if st.armed { 2 } else { 1 })
-            .u8(nav_state(st.mode));
+            .u8(nav_state(st.mode))
+            .u8(st.failsafe.is_some() as u8)
+            .u8(st.failsafe.map_or(0, |(t, _)| t.code()))
+            .u32(st.fence_breaches);
         self.w.data(self.subs[7], t, &status.0)
     }
 
