@@ -21,47 +21,37 @@ daemon dies or stays silent instead of sending its first HEARTBEAT.
 from __future__ import annotations
 
 import atexit
-import os
 import shutil
 import signal
-import socket
-import subprocess
+import sys
 import tempfile
-import time
 import weakref
 from pathlib import Path
 
 from .paths import REPO_DIR, quadsitl_bin
 
+# The launcher is the wheel's (python/quadsitl): one implementation for the
+# pytest fixture users get and for this suite, taken from the checkout.
+sys.path.insert(0, str(REPO_DIR / "python"))
+from quadsitl import Vehicle, VehicleDied, _bind_if_free, free_udp_port  # noqa: E402
+
+__all__ = ["Daemon", "DaemonDied", "free_udp_port", "free_instance", "install_sigterm_handler",
+           "running_daemon_pids", "RUN_TAG"]
+
 # Every Daemon still running, so atexit can stop the ones a crashing script
 # or test forgot; weak, so a stopped and dropped Daemon is not kept alive.
 _RUNNING: "weakref.WeakSet[Daemon]" = weakref.WeakSet()
 
-
-class DaemonDied(RuntimeError):
-    """The daemon exited (or never came up). `.stderr` holds what it said."""
-
-    def __init__(self, msg: str, returncode=None, stderr: str = ""):
-        self.returncode = returncode
-        self.stderr = stderr
-        tail = stderr.strip()[-4000:]
-        super().__init__(f"{msg} (exit code {returncode})\n--- quadsitl stderr ---\n{tail}")
-
-
-def free_udp_port() -> int:
-    """A UDP port nobody is bound to right now (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+# The daemon exited (or never came up): `.returncode`, `.stderr`.
+DaemonDied = VehicleDied
 
 
 def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("0.0.0.0", port))
-            return True
-        except OSError:
-            return False
+    s = _bind_if_free(port)
+    if s is None:
+        return False
+    s.close()
+    return True
 
 
 def free_instance(lo: int = 1, hi: int = 9) -> int:
@@ -73,8 +63,10 @@ def free_instance(lo: int = 1, hi: int = 9) -> int:
     raise RuntimeError("no free quadsitl instance in 1..9 (ports 145x0+N busy)")
 
 
-class Daemon:
-    """One `quadsitl run` process and the ports its clients use."""
+class Daemon(Vehicle):
+    """One `quadsitl run` of this checkout's release build, and the ports its
+    clients use; `quadsitl.Vehicle` with the suite's extras (SPEC §3
+    instance ports, --mission, --controller, records in a temporary dir)."""
 
     def __init__(
         self,
@@ -91,31 +83,25 @@ class Daemon:
         keep_logs: bool = False,
         state_dir: str | Path | None = None,
     ):
-        self.speed = speed
-        self.instance = instance
-        self.params = dict(params or {})
-        self.mission = mission
-        # Without state_dir the daemon keeps nothing (--no-state): test runs
-        # never share state nor write state/ in the repository.
-        self.state_dir = Path(state_dir) if state_dir else None
-        self.controller = controller
-        self.extra_args = list(extra_args)
-        self.binary = Path(binary) if binary else quadsitl_bin()
-        self.startup_timeout = startup_timeout
         # Without log_dir the records go to a temporary directory, removed at
         # stop() unless keep_logs (tests that read records pass their own dir).
         self._own_log_dir = log_dir is None
         self.keep_logs = keep_logs
-        self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="quadsitl-logs-"))
-        self.proc: subprocess.Popen | None = None
-        self._stderr_file = None
-        self._stdout_file = None
-        if instance is None:
-            self.gcs_port = free_udp_port()
-            self.api_port = free_udp_port()
-            while self.api_port == self.gcs_port:
-                self.api_port = free_udp_port()
-        else:
+        extra = [str(a) for a in extra_args]
+        if mission:
+            extra = ["--mission", str(mission)] + extra
+        if controller:
+            extra = ["--controller", controller] + extra
+        # Without state_dir the daemon keeps nothing (--no-state): test runs
+        # never share state nor write state/ in the repository.
+        super().__init__(
+            speed, params=params, extra_args=extra, startup_timeout=startup_timeout,
+            binary=binary or quadsitl_bin(), state_dir=state_dir, cwd=REPO_DIR,
+            log_dir=log_dir or tempfile.mkdtemp(prefix="quadsitl-logs-"))
+        self.instance = instance
+        self.mission = mission
+        self.controller = controller
+        if instance is not None:
             # As PX4 SITL: the GCS link always sends to 14550 (from 18570+N),
             # the API link to 14540+N (from 14580+N).
             self.gcs_port = 14550
@@ -134,161 +120,35 @@ class Daemon:
     @property
     def api_mavsdk(self) -> str:
         """MAVSDK URL for the API/offboard link (14540 by default)."""
-        return f"udpin://0.0.0.0:{self.api_port}"
+        return self.mavsdk_url
 
     @property
     def gcs_mavsdk(self) -> str:
-        return f"udpin://0.0.0.0:{self.gcs_port}"
+        return self.gcs_mavsdk_url
 
     @property
     def sysid(self) -> int:
         return 1 + (self.instance or 0)
 
     # --- process -------------------------------------------------------------
-    def command(self) -> list[str]:
-        cmd = [str(self.binary), "run", "--speed", str(self.speed), "--log-dir", str(self.log_dir)]
-        if self.instance is not None:
-            cmd += ["--instance", str(self.instance)]
-        else:
-            cmd += ["--link", f"udpout:127.0.0.1:{self.gcs_port}",
-                    "--link", f"udpout:127.0.0.1:{self.api_port}"]
-        for k, v in self.params.items():
-            cmd += ["--param", f"{k}={v}"]
-        if self.state_dir is not None:
-            cmd += ["--state-dir", str(self.state_dir)]
-        else:
-            cmd += ["--no-state"]
-        if self.mission:
-            cmd += ["--mission", str(self.mission)]
-        if self.controller:
-            cmd += ["--controller", self.controller]
-        return cmd + [str(a) for a in self.extra_args]
+    def link_args(self) -> list[str]:
+        if self.instance is None:
+            return super().link_args()
+        return ["--instance", str(self.instance)]
 
     def start(self) -> "Daemon":
         if not self.binary.exists():
             raise FileNotFoundError(f"{self.binary}: not built (run `cargo build --release`)")
-        self._stderr_file = tempfile.TemporaryFile(mode="w+b")
-        self._stdout_file = tempfile.TemporaryFile(mode="w+b")
-        # Bind a port the daemon sends to before it starts, so its very
-        # first HEARTBEAT (sent at once, to an address nobody may be listening
-        # on yet) is not lost. The API port: with --instance it is the one
-        # that is this daemon's own (14550 is shared by every instance).
-        listener = None
-        if _udp_free(self.api_port):
-            listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            listener.bind(("0.0.0.0", self.api_port))
-            listener.settimeout(0.2)
-        self.proc = subprocess.Popen(
-            self.command(),
-            cwd=REPO_DIR,
-            stdin=subprocess.DEVNULL,
-            stdout=self._stdout_file,
-            stderr=self._stderr_file,
-            start_new_session=True,  # own process group: killpg reaches children too
-        )
-        _RUNNING.add(self)
-        try:
-            self._wait_first_heartbeat(listener)
-        except BaseException:
-            self.stop()
-            raise
-        finally:
-            if listener is not None:
-                listener.close()
+        super().start()
         return self
 
-    def _wait_first_heartbeat(self, sock) -> None:
-        from pymavlink.dialects.v20 import common as mavlink2
+    def _started(self) -> None:
+        _RUNNING.add(self)
 
-        parser = mavlink2.MAVLink(None)
-        parser.robust_parsing = True
-        deadline = time.monotonic() + self.startup_timeout
-        while time.monotonic() < deadline:
-            self.check()
-            if sock is None:
-                # Port held by someone else (a client already waiting):
-                # give the daemon a moment and trust the process being up.
-                time.sleep(1.0)
-                self.check()
-                return
-            try:
-                data = sock.recv(4096)
-            except socket.timeout:
-                continue
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
-                    return
-        self.check()
-        raise DaemonDied(
-            f"quadsitl sent no HEARTBEAT to 127.0.0.1:{self.api_port} within {self.startup_timeout:.0f} s",
-            None, self.stderr())
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def check(self) -> None:
-        """Raise DaemonDied (with its stderr) if the daemon has exited."""
-        if self.proc is None:
-            raise DaemonDied("quadsitl was never started", None, "")
-        rc = self.proc.poll()
-        if rc is not None:
-            raise DaemonDied(f"quadsitl exited: {' '.join(self.command())}", rc, self.stderr())
-
-    def _read(self, f) -> str:
-        if f is None:
-            return ""
-        try:
-            f.flush()
-            pos = f.tell()
-            f.seek(0)
-            data = f.read()
-            f.seek(pos)
-            return data.decode(errors="replace")
-        except (ValueError, OSError):
-            return ""
-
-    def stderr(self) -> str:
-        return self._read(self._stderr_file)
-
-    def stdout(self) -> str:
-        return self._read(self._stdout_file)
-
-    def stop(self, grace_s: float = 5.0) -> int | None:
-        """SIGTERM (the daemon flushes its logs), SIGKILL after grace_s."""
-        p = self.proc
-        if p is None:
-            return None
-        if p.poll() is None:
-            try:
-                os.killpg(p.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-            try:
-                p.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                try:
-                    os.killpg(p.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                p.wait(5)
+    def _stopped(self) -> None:
         _RUNNING.discard(self)
         if self._own_log_dir and not self.keep_logs:
             shutil.rmtree(self.log_dir, ignore_errors=True)  # our temporary records dir
-        return p.returncode
-
-    def records(self, pattern: str = "*") -> list[Path]:
-        """Files the daemon wrote under its --log-dir (recursively)."""
-        return sorted(p for p in self.log_dir.rglob(pattern) if p.is_file())
-
-    def __enter__(self) -> "Daemon":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-    def __repr__(self) -> str:
-        state = "running" if self.alive() else "stopped"
-        return f"<Daemon pid={getattr(self.proc, 'pid', None)} {state} gcs={self.gcs_port} api={self.api_port}>"
 
 
 def _stop_all() -> None:
