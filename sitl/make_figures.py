@@ -64,7 +64,7 @@ def main(argv=None) -> int:
             rep = fly(sc, controller, csv)
             summary[sc] = {k: rep.get(k) for k in (
                 "controller", "pos_rms_m", "pos_max_m", "settle_s", "shock_peak_m", "recovery_s", "ok")}
-            for p in plot.plot(csv, a.out, a.dpi):
+            for p in plot.plot(csv, a.out, a.dpi, optimize=True):
                 print(p)
     (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))

@@ -182,8 +182,10 @@ FIGURES = {
 }
 
 
-def plot(path: Path, out: Path | None = None, dpi: int = 90) -> list[Path]:
-    """Write every figure the record has data for; returns the PNG paths."""
+def plot(path: Path, out: Path | None = None, dpi: int = 90, optimize: bool = False) -> list[Path]:
+    """Write every figure the record has data for; returns the PNG paths.
+    `optimize`: smallest PNGs (the committed figures), at several times the
+    encoding time."""
     path = Path(path)
     d = load(path)
     out = Path(out) if out else path.parent
@@ -202,8 +204,7 @@ def plot(path: Path, out: Path | None = None, dpi: int = 90) -> list[Path]:
             continue
         fig = fn(d, stem)
         p = out / f"{stem}_{name}.png"
-        # Optimised PNG encoding keeps the committed figures small.
-        fig.savefig(p, dpi=dpi, pil_kwargs={"optimize": True})
+        fig.savefig(p, dpi=dpi, pil_kwargs={"optimize": optimize})
         plt.close(fig)
         written.append(p)
     return written
@@ -214,11 +215,12 @@ def main(argv=None) -> int:
     ap.add_argument("record", type=Path, help="a .csv time series or a .tlog")
     ap.add_argument("--out", type=Path, help="output directory (default: next to the input)")
     ap.add_argument("--dpi", type=int, default=90)
+    ap.add_argument("--optimize", action="store_true", help="smallest PNGs, slower")
     a = ap.parse_args(argv)
     if not a.record.exists():
         print(f"plot.py: {a.record}: no such file", file=sys.stderr)
         return 2
-    paths = plot(a.record, a.out, a.dpi)
+    paths = plot(a.record, a.out, a.dpi, a.optimize)
     for p in paths:
         print(p)
     return 0 if paths else 1

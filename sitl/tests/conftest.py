@@ -21,6 +21,11 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
   daemons is still running ("no daemon process left behind").
+- Longest first: the suite's wall time is its longest tests plus whatever
+  is left for the workers after them, so the tests that take the longest
+  (LONGEST_FIRST, measured with `--durations`) are dispatched first and the
+  short ones fill the gaps (longest-processing-time scheduling). A test
+  missing from the list just runs in file order.
 - Nothing here skips: a test exercises its feature and fails without it.
 """
 
@@ -47,6 +52,41 @@ MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "4"))
 TAG = str(os.getpid())
 os.environ[RUN_TAG] = TAG
 PYTHON = sys.executable
+
+
+# Node-id prefixes, longest first (pytest --durations=30 on the 2-core
+# machine, SITL_SPEED 10 / offboard 2); a group (xdist_group) goes where its
+# first test is. Order only: nothing is selected or left out by it.
+LONGEST_FIRST = (
+    "test_paper_flights.py::test_circle_with_noise_and_uncertainty[offboard]",
+    "test_paper_flights.py::test_sinusoid_offboard_with_shock",
+    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # group "hover": ~50 s
+    "test_offline.py::test_plot_csv[sinusoid]",
+    "test_campaign.py::test_plot_campaign",
+    "test_sticks.py::test_pymavlink_flies_a_10_m_square",
+    "test_offline.py::test_plot_csv",
+    "test_paper_flights.py::test_circle_with_noise_and_uncertainty",
+    "test_lossy.py::test_mavsdk_round_trip_and_params_through_loss",
+    "test_lossy.py::test_pymavlink_round_trip_and_params_through_loss",
+    "test_missions.py::test_mavproxy_wp_load",
+    "test_logs.py::test_ulog_and_log_protocol",
+    "test_sticks.py::test_mavsdk_follow_me",
+    "test_campaign.py::test_dask",
+    "test_missions.py::test_fly_mission_script",
+)
+
+
+def _rank(item) -> int:
+    nodeid = item.nodeid.split("tests/", 1)[-1]
+    for k, prefix in enumerate(LONGEST_FIRST):
+        if nodeid.startswith(prefix):
+            return k
+    return len(LONGEST_FIRST)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Longest first (module docs); a stable sort, the same on every worker."""
+    items.sort(key=_rank)
 
 
 def pytest_sessionstart(session):
