@@ -14,9 +14,11 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   sim rate per wall second). With three workers on a loaded machine (load
   average 8-14): at 8 the offboard circle's RMS was 63 cm (bound 6 cm); at 4
   the sinusoid's shock recovery once took 34 s (bound 5 s).
-- SITL_MAVPROXY_SPEED (env, default 4): MAVProxy handles every message in
+- SITL_MAVPROXY_SPEED (env, default 2): MAVProxy handles every message in
   Python and prints; at 10 (10x the telemetry per wall second) it once took
-  4 s to send four waypoints and never printed the MISSION_ACK within 10 s.
+  4 s to send four waypoints and never printed the MISSION_ACK within 10 s,
+  and at 4 under a load average of 16-18 it did the same in 3 of 4 runs
+  (at 2: 2 of 2 passed).
 - Tests run in parallel (pytest-xdist, sitl/pytest.ini): most of their time
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
@@ -47,7 +49,7 @@ from quadsitl_gcs.paths import REPO_DIR, quadsitl_bin  # noqa: E402
 
 SPEED = float(os.environ.get("SITL_SPEED", "10"))
 OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "2"))
-MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "4"))
+MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "2"))
 # This process's tag (every xdist worker imports conftest in its own process).
 TAG = str(os.getpid())
 os.environ[RUN_TAG] = TAG
@@ -55,24 +57,27 @@ PYTHON = sys.executable
 
 
 # Node-id prefixes, longest first (pytest --durations=30 on the 2-core
-# machine, SITL_SPEED 10 / offboard 2); a group (xdist_group) goes where its
-# first test is. Order only: nothing is selected or left out by it.
+# machine, SITL_SPEED 10 / offboard 2 / MAVProxy 2); a group (xdist_group)
+# goes where its first test is. The flights that wait on sim time lead; the
+# CPU-bound plotting (long only on a loaded machine) comes after the first
+# four, so that it does not start together with the offboard flights, the
+# suite's most load-sensitive tests. Order only: nothing is selected or left
+# out by it.
 LONGEST_FIRST = (
     "test_paper_flights.py::test_circle_with_noise_and_uncertainty[offboard]",
     "test_paper_flights.py::test_sinusoid_offboard_with_shock",
-    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # group "hover": ~50 s
-    "test_offline.py::test_plot_csv[sinusoid]",
-    "test_campaign.py::test_plot_campaign",
+    "test_missions.py::test_mavproxy_wp_load",
     "test_sticks.py::test_pymavlink_flies_a_10_m_square",
-    "test_offline.py::test_plot_csv",
+    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # group "hover"
     "test_paper_flights.py::test_circle_with_noise_and_uncertainty",
     "test_lossy.py::test_mavsdk_round_trip_and_params_through_loss",
     "test_lossy.py::test_pymavlink_round_trip_and_params_through_loss",
-    "test_missions.py::test_mavproxy_wp_load",
+    "test_campaign.py::test_plot_campaign",  # group "small-campaign"
+    "test_offline.py::test_plot_csv",
     "test_logs.py::test_ulog_and_log_protocol",
     "test_sticks.py::test_mavsdk_follow_me",
-    "test_campaign.py::test_dask",
     "test_missions.py::test_fly_mission_script",
+    "test_campaign.py::test_dask_command_line",
 )
 
 
