@@ -23,11 +23,12 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
   daemons is still running ("no daemon process left behind").
-- Longest first: the suite's wall time is its longest tests plus whatever
-  is left for the workers after them, so the tests that take the longest
+- Long tests first: the suite's wall time is its longest tests plus
+  whatever is left for the workers after them, so the long ones
   (LONGEST_FIRST, measured with `--durations`) are dispatched first and the
-  short ones fill the gaps (longest-processing-time scheduling). A test
-  missing from the list just runs in file order.
+  short ones fill the gaps; the CPU-bound plotting leads, so that it is
+  done before the load-sensitive offboard flights run. A test missing from
+  the list just runs in file order.
 - Nothing here skips: a test exercises its feature and fails without it.
 """
 
@@ -56,24 +57,26 @@ os.environ[RUN_TAG] = TAG
 PYTHON = sys.executable
 
 
-# Node-id prefixes, longest first (pytest --durations=30 on the 2-core
-# machine, SITL_SPEED 10 / offboard 2 / MAVProxy 2); a group (xdist_group)
-# goes where its first test is. The flights that wait on sim time lead; the
-# CPU-bound plotting (long only on a loaded machine) comes after the first
-# four, so that it does not start together with the offboard flights, the
-# suite's most load-sensitive tests. Order only: nothing is selected or left
-# out by it.
+# Node-id prefixes in dispatch order (durations from pytest --durations=30
+# on the 2-core machine, SITL_SPEED 10 / offboard 2 / MAVProxy 2); a group
+# (xdist_group) goes where its first test is. The CPU-bound tests (the
+# plotting; 5-10 s on a quiet machine, 40-70 s under a load average of 16)
+# go first, then the long flights that wait on sim time, longest first: the
+# offboard flights, the suite's most load-sensitive tests, then share the
+# CPU with other flights rather than with matplotlib (with four workers and
+# the plotting beside them, both failed their bounds twice under that
+# load). Order only: nothing is selected or left out by it.
 LONGEST_FIRST = (
+    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # group "hover": a flight + 3 plots
+    "test_offline.py::test_plot_csv",
+    "test_campaign.py::test_plot_campaign",  # group "small-campaign"
     "test_paper_flights.py::test_circle_with_noise_and_uncertainty[offboard]",
     "test_paper_flights.py::test_sinusoid_offboard_with_shock",
     "test_missions.py::test_mavproxy_wp_load",
     "test_sticks.py::test_pymavlink_flies_a_10_m_square",
-    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # group "hover"
     "test_paper_flights.py::test_circle_with_noise_and_uncertainty",
     "test_lossy.py::test_mavsdk_round_trip_and_params_through_loss",
     "test_lossy.py::test_pymavlink_round_trip_and_params_through_loss",
-    "test_campaign.py::test_plot_campaign",  # group "small-campaign"
-    "test_offline.py::test_plot_csv",
     "test_logs.py::test_ulog_and_log_protocol",
     "test_sticks.py::test_mavsdk_follow_me",
     "test_missions.py::test_fly_mission_script",
