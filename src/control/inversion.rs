@@ -6,6 +6,16 @@
 //! With a = u + g e3 and (U1/m) R e3 = a:
 //! U1 = m‖a‖, φ_c = asin((a_x sψ − a_y cψ)/‖a‖), θ_c = atan2(a_x cψ + a_y sψ, a_z).
 //! atan2 avoids the paper's singularity at ψ = ±90°.
+//!
+//! [`Inversion::boost`] (`CTL_ANGLE_BOOST`) optionally recomputes U1 as
+//! m a_z / (cos φ cos θ) of the *measured* attitude, so that the vertical
+//! acceleration the SMDO's observer is fed, (U1/m) cos φ cos θ − g, equals
+//! the commanded one. Why: the observer-based law settles where the mean of
+//! u_cmd − u_applied is K0 σ, i.e. a steady error e_z = mean(u_cmd −
+//! u_applied)/(c K0). Under attitude noise the commanded tilt jitters more
+//! than the attitude can follow, m‖a‖ carries that jitter's energy, and the
+//! vehicle realises it vertically: 2–5 cm above the reference at noise 0.01
+//! (docs/results.md, issue 11 note B).
 
 use nalgebra::Vector3;
 
@@ -31,6 +41,8 @@ pub struct Inversion {
     /// The rotors' full collective thrust, N (what a normalised thrust of
     /// 1 means).
     thrust_full: f64,
+    /// cos(tilt_max): the boost's floor on cos φ cos θ.
+    cos_tilt_max: f64,
 }
 
 /// Thrust and attitude references.
@@ -58,7 +70,22 @@ impl Inversion {
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
             thrust_full: thrust_max,
             a_max: thrust_max * p.get("CTL_THR_MAX") / mass,
+            cos_tilt_max: p.get("CTL_TILT_MAX").to_radians().cos(),
         }
+    }
+
+    /// Angle boost: the collective that gives `ta`'s vertical acceleration
+    /// along a measured attitude whose thrust axis has world-z component
+    /// `cos_tilt` (= cos φ cos θ), floored at cos(tilt_max) so a tumble
+    /// cannot ask for more than the tilt limit would, and capped at the
+    /// thrust limit.
+    pub fn boost(&self, ta: &ThrustAttitude, cos_tilt: f64) -> f64 {
+        let c = if cos_tilt.is_finite() {
+            cos_tilt.max(self.cos_tilt_max)
+        } else {
+            1.0
+        };
+        (self.mass * ta.acc.z / c).min(self.thrust_max)
     }
 
     /// A direct attitude setpoint (offboard SET_ATTITUDE_TARGET) as the
@@ -163,5 +190,24 @@ mod tests {
         assert!(tilt <= 35f64.to_radians() + 1e-9);
         let ta = inv.invert(&Vector3::new(0.0, 0.0, 100.0), 0.0);
         assert!(ta.thrust <= 13.0 * 0.95 + 1e-9);
+    }
+
+    #[test]
+    fn boost_gives_the_commanded_vertical_along_the_measured_tilt() {
+        // Given a commanded a and a measured attitude tilted by 20°, the
+        // boosted U1 along that attitude gives exactly the commanded a_z;
+        // a measured tumble is floored at the tilt limit, and the thrust
+        // limit holds.
+        let p = Params::default();
+        let inv = Inversion::new(&p, 0.65, 13.0);
+        let ta = inv.invert(&Vector3::new(0.5, -0.3, 0.2), 0.0);
+        let c = 20f64.to_radians().cos();
+        let u1 = inv.boost(&ta, c);
+        assert!((u1 * c / 0.65 - ta.acc.z).abs() < 1e-12);
+        let floor = inv.boost(&ta, 0.0);
+        assert!((floor - 0.65 * ta.acc.z / 35f64.to_radians().cos()).abs() < 1e-9);
+        let hi = inv.invert(&Vector3::new(0.0, 0.0, 8.0), 0.0);
+        assert!(inv.boost(&hi, 0.6) <= 13.0 * 0.95 + 1e-12);
+        assert!(inv.boost(&ta, f64::NAN).is_finite());
     }
 }

@@ -5,7 +5,13 @@
 //! shared PX4-style mixer ([`super::mixer`]); then the observer is fed the
 //! acceleration the *allocated* thrust gives along the *measured* attitude
 //! (CONTROL.md §3 rule 1), and the attitude integrators are clamped on the
-//! axes whose torque was cut (`HINF_AW`). Everything runs at the control
+//! axes whose torque was cut (`HINF_AW`). Two options keep the observer's
+//! vertical equal to the command on average, which is what the law's steady
+//! z error depends on (e_z = mean(u − u_applied)/(c K0); docs/results.md
+//! issue 11 note B): `CTL_Z_CARRY` (default on) hands what the vertical
+//! floor added to the next tick, `CTL_ANGLE_BOOST` (default off: it moves
+//! the no-noise hover beyond the golden tolerance) sets U1 along the
+//! measured attitude ([`Inversion::boost`]). Everything runs at the control
 //! rate (`CTL_RATE_HZ`, 1 kHz by default; the SMDO refuses fewer than five
 //! ticks per `SMC_TAU`).
 
@@ -22,6 +28,11 @@ use crate::model::{VehicleParams, G};
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
 
+/// Bound on the vertical acceleration carried from one tick to the next
+/// (`CTL_Z_CARRY`), m/s²: one g, so leaving a lasting floor costs at most
+/// g·Δt (1 cm/s at 1 kHz) of vertical speed.
+const Z_CARRY_MAX: f64 = G;
+
 /// SMDO + nonlinear H∞.
 #[derive(Debug, Clone)]
 pub struct SmdoHinf {
@@ -36,6 +47,13 @@ pub struct SmdoHinf {
     /// Low pass on the measured angles and Euler rates the attitude law
     /// sees (`HINF_MEAS_TAU`; 0 = none).
     meas_lp: [LowPass1; 6],
+    /// `CTL_ANGLE_BOOST`: collective along the measured attitude.
+    angle_boost: bool,
+    /// `CTL_Z_CARRY`: take what the vertical floor added this tick off the
+    /// next tick's demand, bounded by `Z_CARRY_MAX`.
+    z_carry: bool,
+    /// The carried amount, m/s² (world z).
+    carry_z: f64,
 }
 
 impl SmdoHinf {
@@ -64,6 +82,9 @@ impl SmdoHinf {
             vp: v,
             anti_windup: p.get("HINF_AW") != 0.0,
             meas_lp: [LowPass1::new(p.get("HINF_MEAS_TAU"), dt); 6],
+            angle_boost: p.get("CTL_ANGLE_BOOST") != 0.0,
+            z_carry: p.get("CTL_Z_CARRY") != 0.0,
+            carry_z: 0.0,
         })
     }
 }
@@ -111,6 +132,7 @@ impl Controller for SmdoHinf {
     fn reset(&mut self, meas: &QuadState, reference: &Reference) {
         self.smdo.reset(meas, reference);
         self.att.reset(&meas.euler);
+        self.carry_z = 0.0;
         for k in 0..3 {
             self.meas_lp[k].y = meas.euler[k];
             self.meas_lp[k + 3].y = 0.0;
@@ -122,12 +144,19 @@ impl Controller for SmdoHinf {
         // One sin/cos per measured angle serves the inversion, the Euler
         // rates and the thrust axis.
         let trig = EulerTrig::new(&m.euler);
-        let u = self.smdo.control(m, r);
+        let mut u = self.smdo.control(m, r);
+        u.z += self.carry_z;
         let ta = match &r.attitude {
             // Offboard attitude: straight to the H∞ law (the SMDO still
             // runs, and observes what the allocated thrust gives).
             Some(a) => self.inv.from_attitude(a),
-            None => self.inv.invert_sc(&u, trig.sp, trig.cp),
+            None => {
+                let mut ta = self.inv.invert_sc(&u, trig.sp, trig.cp);
+                if self.angle_boost {
+                    ta.thrust = self.inv.boost(&ta, trig.cf * trig.ct);
+                }
+                ta
+            }
         };
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
         let rates = trig.euler_rates(&m.omega_flu);
@@ -151,6 +180,21 @@ impl Controller for SmdoHinf {
         }
         let u_applied =
             trig.thrust_axis() * (alloc.thrust / self.vp.mass) - Vector3::new(0.0, 0.0, G);
+        // The SMDO settles where mean(u − u_applied) = K0 σ (a steady error
+        // e_z = mean/(c K0)), so a limit that noise touches on one side only
+        // biases z: the CTL_AZ_MIN floor, which the noisy u_z dips under at
+        // −20 % mass (−17 mm at noise 0.01). What the floor added is taken
+        // off the next tick's demand instead (error diffusion): each tick
+        // stays within the limits, the mean equals the command, and a lasting
+        // floor only holds the bounded carry. Only the floor: carrying the
+        // thrust ceiling or the mixer's cut upwards would push the next
+        // tick's a_z into the ceiling and starve the horizontal (it moved
+        // the no-noise hover); their share is small (+3 mm at +20 %).
+        self.carry_z = if self.z_carry && ta.limited && r.attitude.is_none() {
+            (u.z + G - ta.acc.z).clamp(-Z_CARRY_MAX, 0.0)
+        } else {
+            0.0
+        };
         self.smdo.observe(&u_applied);
         ControlOutput {
             rotor_cmd: alloc.rotors,
