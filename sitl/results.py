@@ -8,6 +8,7 @@ intervals of the differences), and the loop cost.
     cargo build --release
     python3 sitl/results.py [--bin target/release/quadsitl] [--seeds 20] > docs/results.md
     python3 sitl/results.py --ekf-only   # just the sensor-suite / EKF section
+    python3 sitl/results.py --noise10-only   # just the noise-0.01 circle (z bias)
 
 Standard library only. Deterministic: every flight is seeded (SIM_SEED,
 default 1; --seed for the Monte-Carlo rows); only the wall-clock columns
@@ -176,15 +177,99 @@ def ekf_tables(binary, n_seeds):
                 print(f"| {label} | {sign * pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b)) + " |")
 
 
+# Extra variants of the noisy-circle tables (issue 11, steady z bias at
+# noise 0.01): the angle boost (off by default) and the plain floor.
+NOISE10_EXTRA = [
+    ("smdo-hinf + CTL_ANGLE_BOOST=1", "smdo-hinf", ["CTL_ANGLE_BOOST=1"]),
+    ("smdo-hinf, CTL_Z_CARRY=0 (plain floor)", "smdo-hinf", ["CTL_Z_CARRY=0"]),
+]
+
+
+def ci95(v):
+    """(mean, 95 % CI half-width with Student t) of a list."""
+    n = len(v)
+    m = sum(v) / n
+    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (n - 1)) if n > 1 else 0.0
+    return m, T975.get(n, 1.96) * sd / math.sqrt(n)
+
+
+def noisy_circle_tables(binary, n_seeds, noise):
+    """The noisy circle over seeds 1..n_seeds at one noise variance: every
+    variant's summary, the paired comparison against the baselines and, at
+    noise 0.01, the steady vertical bias per variant."""
+    seeds = range(1, n_seeds + 1)
+    # The boost at both noises (its effect on the paper's noisy circle too),
+    # the plain floor only where it matters.
+    variants = VARIANTS + (NOISE10_EXTRA if noise == "0.01" else NOISE10_EXTRA[:1])
+    print(f"\n### Noisy circle over {n_seeds} seeds (noise variance {noise} on all 12 states)\n")
+    print("| controller | uncertainty | flights ok | worst RMS mm | mean RMS mm | worst max mm | "
+          "mean chatter rad/s | mean sat. % |")
+    print("|---|---|---|---|---|---|---|---|")
+    flown = {}
+    for vname, ctl, params in variants:
+        for pct in (20, -20):
+            ps = list(params) + [f"SIM_UNC_PCT={pct}", f"SIM_NOISE_VAR={noise}"]
+            rs = [fly(binary, "circle", ctl, ps, seed=s) for s in seeds]
+            flown[(vname, pct)] = rs
+            good = [r for r in rs if r["ok"]]
+            rms = [r["pos_rms_m"] for r in good]
+            mx = [r["pos_max_m"] for r in good]
+            hf = [r["rotor_hf_rms_rad_s"] for r in good]
+            sat = [r["saturated_frac"] for r in good]
+            print(f"| {vname} | {pct:+d} % | {len(good)}/{len(rs)} | "
+                  f"{num(max(rms) if rms else None, 1e3)} | {num(mean(rms), 1e3)} | "
+                  f"{num(max(mx) if mx else None, 1e3)} | {num(mean(hf))} | "
+                  f"{num(mean(sat), 100)} |")
+    print(f"\nPer seed, smdo-hinf against each baseline (same seed, same plant): "
+          f"wins = seeds on which smdo-hinf is lower; Δ = baseline − smdo-hinf, mean over "
+          f"the seeds ± the 95 % confidence half-width (t, {n_seeds - 1} d.o.f.); Δ > 0 "
+          f"favours smdo-hinf.\n")
+    print("| smdo-hinf | uncertainty | baseline | RMS: wins, Δ mm | max: wins, Δ mm | "
+          "chatter: wins, Δ rad/s |")
+    print("|---|---|---|---|---|---|")
+    ours = [VARIANTS[0][0], NOISE10_EXTRA[0][0]]
+    for oname in ours:
+        for pct in (20, -20):
+            for bname in (VARIANTS[3][0], VARIANTS[4][0]):
+                o, b = flown[(oname, pct)], flown[(bname, pct)]
+                print(f"| {oname} | {pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b))
+                      + " |")
+    if noise != "0.01":
+        return
+    print(f"\nSteady vertical bias at noise 0.01: mean of ref_z − z after the transient, "
+          f"per seed, then the mean over seeds 1..{n_seeds} ± the 95 % confidence half-width "
+          f"(target: within ±10 mm).\n")
+    print("| controller | +20 % mm | −20 % mm |")
+    print("|---|---|---|")
+    for vname, ctl, params in [VARIANTS[0]] + NOISE10_EXTRA + [VARIANTS[3], VARIANTS[4],
+                                                              VARIANTS[5]]:
+        cells = []
+        for pct in (20, -20):
+            zs = [z_bias(binary, "circle", ctl, list(params) + [
+                f"SIM_UNC_PCT={pct}", "SIM_NOISE_VAR=0.01"], s) for s in seeds]
+            zs = [z for z in zs if z is not None]
+            if len(zs) < 2:
+                cells.append("–")
+                continue
+            m, h = ci95(zs)
+            cells.append(f"{m * 1e3:+.3g} ± {h * 1e3:.2g}")
+        print(f"| {vname} | " + " | ".join(cells) + " |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", default="target/release/quadsitl")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--ekf-only", action="store_true",
                     help="print only the sensor-suite / EKF section (issue 10)")
+    ap.add_argument("--noise10-only", action="store_true",
+                    help="print only the noise-0.01 circle section (issue 11, z bias)")
     a = ap.parse_args()
     if a.ekf_only:
         ekf_tables(a.bin, a.seeds)
+        return
+    if a.noise10_only:
+        noisy_circle_tables(a.bin, a.seeds, "0.01")
         return
 
     print("## Results (issue 3)\n")
@@ -259,52 +344,8 @@ def main():
                       f"{num(r['recovery_s'], fmt='{:.2f}')} | {r['tilt_max_deg']:.1f} | "
                       f"{num(r['yaw_rms_rad'])} |")
 
-    seeds = range(1, a.seeds + 1)
     for noise in ("0.001", "0.01"):
-        print(f"\n### Noisy circle over {a.seeds} seeds (noise variance {noise} on all 12 states)\n")
-        print("| controller | uncertainty | flights ok | worst RMS mm | mean RMS mm | worst max mm | "
-              "mean chatter rad/s | mean sat. % |")
-        print("|---|---|---|---|---|---|---|---|")
-        flown = {}
-        for vname, ctl, params in VARIANTS:
-            for pct in (20, -20):
-                ps = list(params) + [f"SIM_UNC_PCT={pct}", f"SIM_NOISE_VAR={noise}"]
-                rs = [fly(a.bin, "circle", ctl, ps, seed=s) for s in seeds]
-                flown[(vname, pct)] = rs
-                good = [r for r in rs if r["ok"]]
-                rms = [r["pos_rms_m"] for r in good]
-                mx = [r["pos_max_m"] for r in good]
-                hf = [r["rotor_hf_rms_rad_s"] for r in good]
-                sat = [r["saturated_frac"] for r in good]
-                print(f"| {vname} | {pct:+d} % | {len(good)}/{len(rs)} | "
-                      f"{num(max(rms) if rms else None, 1e3)} | {num(mean(rms), 1e3)} | "
-                      f"{num(max(mx) if mx else None, 1e3)} | {num(mean(hf))} | "
-                      f"{num(mean(sat), 100)} |")
-        print(f"\nPer seed, default smdo-hinf against each baseline (same seed, same plant): "
-              f"wins = seeds on which smdo-hinf is lower; Δ = baseline − smdo-hinf, mean over "
-              f"the seeds ± the 95 % confidence half-width (t, {a.seeds - 1} d.o.f.); Δ > 0 "
-              f"favours smdo-hinf.\n")
-        print("| uncertainty | baseline | RMS: wins, Δ mm | max: wins, Δ mm | "
-              "chatter: wins, Δ rad/s |")
-        print("|---|---|---|---|---|")
-        ours_name = VARIANTS[0][0]
-        for pct in (20, -20):
-            for bname in (VARIANTS[3][0], VARIANTS[4][0]):
-                o, b = flown[(ours_name, pct)], flown[(bname, pct)]
-                print(f"| {pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b)) + " |")
-        if noise == "0.01":
-            print("\nSteady vertical bias at noise 0.01 (mean of ref_z − z after the transient, "
-                  "seeds 1..5):\n")
-            print("| controller | +20 % mm | −20 % mm |")
-            print("|---|---|---|")
-            for vname, ctl, params in (VARIANTS[0], VARIANTS[3], VARIANTS[5]):
-                cells = []
-                for pct in (20, -20):
-                    zs = [z_bias(a.bin, "circle", ctl, list(params) + [
-                        f"SIM_UNC_PCT={pct}", "SIM_NOISE_VAR=0.01"], s) for s in range(1, 6)]
-                    zs = [z for z in zs if z is not None]
-                    cells.append(num(sum(zs) / len(zs) if zs else None, 1e3))
-                print(f"| {vname} | " + " | ".join(cells) + " |")
+        noisy_circle_tables(a.bin, a.seeds, noise)
 
     ekf_tables(a.bin, a.seeds)
 
