@@ -347,7 +347,8 @@ pub static PARAMS: &[ParamDef] = &[
     i("SIM_MAG_FAIL", 0.0, 0.0, 2.0, "", "SIM", Sensors, "Magnetometer fault (SIM_SENSORS 1): 0 ok, 1 off, 2 stuck"),
     // ---- Estimator output predictor (issue 10) ----
     f("EKF2_TAU_VEL", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the velocity correction towards the delayed filter (PX4 default 0.25)"),
-    f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; 5 keeps the GPS error's wander out of the position loop, see src/estimator/mod.rs)"),    // ---- Thrust along the measured attitude (issue 11, 10x noise z bias) ----
+    f("EKF2_TAU_POS", 0.25, 0.01, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the position correction towards the delayed filter (PX4 default 0.25; 5 keeps the GPS error's wander out of the position loop, see src/estimator/mod.rs)"),
+    // ---- smdo-hinf vertical consistency (issue 11, z bias at 10x noise; docs/results.md note B) ----
     i("CTL_ANGLE_BOOST", 0.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf collective: 0 U1 = m |a| (the paper's, along the commanded attitude); 1 U1 = m a_z / (cos roll cos pitch) of the measured attitude (ArduPilot's ATC_ANGLE_BOOST), which removes the steady z bias under attitude noise"),
     i("CTL_Z_CARRY", 1.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf: 1 takes what the CTL_AZ_MIN floor added this tick off the next tick's demand (bounded by 1 g), so noise dipping under the floor does not bias z; 0 off (the paper's plain clamp)"),
 ];
