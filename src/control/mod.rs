@@ -11,6 +11,7 @@
 //! All of them share [`inversion`] (virtual acceleration → U1, φ_c, θ_c) and
 //! [`mixer`] (wrench → rotor speeds with PX4-style saturation).
 
+pub mod complementary;
 pub mod hinf;
 pub mod inversion;
 pub mod mixer;

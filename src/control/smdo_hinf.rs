@@ -8,9 +8,23 @@
 //! axes whose torque was cut (`HINF_AW`). Everything runs at the control
 //! rate (`CTL_RATE_HZ`, 1 kHz by default; the SMDO refuses fewer than five
 //! ticks per `SMC_TAU`).
+//!
+//! Measurement conditioning (not in the paper; [`super::complementary`]):
+//! the attitude law sees complementary-filtered Euler angles (measured
+//! rates integrated, corrected by the measured angles at `HINF_MEAS_KC`) and
+//! low-passed Euler rates (`HINF_MEAS_TAU`); the SMDO sees a
+//! complementary-filtered position (velocity integrated, corrected at
+//! `SMC_MEAS_KC`) and a low-passed vertical velocity (`SMC_VZ_TAU`, 5 ms:
+//! the z loop has ζ ≈ 1 to spare; the horizontal velocity stays raw because
+//! the x/y translation–attitude mode is the one near `analyze`'s bound).
+//! The complementary filters add no lag for consistent signals, so the
+//! cascade's damping is unchanged (slightly better, without the old angle
+//! low pass); the observer's thrust axis and the inversion's ψ keep the raw
+//! angles (filtering them measured no different).
 
 use nalgebra::Vector3;
 
+use super::complementary::Complementary;
 use super::hinf::HinfAttitude;
 use super::inversion::Inversion;
 use super::mixer::Mixer;
@@ -36,6 +50,13 @@ pub struct SmdoHinf {
     /// Low pass on the measured angles and Euler rates the attitude law
     /// sees (`HINF_MEAS_TAU`; 0 = none).
     meas_lp: [LowPass1; 6],
+    /// Complementary attitude filter (`HINF_MEAS_KC` > 0), replacing the
+    /// angle low pass: the attitude every part of this controller uses.
+    att_est: Option<Complementary>,
+    /// Position the SMDO sees (`SMC_MEAS_KC`; the measurement when 0).
+    pos_est: Complementary,
+    /// Low pass on the vertical velocity the SMDO sees (`SMC_VZ_TAU`).
+    vz_lp: LowPass1,
 }
 
 impl SmdoHinf {
@@ -64,6 +85,16 @@ impl SmdoHinf {
             vp: v,
             anti_windup: p.get("HINF_AW") != 0.0,
             meas_lp: [LowPass1::new(p.get("HINF_MEAS_TAU"), dt); 6],
+            att_est: (p.get("HINF_MEAS_KC") > 0.0)
+                .then(|| Complementary::new(p.get("HINF_MEAS_KC"), dt)),
+            pos_est: Complementary::linear(
+                match p.get("SMC_MEAS_KC") {
+                    k if k > 0.0 => k,
+                    _ => f64::INFINITY,
+                },
+                dt,
+            ),
+            vz_lp: LowPass1::new(p.get("SMC_VZ_TAU"), dt),
         })
     }
 }
@@ -76,9 +107,15 @@ impl SmdoHinf {
         let mut x = Vec::with_capacity(Self::STATE_AXES.len());
         self.smdo.push_state(&mut x);
         self.att.push_state(&mut x);
-        for f in &self.meas_lp {
-            x.push(f.y);
+        // The angle slots hold whichever angle filter is in use.
+        for (k, f) in self.meas_lp.iter().enumerate() {
+            x.push(match &self.att_est {
+                Some(c) if k < 3 => c.eta[k],
+                _ => f.y,
+            });
         }
+        x.extend(self.pos_est.eta.iter());
+        x.push(self.vz_lp.y);
         x
     }
 
@@ -89,17 +126,26 @@ impl SmdoHinf {
         for (f, v) in self.meas_lp.iter_mut().zip(&x[n + m..]) {
             f.y = *v;
         }
+        let k = n + m;
+        if let Some(c) = &mut self.att_est {
+            c.eta = Vector3::new(x[k], x[k + 1], x[k + 2]);
+        }
+        self.pos_est.eta = Vector3::new(x[k + 6], x[k + 7], x[k + 8]);
+        self.vz_lp.y = x[k + 9];
     }
 
     /// The axis of each entry of [`SmdoHinf::state`] at hover with ψ = 0:
     /// 0 x (with pitch), 1 y (with roll), 2 z, 3 yaw.
-    pub const STATE_AXES: [usize; 27] = [
+    pub const STATE_AXES: [usize; 31] = [
         // SMDO: z, filters (world x, y, z).
         0, 1, 2, 0, 0, 1, 1, 2, 2,
         // Attitude law per Euler axis (roll → y, pitch → x, yaw), 4 each.
         1, 1, 1, 1, 0, 0, 0, 0, 3, 3, 3, 3,
-        // Measurement low pass: angles, then Euler rates.
+        // Measurement filters: angles (low pass or complementary), then
+        // the Euler rates' low pass.
         1, 0, 3, 1, 0, 3,
+        // The SMDO's position filter (world x, y, z), its vertical velocity.
+        0, 1, 2, 2,
     ];
 }
 
@@ -109,20 +155,37 @@ impl Controller for SmdoHinf {
     }
 
     fn reset(&mut self, meas: &QuadState, reference: &Reference) {
+        self.pos_est.reset(&meas.pos_enu);
+        self.vz_lp.y = meas.vel_enu.z;
         self.smdo.reset(meas, reference);
         self.att.reset(&meas.euler);
         for k in 0..3 {
             self.meas_lp[k].y = meas.euler[k];
             self.meas_lp[k + 3].y = 0.0;
         }
+        if let Some(f) = &mut self.att_est {
+            f.reset(&meas.euler);
+        }
     }
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
         let (m, r) = (input.meas, input.reference);
-        // One sin/cos per measured angle serves the inversion, the Euler
-        // rates and the thrust axis.
+        // The attitude this controller acts on: the complementary filter's
+        // estimate (its Euler rates from the previous estimate, which is
+        // far less noisy than the raw angles), or the raw measurement.
+        let (att, rates) = match &mut self.att_est {
+            Some(f) => {
+                let rates = EulerTrig::new(&f.eta).euler_rates(&m.omega_flu);
+                (f.update(&m.euler, &rates), rates)
+            }
+            None => (m.euler, EulerTrig::new(&m.euler).euler_rates(&m.omega_flu)),
+        };
+        // One sin/cos per angle serves the inversion and the thrust axis.
         let trig = EulerTrig::new(&m.euler);
-        let u = self.smdo.control(m, r);
+        let mut tm = *m;
+        tm.pos_enu = self.pos_est.update(&m.pos_enu, &m.vel_enu);
+        tm.vel_enu.z = self.vz_lp.update(m.vel_enu.z);
+        let u = self.smdo.control(&tm, r);
         let ta = match &r.attitude {
             // Offboard attitude: straight to the H∞ law (the SMDO still
             // runs, and observes what the allocated thrust gives).
@@ -130,13 +193,14 @@ impl Controller for SmdoHinf {
             None => self.inv.invert_sc(&u, trig.sp, trig.cp),
         };
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
-        let rates = trig.euler_rates(&m.omega_flu);
-        let mut eta = m.euler;
+        let mut eta = att;
         let mut eta_d = rates;
         for k in 0..3 {
-            // Yaw is filtered as the wrapped step from the filter's value.
-            let prev = self.meas_lp[k].y;
-            eta[k] = self.meas_lp[k].update(prev + wrap_pi(m.euler[k] - prev));
+            if self.att_est.is_none() {
+                // Yaw is filtered as the wrapped step from the filter's value.
+                let prev = self.meas_lp[k].y;
+                eta[k] = self.meas_lp[k].update(prev + wrap_pi(m.euler[k] - prev));
+            }
             eta_d[k] = self.meas_lp[k + 3].update(rates[k]);
         }
         let torque = self.att.update(&cmd, &eta, &eta_d);

@@ -123,7 +123,7 @@ struct Loop {
 }
 
 fn pack(s: &QuadState, c: &SmdoHinf) -> Vec<f64> {
-    let mut x = Vec::with_capacity(39);
+    let mut x = Vec::with_capacity(43);
     for v in [s.pos_enu, s.vel_enu, s.euler, s.omega_flu] {
         x.extend(v.iter());
     }
@@ -339,6 +339,9 @@ pub const GAIN_PARAMS: &[&str] = &[
     "CTL_CF_W_Y",
     "CTL_CF_FF_TAU",
     "HINF_MEAS_TAU",
+    "HINF_MEAS_KC",
+    "SMC_MEAS_KC",
+    "SMC_VZ_TAU",
 ];
 
 impl Analysis {
