@@ -30,7 +30,10 @@ VARIANTS = [
     ("pid (tuned, sitl/tune_pid.py)", "pid", []),
     ("se3 (Lee / RotorPy, with integral)", "se3", []),
     ("smdo-hinf as in issue 3 (sign() observer, raw feed-forward)", "smdo-hinf",
-     ["SMC_SW=0", "CTL_CF_FF_TAU=0", "HINF_MEAS_TAU=0"]),
+     ["SMC_SW=0", "CTL_CF_FF_TAU=0", "HINF_MEAS_TAU=0", "HINF_MEAS_KC=0", "SMC_MEAS_KC=0",
+      "SMC_VZ_TAU=0"]),
+    ("smdo-hinf without the measurement filters (raw position, angles, vz)", "smdo-hinf",
+     ["HINF_MEAS_KC=0", "SMC_MEAS_KC=0", "SMC_VZ_TAU=0"]),
 ]
 # Student t quantile 0.975 for n - 1 degrees of freedom (n = seeds).
 T975 = {5: 2.776, 10: 2.262, 20: 2.093, 30: 2.045}
@@ -289,7 +292,7 @@ def main():
         print("|---|---|---|---|---|")
         ours_name = VARIANTS[0][0]
         for pct in (20, -20):
-            for bname in (VARIANTS[3][0], VARIANTS[4][0]):
+            for bname in (VARIANTS[3][0], VARIANTS[4][0], VARIANTS[6][0]):
                 o, b = flown[(ours_name, pct)], flown[(bname, pct)]
                 print(f"| {pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b)) + " |")
         if noise == "0.01":
