@@ -31,7 +31,10 @@ VARIANTS = [
     ("pid (tuned, sitl/tune_pid.py)", "pid", []),
     ("se3 (Lee / RotorPy, with integral)", "se3", []),
     ("smdo-hinf as in issue 3 (sign() observer, raw feed-forward)", "smdo-hinf",
-     ["SMC_SW=0", "CTL_CF_FF_TAU=0", "HINF_MEAS_TAU=0"]),
+     ["SMC_SW=0", "CTL_CF_FF_TAU=0", "HINF_MEAS_TAU=0", "HINF_MEAS_KC=0", "SMC_MEAS_KC=0",
+      "SMC_VZ_TAU=0"]),
+    ("smdo-hinf without the measurement filters (raw position, angles, vz)", "smdo-hinf",
+     ["HINF_MEAS_KC=0", "SMC_MEAS_KC=0", "SMC_VZ_TAU=0"]),
 ]
 # Student t quantile 0.975 for n - 1 degrees of freedom (n = seeds).
 T975 = {5: 2.776, 10: 2.262, 20: 2.093, 30: 2.045}
@@ -230,7 +233,7 @@ def noisy_circle_tables(binary, n_seeds, noise):
     ours = [VARIANTS[0][0], NOISE10_EXTRA[0][0]]
     for oname in ours:
         for pct in (20, -20):
-            for bname in (VARIANTS[3][0], VARIANTS[4][0]):
+            for bname in (VARIANTS[3][0], VARIANTS[4][0], VARIANTS[6][0]):
                 o, b = flown[(oname, pct)], flown[(bname, pct)]
                 print(f"| {oname} | {pct:+d} % | {bname} | " + " | ".join(paired_cells(o, b))
                       + " |")
@@ -242,7 +245,7 @@ def noisy_circle_tables(binary, n_seeds, noise):
     print("| controller | +20 % mm | −20 % mm |")
     print("|---|---|---|")
     for vname, ctl, params in [VARIANTS[0]] + NOISE10_EXTRA + [VARIANTS[3], VARIANTS[4],
-                                                              VARIANTS[5]]:
+                                                              VARIANTS[5], VARIANTS[6]]:
         cells = []
         for pct in (20, -20):
             zs = [z_bias(binary, "circle", ctl, list(params) + [

@@ -354,4 +354,8 @@ pub static PARAMS: &[ParamDef] = &[
     // ---- smdo-hinf vertical consistency (issue 11, z bias at 10x noise; docs/results.md note B) ----
     i("CTL_ANGLE_BOOST", 0.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf collective: 0 U1 = m |a| (the paper's, along the commanded attitude); 1 U1 = m a_z / (cos roll cos pitch) of the measured attitude (ArduPilot's ATC_ANGLE_BOOST), which removes the steady z bias under attitude noise"),
     i("CTL_Z_CARRY", 1.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf: 1 takes what the CTL_AZ_MIN floor added this tick off the next tick's demand (bounded by 1 g), so noise dipping under the floor does not bias z; 0 off (the paper's plain clamp)"),
+    // ---- Controller: complementary attitude filter (issue 11, effort) ----
+    f("HINF_MEAS_KC", 3.0, 0.0, 1000.0, "rad/s", "HINF", Controller, "Cross-over of the complementary filter (integrated measured rates, corrected by the measured angles) on the attitude the paper's controller sees, instead of the HINF_MEAS_TAU low pass on the angles; 0: off"),
+    f("SMC_MEAS_KC", 10.0, 0.0, 1000.0, "rad/s", "SMC", Controller, "Cross-over of the complementary filter (integrated measured velocity, corrected by the measured position) on the position the SMDO sees; 0: off (the measurement)"),
+    f("SMC_VZ_TAU", 0.005, 0.0, 0.1, "s", "SMC", Controller, "Time constant of a first-order low pass on the measured vertical velocity the SMDO sees (the collective's noise path); 0: none (the paper's)"),
 ];
