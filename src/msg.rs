@@ -51,6 +51,12 @@ pub struct Reference {
     /// its position loop and hands these straight to its attitude law.
     /// `pos_enu`/`vel_enu` then carry the measured state (nothing to track).
     pub attitude: Option<AttitudeTarget>,
+    /// Horizontal `pos_enu`/`vel_enu` carry the measured state, not a path
+    /// (Altitude mode: the sticks fly `acc_enu` there, as PX4's ALTCTL flies
+    /// a tilt). An observer-based law must not estimate a horizontal
+    /// disturbance from them: with the reference snapped to the vehicle the
+    /// estimate is unobservable and drifts.
+    pub follow_xy: bool,
 }
 
 /// A direct attitude and thrust setpoint (SET_ATTITUDE_TARGET, ENU/FLU).
@@ -83,6 +89,7 @@ impl Reference {
             yaw,
             yaw_rate: 0.0,
             attitude: None,
+            follow_xy: false,
         }
     }
 }

@@ -154,6 +154,14 @@ impl Smdo {
     /// call [`Smdo::observe`] with the applied acceleration afterwards.
     pub fn control(&mut self, m: &QuadState, r: &Reference) -> Vector3<f64> {
         let (sigma, psi0) = self.sliding(m, r);
+        if r.follow_xy {
+            // Nothing to observe horizontally (the reference is the vehicle):
+            // hold s = 0 there with no estimate, so u is the feed-forward.
+            for k in 0..2 {
+                self.z[k] = -sigma[k];
+                self.filt[k].reset(0.0);
+            }
+        }
         let s = sigma + self.z;
         for k in 0..3 {
             // sw(0) = 0: s(0) = 0 exactly at reset.

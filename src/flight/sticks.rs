@@ -286,6 +286,7 @@ impl Manual {
         r.vel_enu.y = state.vel_enu.y;
         r.acc_enu.x = cy * fwd + sy * right;
         r.acc_enu.y = sy * fwd - cy * right;
+        r.follow_xy = true;
         // Keep the stored reference on the vehicle, so that a switch to
         // Position mode brakes from where it is.
         if let Some(stored) = &mut self.r {

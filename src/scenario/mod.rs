@@ -119,6 +119,7 @@ impl TrajectorySpec {
             yaw,
             yaw_rate,
             attitude: None,
+            follow_xy: false,
         }
     }
 

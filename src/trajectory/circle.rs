@@ -257,6 +257,7 @@ impl Circle {
                 _ => wd,
             },
             attitude: None,
+            follow_xy: false,
         }
     }
 }

@@ -217,6 +217,7 @@ impl Tracker {
             yaw: self.yaw,
             yaw_rate: self.yaw_rate,
             attitude: None,
+            follow_xy: false,
         }
     }
 }
