@@ -181,9 +181,10 @@ def ekf_tables(binary, n_seeds):
 
 
 # Extra variants of the noisy-circle tables (issue 11, steady z bias at
-# noise 0.01): the angle boost (off by default) and the plain floor.
+# noise 0.01): without the angle boost (the paper's U1 = m‖a‖) and with the
+# plain floor.
 NOISE10_EXTRA = [
-    ("smdo-hinf + CTL_ANGLE_BOOST=1", "smdo-hinf", ["CTL_ANGLE_BOOST=1"]),
+    ("smdo-hinf, CTL_ANGLE_BOOST=0 (U1 = m‖a‖)", "smdo-hinf", ["CTL_ANGLE_BOOST=0"]),
     ("smdo-hinf, CTL_Z_CARRY=0 (plain floor)", "smdo-hinf", ["CTL_Z_CARRY=0"]),
 ]
 

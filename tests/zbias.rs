@@ -5,9 +5,10 @@
 //! steady error e_z = mean(u − u_applied)/(c K0) (docs/results.md, issue
 //! 11 note B). Two sources were measured: U1 = m‖a‖ carries the commanded
 //! tilt's jitter that the attitude does not follow (fixed by
-//! `CTL_ANGLE_BOOST=1`, off by default because it moves the no-noise hover
-//! beyond the golden tolerance), and the `CTL_AZ_MIN` floor that the noisy
-//! u_z dips under at −20 % (fixed by `CTL_Z_CARRY=1`, the default).
+//! `CTL_ANGLE_BOOST=1`, the default), and the `CTL_AZ_MIN` floor that the
+//! noisy u_z dips under at −20 % on the raw measurement (fixed by
+//! `CTL_Z_CARRY=1`, the default; with the default measurement filters the
+//! floor is rarely reached, so its test flies the raw measurement).
 //! Seeds 1–3 here; docs/results.md has seeds 1–20.
 
 use quadsitl::control::ControllerKind;
@@ -45,11 +46,10 @@ fn fly(ctl: ControllerKind, pct: f64, seed: u64, extra: &[(&str, f64)]) -> (f64,
 }
 
 #[test]
-fn angle_boost_removes_the_bias_and_beats_pid() {
-    let boost = [("CTL_ANGLE_BOOST", 1.0)];
+fn the_default_has_no_bias_and_beats_pid() {
     for pct in [20.0, -20.0] {
         for seed in SEEDS {
-            let (bias, rms) = fly(ControllerKind::SmdoHinf, pct, seed, &boost);
+            let (bias, rms) = fly(ControllerKind::SmdoHinf, pct, seed, &[]);
             let (_, pid_rms) = fly(ControllerKind::Pid, pct, seed, &[]);
             assert!(
                 bias.abs() <= BIAS_MAX,
@@ -68,15 +68,22 @@ fn angle_boost_removes_the_bias_and_beats_pid() {
 
 #[test]
 fn the_floor_carry_cuts_the_bias_at_minus_20() {
-    // Default (carry on) against the plain clamp: the floor's share of the
-    // bias (−17 mm of −49 mm measured) is gone.
+    // Carry on against the plain clamp, on the raw measurement and the
+    // paper's U1 (where the floor is hit): the floor's share of the bias
+    // (−17 mm of −49 mm measured) is gone.
+    let raw = [
+        ("HINF_MEAS_KC", 0.0),
+        ("SMC_MEAS_KC", 0.0),
+        ("SMC_VZ_TAU", 0.0),
+        ("CTL_ANGLE_BOOST", 0.0),
+    ];
     for seed in SEEDS {
-        let (on, _) = fly(ControllerKind::SmdoHinf, -20.0, seed, &[]);
+        let (on, _) = fly(ControllerKind::SmdoHinf, -20.0, seed, &raw);
         let (off, _) = fly(
             ControllerKind::SmdoHinf,
             -20.0,
             seed,
-            &[("CTL_Z_CARRY", 0.0)],
+            &[raw.as_slice(), &[("CTL_Z_CARRY", 0.0)]].concat(),
         );
         assert!(
             on.abs() + 0.01 < off.abs(),

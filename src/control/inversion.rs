@@ -7,7 +7,7 @@
 //! U1 = m‖a‖, φ_c = asin((a_x sψ − a_y cψ)/‖a‖), θ_c = atan2(a_x cψ + a_y sψ, a_z).
 //! atan2 avoids the paper's singularity at ψ = ±90°.
 //!
-//! [`Inversion::boost`] (`CTL_ANGLE_BOOST`) optionally recomputes U1 as
+//! [`Inversion::boost`] (`CTL_ANGLE_BOOST`, default on) recomputes U1 as
 //! m a_z / (cos φ cos θ) of the *measured* attitude, so that the vertical
 //! acceleration the SMDO's observer is fed, (U1/m) cos φ cos θ − g, equals
 //! the commanded one. Why: the observer-based law settles where the mean of

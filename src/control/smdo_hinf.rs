@@ -9,9 +9,9 @@
 //! vertical equal to the command on average, which is what the law's steady
 //! z error depends on (e_z = mean(u − u_applied)/(c K0); docs/results.md
 //! issue 11 note B): `CTL_Z_CARRY` (default on) hands what the vertical
-//! floor added to the next tick, `CTL_ANGLE_BOOST` (default off: it moves
-//! the no-noise hover beyond the golden tolerance) sets U1 along the
-//! measured attitude ([`Inversion::boost`]). Everything runs at the control
+//! floor added to the next tick, `CTL_ANGLE_BOOST` (default on since it
+//! won the measured 20-seed table; 0 is the paper's U1 = m‖a‖) sets U1
+//! along the measured attitude ([`Inversion::boost`]). Everything runs at the control
 //! rate (`CTL_RATE_HZ`, 1 kHz by default; the SMDO refuses fewer than five
 //! ticks per `SMC_TAU`).
 //!
@@ -71,7 +71,7 @@ pub struct SmdoHinf {
     /// Complementary attitude filter (`HINF_MEAS_KC` > 0), replacing the
     /// angle low pass: the attitude every part of this controller uses.
     att_est: Option<Complementary>,
-    /// Position the SMDO sees (`SMC_MEAS_KC`; the measurement when 0).
+    /// Tracking error the SMDO sees, filtered (`SMC_MEAS_KC`; the raw error when 0).
     pos_est: Complementary,
     /// Low pass on the vertical velocity the SMDO sees (`SMC_VZ_TAU`).
     vz_lp: LowPass1,
@@ -176,7 +176,7 @@ impl Controller for SmdoHinf {
     }
 
     fn reset(&mut self, meas: &QuadState, reference: &Reference) {
-        self.pos_est.reset(&meas.pos_enu);
+        self.pos_est.reset(&(meas.pos_enu - reference.pos_enu));
         self.vz_lp.y = meas.vel_enu.z;
         self.smdo.reset(meas, reference);
         self.att.reset(&meas.euler);
@@ -205,7 +205,15 @@ impl Controller for SmdoHinf {
         // One sin/cos per angle serves the inversion and the thrust axis.
         let trig = EulerTrig::new(&m.euler);
         let mut tm = *m;
-        tm.pos_enu = self.pos_est.update(&m.pos_enu, &m.vel_enu);
+        // Filtered as the tracking error (its derivative the velocity
+        // error): the same as filtering the position for a reference that is
+        // a consistent position/velocity pair, and exact for one that follows
+        // the measured state (Altitude mode's horizontal, a vehicle
+        // re-targeted to where it is), which a filtered position would pull.
+        let e = self
+            .pos_est
+            .update(&(m.pos_enu - r.pos_enu), &(m.vel_enu - r.vel_enu));
+        tm.pos_enu = r.pos_enu + e;
         tm.vel_enu.z = self.vz_lp.update(m.vel_enu.z);
         let mut u = self.smdo.control(&tm, r);
         u.z += self.carry_z;

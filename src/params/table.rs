@@ -352,7 +352,7 @@ pub static PARAMS: &[ParamDef] = &[
     i("SIM_BAT_FAIL", 0.0, 0.0, 2.0, "", "SIM", Plant, "Power module fault: 0 ok, 1 off (reads empty: 0 % and the empty voltage), 2 wrong (reads half the remaining charge)"),
     i("SIM_RC_FAIL", 0.0, 0.0, 1.0, "", "SIM", Link, "RC signal fault: 1 = the radio delivers no MANUAL_CONTROL (the RC-loss failsafe fires COM_RC_LOSS_T later)"),
     // ---- smdo-hinf vertical consistency (issue 11, z bias at 10x noise; docs/results.md note B) ----
-    i("CTL_ANGLE_BOOST", 0.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf collective: 0 U1 = m |a| (the paper's, along the commanded attitude); 1 U1 = m a_z / (cos roll cos pitch) of the measured attitude (ArduPilot's ATC_ANGLE_BOOST), which removes the steady z bias under attitude noise"),
+    i("CTL_ANGLE_BOOST", 1.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf collective: 1 (default) U1 = m a_z / (cos roll cos pitch) of the measured attitude (ArduPilot's ATC_ANGLE_BOOST), which removes the steady z bias under attitude noise; 0 U1 = m |a| (the paper's, along the commanded attitude)"),
     i("CTL_Z_CARRY", 1.0, 0.0, 1.0, "", "CTL", Controller, "smdo-hinf: 1 takes what the CTL_AZ_MIN floor added this tick off the next tick's demand (bounded by 1 g), so noise dipping under the floor does not bias z; 0 off (the paper's plain clamp)"),
     // ---- Controller: complementary attitude filter (issue 11, effort) ----
     f("HINF_MEAS_KC", 3.0, 0.0, 1000.0, "rad/s", "HINF", Controller, "Cross-over of the complementary filter (integrated measured rates, corrected by the measured angles) on the attitude the paper's controller sees, instead of the HINF_MEAS_TAU low pass on the angles; 0: off"),
