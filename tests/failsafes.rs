@@ -9,13 +9,13 @@
 
 mod common;
 
-use common::vehicle::{airborne, fly};
+use common::vehicle::{airborne, fly, offboard};
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::failsafe::Trigger;
-use quadsitl::flight::source::{OffboardSource, Setpoint};
+use quadsitl::flight::source::Setpoint;
 use quadsitl::flight::sticks::Sticks;
-use quadsitl::flight::{Command, FlightMode, Source, Vehicle};
+use quadsitl::flight::{Command, FlightMode, Vehicle};
 use quadsitl::params::Params;
 use quadsitl::sim::record::FAILSAFE_COLUMN;
 
@@ -103,11 +103,7 @@ fn offboard_loss_fires_com_of_loss_t_after_the_last_setpoint() {
         pos: Some(Vector3::new(1.0, 0.0, 3.0)),
         ..Default::default()
     };
-    let mut src = OffboardSource::from_state();
-    src.set(sp);
-    v.plug(Source::Offboard(src));
-    v.command(Command::SetMode(FlightMode::Offboard), true)
-        .unwrap();
+    offboard(&mut v, sp);
     let mut last = 0.0;
     fly(&mut v, 2.0, |v, _| {
         last = v.status().t;
@@ -194,11 +190,7 @@ fn fence_run(predict: f64) -> (Vehicle, Option<f64>, f64, Vec<String>) {
         vel: Some(Vector3::new(4.0, 0.0, 0.0)),
         ..Default::default()
     };
-    let mut src = OffboardSource::from_state();
-    src.set(sp);
-    v.plug(Source::Offboard(src));
-    v.command(Command::SetMode(FlightMode::Offboard), true)
-        .unwrap();
+    offboard(&mut v, sp);
     let mut crossed = None;
     let mut k = 0usize;
     let (t, texts) = until_fired(&mut v, Trigger::Geofence, 20.0, |v| {

@@ -350,14 +350,13 @@ fn east_past_max_hor(action: f64, secs: f64) -> (Vehicle, Vec<String>) {
     p.set("GF_ACTION", action).unwrap();
     p.set("GF_MAX_HOR_DIST", 15.0).unwrap();
     let mut v = airborne(p);
-    let mut src = OffboardSource::from_state();
-    src.set(Setpoint {
-        vel: Some(Vector3::new(3.0, 0.0, 0.0)),
-        ..Default::default()
-    });
-    v.plug(Source::Offboard(src));
-    v.command(Command::SetMode(FlightMode::Offboard), true)
-        .unwrap();
+    vehicle::offboard(
+        &mut v,
+        Setpoint {
+            vel: Some(Vector3::new(3.0, 0.0, 0.0)),
+            ..Default::default()
+        },
+    );
     for k in 0..(secs / v.dt()).round() as usize {
         restream(&mut v, k);
         // Terminate drops the vehicle: a crash on landing is expected.

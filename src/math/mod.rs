@@ -97,8 +97,11 @@ impl EulerTrig {
 
 /// sin and cos of `a + d` from `(sin a, cos a)`. For |d| ≤ 0.05 rad (50 rad/s
 /// over a 1 ms step) the Taylor series of sin d and cos d below are exact to
-/// rounding (next terms d⁹/9! < 6e-18 and d¹⁰/10! < 3e-20); beyond, libm.
-#[inline]
+/// rounding (next terms d⁹/9! < 6e-18 and d¹⁰/10! < 3e-20); beyond, the
+/// full evaluation. (A shorter series for small d measured more
+/// instructions in the RK4 stages, its one hot caller: the branch costs more
+/// than the two terms.)
+#[inline(always)]
 pub fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
     if d.abs() > 0.05 {
         return trig::sin_cos(a + d);
@@ -111,16 +114,8 @@ pub fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
     const C6: f64 = 1.0 / 30.0;
     const C8: f64 = 1.0 / 56.0;
     let d2 = d * d;
-    // Below 1 mrad per half step (2 rad/s, most of any flight) two terms
-    // fewer are still exact to rounding: d⁵/5! < 1e-17, d⁶/6! < 2e-21.
-    let (sd, cd) = if d2 < 1e-6 {
-        (d * (1.0 - d2 * S3), 1.0 - d2 * 0.5 * (1.0 - d2 * C4))
-    } else {
-        (
-            d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7))),
-            1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8))),
-        )
-    };
+    let sd = d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7)));
+    let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8)));
     (s * cd + c * sd, c * cd - s * sd)
 }
 

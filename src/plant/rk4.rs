@@ -14,7 +14,7 @@
 //! hover, 1e-4 m / rad tolerance).
 
 use super::StepInput;
-use crate::math::trig::sin_cos;
+use crate::math::sin_cos_shifted;
 use crate::model::{VehicleParams, G};
 use nalgebra::Vector3;
 
@@ -98,27 +98,6 @@ impl Rates {
     }
 }
 
-/// sin and cos of `a + d` from `(sin a, cos a)`. For |d| ≤ 0.05 rad (50 rad/s
-/// over a 1 ms step) the series of sin d and cos d below are exact to
-/// rounding (next terms d⁹/9! < 6e-18 and d¹⁰/10! < 3e-20); beyond, a full
-/// evaluation. Always the full series: no data-dependent branch in flight.
-#[inline(always)]
-fn shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
-    if d.abs() > 0.05 {
-        return sin_cos(a + d);
-    }
-    const S3: f64 = 1.0 / 6.0;
-    const S5: f64 = 1.0 / 20.0;
-    const S7: f64 = 1.0 / 42.0;
-    const C4: f64 = 1.0 / 12.0;
-    const C6: f64 = 1.0 / 30.0;
-    const C8: f64 = 1.0 / 56.0;
-    let d2 = d * d;
-    let sd = d * (1.0 - d2 * S3 * (1.0 - d2 * S5 * (1.0 - d2 * S7)));
-    let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * C4 * (1.0 - d2 * C6 * (1.0 - d2 * C8)));
-    (s * cd + c * sd, c * cd - s * sd)
-}
-
 /// The state `s0 + h·k` and the (sin, cos) of its Euler angles.
 #[inline(always)]
 fn stage(
@@ -132,9 +111,9 @@ fn stage(
         s[i] += h * k[i];
     }
     let trig = [
-        shifted(trig0[0], s0[6], h * k[6]),
-        shifted(trig0[1], s0[7], h * k[7]),
-        shifted(trig0[2], s0[8], h * k[8]),
+        sin_cos_shifted(trig0[0], s0[6], h * k[6]),
+        sin_cos_shifted(trig0[1], s0[7], h * k[7]),
+        sin_cos_shifted(trig0[2], s0[8], h * k[8]),
     ];
     (s, trig)
 }

@@ -3,7 +3,8 @@
 //! airborne, shared by the tests that fly one.
 
 use quadsitl::control::ControllerKind;
-use quadsitl::flight::{Command, Vehicle};
+use quadsitl::flight::source::{OffboardSource, Setpoint};
+use quadsitl::flight::{Command, FlightMode, Source, Vehicle};
 use quadsitl::params::Params;
 
 /// Steps `v` for `secs` of sim time; `each` runs every 50 steps (20 Hz, as
@@ -41,4 +42,14 @@ pub fn airborne(kind: ControllerKind, p: Params, alt: f64) -> Vehicle {
         .unwrap();
     fly(&mut v, 8.0, |_, _| {});
     v
+}
+
+/// Plugs an offboard source holding `sp` and switches to Offboard, as a
+/// client's first setpoints and DO_SET_MODE do.
+pub fn offboard(v: &mut Vehicle, sp: Setpoint) {
+    let mut src = OffboardSource::from_state();
+    src.set(sp);
+    v.plug(Source::Offboard(src));
+    v.command(Command::SetMode(FlightMode::Offboard), true)
+        .unwrap();
 }
