@@ -546,8 +546,16 @@ fn local_sp(mask: u16, p: Vector3<f64>, v: Vector3<f64>, a: Vector3<f64>) -> Mav
 
 #[test]
 fn offboard_stream_enters_tracks_and_times_out_to_hold() {
-    // Centimetre checks of the true track: the paper's measurement.
-    let (h, addr) = start_with(2.0, paper());
+    // Centimetre checks of the true track: the paper's measurement. The
+    // commander's own offboard-loss failsafe (COM_OF_LOSS_T, 1 s of sim
+    // time) is 0.5 s of wall time at speed 2, the link's STREAM_TIMEOUT
+    // exactly, and the pacer can run a few microseconds ahead of the wall
+    // clock: it once fired first (499.994 ms). This test times the link's
+    // wall-clock timeout, so the sim-time failsafe is moved out of its way
+    // (tests/failsafes.rs times that one).
+    let mut p = paper();
+    p.set("COM_OF_LOSS_T", 5.0).unwrap();
+    let (h, addr) = start_with(2.0, p);
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     assert_eq!(arm(&mut c), MavResult::MAV_RESULT_ACCEPTED);
