@@ -568,7 +568,7 @@ async fn main_loop(
     if let Some((key, ts)) = signing {
         // Past anything signed after the last save.
         let skip = SIGNING_SAVE_EVERY.as_secs() * crate::link::signing::UNITS_PER_S;
-        let ts = if ts > 0 { ts + skip } else { 0 };
+        let ts = if ts > 0 { ts.saturating_add(skip) } else { 0 };
         st.link.signing.set_key(Some(key), ts);
         // Only a stored key's streams (a new key starts afresh).
         if !signing_new {

@@ -9,6 +9,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::Message;
 
+use super::signing::MAX_TIMESTAMP;
 use super::{command, identity, logs, manual, mission, offboard, params, Ctx, Link, Sender};
 use crate::flight::{Command, Denied};
 
@@ -193,6 +194,16 @@ pub fn handle_file_transfer_protocol(
 /// link may set one, as PX4 over USB.
 pub fn handle_setup_signing(link: &mut Link, ctx: &mut Ctx, s: &Sender, m: &SETUP_SIGNING_DATA) {
     let off = m.secret_key.iter().all(|b| *b == 0) && m.initial_timestamp == 0;
+    if m.initial_timestamp > MAX_TIMESTAMP {
+        // A signature carries 48 bits: a clock set beyond them would sign
+        // every later frame with a truncated, "replayed" timestamp.
+        link.statustext(
+            ctx,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            "SETUP_SIGNING refused: initial_timestamp beyond 48 bits",
+        );
+        return;
+    }
     let text = if off {
         link.signing.set_key(None, 0);
         "Signing disabled by SETUP_SIGNING".to_string()

@@ -31,6 +31,8 @@ use mavlink::dialects::common::{HEARTBEAT_DATA, RADIO_STATUS_DATA};
 use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MessageData};
 
 /// Timestamp units per second (10 µs each).
+/// The largest timestamp a signature can carry (48 bits on the wire).
+pub const MAX_TIMESTAMP: u64 = (1 << 48) - 1;
 pub const UNITS_PER_S: u64 = 100_000;
 /// 2015-01-01 00:00:00 UTC as Unix time, s.
 pub const EPOCH_2015_UNIX_S: u64 = 1_420_070_400;
@@ -134,10 +136,11 @@ impl Signing {
     }
 
     /// Installs `key` (None: signing off); our clock is at least `timestamp`
-    /// afterwards. Forgets every stream: they were signed with the old key.
+    /// (at most [`MAX_TIMESTAMP`]) afterwards. Forgets every stream: they
+    /// were signed with the old key.
     pub fn set_key(&mut self, key: Option<Key>, timestamp: u64) {
         self.key = key;
-        self.timestamp = self.timestamp.max(timestamp);
+        self.timestamp = self.timestamp.max(timestamp.min(MAX_TIMESTAMP));
         self.streams.clear();
     }
 
@@ -254,8 +257,9 @@ impl Signing {
         let crc = mavlink::calculate_crc(&buf[1..HDR + plen], extra);
         buf[HDR + plen..HDR + plen + 2].copy_from_slice(&crc.to_le_bytes());
         let ts = self.clock(now);
-        // Strictly increasing per stream: the next frame gets ts + 1.
-        self.timestamp = ts + 1;
+        // Strictly increasing per stream: the next frame gets ts + 1 (held at
+        // the 48-bit limit rather than wrapping to an "old" timestamp).
+        self.timestamp = ts.saturating_add(1).min(MAX_TIMESTAMP);
         *raw.signature_link_id_mut() = link_id;
         raw.signature_timestamp_bytes_mut()
             .copy_from_slice(&ts.to_le_bytes()[..6]);
@@ -298,6 +302,21 @@ mod tests {
         assert_eq!(k, [10u8; 32]);
         assert!(parse_key("abc").is_err());
         assert!(parse_key(&"zz".repeat(32)).is_err());
+    }
+
+    #[test]
+    fn a_timestamp_at_the_48_bit_limit_stays_there() {
+        let t0 = Instant::now();
+        let mut s = Signing::new(t0, 1_000);
+        s.set_key(Some([7; 32]), u64::MAX);
+        assert_eq!(s.timestamp(), MAX_TIMESTAMP);
+        for seq in 0..3 {
+            let out = s.sign(&frame(seq), 0, t0).expect("signed");
+            let MAVLinkMessageRaw::V2(r) = raw_of(&out) else {
+                panic!("not MAVLink 2")
+            };
+            assert_eq!(r.signature_timestamp(), MAX_TIMESTAMP);
+        }
     }
 
     #[test]
