@@ -3,6 +3,9 @@
 //! `COM_LOW_BAT_ACT=3` the critical level returns the vehicle home, where it
 //! lands with charge left.
 
+mod common;
+
+use common::vehicle::{self, texts};
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::{BatteryLevel, Command, FlightMode, Vehicle};
@@ -18,11 +21,7 @@ fn hover_to_critical_takes_what_the_energy_balance_predicts_then_rtl_lands() {
     // flight stack, not the GPS's metre-level error.
     p.set("SIM_SENSORS", 0.0).unwrap();
     let mut v = Vehicle::new(p.clone(), ControllerKind::DEFAULT).unwrap();
-    let fly = |v: &mut Vehicle, secs: f64| {
-        for _ in 0..(secs / v.dt()).round() as usize {
-            v.step(true).expect("no fault");
-        }
-    };
+    let fly = |v: &mut Vehicle, secs: f64| vehicle::fly(v, secs, |_, _| {});
     v.command(Command::Arm { force: false }, true).unwrap();
     v.command(Command::Takeoff { alt_rel: Some(5.0) }, true)
         .unwrap();
@@ -77,12 +76,7 @@ fn hover_to_critical_takes_what_the_energy_balance_predicts_then_rtl_lands() {
     assert!(err.abs() <= 0.05, "{t_crit:.0} s vs {predicted:.0} s");
     // The failsafe returns (COM_LOW_BAT_ACT=3) and lands at home.
     assert_eq!(v.status().mode, FlightMode::Rtl);
-    let texts: Vec<_> = v
-        .commander
-        .take_events()
-        .into_iter()
-        .map(|e| e.text)
-        .collect();
+    let texts = texts(&mut v);
     assert!(
         texts.iter().any(|t| t.contains("Critical battery")),
         "{texts:?}"

@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::vehicle;
+use common::vehicle::{self, texts};
 use nalgebra::{Vector2, Vector3};
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::source::{OffboardSource, Setpoint};
@@ -44,14 +44,6 @@ fn fly(v: &mut Vehicle, secs: f64, worst: &mut f64, fence: &Fence) {
 }
 
 /// The STATUSTEXTs the commander produced since the last call.
-fn texts(v: &mut Vehicle) -> Vec<String> {
-    v.commander
-        .take_events()
-        .into_iter()
-        .map(|e| e.text)
-        .collect()
-}
-
 /// Distance from the true position to the nearest fence boundary, m.
 fn to_boundary(v: &Vehicle, fence: &Fence) -> f64 {
     let p = v.truth().pos_enu;
@@ -91,6 +83,36 @@ enum Try {
     Goto,
     Mission,
     Climb,
+}
+
+/// A mission from the fence tests' home: take off to 5 m, fly to `wp`
+/// (ENU, m), then `rest`.
+fn takeoff_then(wp: Vector3<f64>, rest: &[Action]) -> Mission {
+    let first = [
+        Action::Takeoff {
+            alt_m: Some(5.0),
+            yaw: None,
+        },
+        Action::Waypoint {
+            pos: wp,
+            hold_s: 0.0,
+            accept_radius_m: None,
+            yaw: None,
+        },
+    ];
+    Mission {
+        home: Geodetic::new(47.397742, 8.545594, 488.0),
+        steps: first
+            .iter()
+            .chain(rest)
+            .enumerate()
+            .map(|(seq, a)| Step {
+                seq: seq as u16,
+                autocontinue: true,
+                action: *a,
+            })
+            .collect(),
+    }
 }
 
 #[test]
@@ -178,32 +200,7 @@ fn twenty_random_flights_never_end_up_beyond_nav_acc_rad_plus_1m_outside() {
             // The mission came first, the fence after (a fence upload under
             // a stored mission is accepted with a warning).
             let mut v = converged(p.clone());
-            let step = |seq, action| Step {
-                seq,
-                autocontinue: true,
-                action,
-            };
-            v.load_mission(Mission {
-                home: Geodetic::new(47.397742, 8.545594, 488.0),
-                steps: vec![
-                    step(
-                        0,
-                        Action::Takeoff {
-                            alt_m: Some(5.0),
-                            yaw: None,
-                        },
-                    ),
-                    step(
-                        1,
-                        Action::Waypoint {
-                            pos: Vector3::new(far.x, far.y, 5.0),
-                            hold_s: 0.0,
-                            accept_radius_m: None,
-                            yaw: None,
-                        },
-                    ),
-                ],
-            });
+            v.load_mission(takeoff_then(Vector3::new(far.x, far.y, 5.0), &[]));
             v.set_fence(zones);
             v.command(Command::SetMode(FlightMode::Mission), true)
                 .unwrap();
@@ -399,33 +396,10 @@ fn a_mission_rtl_item_lands_at_the_nearest_rally_point() {
     p.set("SIM_SENSORS", 0.0).unwrap();
     p.set("RTL_RETURN_ALT", 6.0).unwrap();
     let mut v = converged(p);
-    let step = |seq, action| Step {
-        seq,
-        autocontinue: true,
-        action,
-    };
-    v.load_mission(Mission {
-        home: Geodetic::new(47.397742, 8.545594, 488.0),
-        steps: vec![
-            step(
-                0,
-                Action::Takeoff {
-                    alt_m: Some(5.0),
-                    yaw: None,
-                },
-            ),
-            step(
-                1,
-                Action::Waypoint {
-                    pos: Vector3::new(30.0, 0.0, 5.0),
-                    hold_s: 0.0,
-                    accept_radius_m: None,
-                    yaw: None,
-                },
-            ),
-            step(2, Action::ReturnToLaunch),
-        ],
-    });
+    v.load_mission(takeoff_then(
+        Vector3::new(30.0, 0.0, 5.0),
+        &[Action::ReturnToLaunch],
+    ));
     // Rally points after the mission, as a ground station uploads them:
     // home is 30 m from the last waypoint, rally point 1 about 7 m.
     v.set_rally(vec![

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::vehicle::{airborne, fly, ready};
+use common::vehicle::{airborne, fly, ready, texts};
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
 use quadsitl::flight::source::{AttSetpoint, OffboardSource, Setpoint};
@@ -87,12 +87,7 @@ fn rc_loss_in_position_mode_returns_and_altitude_mode_holds_height() {
     assert_eq!(v.status().mode, FlightMode::Altitude);
     fly(&mut v, 0.3, |_, _| {});
     assert_eq!(v.status().mode, FlightMode::Rtl);
-    let texts: Vec<String> = v
-        .commander
-        .take_events()
-        .into_iter()
-        .map(|e| e.text)
-        .collect();
+    let texts = texts(&mut v);
     assert!(
         texts
             .iter()

@@ -49,6 +49,20 @@ fn sim_period_ms(stamps: &[u32]) -> f64 {
     (stamps[stamps.len() - 1] - stamps[0]) as f64 / (stamps.len() - 1) as f64
 }
 
+/// Sends NAV_TAKEOFF and returns the sim time per wall second over the
+/// next wall second.
+fn take_off_and_measure_speed(h: &DaemonHandle, c: &mut Client) -> f64 {
+    let nan = f32::NAN;
+    let a = c.command_long(
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        [nan, nan, nan, nan, nan, nan, nan],
+    );
+    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+    let (s1, t1) = (h.status().sim_time, Instant::now());
+    c.pump(Duration::from_secs(1));
+    (h.status().sim_time - s1) / t1.elapsed().as_secs_f64()
+}
+
 #[test]
 fn streams_follow_sim_time_at_a_fixed_speed_and_wall_time_on_request() {
     // Sim clock at --speed 5: ATTITUDE every 50 ms of sim time, each sample
@@ -108,15 +122,7 @@ fn max_runs_at_real_time_on_the_ground_and_keeps_wall_rates() {
         st.in_air
     );
     // Takeoff: in the air the loop free-runs, many times real time.
-    let nan = f32::NAN;
-    let a = c.command_long(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [nan, nan, nan, nan, nan, nan, nan],
-    );
-    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    let (s1, t1) = (h.status().sim_time, Instant::now());
-    c.pump(Duration::from_secs(1));
-    let rtf = (h.status().sim_time - s1) / t1.elapsed().as_secs_f64();
+    let rtf = take_off_and_measure_speed(&h, &mut c);
     assert!(rtf > 20.0, "free run in the air: {rtf:.1}x real time");
     assert!(h.status().in_air);
 }
@@ -141,14 +147,6 @@ fn at_a_fixed_speed_an_armed_vehicle_waits_for_its_takeoff_in_real_time() {
     );
     let held = st.sim_time - s0;
     assert!(held < 3.0, "{held} s of sim in 2 s of wall while waiting");
-    let nan = f32::NAN;
-    let a = c.command_long(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [nan, nan, nan, nan, nan, nan, nan],
-    );
-    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-    let (s1, t1) = (h.status().sim_time, Instant::now());
-    c.pump(Duration::from_secs(1));
-    let rtf = (h.status().sim_time - s1) / t1.elapsed().as_secs_f64();
+    let rtf = take_off_and_measure_speed(&h, &mut c);
     assert!(rtf > 15.0, "after takeoff: {rtf:.1}x real time");
 }

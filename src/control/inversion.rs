@@ -96,11 +96,7 @@ impl Inversion {
     /// so the translational integrators stay frozen meanwhile.
     pub fn from_attitude(&self, a: &AttitudeTarget) -> ThrustAttitude {
         let thrust = (a.thrust.clamp(0.0, 1.0) * self.thrust_full).min(self.thrust_max);
-        let (sr, cr) = a.euler.x.sin_cos();
-        let (sp, cp) = a.euler.y.sin_cos();
-        let (sy, cy) = a.euler.z.sin_cos();
-        // Body z of the ZYX rotation (φ, θ, ψ) in the world.
-        let z = Vector3::new(cr * sp * cy + sr * sy, cr * sp * sy - sr * cy, cr * cp);
+        let z = crate::math::thrust_axis(&a.euler);
         ThrustAttitude {
             thrust,
             roll: a.euler.x,

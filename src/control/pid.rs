@@ -169,12 +169,7 @@ impl Controller for PidController {
 
         // Position P with velocity feed-forward, limited like PX4.
         let mut vel_sp = g.pos_p.component_mul(&(r.pos_enu - m.pos_enu)) + r.vel_enu;
-        let h = vel_sp.xy().norm();
-        if h > g.vel_xy_max {
-            let k = g.vel_xy_max / h;
-            vel_sp.x *= k;
-            vel_sp.y *= k;
-        }
+        crate::math::limit_xy(&mut vel_sp, g.vel_xy_max);
         vel_sp.z = vel_sp.z.clamp(-g.vel_dn_max, g.vel_up_max);
 
         // Velocity PID → acceleration, D on the filtered measured acceleration.

@@ -233,18 +233,10 @@ impl Manual {
         let (sy, cy) = r.yaw.sin_cos();
         // Heading frame → ENU: forward (cψ, sψ), right (sψ, −cψ).
         let mut v_sp = Vector3::new(cy * fwd + sy * right, sy * fwd - cy * right, 0.0);
-        let h = v_sp.norm();
-        if h > c.vel {
-            v_sp *= c.vel / h;
-        }
+        crate::math::limit_xy(&mut v_sp, c.vel);
         v_sp.z = self.climb_rate(&s);
         let mut a_des = (v_sp - r.vel_enu) * K_VEL;
-        let ah = a_des.xy().norm();
-        if ah > c.acc_xy {
-            let k = c.acc_xy / ah;
-            a_des.x *= k;
-            a_des.y *= k;
-        }
+        crate::math::limit_xy(&mut a_des, c.acc_xy);
         a_des.z = a_des.z.clamp(-c.acc_z, c.acc_z);
         let da = a_des - r.acc_enu;
         let step = c.jerk * dt;

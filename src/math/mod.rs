@@ -95,6 +95,18 @@ impl EulerTrig {
     }
 }
 
+/// Scales the horizontal part of `v` down to a norm of at most `max`,
+/// keeping its direction and `v.z` (PX4's horizontal speed and tilt limits).
+#[inline]
+pub fn limit_xy(v: &mut Vector3<f64>, max: f64) {
+    let h = v.xy().norm();
+    if h > max {
+        let k = max / h;
+        v.x *= k;
+        v.y *= k;
+    }
+}
+
 /// sin and cos of `a + d` from `(sin a, cos a)`. For |d| ≤ 0.05 rad (50 rad/s
 /// over a 1 ms step) the Taylor series of sin d and cos d below are exact to
 /// rounding (next terms d⁹/9! < 6e-18 and d¹⁰/10! < 3e-20); beyond, the

@@ -269,7 +269,7 @@ fn position(it: &MissionItem, lf: &LocalFrame) -> Result<Vector3<f64>, MissionEr
     match it.frame {
         super::frame::LOCAL_NED => {
             let z = if it.z.is_finite() { it.z as f64 } else { 0.0 };
-            Ok(Vector3::new(y, x, -z))
+            Ok(crate::frames::ned_to_enu(&Vector3::new(x, y, z)))
         }
         f if MissionItem::is_global_frame(f) => {
             if x.abs() > 90.0 {

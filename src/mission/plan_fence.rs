@@ -28,7 +28,8 @@ fn lat_lon_rel(it: &MissionItem, home: Geodetic) -> (f64, f64, f64) {
     let z = it.z as f64;
     match it.frame {
         frame::LOCAL_NED => {
-            let g = LocalFrame::new(home).to_geodetic(&Vector3::new(it.y_f64(), it.x_f64(), -z));
+            let ned = Vector3::new(it.x_f64(), it.y_f64(), z);
+            let g = LocalFrame::new(home).to_geodetic(&crate::frames::ned_to_enu(&ned));
             (g.lat_deg, g.lon_deg, -z)
         }
         frame::GLOBAL | frame::GLOBAL_INT => (it.x_f64(), it.y_f64(), z - home.alt_m),

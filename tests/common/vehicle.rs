@@ -53,3 +53,13 @@ pub fn offboard(v: &mut Vehicle, sp: Setpoint) {
     v.command(Command::SetMode(FlightMode::Offboard), true)
         .unwrap();
 }
+
+/// The commander's events since the last call, as the STATUSTEXTs they
+/// become.
+pub fn texts(v: &mut Vehicle) -> Vec<String> {
+    v.commander
+        .take_events()
+        .into_iter()
+        .map(|e| e.text)
+        .collect()
+}

@@ -224,10 +224,11 @@ impl OffboardSource {
                     Some(e) if !gap => e,
                     _ => state.euler,
                 };
-                let mut next = att + euler_rates(&att, &a.rates) * dt;
+                let d = euler_rates(&att, &a.rates);
+                let mut next = att + d * dt;
                 next.z = wrap_pi(next.z);
                 self.rate_att = Some(next);
-                (next, euler_rates(&att, &a.rates).z)
+                (next, d.z)
             }
         };
         self.r = Reference {
