@@ -20,6 +20,7 @@
 pub mod banner;
 pub mod clock;
 pub mod records;
+pub mod spool;
 pub mod state;
 pub mod ulog;
 

@@ -16,11 +16,12 @@
 //! A records directory that cannot be written is reported once and the
 //! daemon flies on without records.
 
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use super::spool::{Spool, SpoolFile};
 use super::ulog::FlightLog;
 use crate::flight::Vehicle;
 use crate::frames::{Geo, Ltp};
@@ -29,11 +30,15 @@ use crate::sim::record::{write_row, CSV_HEADER};
 /// CSV rows every this many physics steps (50 Hz at 1 kHz).
 const CSV_EVERY: u64 = 20;
 
+/// Bytes gathered before one message to the writer thread.
+const BUFFER: usize = 64 * 1024;
+
 struct Open {
-    tlog: BufWriter<File>,
-    csv: BufWriter<File>,
-    ulog: FlightLog<BufWriter<File>>,
+    tlog: BufWriter<SpoolFile>,
+    csv: BufWriter<SpoolFile>,
+    ulog: FlightLog<BufWriter<SpoolFile>>,
     stem: PathBuf,
+    spool: Spool,
 }
 
 /// Records of the current flight, if one is being recorded.
@@ -43,6 +48,9 @@ pub struct Records {
     home: Geo,
     open: Option<Open>,
     broken: bool,
+    /// Writer threads of closed flights still finishing on a slow disk;
+    /// joined at shutdown so that every record is complete on exit.
+    closing: Vec<JoinHandle<()>>,
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC for a Unix time in seconds.
@@ -82,6 +90,7 @@ impl Records {
             home,
             open: None,
             broken: false,
+            closing: Vec::new(),
         }
     }
 
@@ -103,27 +112,35 @@ impl Records {
             utc_stamp(now_us() / 1_000_000),
             self.sysid
         ));
-        let res = std::fs::create_dir_all(&self.dir).and_then(|_| {
-            let tlog = BufWriter::new(File::create(stem.with_extension("tlog"))?);
-            let mut csv = BufWriter::new(File::create(stem.with_extension("csv"))?);
+        // The files are created and written by the spool's thread
+        // (`super::spool`): the loop only hands it buffers.
+        let res = Spool::create(
+            ["tlog", "csv", "ulg"]
+                .map(|e| stem.with_extension(e))
+                .to_vec(),
+        )
+        .and_then(|spool| {
+            let tlog = BufWriter::with_capacity(BUFFER, spool.file(0));
+            let mut csv = BufWriter::with_capacity(BUFFER, spool.file(1));
             writeln!(csv, "{CSV_HEADER}")?;
             let ulog = FlightLog::new(
-                BufWriter::new(File::create(stem.with_extension("ulg"))?),
+                BufWriter::with_capacity(BUFFER, spool.file(2)),
                 v.status().time_us,
                 v.params(),
                 Ltp::new(self.home),
                 self.sysid,
             )?;
-            Ok((tlog, csv, ulog))
+            Ok((tlog, csv, ulog, spool))
         });
         match res {
-            Ok((tlog, csv, ulog)) => {
+            Ok((tlog, csv, ulog, spool)) => {
                 tracing::info!("recording to {}.{{tlog,csv,ulg}}", stem.display());
                 self.open = Some(Open {
                     tlog,
                     csv,
                     ulog,
                     stem,
+                    spool,
                 });
             }
             Err(e) => {
@@ -136,17 +153,30 @@ impl Records {
         }
     }
 
-    /// Closes the current records (disarm, shutdown).
+    /// Closes the current records (disarm, shutdown). On an idle disk the
+    /// files are complete when this returns; on a busy one their writer
+    /// finishes on its own ([`super::spool::Spool::close`]).
     pub fn stop(&mut self) {
-        if let Some(mut o) = self.open.take() {
-            let ok = o
-                .tlog
+        self.closing.retain(|t| !t.is_finished());
+        if let Some(o) = self.open.take() {
+            let Open {
+                mut tlog,
+                mut csv,
+                mut ulog,
+                stem,
+                spool,
+            } = o;
+            let queued = tlog
                 .flush()
-                .and_then(|_| o.csv.flush())
-                .and_then(|_| o.ulog.flush());
-            match ok {
-                Ok(()) => tracing::info!("records closed: {}", o.stem.display()),
-                Err(e) => tracing::warn!("closing {}: {e}", o.stem.display()),
+                .and_then(|_| csv.flush())
+                .and_then(|_| ulog.flush());
+            drop((tlog, csv, ulog));
+            let (failed, pending) = spool.close();
+            self.closing.extend(pending);
+            match (queued, failed) {
+                (Ok(()), None) => tracing::info!("records closed: {}", stem.display()),
+                (Err(e), _) => tracing::warn!("closing {}: {e}", stem.display()),
+                (_, Some(e)) => tracing::warn!("closing {}: {e}", stem.display()),
             }
         }
     }
@@ -207,6 +237,9 @@ impl Records {
 impl Drop for Records {
     fn drop(&mut self) {
         self.stop();
+        for t in self.closing.drain(..) {
+            let _ = t.join();
+        }
     }
 }
 
