@@ -9,9 +9,10 @@
 
 mod common;
 
-use common::vehicle::{airborne, fly, offboard};
+use common::vehicle::{airborne, fly, offboard, ready, texts};
 use nalgebra::Vector3;
 use quadsitl::control::ControllerKind;
+use quadsitl::flight::commander::GPS_REGAIN_S;
 use quadsitl::flight::failsafe::Trigger;
 use quadsitl::flight::source::Setpoint;
 use quadsitl::flight::sticks::Sticks;
@@ -251,5 +252,62 @@ fn gps_loss_fires_the_step_the_estimator_reports_it() {
         t - cond.expect("reported lost"),
         &texts,
         "Failsafe: GPS lost, Land",
+    );
+}
+
+/// Texts that mention the GPS.
+fn gps_texts(v: &mut Vehicle) -> Vec<String> {
+    texts(v).into_iter().filter(|t| t.contains("GPS")).collect()
+}
+
+#[test]
+fn the_first_fix_after_start_is_not_reported_as_a_loss() {
+    // A client attached at start-up saw "GPS lost" then "GPS regained"
+    // 0.1 s later: between the estimator's alignment and its first fix.
+    let mut p = params(&[]);
+    p.set("SIM_SENSORS", 1.0).unwrap();
+    let mut v = ready(ControllerKind::DEFAULT, p);
+    fly(&mut v, 5.0, |_, _| {});
+    assert!(v.status().nav.unwrap().est.gps_fusing);
+    assert_eq!(gps_texts(&mut v), Vec::<String>::new());
+}
+
+#[test]
+fn a_flapping_gps_is_lost_once_and_regained_once() {
+    let mut p = params(&[("SYS_FAILURE_EN", 1.0)]);
+    p.set("SIM_SENSORS", 1.0).unwrap();
+    let mut v = airborne(ControllerKind::DEFAULT, p, 3.0);
+    texts(&mut v);
+    // Off, then five times back for 0.25 s (a fix or two, each fusing for
+    // the estimator's 1 s timeout) and off again for 1.5 s.
+    v.set_param("SIM_GPS_OFF", 1.0).unwrap();
+    fly(&mut v, 1.5, |_, _| {});
+    let mut back = 0.0;
+    for _ in 0..5 {
+        v.set_param("SIM_GPS_OFF", 0.0).unwrap();
+        fly(&mut v, 0.25, |_, _| {});
+        v.set_param("SIM_GPS_OFF", 1.0).unwrap();
+        fly(&mut v, 1.5, |v, _| {
+            back += f64::from(u8::from(!v.status().nav.unwrap().est.gps_lost));
+        });
+    }
+    assert!(back > 0.0, "the GPS never came back in between");
+    let flapping = gps_texts(&mut v);
+    assert_eq!(flapping, ["Failsafe: GPS lost, Land"], "{flapping:?}");
+    // Back for good: regained once, GPS_REGAIN_S after the first fix.
+    v.set_param("SIM_GPS_OFF", 0.0).unwrap();
+    let mut regained = None;
+    let t0 = v.status().t;
+    for _ in 0..(4.0 / v.dt()) as usize {
+        v.step(true).expect("no fault");
+        if gps_texts(&mut v).iter().any(|t| t == "GPS regained") {
+            assert!(regained.is_none(), "regained twice");
+            regained = Some(v.status().t - t0);
+        }
+    }
+    let dt = regained.expect("GPS regained never said");
+    assert!(
+        (GPS_REGAIN_S..GPS_REGAIN_S + 1.0).contains(&dt),
+        "regained after {dt:.2} s"
     );
 }

@@ -27,8 +27,8 @@
 //! * **GPS start / loss.** The first usable fix, or the first after
 //!   `gps_reset_timeout_s` without an accepted fix, resets horizontal
 //!   position and velocity to it; without accepted fixes for
-//!   `gps_timeout_s` the status reports GPS lost and the filter coasts on
-//!   IMU + baro.
+//!   `gps_timeout_s` after one was fused the status reports GPS lost (never
+//!   before the first fix, as PX4) and the filter coasts on IMU + baro.
 //!
 //! Frames and units: world ENU, body FLU, SI, radians, time µs. The baro is
 //! taken as height above home (its offset zeroed at boot, as PX4 does).
@@ -232,7 +232,7 @@ pub struct Status {
     pub tilt_aligned: bool,
     pub yaw_aligned: bool,
     pub gps_fusing: bool,
-    /// Aligned, but no accepted GPS fix for `gps_timeout_s`.
+    /// Aligned and a fix fused since, but none accepted for `gps_timeout_s`.
     pub gps_lost: bool,
     pub baro_fusing: bool,
     pub mag_fusing: bool,
@@ -442,7 +442,10 @@ impl Estimator {
             tilt_aligned: true,
             yaw_aligned: true,
             gps_fusing,
-            gps_lost: !gps_fusing,
+            // As PX4: no loss of a GPS never had. Between the alignment and
+            // the first fix there is nothing to lose (clients attached at
+            // start-up saw "GPS lost", then "GPS regained" 0.1 s later).
+            gps_lost: self.last_gps_us.is_some() && !gps_fusing,
             baro_fusing: recent(self.last_baro_us, self.cfg.sensor_timeout_s),
             mag_fusing: recent(self.last_mag_us, self.cfg.sensor_timeout_s),
             converged,

@@ -241,6 +241,11 @@ const LIFTOFF_GRACE_S: f64 = 2.0;
 /// Estimated speed above which arming is refused, m/s (a vehicle that is
 /// moving is not standing on the ground).
 const ARM_SPEED_MAX: f64 = 0.5;
+/// GPS fused without a break for this long, s of sim time, before a loss
+/// is reported over: hysteresis, so a GPS that delivers a fix now and then
+/// (each one counts as fusing for the estimator's 1 s timeout) does not flap
+/// "GPS lost" / "GPS regained".
+pub const GPS_REGAIN_S: f64 = 2.0;
 
 /// Arming, modes and failsafes. The fields are the flight stack's shared
 /// state; the mode behaviours in [`super::modes`] read and write them.
@@ -265,6 +270,8 @@ pub struct Commander {
     link_lost: bool,
     /// True while the GPS-loss failsafe has fired (until GPS returns).
     gps_lost: bool,
+    /// Sim time since which GPS is back after a loss ([`GPS_REGAIN_S`]).
+    gps_back_since: Option<f64>,
     /// Battery level reached so far (levels only go down in one flight).
     bat_level: BatteryLevel,
     /// Latched fault and the sim time it happened.
@@ -309,6 +316,7 @@ impl Commander {
             sources: Sources::default(),
             link_lost: false,
             gps_lost: false,
+            gps_back_since: None,
             bat_level: BatteryLevel::Ok,
             fault: None,
             failsafe: Failsafe::default(),
@@ -900,15 +908,21 @@ impl Commander {
     /// does when the position estimate is gone and no pilot can take over
     /// (`COM_POSCTL_NAVL`: land). Height still comes from the barometer, so
     /// the descent is controlled; the horizontal estimate drifts slowly on
-    /// the IMU. A returning GPS ends the warning, not the landing.
+    /// the IMU. A returning GPS ends the warning, not the landing, once it
+    /// has been back for [`GPS_REGAIN_S`].
     fn gps_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         if !inp.gps_lost {
             if self.gps_lost {
-                self.gps_lost = false;
-                self.event(Severity::Info, "GPS regained");
+                let since = *self.gps_back_since.get_or_insert(inp.t);
+                if inp.t - since >= GPS_REGAIN_S {
+                    self.gps_lost = false;
+                    self.gps_back_since = None;
+                    self.event(Severity::Info, "GPS regained");
+                }
             }
             return None;
         }
+        self.gps_back_since = None;
         if self.gps_lost {
             return None;
         }
