@@ -5,23 +5,39 @@ The daemon runs with `--signing-key` (MAV_SIGN_CFG 1, the default):
   daemon sends it verifies against the key (no unsigned frame is let in);
 - pymavlink without the key, and a replayed capture of the signed arm, are
   ignored (no COMMAND_ACK, still disarmed);
-- MAVSDK-Python 4.1.0 has no signing API (nothing in `mavsdk` sets a key),
-  so the test is the other half: an unsigned MAVSDK client sees the vehicle
-  (heartbeats are accepted unsigned) but its arm is ignored.
+- MAVSDK-Python 4.1.0 has no signing API (nothing in `mavsdk` nor in its
+  C++ core, libcmavsdk, sets a key; mavlink/MAVSDK#1060): an unsigned MAVSDK
+  client sees the vehicle (heartbeats are accepted unsigned) but its arm is
+  ignored, and the daemon's STATUSTEXT counts what it refused;
+- through `sitl/signing_proxy.py` (what a signing radio or router does) the
+  same MAVSDK client arms, flies a mission and lands; the capture of its
+  signed traffic, replayed, is ignored: every frame counted as a replay,
+  nothing sent back to the replaying address, no arming.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
+import re
+import socket
 import time
 
 import pytest
+from conftest import SPEED
 from pymavlink import mavutil
+from signing_proxy import SigningProxy
+from signing_proxy import mavlink as mavlink2
 
-from quadsitl_gcs.link import mavsdk_system
+from quadsitl_gcs import actions
+from quadsitl_gcs.link import Vehicle, mavsdk_system
+from quadsitl_gcs.trajectory import ned_to_global
 
 mavlink = mavutil.mavlink
 KEY = bytes(range(32))
+# At most one signing report per this many seconds (src/link/mod.rs
+# SIGNING_REPORT_WINDOW).
+SIGNING_REPORT_WINDOW_S = 10.0
 ARM_FORCE = 21196
 
 
@@ -57,6 +73,35 @@ def _armed(m, timeout=3.0):
         if hb is not None and m.target_system == 1 and hb.get_srcComponent() == 1:
             return bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
     raise AssertionError("no vehicle heartbeat")
+
+
+def _signed_observer(d):
+    """A pymavlink GCS with the key on the GCS link (sysid 246): receives the
+    daemon's STATUSTEXTs, verifying every frame's signature."""
+    v = Vehicle(d.gcs_pymavlink, daemon=d, speed_hint=SPEED, source_system=246)
+    v.m.setup_signing(KEY, sign_outgoing=True, allow_unsigned_callback=None, link_id=3)
+    v.wait_heartbeat()
+    return v
+
+
+REPORT = re.compile(r"Signing: ignored (\d+) unsigned, (\d+) badly signed, (\d+) replayed")
+
+
+def _texts(v):
+    """The STATUSTEXTs `v` received, chunks joined (a chunk of the full 50
+    characters is continued by the next one)."""
+    out, cur = [], ""
+    for _, _, t in list(v.statustext):
+        cur += t
+        if len(t) < 50:
+            out.append(cur)
+            cur = ""
+    return out
+
+
+def _reports(v):
+    """(unsigned, badly signed, replayed) of every signing report so far."""
+    return [tuple(map(int, m.groups())) for t in _texts(v) if (m := REPORT.match(t))]
 
 
 def test_pymavlink_signed_arms_unsigned_and_replay_ignored(daemon, tmp_path):
@@ -100,6 +145,7 @@ async def test_unsigned_mavsdk_is_ignored(daemon):
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     d = daemon(extra_args=["--signing-key", KEY.hex()])
+    obs = _signed_observer(d)
     async with mavsdk_system(d.api_mavsdk) as drone:
         act, tel = ActionAsync(drone), TelemetryAsync(drone)
         # It finds the vehicle (signed frames parse without the key) ...
@@ -112,3 +158,79 @@ async def test_unsigned_mavsdk_is_ignored(daemon):
             await act.arm()
         await asyncio.sleep(1.0)
         assert not await tel.armed()
+    # The daemon says what it ignored (first report at the first refusal).
+    await asyncio.to_thread(obs.wait, lambda: _reports(obs), 5.0, "signing report")
+    unsigned, bad, replayed = _reports(obs)[-1]
+    assert unsigned > 0 and bad == 0 and replayed == 0, _reports(obs)
+    obs.close()
+
+
+async def test_mavsdk_through_signing_proxy_flies_and_its_replay_is_ignored(daemon):
+    from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    d = daemon(extra_args=["--signing-key", KEY.hex()])
+    obs = _signed_observer(d)
+    with SigningProxy(KEY, d.api_port) as proxy:
+        async with mavsdk_system(proxy.mavsdk_url) as drone:
+            # (A TelemetryAsync made after the takeoff once answered home() with NaN.)
+            tel = TelemetryAsync(drone)
+            await actions.takeoff(drone, obs, 2.0, timeout=60 / SPEED + 15)
+            home = await tel.home()
+            h = (home.latitude_deg, home.longitude_deg, 0.0)
+            assert all(map(math.isfinite, h)), home
+            items = []
+            for n, e in [(2.0, 0.0), (0.0, 0.0)]:
+                lat, lon, _ = ned_to_global(n, e, 0.0, h)
+                items.append(MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=2.0,
+                                         speed_m_s=float("nan"), is_fly_through=False,
+                                         acceptance_radius_m=0.3, yaw_deg=float("nan"),
+                                         loiter_time_s=0.0))
+            mis = MissionAsync(drone)
+            await mis.upload_mission(MissionPlan(items))
+            await mis.start_mission()
+            await actions.follow_progress(mis, obs, 60 / SPEED + 20, log=lambda _: None)
+            await actions.land(drone, obs, timeout=60 / SPEED + 15, log=lambda _: None)
+            # Everything MAVSDK sent went through the proxy, signed, and the
+            # daemon refused none of it.
+            assert proxy.counts["unsignable"] == 0, proxy.counts
+            assert _reports(obs) == [], "the daemon refused signed MAVSDK traffic"
+
+            # The capture of all of it (arm, takeoff, mission, land), replayed
+            # to the daemon from another socket.
+            capture = list(proxy.captured)
+            parser = mavlink2.MAVLink(None)
+            parser.signing.secret_key = KEY  # verifies every signature
+            sent = [m for dg in capture for m in parser.parse_buffer(dg) or []]
+            assert sent and all(m.get_signed() for m in sent)
+            commands = {m.command for m in sent if m.get_type() == "COMMAND_LONG"}
+            assert mavlink.MAV_CMD_COMPONENT_ARM_DISARM in commands, commands
+            assert sum(m.get_type() == "MISSION_ITEM_INT" for m in sent) >= len(items)
+            frames = len(sent)
+            replayer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            replayer.bind(("127.0.0.1", 0))
+            # Batched into datagrams of up to 4000 bytes (the daemon takes
+            # 4096), so that one report counts them all (the report is
+            # rate-limited: a count spread over several datagrams may be
+            # completed one window later).
+            batch = b""
+            for dg in capture + [b""]:
+                if batch and (not dg or len(batch) + len(dg) > 4000):
+                    replayer.sendto(batch, proxy.vehicle_addr)
+                    batch = b""
+                batch += dg
+            # Every frame counted as a replay, nothing answered, not armed.
+            await asyncio.to_thread(obs.wait, lambda: any(r[2] >= frames for r in _reports(obs)),
+                                    SIGNING_REPORT_WINDOW_S + 5, "replays reported")
+            assert _reports(obs)[-1] == (0, 0, frames), (_reports(obs), frames)
+            print(f"replayed {frames} frames ({sum(map(len, capture))} bytes): reports {_reports(obs)}")
+            # Nothing answered, nor streamed: an address whose datagrams
+            # were all refused is not learnt as a peer.
+            replayer.settimeout(1.5)
+            with pytest.raises(socket.timeout):
+                dg = replayer.recv(65536)
+                pytest.fail(f"the daemon sent the replayer {mavlink2.MAVLink(None).parse_buffer(dg)}")
+            assert not obs.armed
+            assert not await tel.armed()
+            replayer.close()
+    obs.close()
