@@ -186,6 +186,36 @@ fn signed_client_arms_unsigned_and_replayed_are_ignored_and_the_key_survives_a_r
 }
 
 #[test]
+fn a_sender_without_the_key_is_not_streamed_to() {
+    // MAV_SIGN_CFG 2 refuses every unsigned frame: a sender without the key
+    // (a spoofed source address, say) must not become a peer that the
+    // telemetry is streamed to, which would make the vehicle a reflector.
+    let dir = temp_dir("signing-peers");
+    let mut cfg = keyed(&dir, Some(KEY));
+    cfg.params.set("MAV_SIGN_CFG", 2.0).unwrap();
+    let (h, addr) = start_cfg(1.0, cfg);
+    let mut plain = Client::new(addr);
+    plain.send(&arm_msg(true));
+    let mut wrong = Client::with_ids(addr, 254, 190);
+    wrong.signer = Some(signer(OTHER, 0));
+    wrong.heartbeat();
+    for (who, c) in [("unsigned", &plain), ("foreign key", &wrong)] {
+        let n = raw_frames(&c.sock, Duration::from_millis(1200)).len();
+        assert_eq!(n, 0, "{who}: {n} frames streamed to it");
+    }
+    let st = h.status().signing;
+    assert!(st.unsigned_refused >= 3 && st.bad_signature >= 1, "{st:?}");
+    // The key holder is streamed to.
+    let mut gcs = Client::with_ids(addr, 253, 190);
+    gcs.signer = Some(signer(KEY, 1));
+    gcs.heartbeat();
+    let n = raw_frames(&gcs.sock, Duration::from_millis(1200)).len();
+    assert!(n > 5, "{n} frames to the key holder");
+    h.stop();
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn setup_signing_installs_a_key_that_only_its_holder_can_change() {
     let dir = temp_dir("setup-signing");
     let (h, addr) = start_cfg(1.0, keyed(&dir, None));

@@ -643,6 +643,26 @@ const OVERRUN_WINDOW: Duration = Duration::from_secs(10);
 /// New overruns since the last report that make them "persistent".
 const OVERRUNS_PERSISTENT: u64 = 3;
 
+/// Learns `from` as a peer of link `k`; true when it is new.
+fn learn(endpoints: &mut [Endpoint], k: usize, from: SocketAddr, now: Instant) -> bool {
+    let Some(ep) = endpoints.get_mut(k) else {
+        return false;
+    };
+    match ep.peers.heard(from, now) {
+        Heard::New => {
+            tracing::info!("link {}: new peer {from}", ep.url);
+            return true;
+        }
+        Heard::Refused if ep.peers.refused.is_power_of_two() => tracing::warn!(
+            "link {}: peer table full of live peers, {from} not learnt ({} so far)",
+            ep.url,
+            ep.peers.refused
+        ),
+        _ => {}
+    }
+    false
+}
+
 impl State {
     /// Installs a `--mission` as if it had been uploaded.
     fn preload(&mut self, items: Vec<MissionItem>, now: Instant) {
@@ -670,51 +690,43 @@ impl State {
 
     fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
         let now = Instant::now();
-        let mut new_peer = false;
-        if let Some(ep) = self.endpoints.get_mut(k) {
-            match ep.peers.heard(from, now) {
-                Heard::New => {
-                    tracing::info!("link {}: new peer {from}", ep.url);
-                    new_peer = true;
-                }
-                Heard::Refused if ep.peers.refused.is_power_of_two() => tracing::warn!(
-                    "link {}: peer table full of live peers, {from} not learnt ({} so far)",
-                    ep.url,
-                    ep.peers.refused
-                ),
-                _ => {}
-            }
-            if bytes.len() > MAX_DATAGRAM {
+        if bytes.len() > MAX_DATAGRAM {
+            learn(&mut self.endpoints, k, from, now);
+            if let Some(ep) = self.endpoints.get_mut(k) {
                 ep.peers.oversized(from);
                 self.link.stats.oversized += 1;
-                return;
             }
+            return;
         }
         let peer = PeerId {
             link: k,
             addr: from,
         };
+        let (frames, refused) = (self.link.stats.frames, self.link.signing.stats.refused());
         let mut out = Vec::new();
-        {
-            let mut ctx = Ctx {
-                vehicle: &mut self.vehicle,
-                out: &mut out,
-                now,
-            };
-            if new_peer {
-                for n in &self.notes {
-                    self.link.statustext_to(
-                        &mut ctx,
-                        Dest::Peer(peer),
-                        MavSeverity::MAV_SEVERITY_ERROR,
-                        n,
-                    );
-                }
+        let mut ctx = Ctx {
+            vehicle: &mut self.vehicle,
+            out: &mut out,
+            now,
+        };
+        let clean = self.link.handle_datagram(&mut ctx, peer, bytes);
+        // A datagram whose every frame signing refused teaches no peer:
+        // without the key a sender (a spoofed source address, say) must not
+        // have the telemetry streamed to it.
+        let refused_only =
+            self.link.stats.frames == frames && self.link.signing.stats.refused() > refused;
+        if !refused_only && learn(&mut self.endpoints, k, from, now) {
+            for n in &self.notes {
+                self.link.statustext_to(
+                    &mut ctx,
+                    Dest::Peer(peer),
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    n,
+                );
             }
-            let clean = self.link.handle_datagram(&mut ctx, peer, bytes);
-            if let Some(ep) = self.endpoints.get_mut(k) {
-                ep.peers.judged(from, clean);
-            }
+        }
+        if let Some(ep) = self.endpoints.get_mut(k) {
+            ep.peers.judged(from, clean);
         }
         self.forward();
         self.flush(out);

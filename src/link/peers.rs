@@ -1,5 +1,7 @@
 //! The UDP peer table of one socket: peers are learnt from the source address
-//! of every datagram and expire after [`PEER_TIMEOUT`] of silence (MAVSDK
+//! of every datagram (except one whose every frame message signing refused:
+//! the daemon does not call [`PeerTable::heard`] for it) and expire after
+//! [`PEER_TIMEOUT`] of silence (MAVSDK
 //! drops its own peers after 10 s, so a shorter timeout would flap). A
 //! `udpout` link also has a fixed remote that never expires, because it must
 //! be sent to before it ever answers (MAVSDK's `udpin` waits for us).
