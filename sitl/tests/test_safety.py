@@ -13,7 +13,7 @@ import pytest
 from conftest import SPEED
 from pymavlink import mavutil
 
-from quadsitl_gcs.link import mavsdk_system
+from quadsitl_gcs.link import Vehicle, mavlink, mavsdk_system
 
 
 async def _collect_texts(tel, out: list):
@@ -138,3 +138,18 @@ async def test_mavsdk_battery_off_reads_empty_and_the_battery_failsafe_lands(dae
     recorded = _tlog_texts(d.records("*.tlog"))
     for want in ("Failure injected: battery off", "Failsafe: Emergency battery (0% left), Land"):
         assert want in recorded, f"{want!r} not in the tlog: {recorded}"
+
+
+def test_no_gps_loss_is_reported_while_the_first_fix_is_acquired(daemon):
+    """A client attached at start-up saw "GPS lost", then "GPS regained" 0.1 s
+    later: between the estimator's alignment and its first fix. As PX4, no
+    loss of a GPS never had. At speed 1, so that the alignment (about 1 s of
+    sim time) comes after the client is listening."""
+    d = daemon(speed=1, params={"SIM_SENSORS": 1})
+    with Vehicle(d.gcs_pymavlink, daemon=d) as v:
+        v.wait_heartbeat()
+        horiz = mavlink.ESTIMATOR_POS_HORIZ_ABS
+        v.wait_msg("ESTIMATOR_STATUS", timeout=15, cond=lambda m: m.flags & horiz)
+        v.wait_sim(1.5)
+        texts = [t for _, _, t in list(v.statustext)]
+    assert not [t for t in texts if "GPS" in t], texts
