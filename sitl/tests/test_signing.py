@@ -8,7 +8,8 @@ The daemon runs with `--signing-key` (MAV_SIGN_CFG 1, the default):
 - MAVSDK-Python 4.1.0 has no signing API (nothing in `mavsdk` nor in its
   C++ core, libcmavsdk, sets a key; mavlink/MAVSDK#1060): an unsigned MAVSDK
   client sees the vehicle (heartbeats are accepted unsigned) but its arm is
-  ignored, and the daemon's STATUSTEXT counts what it refused;
+  ignored, and the daemon's report (STATUSTEXT and log) counts what it
+  refused;
 - through `sitl/signing_proxy.py` (what a signing radio or router does) the
   same MAVSDK client arms, flies a mission and lands; the capture of its
   signed traffic, replayed, is ignored: every frame counted as a replay,
@@ -76,8 +77,8 @@ def _armed(m, timeout=3.0):
 
 
 def _signed_observer(d):
-    """A pymavlink GCS with the key on the GCS link (sysid 246): receives the
-    daemon's STATUSTEXTs, verifying every frame's signature."""
+    """A pymavlink GCS with the key on the GCS link (sysid 246), verifying
+    every frame's signature: position and arming state for the flights."""
     v = Vehicle(d.gcs_pymavlink, daemon=d, speed_hint=SPEED, source_system=246)
     v.m.setup_signing(KEY, sign_outgoing=True, allow_unsigned_callback=None, link_id=3)
     v.wait_heartbeat()
@@ -87,21 +88,19 @@ def _signed_observer(d):
 REPORT = re.compile(r"Signing: ignored (\d+) unsigned, (\d+) badly signed, (\d+) replayed")
 
 
-def _texts(v):
-    """The STATUSTEXTs `v` received, chunks joined (a chunk of the full 50
-    characters is continued by the next one)."""
-    out, cur = [], ""
-    for _, _, t in list(v.statustext):
-        cur += t
-        if len(t) < 50:
-            out.append(cur)
-            cur = ""
-    return out
+def _reports(d):
+    """(unsigned, badly signed, replayed) of every signing report so far, from
+    the daemon's log (the same text as its STATUSTEXT, which a client on a
+    loaded machine may miss: one datagram, at most one per 10 s)."""
+    return [tuple(map(int, m.groups())) for m in REPORT.finditer(d.stderr())]
 
 
-def _reports(v):
-    """(unsigned, badly signed, replayed) of every signing report so far."""
-    return [tuple(map(int, m.groups())) for t in _texts(v) if (m := REPORT.match(t))]
+async def _wait_report(d, pred, timeout, what):
+    deadline = time.monotonic() + timeout
+    while not any(pred(r) for r in _reports(d)):
+        assert time.monotonic() < deadline, f"no {what} within {timeout:.0f} s: {_reports(d)}"
+        d.check()
+        await asyncio.sleep(0.2)
 
 
 def test_pymavlink_signed_arms_unsigned_and_replay_ignored(daemon, tmp_path):
@@ -145,7 +144,6 @@ async def test_unsigned_mavsdk_is_ignored(daemon):
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     d = daemon(extra_args=["--signing-key", KEY.hex()])
-    obs = _signed_observer(d)
     async with mavsdk_system(d.api_mavsdk) as drone:
         act, tel = ActionAsync(drone), TelemetryAsync(drone)
         # It finds the vehicle (signed frames parse without the key) ...
@@ -159,10 +157,9 @@ async def test_unsigned_mavsdk_is_ignored(daemon):
         await asyncio.sleep(1.0)
         assert not await tel.armed()
     # The daemon says what it ignored (first report at the first refusal).
-    await asyncio.to_thread(obs.wait, lambda: _reports(obs), 5.0, "signing report")
-    unsigned, bad, replayed = _reports(obs)[-1]
-    assert unsigned > 0 and bad == 0 and replayed == 0, _reports(obs)
-    obs.close()
+    await _wait_report(d, lambda r: True, 5.0, "signing report")
+    unsigned, bad, replayed = _reports(d)[-1]
+    assert unsigned > 0 and bad == 0 and replayed == 0, _reports(d)
 
 
 async def test_mavsdk_through_signing_proxy_flies_and_its_replay_is_ignored(daemon):
@@ -194,7 +191,7 @@ async def test_mavsdk_through_signing_proxy_flies_and_its_replay_is_ignored(daem
             # Everything MAVSDK sent went through the proxy, signed, and the
             # daemon refused none of it.
             assert proxy.counts["unsignable"] == 0, proxy.counts
-            assert _reports(obs) == [], "the daemon refused signed MAVSDK traffic"
+            assert _reports(d) == [], "the daemon refused signed MAVSDK traffic"
 
             # The capture of all of it (arm, takeoff, mission, land), replayed
             # to the daemon from another socket.
@@ -220,10 +217,10 @@ async def test_mavsdk_through_signing_proxy_flies_and_its_replay_is_ignored(daem
                     batch = b""
                 batch += dg
             # Every frame counted as a replay, nothing answered, not armed.
-            await asyncio.to_thread(obs.wait, lambda: any(r[2] >= frames for r in _reports(obs)),
-                                    SIGNING_REPORT_WINDOW_S + 5, "replays reported")
-            assert _reports(obs)[-1] == (0, 0, frames), (_reports(obs), frames)
-            print(f"replayed {frames} frames ({sum(map(len, capture))} bytes): reports {_reports(obs)}")
+            await _wait_report(d, lambda r: r[2] >= frames, SIGNING_REPORT_WINDOW_S + 5,
+                               f"report of {frames} replays")
+            assert _reports(d)[-1] == (0, 0, frames), (_reports(d), frames)
+            print(f"replayed {frames} frames ({sum(map(len, capture))} bytes): reports {_reports(d)}")
             # Nothing answered, nor streamed: an address whose datagrams
             # were all refused is not learnt as a peer.
             replayer.settimeout(1.5)
