@@ -772,21 +772,29 @@ impl Commander {
                 );
             }
         }
-        // Every failsafe judges its condition; the priority decides.
-        let requests = [
-            self.link_failsafe(inp),
-            self.offboard_failsafe(inp),
-            self.gps_failsafe(inp),
-            self.battery_failsafe(inp),
-            self.rc_failsafe(inp),
-            self.geofence_failsafe(inp),
+        // Every failsafe judges its condition; the priority decides. Almost
+        // every step asks for nothing: an empty Vec costs no allocation, and
+        // pushing the few requests there are avoids building and dropping an
+        // array of six `Option<Request>` (about 90 instructions per step).
+        let mut requests = Vec::new();
+        let checks: [fn(&mut Self, &Inputs) -> Option<Request>; 5] = [
+            Self::link_failsafe,
+            Self::offboard_failsafe,
+            Self::gps_failsafe,
+            Self::battery_failsafe,
+            Self::rc_failsafe,
         ];
-        // Almost every step asks for nothing: no list to build then (it cost
-        // about 200 instructions per 1 kHz step, 4 % of the headless loop).
-        if requests.iter().any(Option::is_some) {
-            let fence = requests[5].is_some();
-            self.run_failsafes(requests.into_iter().flatten().collect());
-            if fence {
+        for check in checks {
+            if let Some(r) = check(self, inp) {
+                requests.push(r);
+            }
+        }
+        let fence = self.geofence_failsafe(inp);
+        let fenced = fence.is_some();
+        requests.extend(fence);
+        if !requests.is_empty() {
+            self.run_failsafes(requests);
+            if fenced {
                 // Applied or outranked, this breach is being handled.
                 self.geofence_handled();
             }

@@ -141,7 +141,11 @@ pub(super) struct Metrics {
 struct RotorEffort {
     transient: f64,
     half: usize,
-    ring: std::collections::VecDeque<(f64, [f64; 4])>,
+    /// The last 2h + 1 samples (time, rotor commands); once full, the
+    /// oldest is at `head` and is overwritten by the next sample (a plain
+    /// ring: a `VecDeque` push and pop per step cost twice as much).
+    ring: Vec<(f64, [f64; 4])>,
+    head: usize,
     sum: [f64; 4],
     hf_sum2: f64,
     hf_n: u64,
@@ -157,7 +161,8 @@ impl RotorEffort {
         Self {
             transient,
             half,
-            ring: std::collections::VecDeque::with_capacity(2 * half + 1),
+            ring: Vec::with_capacity(2 * half + 1),
+            head: 0,
             sum: [0.0; 4],
             hf_sum2: 0.0,
             hf_n: 0,
@@ -179,28 +184,36 @@ impl RotorEffort {
             }
             self.last = Some(*w);
         }
-        self.ring.push_back((t, *w));
+        let len = 2 * self.half + 1;
         for (s, x) in self.sum.iter_mut().zip(w) {
             *s += x;
         }
-        if self.ring.len() > 2 * self.half + 1 {
-            if let Some((_, old)) = self.ring.pop_front() {
-                for (s, x) in self.sum.iter_mut().zip(&old) {
-                    *s -= x;
-                }
+        if self.ring.len() < len {
+            self.ring.push((t, *w));
+            if self.ring.len() < len {
+                return;
             }
+        } else {
+            let (_, old) = std::mem::replace(&mut self.ring[self.head], (t, *w));
+            for (s, x) in self.sum.iter_mut().zip(&old) {
+                *s -= x;
+            }
+            self.head = if self.head + 1 == len {
+                0
+            } else {
+                self.head + 1
+            };
         }
-        if self.ring.len() == 2 * self.half + 1 {
-            let (tc, c) = self.ring[self.half];
-            if tc >= self.transient - 1e-9 {
-                let n = self.ring.len() as f64;
-                self.hf_sum2 += c
-                    .iter()
-                    .zip(&self.sum)
-                    .map(|(x, s)| (x - s / n).powi(2))
-                    .sum::<f64>();
-                self.hf_n += 4;
-            }
+        let centre = self.head + self.half;
+        let (tc, c) = self.ring[if centre >= len { centre - len } else { centre }];
+        if tc >= self.transient - 1e-9 {
+            let n = len as f64;
+            self.hf_sum2 += c
+                .iter()
+                .zip(&self.sum)
+                .map(|(x, s)| (x - s / n).powi(2))
+                .sum::<f64>();
+            self.hf_n += 4;
         }
     }
 

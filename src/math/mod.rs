@@ -131,6 +131,27 @@ pub fn sin_cos_shifted((s, c): (f64, f64), a: f64, d: f64) -> (f64, f64) {
     (s * cd + c * sd, c * cd - s * sd)
 }
 
+/// Bound on the stage increments of [`sin_cos_shifted_small`]: the sum of
+/// the three angles' |d| in one RK4 stage, rad.
+pub const SHIFT_SMALL: f64 = 1e-3;
+
+/// [`sin_cos_shifted`] for |d| ≤ [`SHIFT_SMALL`] (1 mrad: 2 rad/s over a
+/// half step of 1 kHz physics, the common case by far): sin d to d³ and
+/// cos d to d⁴, whose remainders d⁵/5! < 8.4e-18 and d⁶/6! < 1.4e-21 are
+/// below the long series' own bound at 0.05 rad and below rounding of a
+/// unit result. Eight operations fewer per angle than the long series; the
+/// caller tests the bound once for all three angles of a stage, since a
+/// branch per angle cost more than it saved.
+#[inline(always)]
+pub fn sin_cos_shifted_small((s, c): (f64, f64), d: f64) -> (f64, f64) {
+    const S3: f64 = 1.0 / 6.0;
+    const C4: f64 = 1.0 / 12.0;
+    let d2 = d * d;
+    let sd = d * (1.0 - d2 * S3);
+    let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * C4);
+    (s * cd + c * sd, c * cd - s * sd)
+}
+
 /// Third column of R(η): the world direction of body z (thrust axis).
 pub fn thrust_axis(euler: &Vector3<f64>) -> Vector3<f64> {
     EulerTrig::new(euler).thrust_axis()
@@ -172,6 +193,30 @@ mod tests {
                 let (s, c) = sin_cos_shifted(a.sin_cos(), a, d);
                 assert!((s - (a + d).sin()).abs() < 4e-16, "sin {a} {d}");
                 assert!((c - (a + d).cos()).abs() < 4e-16, "cos {a} {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn short_shifted_sin_cos_is_exact_to_rounding_below_its_bound() {
+        for k in 0..200 {
+            let a = -3.0 + 0.03 * k as f64;
+            for d in [
+                -SHIFT_SMALL,
+                -4e-4,
+                -1e-5,
+                0.0,
+                3e-7,
+                2e-4,
+                7.7e-4,
+                SHIFT_SMALL,
+            ] {
+                let (s, c) = sin_cos_shifted_small(a.sin_cos(), d);
+                assert!((s - (a + d).sin()).abs() < 4e-16, "sin {a} {d}");
+                assert!((c - (a + d).cos()).abs() < 4e-16, "cos {a} {d}");
+                // And it agrees with the long series to about an ulp.
+                let (sl, cl) = sin_cos_shifted(a.sin_cos(), a, d);
+                assert!((s - sl).abs() <= 2.3e-16 && (c - cl).abs() <= 2.3e-16);
             }
         }
     }

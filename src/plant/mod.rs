@@ -118,7 +118,7 @@ pub const CRASH_TILT: f64 = 1.047;
 #[derive(Debug, Clone)]
 pub struct Plant {
     /// True parameters; change them through [`Plant::apply_params`], which keeps
-    /// the derived inverse inertia in step.
+    /// the derived 1/m, 1/I and inertia ratios in step.
     pub params: VehicleParams,
     pub state: QuadState,
     pub disturbance: Disturbance,
@@ -153,15 +153,17 @@ pub struct Plant {
     /// (sin, cos) of the current Euler angles, kept with the state so each
     /// step (and anyone reading the attitude) pays for the trigonometry once.
     trig: [(f64, f64); 3],
-    /// 1/I per axis of `params.inertia`: a division per axis per RK4 stage
-    /// costs more than the rest of the rotational dynamics.
-    inertia_inv: Vector3<f64>,
+    /// 1/m, 1/I and the inertia ratios of `params` (a division per axis per
+    /// RK4 stage costs more than the rest of the rotational dynamics).
+    inertial: rk4::Inertial,
 }
 
 impl Plant {
     pub fn new(p: &Params, initial: QuadState) -> Self {
+        let params = true_params(p);
         let mut plant = Self {
-            params: true_params(p),
+            inertial: rk4::Inertial::new(&params),
+            params,
             state: initial,
             disturbance: Disturbance::new(p),
             motor_fail: p.get("SIM_MOT_FAIL") as u32,
@@ -174,9 +176,7 @@ impl Plant {
             level_rate_flu: Vector3::zeros(),
             battery: battery::Battery::new(p),
             trig: euler_trig(&initial.euler),
-            inertia_inv: Vector3::zeros(),
         };
-        plant.inertia_inv = plant.params.inertia.map(|i| 1.0 / i);
         plant.on_ground = plant.state.pos_enu.z <= 0.0;
         plant
     }
@@ -184,7 +184,7 @@ impl Plant {
     /// Re-reads every `SIM_*` parameter that may change in flight.
     pub fn apply_params(&mut self, p: &Params) {
         self.params = true_params(p);
-        self.inertia_inv = self.params.inertia.map(|i| 1.0 / i);
+        self.inertial = rk4::Inertial::new(&self.params);
         self.disturbance.apply_params(p);
         self.motor_fail = p.get("SIM_MOT_FAIL") as u32;
         self.mot_tau = p.get("SIM_MOT_TAU");
@@ -282,7 +282,7 @@ impl Plant {
 
         // Trigonometry dominates an RK4 stage: the stages rotate the cached
         // sin/cos of the step's Euler angles by their small increments.
-        let rates = rk4::Rates::new(&self.params, &self.inertia_inv, &input);
+        let rates = rk4::Rates::new(&self.params, &self.inertial, &input);
         let x = rk4::step(&rates, &to_array(&self.state), &self.trig, dt);
         let mut s = from_array(&x);
         // Yaw is an angle: keep it bounded so long flights do not lose precision.

@@ -14,9 +14,8 @@
 //! hover, 1e-4 m / rad tolerance).
 
 use super::StepInput;
-use crate::math::sin_cos_shifted;
+use crate::math::{sin_cos_shifted, sin_cos_shifted_small, SHIFT_SMALL};
 use crate::model::{VehicleParams, G};
-use nalgebra::Vector3;
 
 /// The terms of the state derivative that are constant over one step.
 pub(super) struct Rates {
@@ -36,11 +35,39 @@ pub(super) struct Rates {
     torque_acc: [f64; 3],
 }
 
-impl Rates {
-    pub(super) fn new(vp: &VehicleParams, inertia_inv: &Vector3<f64>, u: &StepInput) -> Self {
-        let inv_m = 1.0 / vp.mass;
+/// What the state derivative needs from the mass and inertia alone,
+/// computed when the parameters change ([`super::Plant::apply_params`])
+/// rather than every step: the division 1/m sat at the head of every
+/// stage's dependency chain, and the inertia ratios are six more operations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Inertial {
+    /// 1/m, 1/kg.
+    inv_mass: f64,
+    /// 1/I per axis, 1/(kg·m²).
+    inv_inertia: [f64; 3],
+    /// (I_y − I_z)/I_x, (I_z − I_x)/I_y, (I_x − I_y)/I_z.
+    euler_coupling: [f64; 3],
+}
+
+impl Inertial {
+    pub(super) fn new(vp: &VehicleParams) -> Self {
         let j = vp.inertia;
-        let ji = inertia_inv;
+        let ji = j.map(|i| 1.0 / i);
+        Self {
+            inv_mass: 1.0 / vp.mass,
+            inv_inertia: [ji.x, ji.y, ji.z],
+            euler_coupling: [(j.y - j.z) * ji.x, (j.z - j.x) * ji.y, (j.x - j.y) * ji.z],
+        }
+    }
+}
+
+impl Rates {
+    /// `vp`'s drag, rotor inertia and drag-torque coefficients are read
+    /// here, each step (tests zero them on a live plant); mass and inertia
+    /// come from `inert`.
+    pub(super) fn new(vp: &VehicleParams, inert: &Inertial, u: &StepInput) -> Self {
+        let inv_m = inert.inv_mass;
+        let [jx, jy, jz] = inert.inv_inertia;
         let drag_acc = [vp.drag.x * inv_m, vp.drag.y * inv_m, vp.drag.z * inv_m];
         let jr_w = vp.jr * u.omega_r;
         Self {
@@ -51,13 +78,13 @@ impl Rates {
                 u.force.z * inv_m + drag_acc[2] * u.wind.z - G,
             ],
             drag_acc,
-            euler_coupling: [(j.y - j.z) * ji.x, (j.z - j.x) * ji.y, (j.x - j.y) * ji.z],
-            gyro: [jr_w * ji.x, jr_w * ji.y],
-            drag_rot: [vp.drag_rot * ji.x, vp.drag_rot * ji.y, vp.drag_rot * ji.z],
+            euler_coupling: inert.euler_coupling,
+            gyro: [jr_w * jx, jr_w * jy],
+            drag_rot: [vp.drag_rot * jx, vp.drag_rot * jy, vp.drag_rot * jz],
             torque_acc: [
-                (u.tau.x + u.torque.x) * ji.x,
-                (u.tau.y + u.torque.y) * ji.y,
-                (u.tau.z + u.torque.z) * ji.z,
+                (u.tau.x + u.torque.x) * jx,
+                (u.tau.y + u.torque.y) * jy,
+                (u.tau.z + u.torque.z) * jz,
             ],
         }
     }
@@ -110,11 +137,22 @@ fn stage(
     for i in 0..12 {
         s[i] += h * k[i];
     }
-    let trig = [
-        sin_cos_shifted(trig0[0], s0[6], h * k[6]),
-        sin_cos_shifted(trig0[1], s0[7], h * k[7]),
-        sin_cos_shifted(trig0[2], s0[8], h * k[8]),
-    ];
+    let d = [h * k[6], h * k[7], h * k[8]];
+    // One test for the three angles: a stage's increments are nearly always
+    // below a milliradian, where the short series is exact to rounding.
+    let trig = if d[0].abs() + d[1].abs() + d[2].abs() <= SHIFT_SMALL {
+        [
+            sin_cos_shifted_small(trig0[0], d[0]),
+            sin_cos_shifted_small(trig0[1], d[1]),
+            sin_cos_shifted_small(trig0[2], d[2]),
+        ]
+    } else {
+        [
+            sin_cos_shifted(trig0[0], s0[6], d[0]),
+            sin_cos_shifted(trig0[1], s0[7], d[1]),
+            sin_cos_shifted(trig0[2], s0[8], d[2]),
+        ]
+    };
     (s, trig)
 }
 
