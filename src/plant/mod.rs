@@ -109,6 +109,9 @@ struct StepInput {
     wind: Vector3<f64>,
 }
 
+/// Steps between direct evaluations of the plant's cached Euler (sin, cos).
+const TRIG_ANCHOR: u32 = 64;
+
 /// Touch-down faster than this (or tilted more than [`CRASH_TILT`]) is a crash.
 pub const CRASH_SPEED: f64 = 3.0;
 /// Tilt at ground contact that counts as a crash, rad (60°).
@@ -153,6 +156,9 @@ pub struct Plant {
     /// (sin, cos) of the current Euler angles, kept with the state so each
     /// step (and anyone reading the attitude) pays for the trigonometry once.
     trig: [(f64, f64); 3],
+    /// Steps since `trig` was last evaluated directly rather than rotated
+    /// forward ([`Plant::next_trig`]).
+    trig_age: u32,
     /// 1/m, 1/I and the inertia ratios of `params` (a division per axis per
     /// RK4 stage costs more than the rest of the rotational dynamics).
     inertial: rk4::Inertial,
@@ -176,6 +182,7 @@ impl Plant {
             level_rate_flu: Vector3::zeros(),
             battery: battery::Battery::new(p),
             trig: euler_trig(&initial.euler),
+            trig_age: 0,
         };
         plant.on_ground = plant.state.pos_enu.z <= 0.0;
         plant
@@ -283,12 +290,13 @@ impl Plant {
         // Trigonometry dominates an RK4 stage: the stages rotate the cached
         // sin/cos of the step's Euler angles by their small increments.
         let rates = rk4::Rates::new(&self.params, &self.inertial, &input);
-        let x = rk4::step(&rates, &to_array(&self.state), &self.trig, dt);
+        let s0 = to_array(&self.state);
+        let x = rk4::step(&rates, &s0, &self.trig, dt);
         let mut s = from_array(&x);
         // Yaw is an angle: keep it bounded so long flights do not lose precision.
         s.euler.z = crate::math::wrap_pi(s.euler.z);
         self.state = s;
-        self.trig = euler_trig(&s.euler);
+        self.trig = self.next_trig(&s0, &x);
         self.check()?;
 
         if self.state.pos_enu.z < 0.0 {
@@ -310,6 +318,31 @@ impl Plant {
         Ok(())
     }
 
+    /// (sin, cos) of the new Euler angles `x[6..9]` after a step from `s0`:
+    /// the old pairs rotated by the step's increments while these are small
+    /// ([`crate::math::sin_cos_shifted_small`], exact to rounding), about 85
+    /// instructions per step less than three direct evaluations. A direct
+    /// evaluation every [`TRIG_ANCHOR`] steps (and after any larger step)
+    /// keeps the rounding of successive rotations from accumulating: at most
+    /// that many rotations, each within about an ulp, stand between the
+    /// cache and the angles' own sin/cos.
+    fn next_trig(&mut self, s0: &[f64; 12], x: &[f64; 12]) -> [(f64, f64); 3] {
+        use crate::math::{sin_cos_shifted_small, SHIFT_SMALL};
+        // x − s0 is the increment the step added (the yaw before wrapping).
+        let d = [x[6] - s0[6], x[7] - s0[7], x[8] - s0[8]];
+        if self.trig_age < TRIG_ANCHOR && d[0].abs() + d[1].abs() + d[2].abs() <= SHIFT_SMALL {
+            self.trig_age += 1;
+            let t = &self.trig;
+            return [
+                sin_cos_shifted_small(t[0], d[0]),
+                sin_cos_shifted_small(t[1], d[1]),
+                sin_cos_shifted_small(t[2], d[2]),
+            ];
+        }
+        self.trig_age = 0;
+        euler_trig(&self.state.euler)
+    }
+
     fn rest_on_ground(&mut self) {
         // A level floor: the skids level the vehicle and friction stops it.
         let yaw = self.state.euler.z;
@@ -319,12 +352,14 @@ impl Plant {
         self.state.omega_flu = Vector3::zeros();
         self.on_ground = true;
         self.trig = euler_trig(&self.state.euler);
+        self.trig_age = 0;
     }
 
     /// Replaces the state (teleport, tests); keeps the cached trigonometry true.
     pub fn set_state(&mut self, s: QuadState) {
         self.state = s;
         self.trig = euler_trig(&s.euler);
+        self.trig_age = 0;
         self.on_ground = s.pos_enu.z <= 0.0;
     }
 
@@ -413,6 +448,33 @@ mod tests {
         let mut plant = Plant::new(&p, airborne());
         plant.step(0.0, 0.001, &[300.0; 4]).unwrap();
         assert_eq!(plant.rotor_applied, [0.0, 300.0, 300.0, 300.0]);
+    }
+
+    #[test]
+    fn rotated_trigonometry_stays_that_of_the_angles() {
+        // Given a plant turning slowly about all three axes (increments well
+        // below a milliradian per step, so the cache is rotated, not
+        // re-evaluated, between anchors).
+        let p = Params::default();
+        let s = QuadState {
+            euler: Vector3::new(0.2, -0.1, 3.1),
+            omega_flu: Vector3::new(0.3, -0.2, 0.4),
+            ..airborne()
+        };
+        let mut plant = Plant::new(&p, s);
+        let hover = plant.params.hover_rotor_speed();
+        let mut worst: f64 = 0.0;
+        for k in 0..2000 {
+            plant.step(k as f64 * 0.001, 0.001, &[hover; 4]).unwrap();
+            let direct = euler_trig(&plant.state.euler);
+            for (a, b) in plant.trig.iter().zip(&direct) {
+                worst = worst.max((a.0 - b.0).abs()).max((a.1 - b.1).abs());
+            }
+        }
+        // Then the cache is the angles' sin/cos to rounding (yaw wrapped
+        // through ±π on the way), whichever way it was last computed.
+        assert!(plant.state.euler.z < 0.0, "yaw wrapped");
+        assert!(worst < 2e-15, "worst {worst:e}");
     }
 
     #[test]
