@@ -20,9 +20,12 @@
 //! P⁺ = F P Fᵀ + Q,  Q = diag(σ_p² Δt, σ_a² Δt, σ_g² Δt, σ_bg² Δt, σ_ba² Δt)
 //! ```
 //!
-//! F is sparse (identity plus five 3×3 blocks), so F P Fᵀ is computed in
-//! place as block-row then block-column operations on 3×15 slices: about a
-//! sixth of the work of two dense 15×15 products.
+//! F is sparse (identity plus five 3×3 blocks and the GPS error's 2×2
+//! lag), so F P Fᵀ is computed in place: F on each column of P, then on
+//! rows 0..9 of the result (the only rows whose upper-triangle entries F
+//! still changes) and the GPS error's two column pairs; the lower triangle
+//! is mirrored from the upper one. About a tenth of the work of two dense
+//! 19×19 products.
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
@@ -69,16 +72,19 @@ pub struct NavState {
     pub ba: Vector3<f64>,
 }
 
-/// The five non-identity 3×3 blocks of F for one prediction.
+/// The non-identity blocks of F for one prediction.
 #[derive(Debug, Clone, Copy)]
 struct Blocks {
     dt: f64,
-    /// ∂δv/∂δθ = −[Δv_w]×.
-    v_th: Matrix3<f64>,
+    /// Δv_w: ∂δv/∂δθ = −[Δv_w]×, applied as a cross product.
+    dvw: Vector3<f64>,
     /// ∂δv/∂δb_a = −R̂ Δt.
     v_ba: Matrix3<f64>,
     /// ∂δθ/∂δb_g = −R̂⁺ J_r Δt.
     th_bg: Matrix3<f64>,
+    /// The GPS slow error's step: b ← a_s b + (1 − a_s) g, g ← a g.
+    a_s: f64,
+    a: f64,
 }
 
 /// Right Jacobian of SO(3), J_r(φ) = I − (1−cos θ)/θ² [φ]× + (θ−sin θ)/θ³ [φ]×².
@@ -126,9 +132,11 @@ impl NavState {
         let r1 = q1.to_rotation_matrix().into_inner();
         let blocks = Blocks {
             dt,
-            v_th: -dvw.cross_matrix(),
+            dvw,
             v_ba: -r0 * dt,
             th_bg: -(r1 * right_jacobian(&dth)) * dt,
+            a_s: 1.0,
+            a: 1.0,
         };
         (next, blocks)
     }
@@ -159,46 +167,74 @@ impl NavState {
 }
 
 impl Blocks {
-    /// M ← F M, in place, block row by block row (F = I + five 3×3 blocks).
-    fn apply_left(&self, m: &mut Cov) {
+    /// x ← F x for one error-state vector (a column of P, or a row of F P
+    /// read as a column): F is the identity but for the blocks, so this is
+    /// three 3-vector updates and the GPS error's mix, all of fixed size and
+    /// inlined (the block products on 3×19 views of P went through
+    /// nalgebra's generic, out-of-line gemm: two thirds of the predict).
+    #[inline(always)]
+    fn apply(&self, x: &mut [f64]) {
         let dt = self.dt;
-        let w_v = self.v_th * m.fixed_rows::<3>(ITH) + self.v_ba * m.fixed_rows::<3>(IBA);
-        let th = self.th_bg * m.fixed_rows::<3>(IBG);
-        let v = m.fixed_rows::<3>(IV).into_owned();
-        let mut rp = m.fixed_rows_mut::<3>(IP);
-        rp += v * dt + w_v * (0.5 * dt);
-        let mut rv = m.fixed_rows_mut::<3>(IV);
-        rv += w_v;
-        let mut rt = m.fixed_rows_mut::<3>(ITH);
-        rt += th;
+        let at = |i: usize| Vector3::new(x[i], x[i + 1], x[i + 2]);
+        let (p, v, th) = (at(IP), at(IV), at(ITH));
+        // −[Δv_w]× δθ = δθ × Δv_w.
+        let w = th.cross(&self.dvw) + self.v_ba * at(IBA);
+        let th = th + self.th_bg * at(IBG);
+        let p = p + v * dt + w * (0.5 * dt);
+        let v = v + w;
+        for k in 0..3 {
+            x[IP + k] = p[k];
+            x[IV + k] = v[k];
+            x[ITH + k] = th[k];
+        }
+        if x.len() > IGG + 1 {
+            for k in 0..2 {
+                x[IGB + k] = self.a_s * x[IGB + k] + (1.0 - self.a_s) * x[IGG + k];
+                x[IGG + k] *= self.a;
+            }
+        }
     }
 
-    /// M ← M Fᵀ, in place, block column by block column, on the first
-    /// `R` rows only (rows of M from `R` on are left as they were).
-    fn apply_right_rows<const R: usize>(&self, m: &mut Cov) {
-        let dt = self.dt;
-        let w_v = m.fixed_view::<R, 3>(0, ITH) * self.v_th.transpose()
-            + m.fixed_view::<R, 3>(0, IBA) * self.v_ba.transpose();
-        let th = m.fixed_view::<R, 3>(0, IBG) * self.th_bg.transpose();
-        let v = m.fixed_view::<R, 3>(0, IV).into_owned();
-        let mut cp = m.fixed_view_mut::<R, 3>(0, IP);
-        cp += v * dt + w_v * (0.5 * dt);
-        let mut cv = m.fixed_view_mut::<R, 3>(0, IV);
-        cv += w_v;
-        let mut ct = m.fixed_view_mut::<R, 3>(0, ITH);
-        ct += th;
-    }
-
-    /// M ← M Fᵀ, in place (all rows).
-    #[cfg(test)]
-    fn apply_right(&self, m: &mut Cov) {
-        self.apply_right_rows::<N>(m);
+    /// P ← F P Fᵀ (upper triangle and the block rows it mirrors from; the
+    /// caller mirrors the lower triangle from the upper one).
+    ///
+    /// F P is F on every column of P. Then row i of (F P) Fᵀ is F on row i of
+    /// F P, and F changes only the entries of δp, δv, δθ (0..9) and of the
+    /// GPS error (15..19): rows 0..9 need the navigation part in full (their
+    /// entries 0..9 form the only block of the upper triangle that F P
+    /// does not already hold), and the GPS part is a mix of two columns of
+    /// F P, contiguous in memory, over all rows.
+    fn propagate(&self, m: &mut Cov) {
+        let s = m.as_mut_slice();
+        for col in s.chunks_exact_mut(N) {
+            self.apply(col);
+        }
+        for i in 0..IBG {
+            // Row i of F P, navigation entries (the GPS ones are mixed below).
+            let mut row = [0.0; NAV];
+            for (j, r) in row.iter_mut().enumerate() {
+                *r = s[i + j * N];
+            }
+            self.apply(&mut row);
+            for (j, r) in row.iter().enumerate().take(IBG) {
+                s[i + j * N] = *r;
+            }
+        }
+        let (a_s, a) = (self.a_s, self.a);
+        let (head, gg) = s.split_at_mut(IGG * N);
+        let gb = &mut head[IGB * N..];
+        for (b, g) in gb.iter_mut().zip(gg.iter_mut()) {
+            *b = a_s * *b + (1.0 - a_s) * *g;
+            *g *= a;
+        }
     }
 
     /// The dense F (for tests and diagnostics).
     fn dense(&self) -> Cov {
         let mut f = Cov::identity();
-        self.apply_left(&mut f);
+        for col in f.as_mut_slice().chunks_exact_mut(N) {
+            self.apply(col);
+        }
         f
     }
 }
@@ -292,29 +328,17 @@ impl Ekf {
 
     /// Propagates state and covariance over one EKF interval.
     pub fn predict(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
-        let (next, f) = self.x.predict_with_blocks(dtheta, dvel, dt);
+        let (next, mut f) = self.x.predict_with_blocks(dtheta, dvel, dt);
         self.x = next;
-        // F P Fᵀ without forming F: F is the identity but for five blocks.
-        let p = &mut self.p;
-        f.apply_left(p);
-        // Fᵀ changes only the columns of δp, δv, δθ (0..9), and the
-        // mirroring below takes the lower triangle from the upper one, so
-        // only rows 0..9 of those columns are wanted: the rows of δb_g, δb_a
-        // there are the transposes of (F P)'s final rows 0..9. Same P, bit
-        // for bit, as the full product, for 40 % fewer operations.
-        f.apply_right_rows::<IBG>(p);
-        // The GPS error's lag and decay (its rows and columns are untouched
-        // by the navigation blocks): b ← a_s b + (1 − a_s) g, g ← a g.
+        // The GPS error's lag and decay are rows of F of their own.
         let n = &self.noise;
         let (a_s, a) = n.gps_decay(dt);
+        (f.a_s, f.a) = (a_s, a);
         self.gps_bias = self.gps_bias * a_s + self.gps_drive * (1.0 - a_s);
         self.gps_drive *= a;
-        let rows = p.fixed_rows::<2>(IGB) * a_s + p.fixed_rows::<2>(IGG) * (1.0 - a_s);
-        p.fixed_rows_mut::<2>(IGB).copy_from(&rows);
-        p.fixed_rows_mut::<2>(IGG).scale_mut(a);
-        let cols = p.fixed_columns::<2>(IGB) * a_s + p.fixed_columns::<2>(IGG) * (1.0 - a_s);
-        p.fixed_columns_mut::<2>(IGB).copy_from(&cols);
-        p.fixed_columns_mut::<2>(IGG).scale_mut(a);
+        // F P Fᵀ without forming F: F is the identity but for a few blocks.
+        let p = &mut self.p;
+        f.propagate(p);
         // Rounding (and the fusions since the last step) leave P slightly
         // asymmetric; mirroring once per step keeps that from growing.
         p.fill_lower_triangle_with_upper_triangle();
@@ -354,21 +378,22 @@ impl Ekf {
         let pc: ErrVec = self.p.column(i).into();
         let k = pc / s;
         self.correct(&(k * y));
-        // P − K H P, with H P = row i of P (= column i, P symmetric).
-        self.p -= k * pc.transpose();
+        // P − K H P, with H P = row i of P (= column i, P symmetric), as a
+        // rank-one update in place.
+        self.p.ger(-1.0, &k, &pc, 1.0);
     }
 
     /// Gated fusion of a scalar measurement with Jacobian row `h`
     /// (y ≈ h·δx + noise of variance `r`).
     pub fn fuse_row_gated(&mut self, h: &ErrVec, y: f64, r: f64, gate: f64) -> Gated {
-        let ph = self.p * h;
+        let ph = self.p_h(h);
         let s = h.dot(&ph) + r;
         let test_ratio = y * y / (gate * gate * s);
         let accepted = test_ratio <= 1.0;
         if accepted {
             let k = ph / s;
             self.correct(&(k * y));
-            self.p -= k * ph.transpose();
+            self.p.ger(-1.0, &k, &ph, 1.0);
         }
         Gated {
             test_ratio,
@@ -405,15 +430,28 @@ impl Ekf {
 
     /// Fuses a scalar measurement with Jacobian row `h` without gating.
     pub fn fuse_row(&mut self, h: &ErrVec, y: f64, r: f64) {
-        let ph = self.p * h;
+        let ph = self.p_h(h);
         let k = ph / (h.dot(&ph) + r);
         self.correct(&(k * y));
-        self.p -= k * ph.transpose();
+        self.p.ger(-1.0, &k, &ph, 1.0);
     }
 
     /// Innovation variance of a measurement with Jacobian row `h`.
     pub fn innovation_var_row(&self, h: &ErrVec, r: f64) -> f64 {
-        h.dot(&(self.p * h)) + r
+        h.dot(&self.p_h(h)) + r
+    }
+
+    /// P h for a Jacobian row with a few non-zero entries (two or three in
+    /// every measurement here): a sum of those columns of P instead of the
+    /// full 19 × 19 product.
+    fn p_h(&self, h: &ErrVec) -> ErrVec {
+        let mut ph = ErrVec::zeros();
+        for (i, &hi) in h.iter().enumerate() {
+            if hi != 0.0 {
+                ph.axpy(hi, &self.p.column(i), 1.0);
+            }
+        }
+        ph
     }
 
     /// Re-initialises horizontal position from a fix `z` (white noise
@@ -540,24 +578,30 @@ mod tests {
     }
 
     #[test]
-    fn partial_right_product_gives_the_full_products_covariance_bit_for_bit() {
+    fn in_place_propagation_is_the_dense_product_with_the_gps_rows() {
+        // Given a full symmetric P and one interval's F, GPS decay included.
         let x = sample_state();
         let dt = 0.01;
-        let (_, f) = x.predict_with_blocks(
+        let (_, mut f) = x.predict_with_blocks(
             &(Vector3::new(0.8, -0.5, 1.2) * dt),
             &(Vector3::new(1.5, -0.7, 9.81) * dt),
             dt,
         );
+        (f.a_s, f.a) = (0.9, 0.99);
         let a = Cov::from_fn(|i, j| ((i * 5 + j * 11) % 13) as f64 * 0.01 + (i == j) as u8 as f64);
-        let mut full = a * a.transpose();
-        let mut part = full;
-        f.apply_left(&mut full);
-        f.apply_right(&mut full);
-        full.fill_lower_triangle_with_upper_triangle();
-        f.apply_left(&mut part);
-        f.apply_right_rows::<IBG>(&mut part);
-        part.fill_lower_triangle_with_upper_triangle();
-        assert_eq!(full, part);
+        let p = a * a.transpose();
+        let fd = f.dense();
+        // The dense F carries the GPS rows.
+        assert_eq!(fd[(IGB, IGB)], 0.9);
+        assert!((fd[(IGB, IGG)] - 0.1).abs() < 1e-15);
+        assert_eq!(fd[(IGG + 1, IGG + 1)], 0.99);
+        // When it is propagated in place and mirrored.
+        let mut m = p;
+        f.propagate(&mut m);
+        m.fill_lower_triangle_with_upper_triangle();
+        // Then it is F P Fᵀ to rounding.
+        let want = fd * p * fd.transpose();
+        assert!((m - want).amax() < 1e-13, "{}", (m - want).amax());
     }
 
     #[test]
