@@ -266,7 +266,21 @@ struct OutState {
     pos: Vector3<f64>,
 }
 
-/// One EKF interval of summed IMU data, with the output state at its end.
+/// All the corrections made to the output predictor since start, composed:
+/// the rotations (applied from the left) and the velocity and position
+/// steps. A stored output state plus the corrections made after it was
+/// stored, `now ∘ then⁻¹`, is the state the correction of every stored
+/// sample used to keep: one term per filter step instead of one per stored
+/// sample (PX4's output predictor corrects its whole buffer).
+#[derive(Debug, Clone, Copy)]
+struct OutShift {
+    q: UnitQuaternion<f64>,
+    vel: Vector3<f64>,
+    pos: Vector3<f64>,
+}
+
+/// One EKF interval of summed IMU data, with the output state at its end
+/// and the output corrections made until then.
 #[derive(Debug, Clone, Copy)]
 struct Chunk {
     t_end_us: u64,
@@ -274,6 +288,7 @@ struct Chunk {
     dvel: Vector3<f64>,
     dt: f64,
     out: OutState,
+    shift: OutShift,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -335,6 +350,8 @@ pub struct Estimator {
     baro_buf: VecDeque<BaroSample>,
     mag_buf: VecDeque<MagSample>,
     out: OutState,
+    /// Corrections of `out` so far (see [`OutShift`]).
+    shift: OutShift,
     omega: Vector3<f64>,
     now_us: u64,
     horizon_us: u64,
@@ -375,6 +392,11 @@ impl Estimator {
                 vel: Vector3::zeros(),
                 pos: Vector3::zeros(),
             },
+            shift: OutShift {
+                q: UnitQuaternion::identity(),
+                vel: Vector3::zeros(),
+                pos: Vector3::zeros(),
+            },
             omega: Vector3::zeros(),
             now_us: 0,
             horizon_us: 0,
@@ -409,7 +431,10 @@ impl Estimator {
     pub fn estimate(&self) -> Option<Estimate> {
         let e = self.ekf.as_ref()?;
         let (r, p, y) = euler_zyx(&self.out.q);
-        let d = e.p.diagonal();
+        // The nine variances wanted, not the whole diagonal (this runs after
+        // every IMU sample).
+        let var =
+            |i0: usize| Vector3::new(e.p[(i0, i0)], e.p[(i0 + 1, i0 + 1)], e.p[(i0 + 2, i0 + 2)]);
         Some(Estimate {
             t_us: self.now_us,
             pos_enu: self.out.pos,
@@ -419,9 +444,9 @@ impl Estimator {
             omega_flu: self.omega,
             gyro_bias: e.x.bg,
             accel_bias: e.x.ba,
-            pos_var: d.fixed_rows::<3>(IP).into(),
-            vel_var: d.fixed_rows::<3>(IV).into(),
-            att_var: d.fixed_rows::<3>(ITH).into(),
+            pos_var: var(IP),
+            vel_var: var(IV),
+            att_var: var(ITH),
         })
     }
 
@@ -530,6 +555,7 @@ impl Estimator {
                 dvel: self.acc_dvel,
                 dt: self.acc_dt,
                 out: self.out,
+                shift: self.shift,
             };
             push_bounded(&mut self.chunks, c);
             self.acc_dtheta = Vector3::zeros();
@@ -640,7 +666,6 @@ impl Estimator {
     /// One filter step at the delayed horizon: predict over the interval,
     /// fuse the measurements that fall in it, correct the output predictor.
     fn filter_step(&mut self, c: &Chunk) {
-        let mut c = *c;
         let Some(ekf) = self.ekf.as_mut() else { return };
         ekf.predict(&c.dtheta, &c.dvel, c.dt);
         self.horizon_us = c.t_end_us;
@@ -664,12 +689,10 @@ impl Estimator {
             }
             self.gps_buf.pop_front();
             if let Some((dp, dv)) = self.fuse_gps(t, &g) {
-                c.out.pos += dp;
-                c.out.vel += dv;
                 self.shift_output(&dp, &dv);
             }
         }
-        self.correct_output(&c);
+        self.correct_output(c);
     }
 
     fn fuse_baro(&mut self, b: &BaroSample) {
@@ -780,38 +803,44 @@ impl Estimator {
     /// would reach the controllers over several `tau_pos_s`, as an error
     /// the filter no longer has.
     fn shift_output(&mut self, dp: &Vector3<f64>, dv: &Vector3<f64>) {
-        let apply = |o: &mut OutState| {
-            o.pos += dp;
-            o.vel += dv;
-        };
-        apply(&mut self.out);
-        for ch in self.chunks.iter_mut() {
-            apply(&mut ch.out);
+        self.out.pos += dp;
+        self.out.vel += dv;
+        self.shift.pos += dp;
+        self.shift.vel += dv;
+    }
+
+    /// The output state stored with `c`, with the corrections made since.
+    fn stored_output(&self, c: &Chunk) -> OutState {
+        OutState {
+            q: self.shift.q * c.shift.q.inverse() * c.out.q,
+            vel: c.out.vel + (self.shift.vel - c.shift.vel),
+            pos: c.out.pos + (self.shift.pos - c.shift.pos),
         }
     }
 
     /// Complementary correction of the output predictor towards the filter
-    /// at the horizon, applied to the current output and to the stored
-    /// output states still ahead of the horizon (so they stay comparable).
+    /// at the horizon: the current output moves, and the stored outputs
+    /// still ahead of the horizon move with it through `shift` (so they
+    /// stay comparable).
     fn correct_output(&mut self, c: &Chunk) {
         let Some(e) = self.ekf.as_ref() else { return };
-        let dth = (e.x.q * c.out.q.inverse()).scaled_axis();
-        let dv = e.x.vel - c.out.vel;
-        let dp = e.x.pos - c.out.pos;
+        let then = self.stored_output(c);
+        let dth = (e.x.q * then.q.inverse()).scaled_axis();
+        let dv = e.x.vel - then.vel;
+        let dp = e.x.pos - then.pos;
         let ka = (c.dt / self.cfg.tau_att_s).min(1.0);
         let kv = (c.dt / self.cfg.tau_vel_s).min(1.0);
         let kp = (c.dt / self.cfg.tau_pos_s).min(1.0);
         let rot = UnitQuaternion::from_scaled_axis(dth * ka);
         let (dv, dp) = (dv * kv, dp * kp);
-        let apply = |o: &mut OutState| {
-            o.q = rot * o.q;
-            o.vel += dv;
-            o.pos += dp;
-        };
-        apply(&mut self.out);
-        for ch in self.chunks.iter_mut() {
-            apply(&mut ch.out);
-        }
+        self.out.q = rot * self.out.q;
+        self.out.vel += dv;
+        self.out.pos += dp;
+        // Renormalised: the composition of every correction since start
+        // would otherwise drift off the unit sphere by rounding.
+        self.shift.q = UnitQuaternion::new_normalize((rot * self.shift.q).into_inner());
+        self.shift.vel += dv;
+        self.shift.pos += dp;
     }
 }
 

@@ -104,6 +104,11 @@ pub struct Imu {
     /// Time not yet applied to the bias walks, s.
     walk_dt: f64,
     last_us: Option<u64>,
+    /// The sample interval the white-noise σ were computed for, and the
+    /// gyro and accelerometer σ per sample (N √(1/dt)): the interval is the
+    /// same at every sample of a steady loop, so the square roots are not.
+    sigma_dt: f64,
+    sigma: (f64, f64),
 }
 
 impl Imu {
@@ -127,6 +132,8 @@ impl Imu {
             gyro_step: Vector3::zeros(),
             walk_dt: 0.0,
             last_us: None,
+            sigma_dt: 0.0,
+            sigma: (0.0, 0.0),
             cfg,
         }
     }
@@ -169,9 +176,15 @@ impl Imu {
             self.accel_walk.step(&mut self.rng, self.walk_dt);
             self.walk_dt = 0.0;
         }
-        let rate = 1.0 / dt;
-        let sg = self.cfg.gyro_noise_density * rate.sqrt();
-        let sa = self.cfg.accel_noise_density * rate.sqrt();
+        if dt != self.sigma_dt {
+            let root_rate = (1.0 / dt).sqrt();
+            self.sigma_dt = dt;
+            self.sigma = (
+                self.cfg.gyro_noise_density * root_rate,
+                self.cfg.accel_noise_density * root_rate,
+            );
+        }
+        let (sg, sa) = self.sigma;
         let gyro = truth.omega_flu + self.gyro_bias() + gauss3(&mut self.rng) * sg;
         let accel = truth.specific_force_flu + self.accel_bias() + gauss3(&mut self.rng) * sa;
         Some(ImuSample {
