@@ -290,7 +290,7 @@ impl Metrics {
         self.hf.sample(t, &sim.out.rotor_cmd);
         if t >= self.transient - 1e-9 {
             if let Some(e) = sim.nav.as_ref().and_then(|n| n.estimate()) {
-                let att = crate::sim::nav::attitude_error_rad(&e.q_enu_flu, &s.euler);
+                let att = crate::sim::nav::attitude_error_rad(&e.q_enu_flu, sim.plant.euler_trig());
                 self.est_sum[0] += (e.pos_enu - s.pos_enu).norm_squared();
                 self.est_sum[1] += (e.vel_enu - s.vel_enu).norm_squared();
                 self.est_sum[2] += att * att;

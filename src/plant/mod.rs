@@ -333,6 +333,11 @@ impl Plant {
         self.trig[0].1 * self.trig[1].1
     }
 
+    /// (sin, cos) of the current roll, pitch and yaw (cached, no trigonometry).
+    pub fn euler_trig(&self) -> &[(f64, f64); 3] {
+        &self.trig
+    }
+
     fn check(&self) -> Result<(), PlantFault> {
         let s = &self.state;
         // x·0 is 0 for every finite x and NaN for NaN and ±inf: one sum

@@ -6,7 +6,7 @@
 //! corrected body rate) instead of the truth. Sim time in µs, world ENU,
 //! body FLU, SI units.
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::estimator::{EkfConfig, Estimate, Estimator, Status, TestRatios};
 use crate::msg::QuadState;
@@ -133,24 +133,33 @@ impl Nav {
 }
 
 /// Angle (rad, in [0, π]) of the rotation between an estimated attitude and
-/// the true ZYX Euler angles: what nalgebra's
+/// the true ZYX Euler angles given by their (sin, cos) (the plant keeps
+/// them): what nalgebra's
 /// `q.angle_to(&UnitQuaternion::from_euler_angles(..))` gives, for the flight
-/// metrics' estimator error at every physics step, with the crate's
-/// `sin_cos` and `atan2` in place of libm's (about 250 instructions instead
-/// of 470 per call).
-pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, euler_true: &Vector3<f64>) -> f64 {
-    use crate::math::{atan::atan2, trig::sin_cos};
-    let (sr, cr) = sin_cos(euler_true.x * 0.5);
-    let (sp, cp) = sin_cos(euler_true.y * 0.5);
-    let (sy, cy) = sin_cos(euler_true.z * 0.5);
-    let q_true = Quaternion::new(
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
+/// metrics' estimator error at every physics step. With E = R̂ᵀ R the
+/// angle is atan2(|vee(E − Eᵀ)|, tr E − 1) (both 2 sin and 2 cos of it, so
+/// well conditioned at any angle); R is built from the cached (sin, cos),
+/// with no trigonometry (the half-angle quaternion of the truth cost three
+/// `sin_cos` calls per step).
+pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, trig: &[(f64, f64); 3]) -> f64 {
+    let [(sf, cf), (st, ct), (sp, cp)] = *trig;
+    // R = Rz(ψ) Ry(θ) Rx(φ), body FLU → world ENU.
+    let r = Matrix3::new(
+        cp * ct,
+        cp * st * sf - sp * cf,
+        cp * st * cf + sp * sf,
+        sp * ct,
+        sp * st * sf + cp * cf,
+        sp * st * cf - cp * sf,
+        -st,
+        ct * sf,
+        ct * cf,
     );
-    let d = q_est.quaternion().conjugate() * q_true;
-    2.0 * atan2(d.imag().norm(), d.w.abs())
+    let re = q_est.to_rotation_matrix().into_inner();
+    let e = |a: usize, b: usize| re.column(a).dot(&r.column(b));
+    let vee = Vector3::new(e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1));
+    let cos2 = e(0, 0) + e(1, 1) + e(2, 2) - 1.0;
+    crate::math::atan::atan2(vee.norm(), cos2)
 }
 
 #[cfg(test)]
@@ -178,7 +187,8 @@ mod tests {
             let q_true = UnitQuaternion::from_euler_angles(e.x, e.y, e.z);
             let q_est = UnitQuaternion::from_scaled_axis(d) * q_true;
             let want = q_est.angle_to(&q_true);
-            let got = attitude_error_rad(&q_est, &e);
+            let trig = [e.x, e.y, e.z].map(crate::math::trig::sin_cos);
+            let got = attitude_error_rad(&q_est, &trig);
             assert!(
                 (got - want).abs() <= 1e-14 + 1e-12 * want,
                 "{e} {d}: {got} vs {want}"
