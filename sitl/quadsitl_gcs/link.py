@@ -62,9 +62,23 @@ class Sample:
 
 class SimClock:
     """Estimates the vehicle's simulation time between telemetry messages:
-    the last `time_boot_ms` plus the wall time since, times the measured
+    a received `time_boot_ms` plus the wall time since, times the measured
     sim/wall rate (a least-squares fit over the last few seconds, so it
-    follows `--speed` without being told)."""
+    follows `--speed` without being told).
+
+    The stamp extrapolated is the least delayed of the last ENVELOPE_S of
+    wall time, not the last one: a sample is only ever received late (the
+    socket, the reader thread waiting for the GIL on a loaded machine), never
+    early, so the sample with the largest sim - rate * wall is the one
+    closest to when the vehicle sent it. Taking the last one put the
+    estimate 77 ms of sim time (mean; p90 108 ms) behind the vehicle at
+    --speed 4 under a load average of 15, which an offboard stream then
+    carries as a constant lag of its setpoints (3 cm on the paper's circle)."""
+
+    # Wall seconds of samples the least-delayed one is chosen from: long
+    # enough to hold an undelayed sample (50 Hz), short enough that a rate
+    # error or a stall of the vehicle's clock ages out quickly.
+    ENVELOPE_S = 1.0
 
     def __init__(self, speed_hint: float = 1.0):
         self.speed_hint = speed_hint
@@ -92,8 +106,11 @@ class SimClock:
         with self._lock:
             if not self._pts:
                 return math.nan
-            wall, sim = self._pts[-1]
-        return sim + (time.monotonic() - wall) * self.rate()
+            last_wall = self._pts[-1][0]
+            recent = [p for p in reversed(self._pts) if last_wall - p[0] <= self.ENVELOPE_S]
+        rate = self.rate()
+        wall, sim = max(recent, key=lambda p: p[1] - rate * p[0])
+        return sim + (time.monotonic() - wall) * rate
 
 
 class Vehicle:

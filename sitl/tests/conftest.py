@@ -8,17 +8,22 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   and MAVProxy's timeouts are wall-clock (3 s heartbeat, 0.5 s command ACK,
   mission retries), telemetry rates follow sim time (the same samples per
   simulated second at any speed), so only the traffic grows with the speed.
-- SITL_OFFBOARD_SPEED (env, default 2): offboard flights. Their setpoints
-  are streamed at 50 Hz of wall time, so they arrive every speed/50 s of sim
-  time, from the script that also receives the telemetry (speed times the
-  sim rate per wall second). With three workers on a loaded machine (load
-  average 8-14): at 8 the offboard circle's RMS was 63 cm (bound 6 cm); at 4
-  the sinusoid's shock recovery once took 34 s (bound 5 s).
-- SITL_MAVPROXY_SPEED (env, default 2): MAVProxy handles every message in
-  Python and prints; at 10 (10x the telemetry per wall second) it once took
-  4 s to send four waypoints and never printed the MISSION_ACK within 10 s,
-  and at 4 under a load average of 16-18 it did the same in 3 of 4 runs
-  (at 2: 2 of 2 passed).
+- SITL_OFFBOARD_SPEED (env, default 4): offboard flights. Their setpoints
+  are stamped with the script's estimate of the vehicle's sim time, from
+  the telemetry the same script receives (speed times the sim rate per
+  wall second), so every wall millisecond the estimate or the send lags
+  is `speed` ms of lag of the reference. With the least-delayed-sample
+  clock (link.SimClock) at 4, under a load average of 15-17 with the suite
+  at nice 19, the circle's reference lagged 32-37 ms of sim time on
+  average (RMS 5.78-6.07 cm, bound 6.24 cm) and the sinusoid's RMS was
+  0.78-0.81 cm (bound 1.5 cm); at 8 the client fell 0.2-1.5 s of sim time
+  behind in receiving its own telemetry (RMS 26 cm).
+- SITL_MAVPROXY_SPEED (env, default 10) with MAVPROXY_ARGS: MAVProxy
+  handles and prints every message in Python, so its daemon keeps its
+  streams on the wall clock (`--stream-clock wall`, the daemon's option
+  for a client that cannot take X times the traffic): it gets the traffic
+  of 1x at any speed. With sim-clock streams it lost its MISSION_ACK at 4
+  (3 of 4 runs, load average 16-18) and at 10 (once).
 - Tests run in parallel (pytest-xdist, sitl/pytest.ini): most of their time
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
@@ -49,8 +54,9 @@ from quadsitl_gcs.daemon import RUN_TAG, Daemon, running_daemon_pids  # noqa: E4
 from quadsitl_gcs.paths import REPO_DIR, quadsitl_bin  # noqa: E402
 
 SPEED = float(os.environ.get("SITL_SPEED", "10"))
-OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "2"))
-MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "2"))
+OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "4"))
+MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "10"))
+MAVPROXY_ARGS = ("--stream-clock", "wall")
 # This process's tag (every xdist worker imports conftest in its own process).
 TAG = str(os.getpid())
 os.environ[RUN_TAG] = TAG

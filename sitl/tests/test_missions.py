@@ -19,7 +19,7 @@ import threading
 import time
 
 import pytest
-from conftest import MAVPROXY_SPEED, SPEED, run_script
+from conftest import MAVPROXY_ARGS, MAVPROXY_SPEED, SPEED, run_script
 
 from quadsitl_gcs import missionfile
 from quadsitl_gcs.link import Vehicle, mavlink, mavsdk_system
@@ -181,7 +181,7 @@ def test_mavproxy_wp_load_and_mission_completes(daemon, tmp_path):
     # The paper's measurement: the landed-altitude check reads the local
     # position, which on the sensor suite carries the barometer's slow drift
     # (metres over a long mission).
-    d = daemon(speed=MAVPROXY_SPEED, params={"SIM_SENSORS": 0})
+    d = daemon(speed=MAVPROXY_SPEED, params={"SIM_SENSORS": 0}, extra_args=MAVPROXY_ARGS)
     cmd = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={d.gcs_pymavlink}",
            "--no-state", "--cmd=set heartbeat 1"]
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
