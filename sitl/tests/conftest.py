@@ -24,16 +24,21 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   for a client that cannot take X times the traffic): it gets the traffic
   of 1x at any speed. With sim-clock streams it lost its MISSION_ACK at 4
   (3 of 4 runs, load average 16-18) and at 10 (once).
-- Tests run in parallel (pytest-xdist, sitl/pytest.ini): most of their time
+- Tests run in parallel (pytest-xdist, sitl/pytest.ini, four workers): most of their time
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
   daemons is still running ("no daemon process left behind").
+- The CPU-bound tests (matplotlib: the figures of the hover flight, of the
+  headless CSVs and of the small campaign) are one xdist group, PLOTS:
+  one worker draws them one after another, so at most one core goes to
+  plotting and the flights on the other workers, which wait on sim time
+  and are the load-sensitive ones, keep the other. xdist dispatches the
+  largest group first, then single tests in collection order.
 - Long tests first: the suite's wall time is its longest tests plus
   whatever is left for the workers after them, so the long ones
   (LONGEST_FIRST, measured with `--durations`) are dispatched first and the
-  short ones fill the gaps; the CPU-bound plotting leads, so that it is
-  done before the load-sensitive offboard flights run. A test missing from
-  the list just runs in file order.
+  short ones fill the gaps. A test missing from the list just runs in file
+  order.
 - Nothing here skips: a test exercises its feature and fails without it.
 """
 
@@ -57,25 +62,23 @@ SPEED = float(os.environ.get("SITL_SPEED", "10"))
 OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "4"))
 MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "10"))
 MAVPROXY_ARGS = ("--stream-clock", "wall")
+# xdist_group of every test that plots (module docs).
+PLOTS = "plots"
 # This process's tag (every xdist worker imports conftest in its own process).
 TAG = str(os.getpid())
 os.environ[RUN_TAG] = TAG
 PYTHON = sys.executable
 
 
-# Node-id prefixes in dispatch order (durations from pytest --durations=30
-# on the 2-core machine, SITL_SPEED 10 / offboard 2 / MAVProxy 2); a group
-# (xdist_group) goes where its first test is. The CPU-bound tests (the
-# plotting; 5-10 s on a quiet machine, 40-70 s under a load average of 16)
-# go first, then the long flights that wait on sim time, longest first: the
-# offboard flights, the suite's most load-sensitive tests, then share the
-# CPU with other flights rather than with matplotlib (with four workers and
-# the plotting beside them, both failed their bounds twice under that
-# load). Order only: nothing is selected or left out by it.
+# Node-id prefixes in dispatch order (durations from pytest --durations=0,
+# SITL_SPEED 10 / offboard 4 / MAVProxy 10 with wall-clock streams); the
+# PLOTS group goes first whatever its place here (xdist sends the largest
+# group first), then the long flights that wait on sim time, longest
+# first. Order only: nothing is selected or left out by it.
 LONGEST_FIRST = (
-    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # group "hover": a flight + 3 plots
+    "test_paper_flights.py::test_hover_holds_the_paper_set_point",  # PLOTS: the hover flight, then its plots
     "test_offline.py::test_plot_csv",
-    "test_campaign.py::test_plot_campaign",  # group "small-campaign"
+    "test_campaign.py::test_plot_campaign",
     "test_paper_flights.py::test_circle_with_noise_and_uncertainty[offboard]",
     "test_paper_flights.py::test_sinusoid_offboard_with_shock",
     "test_missions.py::test_mavproxy_wp_load",
@@ -99,8 +102,36 @@ def _rank(item) -> int:
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """Longest first (module docs); a stable sort, the same on every worker."""
+    """Longest first (module docs); a stable sort, the same on every worker.
+
+    And the xdist groups: `--dist loadgroup` sends the tests whose node id
+    ends in the same `@name` to one worker. pytest-xdist 3.8.0 adds that
+    suffix by assigning `item._nodeid`, and pytest 9.2 no longer reads it
+    (the id is `item._id`, a NodeId), so every `xdist_group` mark had no
+    effect (a minimal two-test group ran on two workers): the hover flight
+    and the small campaign ran once per worker that drew one of their
+    tests. The suffix is set here, where pytest reads it, and not twice
+    should xdist's own assignment work again."""
     items.sort(key=_rank)
+    # A worker's own `dist` is "no"; xdist leaves `loadgroup` set for it.
+    if os.environ.get("PYTEST_XDIST_WORKER") and getattr(config.option, "loadgroup", False):
+        for item in items:
+            names = sorted({str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+                            for m in item.iter_markers("xdist_group")})
+            suffix = "@" + "_".join(names)
+            if names and not item.nodeid.endswith(suffix):
+                _set_nodeid(item, item.nodeid + suffix)
+
+
+def _set_nodeid(item, nodeid: str) -> None:
+    # pytest 9.2 keeps the id as a NodeId in `_id` (`nodeid` is its str);
+    # xdist 3.8.0 still writes `_nodeid`, which nothing reads any more.
+    if hasattr(item, "_id"):
+        from _pytest.nodeid import NodeId
+
+        item._id = NodeId.parse(nodeid)
+    else:
+        item._nodeid = nodeid
 
 
 def pytest_sessionstart(session):

@@ -9,7 +9,7 @@ import json
 import subprocess
 
 import pytest
-from conftest import run_script
+from conftest import PLOTS, run_script
 
 from quadsitl_gcs.paths import MISSIONS_DIR, quadsitl_bin
 
@@ -43,7 +43,7 @@ def small_campaign(tmp_path_factory):
     return f, local
 
 
-@pytest.mark.xdist_group("small-campaign")  # one campaign run, not one per worker
+@pytest.mark.xdist_group(PLOTS)  # one campaign run, not one per worker; the plotting one at a time
 def test_dask_local_cluster_equals_the_local_run(small_campaign, tmp_path):
     import campaign_dask
     from dask.distributed import Client, LocalCluster
@@ -70,7 +70,7 @@ def test_dask_command_line_reports_a_failing_shard(tmp_path):
     assert "field params.SIM_NOPE" in r.stderr
 
 
-@pytest.mark.xdist_group("small-campaign")  # one campaign run, not one per worker
+@pytest.mark.xdist_group(PLOTS)  # one campaign run, not one per worker; the plotting one at a time
 def test_plot_campaign_draws_every_metric_and_the_failure_rate(small_campaign, tmp_path):
     _, local = small_campaign
     r = run_script("plot_campaign.py", local, "--out", tmp_path)

@@ -9,7 +9,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import run_script
+from conftest import PLOTS, run_script
 
 from quadsitl_gcs import metrics, trajectory
 from quadsitl_gcs.daemon import Daemon, DaemonDied
@@ -74,7 +74,33 @@ def test_metrics():
     assert np.allclose(metrics.circle_error(pos, (0, 0), 4.0, 5.0), [0.0, 0.1, 0.1])
 
 
-@pytest.mark.parametrize("sc", PAPER)  # one test per flight: xdist spreads the plotting
+def test_sim_clock_extrapolates_the_least_delayed_sample(monkeypatch):
+    """link.SimClock at 4x: samples received 20-60 ms late, one in 25 on
+    time. The estimate follows the on-time ones (within 5 ms of sim time:
+    the rate fitted through the delays is off by a fraction of a percent),
+    where extrapolating the last sample would lag by 4x its delay (80-240
+    ms)."""
+    from quadsitl_gcs import link
+
+    rng = np.random.default_rng(1)
+    clock = link.SimClock(speed_hint=4.0)
+    wall = 100.0
+    for k in range(200):  # 50 Hz of sim time = 200 Hz of wall time at 4x
+        sent = 100.0 + k / 200
+        delay = 0.0 if k % 25 == 0 else rng.uniform(0.02, 0.06)
+        wall = sent + delay
+        clock.add(wall, 4.0 * (sent - 100.0))
+    now = wall + 0.005
+    monkeypatch.setattr(link.time, "monotonic", lambda: now)
+    assert clock.rate() == pytest.approx(4.0, rel=0.02)
+    truth = 4.0 * (now - 100.0)
+    assert clock.now() == pytest.approx(truth, abs=5e-3)
+    last_wall, last_sim = clock._pts[-1]
+    assert truth - (last_sim + (now - last_wall) * clock.rate()) > 0.05
+
+
+@pytest.mark.xdist_group(PLOTS)  # the CPU-bound plotting one at a time (conftest PLOTS)
+@pytest.mark.parametrize("sc", PAPER)
 def test_plot_csv(headless_csv, tmp_path, sc):
     import plot
 

@@ -14,7 +14,7 @@ import json
 import math
 
 import pytest
-from conftest import OFFBOARD_SPEED, SPEED, run_script
+from conftest import OFFBOARD_SPEED, PLOTS, SPEED, run_script
 from pymavlink import mavutil
 
 from quadsitl_gcs.session import TELEMETRY_RATES
@@ -52,7 +52,7 @@ def hover(tmp_path_factory):
     return res, logs, r, d / "gcs.tlog"
 
 
-@pytest.mark.xdist_group("hover")  # one hover flight, not one per worker
+@pytest.mark.xdist_group(PLOTS)  # one hover flight, not one per worker; the plotting one at a time
 def test_hover_holds_the_paper_set_point(hover):
     res, _, r, _ = hover
     assert "tracking error from telemetry" in r.stdout
@@ -101,13 +101,13 @@ def check_tlog(path, tmp_path):
     assert want <= {p.name for p in pngs}, pngs
 
 
-@pytest.mark.xdist_group("hover")  # one hover flight, not one per worker
+@pytest.mark.xdist_group(PLOTS)  # one hover flight, not one per worker; the plotting one at a time
 def test_ground_side_tlog_parses_and_plots(hover, tmp_path):
     """The tlog the script wrote of its own link (--tlog, as QGC does)."""
     check_tlog(hover[3], tmp_path)
 
 
-@pytest.mark.xdist_group("hover")  # one hover flight, not one per worker
+@pytest.mark.xdist_group(PLOTS)  # one hover flight, not one per worker; the plotting one at a time
 def test_daemon_flight_records(hover, tmp_path):
     """SPEC §8: one .tlog + .csv pair per arm-to-disarm flight under --log-dir."""
     _, logs, _, _ = hover
