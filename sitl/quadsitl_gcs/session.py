@@ -92,15 +92,10 @@ def session(args, *, mavsdk: bool, params: dict | None = None):
             daemon = Daemon(args.speed, params=params, log_dir=Path(args.log_dir).resolve(),
                             controller=args.controller, extra_args=extra)
             print(f"starting: {' '.join(daemon.command())}", file=sys.stderr)
+            daemon.start()
             url = daemon.api_mavsdk if mavsdk else daemon.gcs_pymavlink
             tel_url = daemon.gcs_pymavlink
-            # Bound before the daemon starts, the link gets its very first
-            # HEARTBEAT (sent at start-up; bound after, it waited 1 s for
-            # the next, in every script).
-            vehicle = Vehicle(tel_url, speed_hint=args.speed, daemon=daemon, tlog=args.tlog)
-            daemon.start()
-        if vehicle is None:
-            vehicle = Vehicle(tel_url, speed_hint=args.speed, daemon=daemon, tlog=args.tlog)
+        vehicle = Vehicle(tel_url, speed_hint=args.speed, daemon=daemon, tlog=args.tlog)
         vehicle.wait_heartbeat(20)
         # The daemon streams position at 10 Hz wall by default; at --speed 4
         # that is one sample per 0.4 s of flight. Ask for what the error
