@@ -24,7 +24,7 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   for a client that cannot take X times the traffic): it gets the traffic
   of 1x at any speed. With sim-clock streams it lost its MISSION_ACK at 4
   (3 of 4 runs, load average 16-18) and at 10 (once).
-- Tests run in parallel (pytest-xdist, sitl/pytest.ini, four workers): most of their time
+- Tests run in parallel (pytest-xdist, sitl/pytest.ini, three workers): most of their time
   is waiting on sim time, not CPU. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
   daemons is still running ("no daemon process left behind").
