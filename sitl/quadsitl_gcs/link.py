@@ -14,7 +14,6 @@ from __future__ import annotations
 import contextlib
 import math
 import queue
-import socket
 import struct
 import threading
 import time
@@ -59,9 +58,6 @@ class Sample:
     wall: float  # time.monotonic() when received
     pos: tuple  # ENU, m
     vel: tuple  # ENU, m/s
-
-
-RCVBUF_BYTES = 4 << 20
 
 
 class SimClock:
@@ -127,16 +123,6 @@ class Vehicle:
         self.m = mavutil.mavlink_connection(url, source_system=source_system,
                                             source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER,
                                             autoreconnect=True, robust_parsing=True)
-        # The daemon's telemetry grows with --speed (about 1,000 datagrams a
-        # wall second at 10x): with the 212 kB default receive buffer, a
-        # reader thread kept off the CPU for a second or two on a loaded
-        # machine lost whole seconds of datagrams, COMMAND_ACKs and
-        # HEARTBEATs among them (4 tries of SET_MESSAGE_INTERVAL unanswered
-        # while 700 ATTITUDEs got through). 4 MB, as the daemon's own links
-        # ask for (capped by net.core.rmem_max).
-        sock = getattr(self.m, "port", None)
-        if isinstance(sock, socket.socket):
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         # The ground side's own telemetry log (what QGC and MAVProxy write):
         # every message received from the vehicle, prefixed with a big-endian
         # u64 wall-clock timestamp in µs (the .tlog format). Written here,
