@@ -8,7 +8,7 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   and MAVProxy's timeouts are wall-clock (3 s heartbeat, 0.5 s command ACK,
   mission retries), telemetry rates follow sim time (the same samples per
   simulated second at any speed), so only the traffic grows with the speed.
-- SITL_OFFBOARD_SPEED (env, default 4): offboard flights. Their setpoints
+- SITL_OFFBOARD_SPEED (env, default 2): offboard flights. Their setpoints
   are stamped with the script's estimate of the vehicle's sim time, from
   the telemetry the same script receives (speed times the sim rate per
   wall second), so every wall millisecond the estimate or the send lags
@@ -16,8 +16,11 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   clock (link.SimClock) at 4, under a load average of 15-17 with the suite
   at nice 19, the circle's reference lagged 32-37 ms of sim time on
   average (RMS 5.78-6.07 cm, bound 6.24 cm) and the sinusoid's RMS was
-  0.78-0.81 cm (bound 1.5 cm); at 8 the client fell 0.2-1.5 s of sim time
-  behind in receiving its own telemetry (RMS 26 cm).
+  0.78-0.81 cm (bound 1.5 cm), each flown alone; in the suite at a load
+  of 11-15 they failed in 2 of 3 runs (circle RMS up to 40 cm), while at
+  2 the suite passed at the same load in 140 s against 134 s at 4 (the
+  load, not the offboard circle, set the pace). At 8 the client fell
+  0.2-1.5 s of sim time behind in receiving its own telemetry (RMS 26 cm).
 - SITL_MAVPROXY_SPEED (env, default 10) with MAVPROXY_ARGS: MAVProxy
   handles and prints every message in Python, so its daemon keeps its
   streams on the wall clock (`--stream-clock wall`, the daemon's option
@@ -59,7 +62,7 @@ from quadsitl_gcs.daemon import RUN_TAG, Daemon, running_daemon_pids  # noqa: E4
 from quadsitl_gcs.paths import REPO_DIR, quadsitl_bin  # noqa: E402
 
 SPEED = float(os.environ.get("SITL_SPEED", "10"))
-OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "4"))
+OFFBOARD_SPEED = float(os.environ.get("SITL_OFFBOARD_SPEED", "2"))
 MAVPROXY_SPEED = float(os.environ.get("SITL_MAVPROXY_SPEED", "10"))
 MAVPROXY_ARGS = ("--stream-clock", "wall")
 # xdist_group of every test that plots (module docs).
@@ -71,7 +74,7 @@ PYTHON = sys.executable
 
 
 # Node-id prefixes in dispatch order (durations from pytest --durations=0,
-# SITL_SPEED 10 / offboard 4 / MAVProxy 10 with wall-clock streams); the
+# SITL_SPEED 10 / offboard 2 and 4 / MAVProxy 10 with wall-clock streams); the
 # PLOTS group goes first whatever its place here (xdist sends the largest
 # group first), then the long flights that wait on sim time, longest
 # first. Order only: nothing is selected or left out by it.
