@@ -75,23 +75,57 @@ impl Complementary {
     }
 
     /// One tick: measured angles and Euler rates → the estimate, rad.
+    #[inline]
     pub fn update(&mut self, euler: &Vector3<f64>, euler_rate: &Vector3<f64>) -> Vector3<f64> {
-        for k in 0..3 {
-            let pred = self.eta[k] + self.dt * euler_rate[k];
-            let e = if self.angles {
-                wrap_pi(euler[k] - pred)
+        // Two straight-line bodies instead of one loop testing `angles` per
+        // axis: this runs twice per control tick (attitude and position).
+        if self.angles {
+            self.step::<true>(euler, euler_rate)
+        } else {
+            self.step::<false>(euler, euler_rate)
+        }
+    }
+
+    #[inline(always)]
+    fn step<const ANGLES: bool>(
+        &mut self,
+        meas: &Vector3<f64>,
+        rate: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        let (alpha, dt) = (self.alpha, self.dt);
+        let pred = [
+            self.eta.x + dt * rate.x,
+            self.eta.y + dt * rate.y,
+            self.eta.z + dt * rate.z,
+        ];
+        let err = |k: usize| {
+            if ANGLES {
+                wrap_pi(meas[k] - pred[k])
             } else {
-                euler[k] - pred
-            };
+                meas[k] - pred[k]
+            }
+        };
+        let e = [err(0), err(1), err(2)];
+        // e·0 is 0 for a finite e and NaN otherwise: one test for the usual
+        // all-finite tick instead of three.
+        let eta = if e[0] * 0.0 + e[1] * 0.0 + e[2] * 0.0 == 0.0 {
+            [0, 1, 2].map(|k| pred[k] + alpha * e[k])
+        } else {
             // A non-finite measurement must not poison the state for the
             // rest of the flight: skip that axis' tick.
-            if e.is_finite() {
-                self.eta[k] = pred + self.alpha * e;
-            }
-        }
-        if self.angles {
-            self.eta.z = wrap_pi(self.eta.z);
-        }
+            [0, 1, 2].map(|k| {
+                if e[k].is_finite() {
+                    pred[k] + alpha * e[k]
+                } else {
+                    self.eta[k]
+                }
+            })
+        };
+        self.eta = Vector3::new(
+            eta[0],
+            eta[1],
+            if ANGLES { wrap_pi(eta[2]) } else { eta[2] },
+        );
         self.eta
     }
 }

@@ -5,7 +5,11 @@
 //!
 //! With a = u + g e3 and (U1/m) R e3 = a:
 //! U1 = m‖a‖, φ_c = asin((a_x sψ − a_y cψ)/‖a‖), θ_c = atan2(a_x cψ + a_y sψ, a_z).
-//! atan2 avoids the paper's singularity at ψ = ±90°.
+//! atan2 avoids the paper's singularity at ψ = ±90°. It is the crate's
+//! [`crate::math::atan::atan2`] (within 2 ulp of libm, about two thirds of
+//! its instructions; this runs every control tick); the asin stays libm's,
+//! whose small-argument path (roll commands are small) costs about 25
+//! instructions, less than any atan2-based form.
 //!
 //! [`Inversion::boost`] (`CTL_ANGLE_BOOST`, default on) recomputes U1 as
 //! m a_z / (cos φ cos θ) of the *measured* attitude, so that the vertical
@@ -19,6 +23,7 @@
 
 use nalgebra::Vector3;
 
+use crate::math::bounds::{at_least, at_most};
 use crate::model::G;
 use crate::msg::AttitudeTarget;
 use crate::params::Params;
@@ -81,11 +86,11 @@ impl Inversion {
     /// thrust limit.
     pub fn boost(&self, ta: &ThrustAttitude, cos_tilt: f64) -> f64 {
         let c = if cos_tilt.is_finite() {
-            cos_tilt.max(self.cos_tilt_max)
+            at_least(cos_tilt, self.cos_tilt_max)
         } else {
             1.0
         };
-        (self.mass * ta.acc.z / c).min(self.thrust_max)
+        at_most(self.mass * ta.acc.z / c, self.thrust_max)
     }
 
     /// A direct attitude setpoint (offboard SET_ATTITUDE_TARGET) as the
@@ -114,6 +119,7 @@ impl Inversion {
 
     /// [`Inversion::invert`] with sin ψ and cos ψ already at hand (a caller
     /// that needs them anyway saves the trigonometry).
+    #[inline]
     pub fn invert_sc(&self, u: &Vector3<f64>, sp: f64, cp: f64) -> ThrustAttitude {
         let mut a = u + Vector3::new(0.0, 0.0, G);
         if !a.iter().all(|x| x.is_finite()) {
@@ -134,7 +140,7 @@ impl Inversion {
         // square roots are only taken when the limit bites.
         let h2 = a.x * a.x + a.y * a.y;
         let tilt_h = a.z * self.tan_tilt_max;
-        let h_max2 = (tilt_h * tilt_h).min((a_max * a_max - a.z * a.z).max(0.0));
+        let h_max2 = at_most(tilt_h * tilt_h, at_least(a_max * a_max - a.z * a.z, 0.0));
         if h2 > h_max2 {
             let k = (h_max2 / h2).sqrt();
             a.x *= k;
@@ -145,7 +151,7 @@ impl Inversion {
         ThrustAttitude {
             thrust: self.mass * n,
             roll: ((a.x * sp - a.y * cp) / n).clamp(-1.0, 1.0).asin(),
-            pitch: (a.x * cp + a.y * sp).atan2(a.z),
+            pitch: crate::math::atan::atan2(a.x * cp + a.y * sp, a.z),
             acc: a,
             limited,
         }

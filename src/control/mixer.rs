@@ -10,6 +10,7 @@
 //!
 //! Shared by every controller, so comparisons use one allocator.
 
+use crate::math::bounds::{at_least, at_most};
 use crate::model::VehicleParams;
 use crate::msg::Wrench;
 
@@ -57,13 +58,15 @@ impl Mixer {
         let wanted = if w.thrust.is_finite() { w.thrust } else { 0.0 };
         let c_cmd = (wanted / 4.0).clamp(0.0, self.t_max);
         saturated |= c_cmd * 4.0 != wanted;
-        let tq = w.torque_flu.map(|x| if x.is_finite() { x } else { 0.0 });
+        let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+        let tq = &w.torque_flu;
+        let (tx, ty, tz) = (finite(tq.x), finite(tq.y), finite(tq.z));
 
         // Per-rotor thrust increments (N): rotor 1 +x, 2 +y, 3 −x, 4 −y.
-        let rx = tq.x * self.inv_2arm;
-        let ry = tq.y * self.inv_2arm;
+        let rx = tx * self.inv_2arm;
+        let ry = ty * self.inv_2arm;
         let rp = [-ry, rx, ry, -rx];
-        let a = rx.abs().max(ry.abs());
+        let a = at_least(rx.abs(), ry.abs());
 
         // Largest k ≤ 1 and c ≤ c_cmd with 0 ≤ c + k·rp_i ≤ t_max. The
         // divisions only run when the demand does not fit as it is (rare):
@@ -75,21 +78,29 @@ impl Mixer {
         if k < 1.0 {
             saturated = true;
         }
-        let c = c_cmd.min(self.t_max - k * a);
+        // c_cmd is the bound: t_max − k·a is NaN for an infinite demand.
+        let c = at_most(self.t_max - k * a, c_cmd);
         if c < c_cmd {
             saturated = true;
         }
-        let mut t = [0.0; 4];
-        for i in 0..4 {
-            t[i] = c + k * rp[i];
-        }
+        let t = [c + k * rp[0], c + k * rp[1], c + k * rp[2], c + k * rp[3]];
 
         // Yaw: rotors 2, 4 add drag torque +d Ω², rotors 1, 3 subtract.
-        let yz = tq.z * self.yaw_gain;
+        let yz = tz * self.yaw_gain;
         let y = [-yz, yz, -yz, yz];
-        let fits = (0..4).all(|i| t[i] + y[i] >= 0.0 && t[i] + y[i] <= self.t_max);
-        let mut ky: f64 = 1.0;
-        if !fits {
+        // The per-rotor thrusts with all of the yaw: what the rotors get
+        // when it fits (the usual case). The eight bounds are tested with
+        // `&` rather than `&&` (no branch per test, and no f64::min/max,
+        // whose NaN rules cost several instructions each); a NaN fails them,
+        // as before. The general scaling below only runs when yaw is cut.
+        let full = [t[0] + y[0], t[1] + y[1], t[2] + y[2], t[3] + y[3]];
+        let t_max = self.t_max;
+        let inside = |v: f64| (v >= 0.0) & (v <= t_max);
+        let fits = inside(full[0]) & inside(full[1]) & inside(full[2]) & inside(full[3]);
+        let per_rotor = if fits {
+            full
+        } else {
+            let mut ky: f64 = 1.0;
             for i in 0..4 {
                 if y[i] > 0.0 {
                     ky = ky.min((self.t_max - t[i]) / y[i]);
@@ -97,17 +108,17 @@ impl Mixer {
                     ky = ky.min(t[i] / -y[i]);
                 }
             }
-        }
-        let ky = ky.max(0.0);
-        if ky < 1.0 {
-            saturated = true;
-        }
+            let ky = ky.max(0.0);
+            if ky < 1.0 {
+                saturated = true;
+            }
+            [0, 1, 2, 3].map(|i| (t[i] + ky * y[i]).clamp(0.0, self.t_max))
+        };
         let mut rotors = [0.0; 4];
         let mut thrust = 0.0;
         for i in 0..4 {
-            let ti = (t[i] + ky * y[i]).clamp(0.0, self.t_max);
-            thrust += ti;
-            rotors[i] = (ti * self.inv_kt).sqrt();
+            thrust += per_rotor[i];
+            rotors[i] = (per_rotor[i] * self.inv_kt).sqrt();
         }
         Allocation {
             rotors,

@@ -123,17 +123,22 @@ impl Smdo {
         }
     }
 
-    fn sliding(&self, m: &QuadState, r: &Reference) -> (Vector3<f64>, Vector3<f64>) {
-        let e = r.pos_enu - m.pos_enu;
-        let ed = r.vel_enu - m.vel_enu;
+    fn sliding(
+        &self,
+        pos: &Vector3<f64>,
+        vel: &Vector3<f64>,
+        r: &Reference,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let e = r.pos_enu - pos;
+        let ed = r.vel_enu - vel;
         let sigma = ed + e * self.c;
-        let psi0 = r.acc_enu + ed * self.c + self.drag_per_mass.component_mul(&m.vel_enu);
+        let psi0 = r.acc_enu + ed * self.c + self.drag_per_mass.component_mul(vel);
         (sigma, psi0)
     }
 
     /// Starts with s(0) = 0 and no disturbance estimate.
     pub fn reset(&mut self, m: &QuadState, r: &Reference) {
-        let (sigma, _) = self.sliding(m, r);
+        let (sigma, _) = self.sliding(&m.pos_enu, &m.vel_enu, r);
         self.z = -sigma;
         for f in &mut self.filt {
             f.reset(0.0);
@@ -153,7 +158,19 @@ impl Smdo {
     /// The control u = Ψ0 + v̂ + K0 σ (world ENU, m/s², gravity excluded);
     /// call [`Smdo::observe`] with the applied acceleration afterwards.
     pub fn control(&mut self, m: &QuadState, r: &Reference) -> Vector3<f64> {
-        let (sigma, psi0) = self.sliding(m, r);
+        self.control_pv(&m.pos_enu, &m.vel_enu, r)
+    }
+
+    /// [`Smdo::control`] on a position and velocity alone (the law reads no
+    /// other state; spares the caller a filtered copy of the whole state).
+    #[inline]
+    pub fn control_pv(
+        &mut self,
+        pos: &Vector3<f64>,
+        vel: &Vector3<f64>,
+        r: &Reference,
+    ) -> Vector3<f64> {
+        let (sigma, psi0) = self.sliding(pos, vel, r);
         if r.follow_xy {
             // Nothing to observe horizontally (the reference is the vehicle):
             // hold s = 0 there with no estimate, so u is the feed-forward.

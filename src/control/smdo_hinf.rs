@@ -204,7 +204,6 @@ impl Controller for SmdoHinf {
         };
         // One sin/cos per angle serves the inversion and the thrust axis.
         let trig = EulerTrig::new(&m.euler);
-        let mut tm = *m;
         // Filtered as the tracking error (its derivative the velocity
         // error): the same as filtering the position for a reference that is
         // a consistent position/velocity pair, and exact for one that follows
@@ -213,9 +212,9 @@ impl Controller for SmdoHinf {
         let e = self
             .pos_est
             .update(&(m.pos_enu - r.pos_enu), &(m.vel_enu - r.vel_enu));
-        tm.pos_enu = r.pos_enu + e;
-        tm.vel_enu.z = self.vz_lp.update(m.vel_enu.z);
-        let mut u = self.smdo.control(&tm, r);
+        let pos = r.pos_enu + e;
+        let vel = Vector3::new(m.vel_enu.x, m.vel_enu.y, self.vz_lp.update(m.vel_enu.z));
+        let mut u = self.smdo.control_pv(&pos, &vel, r);
         u.z += self.carry_z;
         let ta = match &r.attitude {
             // Offboard attitude: straight to the H∞ law (the SMDO still
@@ -232,12 +231,14 @@ impl Controller for SmdoHinf {
         let cmd = Vector3::new(ta.roll, ta.pitch, r.yaw);
         let mut eta = att;
         let mut eta_d = rates;
-        for k in 0..3 {
-            if self.att_est.is_none() {
+        if self.att_est.is_none() {
+            for k in 0..3 {
                 // Yaw is filtered as the wrapped step from the filter's value.
                 let prev = self.meas_lp[k].y;
                 eta[k] = self.meas_lp[k].update(prev + wrap_pi(m.euler[k] - prev));
             }
+        }
+        for k in 0..3 {
             eta_d[k] = self.meas_lp[k + 3].update(rates[k]);
         }
         let torque = self.att.update(&cmd, &eta, &eta_d);

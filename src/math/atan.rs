@@ -12,9 +12,11 @@
 //! π/2 and π, so each unfolding rounds once). Measured against libm over
 //! 2·10⁶ argument pairs in tests: within 2 ulp.
 //!
-//! Not a replacement for libm where results must stay bit-identical (the
-//! paper-mode loop keeps libm): the estimator's attitude carries noise of
-//! 10⁻³ rad, so a difference of an ulp there is irrelevant. Non-finite
+//! Also the inversion's pitch command (`control::inversion`, every control
+//! tick). Not a replacement for libm where results must stay bit-identical:
+//! the estimator's attitude carries noise of 10⁻³ rad and the pitch command
+//! passes a 2nd-order filter, so a difference of an ulp there is irrelevant
+//! (the golden hover stays within its 1e-4 tolerances). Non-finite
 //! arguments and (0, 0) go to libm, so the edge cases are libm's.
 
 /// atan c_j (high part, low part) for c_j = tan(jπ/12) rounded to f64;

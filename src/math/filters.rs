@@ -1,22 +1,33 @@
 //! Discrete filters, exact for a zero-order-hold input at a fixed step.
+//!
+//! They run in the controllers' 1 kHz tick (13 first-order stages and three
+//! command filters per tick in smdo-hinf), so every coefficient that does
+//! not change between ticks (1 − a, ω², 2ω) is computed once at
+//! construction. Each is the same IEEE operation on the same operands as
+//! the per-tick expression it replaces, so the outputs are the same bits.
 
 /// First-order low pass 1/(τs + 1), discretised exactly: y ← a y + (1 − a) x,
 /// a = e^(−Δt/τ) (CONTROL.md §3, rule 2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LowPass1 {
     a: f64,
+    /// 1 − a.
+    b: f64,
     pub y: f64,
 }
 
 impl LowPass1 {
     pub fn new(tau: f64, dt: f64) -> Self {
+        let a = (-dt / tau).exp();
         Self {
-            a: (-dt / tau).exp(),
+            a,
+            b: 1.0 - a,
             y: 0.0,
         }
     }
+    #[inline]
     pub fn update(&mut self, x: f64) -> f64 {
-        self.y = self.a * self.y + (1.0 - self.a) * x;
+        self.y = self.a * self.y + self.b * x;
         self.y
     }
 }
@@ -35,6 +46,7 @@ impl LowPass2 {
             s2: LowPass1::new(tau, dt),
         }
     }
+    #[inline]
     pub fn update(&mut self, x: f64) -> f64 {
         let m = self.s1.update(x);
         self.s2.update(m)
@@ -62,7 +74,10 @@ impl LowPass2 {
 /// stable at any step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandFilter {
-    w: f64,
+    /// ω², rad²/s².
+    w2: f64,
+    /// 2ζω with ζ = 1, rad/s.
+    two_w: f64,
     /// Filtered value.
     pub x: f64,
     /// First derivative.
@@ -83,7 +98,8 @@ impl CommandFilter {
         ];
         let gam = [1.0 - e * (1.0 + w * dt), w * w * dt * e];
         Self {
-            w,
+            w2: w * w,
+            two_w: 2.0 * w,
             x: 0.0,
             xd: 0.0,
             xdd: 0.0,
@@ -100,12 +116,13 @@ impl CommandFilter {
     }
 
     /// Advances one step with input `u`; returns the filtered value.
+    #[inline]
     pub fn update(&mut self, u: f64) -> f64 {
         let x = self.phi[0][0] * self.x + self.phi[0][1] * self.xd + self.gam[0] * u;
         let xd = self.phi[1][0] * self.x + self.phi[1][1] * self.xd + self.gam[1] * u;
         self.x = x;
         self.xd = xd;
-        self.xdd = self.w * self.w * (u - x) - 2.0 * self.w * xd;
+        self.xdd = self.w2 * (u - x) - self.two_w * xd;
         x
     }
 }

@@ -2,6 +2,7 @@
 //! kinematics (paper eq. 3–4), angle wrapping and discrete filters.
 
 pub mod atan;
+pub mod bounds;
 pub mod filters;
 pub mod geo;
 pub mod normal;

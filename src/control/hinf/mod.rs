@@ -209,8 +209,6 @@ pub struct HinfAttitude {
     /// ∫e before the last update (restored per axis by anti-windup).
     e_int_prev: Vector3<f64>,
     dt: f64,
-    /// Last error state x (for logs and tests).
-    pub x: [f64; NX],
 }
 
 impl HinfAttitude {
@@ -248,7 +246,6 @@ impl HinfAttitude {
             e_int: Vector3::zeros(),
             e_int_prev: Vector3::zeros(),
             dt,
-            x: [0.0; NX],
         })
     }
 
@@ -260,7 +257,6 @@ impl HinfAttitude {
         }
         self.e_int = Vector3::zeros();
         self.e_int_prev = Vector3::zeros();
-        self.x = [0.0; NX];
     }
 
     /// Filtered attitude reference η_f, rad.
@@ -269,6 +265,7 @@ impl HinfAttitude {
     }
 
     /// One tick: command (φ_c, θ_c, ψ_c), measured η and η̇ → body torque, N·m.
+    #[inline]
     pub fn update(
         &mut self,
         cmd: &Vector3<f64>,
@@ -319,7 +316,6 @@ impl HinfAttitude {
         if tau.iter().all(|t| t.is_finite()) {
             self.e_int_prev = self.e_int;
             self.e_int = e_int;
-            self.x = x;
             tau
         } else {
             // Never hand NaN to the mixer; hold the integrators.
