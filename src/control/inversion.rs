@@ -119,10 +119,13 @@ impl Inversion {
 
     /// [`Inversion::invert`] with sin ψ and cos ψ already at hand (a caller
     /// that needs them anyway saves the trigonometry).
-    #[inline]
+    // Every controller calls this once per tick: inlined, it spares the
+    // call and the returned struct's copy (about 20 instructions).
+    #[inline(always)]
     pub fn invert_sc(&self, u: &Vector3<f64>, sp: f64, cp: f64) -> ThrustAttitude {
         let mut a = u + Vector3::new(0.0, 0.0, G);
-        if !a.iter().all(|x| x.is_finite()) {
+        // x·0 is 0 for a finite x and NaN otherwise: one test, not three.
+        if a.x * 0.0 + a.y * 0.0 + a.z * 0.0 != 0.0 {
             a = Vector3::new(0.0, 0.0, G);
         }
         let mut limited = false;

@@ -26,6 +26,8 @@ use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::{ControlInput, Controller};
 use crate::math::filters::LowPass1;
+use crate::math::rotation::quat_zyx;
+use crate::math::trig::sin_cos;
 use crate::model::VehicleParams;
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
@@ -101,10 +103,10 @@ impl Gains {
 
 /// Attitude whose body z is along `acc` and whose ZYX yaw is `yaw` (PX4's
 /// "body z to attitude"): the same rotation as Euler (φ_c, θ_c, ψ) from the
-/// inversion, built from the vector directly so it costs one sin/cos, not six.
-fn attitude_from_thrust_axis(acc: &Vector3<f64>, yaw: f64) -> UnitQuaternion<f64> {
+/// inversion, built from the vector directly so it costs no sin/cos beyond
+/// the yaw's (sin ψ, cos ψ), which the inversion shares.
+fn attitude_from_thrust_axis(acc: &Vector3<f64>, (sp, cp): (f64, f64)) -> UnitQuaternion<f64> {
     let z = acc.normalize();
-    let (sp, cp) = yaw.sin_cos();
     // Body x of a ZYX rotation is perpendicular to the yawed y axis (−sψ, cψ, 0).
     let x = Vector3::new(-sp, cp, 0.0).cross(&z).normalize();
     let y = z.cross(&x);
@@ -186,9 +188,12 @@ impl Controller for PidController {
         let acc_sp = g.vel_p.component_mul(&vel_err) + self.vel_int - g.vel_d.component_mul(&acc_d)
             + r.acc_enu;
 
+        // The crate's sin/cos (and quaternion from them): libm's cost about
+        // 100 instructions per call, five calls per tick.
+        let yaw_sc = sin_cos(r.yaw);
         let ta = match &r.attitude {
             Some(a) => self.inv.from_attitude(a),
-            None => self.inv.invert(&acc_sp, r.yaw),
+            None => self.inv.invert_sc(&acc_sp, yaw_sc.0, yaw_sc.1),
         };
         // Conditional integration (PX4's anti-windup): freeze while limited.
         if !ta.limited {
@@ -197,10 +202,10 @@ impl Controller for PidController {
         }
 
         // Quaternion attitude P (PX4 AttitudeControl, without yaw weighting).
-        let q = UnitQuaternion::from_euler_angles(m.euler.x, m.euler.y, m.euler.z);
+        let q = quat_zyx(&m.euler);
         let q_sp = match &r.attitude {
             Some(a) => UnitQuaternion::from_euler_angles(a.euler.x, a.euler.y, a.euler.z),
-            None => attitude_from_thrust_axis(&ta.acc, r.yaw),
+            None => attitude_from_thrust_axis(&ta.acc, yaw_sc),
         };
         let qe = q.inverse() * q_sp;
         let sign = if qe.w >= 0.0 { 2.0 } else { -2.0 };
@@ -261,7 +266,7 @@ mod tests {
             (Vector3::new(0.0, 0.0, 0.0), -1.2),
         ] {
             let ta = inv.invert(&u, yaw);
-            let a = attitude_from_thrust_axis(&ta.acc, yaw);
+            let a = attitude_from_thrust_axis(&ta.acc, yaw.sin_cos());
             let b = UnitQuaternion::from_euler_angles(ta.roll, ta.pitch, yaw);
             assert!(a.angle_to(&b) < 1e-9, "{u} {yaw}: {}", a.angle_to(&b));
         }

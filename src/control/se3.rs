@@ -33,7 +33,9 @@ use nalgebra::{Matrix3, Vector3};
 use super::inversion::Inversion;
 use super::mixer::Mixer;
 use super::{ControlInput, Controller};
-use crate::math::rot_zyx;
+use crate::math::atan::atan2;
+use crate::math::rotation::rot_from_trig;
+use crate::math::{rot_zyx, trig, EulerTrig};
 use crate::model::VehicleParams;
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
@@ -121,18 +123,22 @@ impl Controller for Se3Controller {
         let kp = Vector3::from(KP_POS);
         let kd = Vector3::from(KD_POS);
         let u = -kp.component_mul(&ex) - kd.component_mul(&ev) + self.integral(&ex) + r.acc_enu;
+        // The crate's sin/cos and atan2 throughout (libm's cost about 100
+        // instructions per call; this tick took five sin/cos and two atan2).
+        let trig = EulerTrig::new(&m.euler);
         // The shared limits; the yaw argument only affects φ_c/θ_c, unused here.
         let ta = match &r.attitude {
             Some(a) => self.inv.from_attitude(a),
-            None => self.inv.invert(&u, m.euler.z),
+            None => self.inv.invert_sc(&u, trig.sp, trig.cp),
         };
         let b3d = ta.acc / ta.acc.norm();
-        let b1c = Vector3::new(r.yaw.cos(), r.yaw.sin(), 0.0);
+        let (sy, cy) = trig::sin_cos(r.yaw);
+        let b1c = Vector3::new(cy, sy, 0.0);
         let mut b2d = b3d.cross(&b1c);
         let n = b2d.norm();
         b2d = if n > 1e-9 { b2d / n } else { Vector3::y() };
         let b1d = b2d.cross(&b3d);
-        let rot = rot_zyx(&m.euler);
+        let rot = rot_from_trig(&trig);
         let (rd, thrust) = match &r.attitude {
             // Offboard attitude: R_d is the setpoint, the thrust as asked.
             Some(a) => (rot_zyx(&a.euler), ta.thrust),
@@ -154,9 +160,9 @@ impl Controller for Se3Controller {
         let alloc = self.mixer.allocate(&wrench);
         self.saturated = alloc.saturated;
         let att_ref = Vector3::new(
-            rd[(2, 1)].atan2(rd[(2, 2)]),
+            atan2(rd[(2, 1)], rd[(2, 2)]),
             (-rd[(2, 0)]).clamp(-1.0, 1.0).asin(),
-            rd[(1, 0)].atan2(rd[(0, 0)]),
+            atan2(rd[(1, 0)], rd[(0, 0)]),
         );
         ControlOutput {
             rotor_cmd: alloc.rotors,

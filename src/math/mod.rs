@@ -6,6 +6,7 @@ pub mod bounds;
 pub mod filters;
 pub mod geo;
 pub mod normal;
+pub mod rotation;
 pub mod trig;
 
 use nalgebra::{Matrix3, Vector3};
@@ -28,21 +29,20 @@ pub fn wrap_pi(a: f64) -> f64 {
 
 /// Rotation body (FLU) → world (ENU) for ZYX Euler angles (φ, θ, ψ):
 /// R = Rz(ψ) Ry(θ) Rx(φ), the paper's R_r.
+/// (libm's sin/cos: the sensor models' callers keep their bits; the 1 kHz
+/// controllers use [`rotation::rot_from_trig`] on an [`EulerTrig`].)
 pub fn rot_zyx(euler: &Vector3<f64>) -> Matrix3<f64> {
     let (sf, cf) = euler.x.sin_cos();
     let (st, ct) = euler.y.sin_cos();
     let (sp, cp) = euler.z.sin_cos();
-    Matrix3::new(
-        cp * ct,
-        cp * st * sf - sp * cf,
-        cp * st * cf + sp * sf,
-        sp * ct,
-        sp * st * sf + cp * cf,
-        sp * st * cf - cp * sf,
-        -st,
-        ct * sf,
-        ct * cf,
-    )
+    rotation::rot_from_trig(&EulerTrig {
+        sf,
+        cf,
+        st,
+        ct,
+        sp,
+        cp,
+    })
 }
 
 /// Sines and cosines of the three Euler angles, computed once and shared by
