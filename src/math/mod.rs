@@ -32,17 +32,11 @@ pub fn wrap_pi(a: f64) -> f64 {
 /// (libm's sin/cos: the sensor models' callers keep their bits; the 1 kHz
 /// controllers use [`rotation::rot_from_trig`] on an [`EulerTrig`].)
 pub fn rot_zyx(euler: &Vector3<f64>) -> Matrix3<f64> {
-    let (sf, cf) = euler.x.sin_cos();
-    let (st, ct) = euler.y.sin_cos();
-    let (sp, cp) = euler.z.sin_cos();
-    rotation::rot_from_trig(&EulerTrig {
-        sf,
-        cf,
-        st,
-        ct,
-        sp,
-        cp,
-    })
+    rotation::rot_from_trig(&EulerTrig::from_sin_cos(
+        euler.x.sin_cos(),
+        euler.y.sin_cos(),
+        euler.z.sin_cos(),
+    ))
 }
 
 /// Sines and cosines of the three Euler angles, computed once and shared by
@@ -61,9 +55,16 @@ pub struct EulerTrig {
 impl EulerTrig {
     #[inline]
     pub fn new(euler: &Vector3<f64>) -> Self {
-        let (sf, cf) = trig::sin_cos(euler.x);
-        let (st, ct) = trig::sin_cos(euler.y);
-        let (sp, cp) = trig::sin_cos(euler.z);
+        Self::from_sin_cos(
+            trig::sin_cos(euler.x),
+            trig::sin_cos(euler.y),
+            trig::sin_cos(euler.z),
+        )
+    }
+
+    /// From (sin, cos) of roll, pitch and yaw computed elsewhere.
+    #[inline]
+    pub fn from_sin_cos((sf, cf): (f64, f64), (st, ct): (f64, f64), (sp, cp): (f64, f64)) -> Self {
         Self {
             sf,
             cf,

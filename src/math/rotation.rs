@@ -15,14 +15,7 @@ use super::EulerTrig;
 /// (what [`super::rot_zyx`] returns for the same sines and cosines).
 #[inline]
 pub fn rot_from_trig(t: &EulerTrig) -> Matrix3<f64> {
-    let EulerTrig {
-        sf,
-        cf,
-        st,
-        ct,
-        sp,
-        cp,
-    } = *t;
+    let (sf, cf, st, ct, sp, cp) = (t.sf, t.cf, t.st, t.ct, t.sp, t.cp);
     Matrix3::new(
         cp * ct,
         cp * st * sf - sp * cf,
