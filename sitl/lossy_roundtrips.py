@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ from quadsitl_gcs.daemon import Daemon  # noqa: E402
 from quadsitl_gcs.link import mavsdk_system  # noqa: E402
 
 
-def run_pymavlink(loss: float, rounds: int, seed: int) -> tuple[int, int, float]:
+def run_pymavlink(loss: float, rounds: int, seed: int, reads: int) -> tuple[int, int, float]:
     with Daemon(1) as d, lossy.LossyProxy(d.api_port, loss, seed) as proxy:
         m = lossy.connect(proxy.client_url, sysid=d.sysid)
         ok, t0 = 0, time.monotonic()
@@ -33,7 +34,7 @@ def run_pymavlink(loss: float, rounds: int, seed: int) -> tuple[int, int, float]
             except (TimeoutError, RuntimeError) as e:
                 print(f"  pymavlink {loss:.0%} round {r}: {e}", file=sys.stderr)
         params_ok = 0
-        for _ in range(3):
+        for _ in range(reads):
             try:
                 params_ok += len(lossy.read_all_params(m)) > 0
             except TimeoutError as e:
@@ -42,7 +43,7 @@ def run_pymavlink(loss: float, rounds: int, seed: int) -> tuple[int, int, float]
         return ok, params_ok, time.monotonic() - t0
 
 
-async def run_mavsdk(loss: float, rounds: int, seed: int) -> tuple[int, int, float]:
+async def run_mavsdk(loss: float, rounds: int, seed: int, reads: int) -> tuple[int, int, float]:
     from mavsdk.asyncio.plugins.param import ParamAsync
 
     with Daemon(1) as d, lossy.LossyProxy(d.api_port, loss, seed) as proxy:
@@ -55,7 +56,7 @@ async def run_mavsdk(loss: float, rounds: int, seed: int) -> tuple[int, int, flo
                 except Exception as e:  # MAVSDK raises its own error types
                     print(f"  MAVSDK {loss:.0%} round {r}: {e!r}", file=sys.stderr)
             params_ok = 0
-            for _ in range(3):
+            for _ in range(reads):
                 try:
                     allp = await ParamAsync(drone).get_all_params()
                     params_ok += len(allp.float_params) + len(allp.int_params) > 50
@@ -69,12 +70,19 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=20)
     ap.add_argument("--loss", type=float, nargs="+", default=[0.15, 0.25])
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--reads", type=int, default=3, help="full parameter reads per client")
+    ap.add_argument("--clients", nargs="+", choices=["pymavlink", "mavsdk"], default=["pymavlink", "mavsdk"])
     a = ap.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.1f}")
     for loss in a.loss:
-        ok, p, t = run_pymavlink(loss, a.rounds, a.seed)
-        print(f"pymavlink loss {loss:.0%}: {ok}/{a.rounds} round trips, {p}/3 full parameter reads, {t:.0f} s")
-        ok, p, t = asyncio.run(run_mavsdk(loss, a.rounds, a.seed + 1))
-        print(f"MAVSDK    loss {loss:.0%}: {ok}/{a.rounds} round trips, {p}/3 full parameter reads, {t:.0f} s")
+        if "pymavlink" in a.clients:
+            ok, p, t = run_pymavlink(loss, a.rounds, a.seed, a.reads)
+            print(f"pymavlink loss {loss:.0%} seed {a.seed}: {ok}/{a.rounds} round trips, "
+                  f"{p}/{a.reads} full parameter reads, {t:.0f} s, load {os.getloadavg()[0]:.1f}")
+        if "mavsdk" in a.clients:
+            ok, p, t = asyncio.run(run_mavsdk(loss, a.rounds, a.seed + 1, a.reads))
+            print(f"MAVSDK    loss {loss:.0%} seed {a.seed + 1}: {ok}/{a.rounds} round trips, "
+                  f"{p}/{a.reads} full parameter reads, {t:.0f} s, load {os.getloadavg()[0]:.1f}")
     return 0
 
 

@@ -152,7 +152,9 @@ fn seed_or(default: u64) -> u64 {
 fn through(loss: f64, seed: u64) -> (DaemonHandle, LossyProxy, Client) {
     let (h, addr) = start(1.0);
     let proxy = LossyProxy::start(addr, Impair::loss(loss, seed));
-    let mut c = Client::new(proxy.addr);
+    // MAVSDK's own ground-station id: the vehicle pushes download items
+    // ahead of the awaited one only to MAVSDK (src/link/mission.rs).
+    let mut c = Client::with_ids(proxy.addr, quadsitl::link::mission::MAVSDK_GCS_SYSID, 190);
     // The first heartbeat may be lost: keep heartbeating until we hear one.
     let end = Instant::now() + Duration::from_secs(5);
     while Instant::now() < end {
@@ -218,13 +220,14 @@ fn mission_round_trips_at_25_percent_loss() {
 #[test]
 fn parameters_and_commands_through_25_percent_loss() {
     let (h, _proxy, mut c) = through(0.25, 7);
-    // At 25 % each way a request and its answer get through together with
-    // probability 0.56, so MAVSDK's 5 reads (or 4 command tries) leave a
-    // parameter (command) unanswered 1.6 % (3.7 %) of the time whatever the
-    // vehicle does: with ~40 parameters to re-read, a MAVSDK-limited client
-    // fails a full read about half the time. What this checks is that the
-    // vehicle answers every request that reaches it, every time: a
-    // persistent client (15 reads, 10 tries) then always completes.
+    // At 25 % each way a request and a single answer get through together
+    // with probability 0.56, so 5 reads (or 4 command tries) leave a
+    // parameter (command) unanswered 1.6 % (3.7 %) of the time. To a lossy
+    // client the vehicle sends the list twice and each read's value three
+    // times (src/link/params.rs): 0.12 % per parameter over 5 reads, ~10
+    // parameters left to read. What this checks is that the vehicle
+    // answers every request that reaches it, every time: a persistent
+    // client (15 reads, 10 tries) then always completes.
     let n = read_all_params(&mut c, 15).expect("the whole list");
     assert_eq!(n, quadsitl::params::PARAMS.len());
     // Commands: every one answered within MAVSDK's four tries.
@@ -311,4 +314,89 @@ fn an_item_lost_more_often_than_mavsdk_resends_it_still_arrives() {
     let back = mavsdk_download(&mut c).expect("download");
     assert_eq!(back.len(), items.len());
     assert!(back.iter().zip(&items).all(|(a, b)| same(a, b)));
+}
+
+/// Sends `msg` from `c`'s ids with MAVLink sequence number `seq`: a client
+/// whose frames the vehicle sees with gaps, i.e. through a lossy link.
+fn send_seq(c: &Client, seq: u8, msg: &MavMessage) {
+    let mut buf = Vec::new();
+    let h = mavlink::MavHeader {
+        system_id: c.sysid as u32,
+        component_id: c.compid,
+        sequence: seq,
+    };
+    mavlink::write_v2_msg(&mut buf, h, msg).unwrap();
+    c.sock.send_to(&buf, c.daemon).unwrap();
+}
+
+/// The items the vehicle sends unasked after item 0 of a download whose
+/// request for item 1 was lost, to a lossy requester with system id `sysid`.
+fn pushed_after_item_0(sysid: u8) -> Vec<u16> {
+    let (_h, addr) = start(1.0);
+    let mut c = Client::with_ids(addr, sysid, 190);
+    c.heartbeat_of_vehicle();
+    assert_eq!(
+        upload(&mut c, &mission50(0)),
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+    // Every other sequence number missing from here on: a lossy sender.
+    c.silent = true;
+    let mut seq = 100u8;
+    let mut lossy_send = |c: &Client, m: &MavMessage| {
+        seq = seq.wrapping_add(2);
+        send_seq(c, seq, m);
+    };
+    for _ in 0..30 {
+        lossy_send(&c, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+    }
+    lossy_send(
+        &c,
+        &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+    );
+    c.wait(Duration::from_secs(1), |m| {
+        matches!(m, MavMessage::MISSION_COUNT(_)).then_some(())
+    })
+    .expect("MISSION_COUNT");
+    lossy_send(
+        &c,
+        &MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq: 0,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+    );
+    // The request for item 1 is "lost": everything that comes is unasked
+    // (but the answer to the request for item 0).
+    let mut got: Vec<u16> = c
+        .pump(Duration::from_millis(1500))
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::MISSION_ITEM_INT(it) => Some(it.seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(got.first(), Some(&0), "{got:?}");
+    got.remove(0);
+    got
+}
+
+#[test]
+fn download_items_are_pushed_ahead_of_the_awaited_one_only_to_mavsdk() {
+    // QGC (PlanManager::_handleMissionItem) keeps any requested item that
+    // has not come yet, in arrival order: item 1 pushed while item 0 was
+    // lost would land before item 0 in its mission. So a QGC-id (255)
+    // requester gets the awaited item again, a few times, and nothing
+    // ahead of it; MAVSDK (245), which keeps only the item it awaits, also
+    // the next two.
+    let qgc = pushed_after_item_0(255);
+    assert!(!qgc.is_empty() && qgc.len() <= 3, "{qgc:?}");
+    assert!(qgc.iter().all(|s| *s == 0), "pushed ahead to QGC: {qgc:?}");
+    let mavsdk = pushed_after_item_0(quadsitl::link::mission::MAVSDK_GCS_SYSID);
+    assert!(mavsdk.contains(&1) && mavsdk.contains(&2), "{mavsdk:?}");
+    assert!(mavsdk.iter().all(|s| *s <= 2), "{mavsdk:?}");
 }

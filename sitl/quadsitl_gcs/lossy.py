@@ -8,11 +8,20 @@ from the same socket. Each way it drops, duplicates and reorders datagrams
 with the given probabilities from its own seeded stream (a reordered
 datagram is sent after the next one, or after 30 ms).
 
-The pymavlink transfers behave as QGC's PlanManager and parameter manager
-do, with MAVSDK's timing: every step waits `TIMEOUT` and is retried up to
-`RETRIES` times (the COUNT or the request resent); items that are not the
-awaited one are ignored; missing parameters are read one by one after the
-list.
+The pymavlink transfers are QGC's (PlanManager, ParameterManager), with
+QGC's timing and retry counts (a client's choice; QGC's are
+`_retryTimeoutMilliseconds` 250, `_ackTimeoutMilliseconds` 1500,
+`_maxRetryCount` 5: a step is sent up to 7 times) and QGC's system id 255:
+- upload: the COUNT resent while no request comes within 1.5 s; every
+  request answered, again if repeated; 1.5 s without a request once items
+  flow is a failure ("Vehicle did not request all items");
+- download: the list request resent after 1.5 s, each item request after
+  0.25 s; any requested item that has not come yet is kept, appended in
+  arrival order as QGC's `_handleMissionItem` does (so a vehicle that
+  pushes item n + 1 before n got through scrambles the mission: `same`
+  catches it), an unrequested one restarts the wait;
+- parameters: the list, then every missing index read up to 5 times
+  (QGC's `_maxInitialLoadRetrySingleParam`), 0.5 s per read.
 """
 
 from __future__ import annotations
@@ -28,8 +37,12 @@ from .daemon import free_udp_port
 
 mavlink = mavutil.mavlink
 
-TIMEOUT = 0.5
-RETRIES = 5
+TIMEOUT = 0.5  # a parameter read
+RETRIES = 5  # reads per missing parameter, list requests
+QGC_RETRY = 0.25  # s, an item request (QGC's _retryTimeoutMilliseconds)
+QGC_ACK = 1.5  # s, COUNT, list, next request (QGC's _ackTimeoutMilliseconds)
+QGC_SENDS = 7  # first send + 6 retries (QGC: give up when retries > 5)
+QGC_SYSID = 255
 HOLD = 0.03
 
 
@@ -113,7 +126,7 @@ class LossyProxy:
 def connect(url: str, sysid: int = 1, timeout: float = 15.0):
     """A pymavlink connection that has heard the vehicle (heartbeating, since
     the first beats may be lost)."""
-    m = mavutil.mavlink_connection(url, source_system=245, source_component=190)
+    m = mavutil.mavlink_connection(url, source_system=QGC_SYSID, source_component=190)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -136,64 +149,75 @@ def upload(m, items) -> None:
     ts, tc = m.target_system, m.target_component
     n = len(items)
     m.mav.mission_count_send(ts, tc, n, 0)
-    tries, step, until = 1, "count", time.monotonic() + TIMEOUT
+    sends, requested, until = 1, False, time.monotonic() + QGC_ACK
+    last = False
     while True:
         msg = _recv(m, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], until)
         if msg is None:
-            if tries >= RETRIES:
-                raise TimeoutError(f"upload: no answer ({step})")
-            tries += 1
-            until = time.monotonic() + TIMEOUT
-            if step == "count":
-                m.mav.mission_count_send(ts, tc, n, 0)
+            if requested:
+                raise TimeoutError("upload: vehicle did not request all items" if not last
+                                   else "upload: no final ACK")
+            if sends >= QGC_SENDS:
+                raise TimeoutError("upload: no answer to MISSION_COUNT")
+            sends += 1
+            until = time.monotonic() + QGC_ACK
+            m.mav.mission_count_send(ts, tc, n, 0)
             continue
         if msg.get_type() == "MISSION_ACK":
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
                 raise RuntimeError(f"upload refused: {msg.type}")
-            if step != "last":
+            if not last:
                 raise RuntimeError("upload: ACK before the last item")
             return
         if msg.seq >= n:
-            continue
-        step = "last" if msg.seq == n - 1 else "items"
-        tries, until = 1, time.monotonic() + TIMEOUT
+            raise RuntimeError(f"upload: request for item {msg.seq} of {n}")
+        requested, last = True, last or msg.seq == n - 1
+        until = time.monotonic() + QGC_ACK
         seq, frame, cmd, cur, auto, p1, p2, p3, p4, x, y, z = items[msg.seq]
         m.mav.mission_item_int_send(ts, tc, seq, frame, cmd, cur, auto, p1, p2, p3, p4, x, y, z, 0)
 
 
 def download(m) -> list:
+    """The items in the order they were kept (QGC's order), not sorted."""
     ts, tc = m.target_system, m.target_component
     m.mav.mission_request_list_send(ts, tc, 0)
-    tries, until = 1, time.monotonic() + TIMEOUT
-    count, out = None, []
+    retries, until = 0, time.monotonic() + QGC_ACK
+    count, out, to_read = None, [], []
     while True:
         msg = _recv(m, ["MISSION_COUNT", "MISSION_ITEM_INT"], until)
         if msg is None:
-            if tries >= RETRIES:
-                raise TimeoutError(f"download: no answer at item {len(out)}")
-            tries += 1
-            until = time.monotonic() + TIMEOUT
+            if retries >= QGC_SENDS - 1:
+                raise TimeoutError(f"download: no answer at item {to_read[0] if to_read else 'count'}")
+            retries += 1
             if count is None:
+                until = time.monotonic() + QGC_ACK
                 m.mav.mission_request_list_send(ts, tc, 0)
             else:
-                m.mav.mission_request_int_send(ts, tc, len(out), 0)
+                until = time.monotonic() + QGC_RETRY
+                m.mav.mission_request_int_send(ts, tc, to_read[0], 0)
             continue
         if msg.get_type() == "MISSION_COUNT":
             if count is None:
-                count = msg.count
+                count, retries = msg.count, 0
                 if count == 0:
+                    m.mav.mission_ack_send(ts, tc, mavlink.MAV_MISSION_ACCEPTED, 0)
                     return out
-                tries, until = 1, time.monotonic() + TIMEOUT
+                to_read = list(range(count))
+                until = time.monotonic() + QGC_RETRY
                 m.mav.mission_request_int_send(ts, tc, 0, 0)
             continue
-        if count is None or msg.seq != len(out):
+        if count is None:
             continue
+        until = time.monotonic() + QGC_RETRY
+        if msg.seq not in to_read:
+            continue
+        to_read.remove(msg.seq)
         out.append(msg)
-        if len(out) == count:
+        retries = 0
+        if not to_read:
             m.mav.mission_ack_send(ts, tc, mavlink.MAV_MISSION_ACCEPTED, 0)
             return out
-        tries, until = 1, time.monotonic() + TIMEOUT
-        m.mav.mission_request_int_send(ts, tc, len(out), 0)
+        m.mav.mission_request_int_send(ts, tc, to_read[0], 0)
 
 
 def read_all_params(m) -> dict:

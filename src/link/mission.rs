@@ -193,6 +193,28 @@ const SERVE_TRIES: u32 = 10;
 /// (`sitl/lossy_model.py`): 2 items lose 1.3 % of 50-item downloads,
 /// 3 items 0.2 % (and halve its median time, 6.9 → 3.0 s).
 const SERVE_WINDOW: u16 = 3;
+/// MAVSDK's own system id as a ground station (`Mavsdk::DEFAULT_SYSTEM_ID_GCS`).
+pub const MAVSDK_GCS_SYSID: u8 = 245;
+/// Pushes of the awaited item alone, for a requester that may keep items
+/// out of order: enough for a lost answer (0.25³ at 25 % loss), few
+/// enough that its own timer (restarted by every item it receives, in QGC
+/// as in MAVSDK) soon re-requests an item whose request was lost.
+const SERVE_TRIES_IN_ORDER: u32 = 3;
+
+/// Items pushed ahead of the awaited one, and how often, for requester `s`.
+/// QGC's `PlanManager::_handleMissionItem` keeps any requested item that
+/// has not come yet, appended in arrival order: if the awaited item n is
+/// lost and a pushed n + 1 arrives, QGC's mission comes out with n + 1
+/// before n. MAVSDK keeps only the item it awaits, so only to MAVSDK (its
+/// default ground-station id) does the vehicle push ahead; everyone else
+/// gets the awaited item only, and its own re-requests do the rest.
+fn serve_window(s: &Sender) -> (u16, u32) {
+    if s.sysid == MAVSDK_GCS_SYSID {
+        (SERVE_WINDOW, SERVE_TRIES)
+    } else {
+        (1, SERVE_TRIES_IN_ORDER)
+    }
+}
 
 /// Who an upload belongs to.
 type PeerKey = (PeerId, u8, u8);
@@ -1190,7 +1212,11 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
             ctx.send(Dest::Peer(d.sender.peer), c.clone());
             continue;
         }
-        for seq in (0..SERVE_WINDOW).map(|k| d.seq.wrapping_add(k)) {
+        let (window, tries) = serve_window(&d.sender);
+        if d.tries > tries {
+            continue;
+        }
+        for seq in (0..window).map(|k| d.seq.wrapping_add(k)) {
             if let Some(it) = link.mission.stored(d.kind).get(seq as usize) {
                 let msg = if d.float {
                     item_float(it, &d.sender)

@@ -6,6 +6,19 @@
 //! - PARAM_SET: applied live ([`crate::flight::Vehicle::set_param`]) and echoed to everyone
 //!   with the declared type and a bit-identical value.
 //!
+//! To a requester whose frames go missing ([`super::LossMeter`]) answers
+//! are sent more than once ([`copies`]): the list twice over (each pass in
+//! index order) and a read's PARAM_VALUE 2 or 3 times. A client tolerates
+//! the copies: MAVSDK's get-all overwrites a parameter it already has
+//! (`AddNewParamResult::AlreadyExists` falls through to Ok) and its single
+//! get ends on the first copy (later ones find no work and are dropped);
+//! QGC's ParameterManager updates the value it has. What the copies buy:
+//! at 25 % loss each way a read by index fails with 1 − 0.75 (1 − 0.25ᵏ),
+//! 0.44 for one copy, 0.26 for three, and a client that gives up after 5
+//! reads (MAVSDK's per-parameter gets, QGC's index reads) loses a given
+//! parameter with 1.6 % vs 0.12 %; the second pass of the list leaves
+//! 1 in 16 parameters for the reads rather than 1 in 4.
+//!
 //! Encoding is bytewise (AUTOPILOT_VERSION says PARAM_ENCODE_BYTEWISE):
 //! floats are REAL32, integers INT32 whose bits sit in the float field.
 //! A PARAM_SET of an integer sent as REAL32 (pymavlink's default) is read
@@ -75,21 +88,37 @@ fn error_msg(s: &Sender, id: &str, index: i16, error: MavParamError) -> MavMessa
     })
 }
 
+/// Estimated loss at or above which a read is answered three times.
+const HIGH_LOSS: f64 = 0.15;
+
+/// How many times an answer goes to `s`: (list passes, copies of a read).
+fn copies(link: &Link, s: &Sender) -> (usize, usize) {
+    if !link.loss.lossy(s) {
+        (1, 1)
+    } else if link.loss.loss(s) >= HIGH_LOSS {
+        (2, 3)
+    } else {
+        (2, 2)
+    }
+}
+
 pub fn handle_param_request_list(
-    _link: &mut Link,
+    link: &mut Link,
     ctx: &mut Ctx,
     s: &Sender,
     _m: &PARAM_REQUEST_LIST_DATA,
 ) {
-    for i in 0..ctx.vehicle.params().count() {
-        if let Some(m) = value_msg(ctx.vehicle.params(), i) {
-            ctx.reply(s, m);
+    for _ in 0..copies(link, s).0 {
+        for i in 0..ctx.vehicle.params().count() {
+            if let Some(m) = value_msg(ctx.vehicle.params(), i) {
+                ctx.reply(s, m);
+            }
         }
     }
 }
 
 pub fn handle_param_request_read(
-    _link: &mut Link,
+    link: &mut Link,
     ctx: &mut Ctx,
     s: &Sender,
     m: &PARAM_REQUEST_READ_DATA,
@@ -101,7 +130,12 @@ pub fn handle_param_request_read(
         Params::index_of(name)
     };
     match index.and_then(|i| value_msg(ctx.vehicle.params(), i)) {
-        Some(v) => ctx.reply(s, v),
+        Some(v) => {
+            for _ in 1..copies(link, s).1 {
+                ctx.reply(s, v.clone());
+            }
+            ctx.reply(s, v);
+        }
         None => ctx.reply(
             s,
             error_msg(
