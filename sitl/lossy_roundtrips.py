@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Mission round trips (50 items) and full parameter reads through the
-seeded lossy proxy, with pymavlink (QGC-timed) and MAVSDK-Python: the
+seeded lossy proxy, with pymavlink (QGC-style: quadsitl_gcs/lossy.py) and MAVSDK-Python: the
 issue 12 figures. Not run in CI (the suite runs one per case).
 
-    python sitl/lossy_roundtrips.py --rounds 20 --loss 0.15 0.25
+    python sitl/lossy_roundtrips.py --rounds 20 --loss 0.15 0.25 --seed S
+    python sitl/lossy_roundtrips.py --rounds 0 --reads 10 --loss 0.25   # parameters only
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import asyncio
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,17 +24,46 @@ from quadsitl_gcs.daemon import Daemon  # noqa: E402
 from quadsitl_gcs.link import mavsdk_system  # noqa: E402
 
 
+class StallMeter:
+    """The longest this process (pymavlink, and MAVSDK-Python 4's in-process
+    libcmavsdk) went unscheduled, from a thread sleeping 10 ms at a time: a
+    stall beyond a client's wait (MAVSDK 0.5 s, QGC 0.25 s) fails a
+    transfer whatever the link or the vehicle do. The daemon's own stalls
+    are not seen here."""
+
+    def __init__(self):
+        self.worst = 0.0
+        threading.Thread(target=self._run, daemon=True).start()
+
+    def _run(self):
+        while True:
+            t = time.monotonic()
+            time.sleep(0.01)
+            self.worst = max(self.worst, time.monotonic() - t - 0.01)
+
+    def take_ms(self) -> float:
+        w, self.worst = self.worst, 0.0
+        return 1000.0 * w
+
+
+STALLS = StallMeter()
+
+
 def run_pymavlink(loss: float, rounds: int, seed: int, reads: int) -> tuple[int, int, float]:
     with Daemon(1) as d, lossy.LossyProxy(d.api_port, loss, seed) as proxy:
         m = lossy.connect(proxy.client_url, sysid=d.sysid)
         ok, t0 = 0, time.monotonic()
         for r in range(rounds):
             items = lossy.mission50(r)
+            STALLS.take_ms()
             try:
                 lossy.upload(m, items)
-                ok += lossy.same(lossy.download(m), items)
+                if not lossy.same(lossy.download(m), items):
+                    raise RuntimeError("download: items differ or out of order")
+                ok += 1
             except (TimeoutError, RuntimeError) as e:
-                print(f"  pymavlink {loss:.0%} round {r}: {e}", file=sys.stderr)
+                print(f"  pymavlink {loss:.0%} round {r}: {e} (worst stall {STALLS.take_ms():.0f} ms)",
+                      file=sys.stderr)
         params_ok = 0
         for _ in range(reads):
             try:
@@ -50,11 +81,13 @@ async def run_mavsdk(loss: float, rounds: int, seed: int, reads: int) -> tuple[i
         async with mavsdk_system(proxy.mavsdk_url) as drone:
             ok, t0 = 0, time.monotonic()
             for r in range(rounds):
+                STALLS.take_ms()
                 try:
                     await lossy.mavsdk_round_trip(drone, lossy.mission50(r))
                     ok += 1
                 except Exception as e:  # MAVSDK raises its own error types
-                    print(f"  MAVSDK {loss:.0%} round {r}: {e!r}", file=sys.stderr)
+                    print(f"  MAVSDK {loss:.0%} round {r}: {e!r} (worst stall {STALLS.take_ms():.0f} ms)",
+                          file=sys.stderr)
             params_ok = 0
             for _ in range(reads):
                 try:

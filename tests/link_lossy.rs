@@ -170,14 +170,50 @@ fn through(loss: f64, seed: u64) -> (DaemonHandle, LossyProxy, Client) {
     (h, proxy, c)
 }
 
+/// The longest this process went unscheduled, sampled by a thread that
+/// sleeps 10 ms at a time: on a loaded machine a stall longer than the
+/// client's 0.5 s wait fails a transfer whatever the link or the vehicle
+/// do (the daemon and the client both run in this process).
+struct StallMeter {
+    worst_us: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl StallMeter {
+    fn start() -> Self {
+        let worst_us = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let w = worst_us.clone();
+        std::thread::spawn(move || loop {
+            let t = Instant::now();
+            std::thread::sleep(Duration::from_millis(10));
+            let late = t.elapsed().saturating_sub(Duration::from_millis(10));
+            w.fetch_max(
+                late.as_micros() as u64,
+                std::sync::atomic::Ordering::Relaxed,
+            );
+        });
+        Self { worst_us }
+    }
+
+    /// Worst stall since the last call, ms.
+    fn take_ms(&self) -> f64 {
+        self.worst_us.swap(0, std::sync::atomic::Ordering::Relaxed) as f64 / 1000.0
+    }
+}
+
 fn mission_round_trips(loss: f64, seed: u64, allowed_failures: usize) {
     let n = rounds();
     let (_h, proxy, mut c) = through(loss, seed);
     let t0 = Instant::now();
     let mut failures = Vec::new();
+    let stalls = StallMeter::start();
+    let mut worst = 0.0f64;
     for r in 0..n {
-        if let Err(e) = round_trip(&mut c, &mission50(r)) {
-            failures.push(format!("round {r}: {e}"));
+        stalls.take_ms();
+        let result = round_trip(&mut c, &mission50(r));
+        let stall = stalls.take_ms();
+        worst = worst.max(stall);
+        if let Err(e) = result {
+            failures.push(format!("round {r}: {e} (worst stall {stall:.0} ms)"));
             // Let a failed transfer's leftovers drain.
             c.pump(Duration::from_secs(1));
         }
@@ -185,7 +221,7 @@ fn mission_round_trips(loss: f64, seed: u64, allowed_failures: usize) {
     let (up_seen, up_drop) = proxy.seen_dropped(0);
     let (dn_seen, dn_drop) = proxy.seen_dropped(1);
     eprintln!(
-        "loss {:.0} % seed {seed}: {}/{n} round trips of 50 items in {:.1} s (dropped {up_drop}/{up_seen} up, {dn_drop}/{dn_seen} down) {failures:?}",
+        "loss {:.0} % seed {seed}: {}/{n} round trips of 50 items in {:.1} s (dropped {up_drop}/{up_seen} up, {dn_drop}/{dn_seen} down; worst stall {worst:.0} ms) {failures:?}",
         loss * 100.0,
         n - failures.len(),
         t0.elapsed().as_secs_f64()

@@ -1,8 +1,10 @@
 """Issue 12, lossy links, with the real clients: a 50-item mission round
 trip and the full parameter list through a seeded proxy that drops 15 % and
 25 % of the datagrams each way (3 % duplicated, 3 % reordered), with
-MAVSDK-Python (MissionRaw, Param) and pymavlink transfers that time out
-and retry as MAVSDK does (0.5 s, 5 sends per step).
+MAVSDK-Python (MissionRaw, Param) and QGC-style pymavlink transfers
+(QGC's timing, retries and system id; a download keeps items in arrival
+order as QGC's PlanManager does, so an item pushed ahead of a lost one
+would fail `lossy.same`).
 
 A restart with --state-dir is checked here too (the same transfers).
 One round trip per client and loss rate keeps the suite lean; the issue's
