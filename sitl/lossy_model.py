@@ -41,9 +41,12 @@ class Sim:
             self.at(t + self.delay, to, msg)
 
 
-def upload(sim: Sim, resync_every: int, ack_copies: int, ack_every: float, req_copies: int = 1) -> str:
+def upload(sim: Sim, resync_every: int, ack_copies: int, ack_every: float, req_copies: int = 1,
+           last_alone: bool = False) -> str:
     """'ok' or why MAVSDK gave up. resync_every 0: plain re-requests;
-    req_copies 2: every request sent twice, 5 ms apart."""
+    req_copies 2: every request sent twice, 5 ms apart; last_alone: the
+    resync of the last item asks for the one before it alone (the last one
+    at the next re-request)."""
     c = {"next": 0, "retries": 1, "counting": True, "gen": 0}
     v = {"have": 0, "backoff": 0, "gen": 0}
 
@@ -105,6 +108,10 @@ def upload(sim: Sim, resync_every: int, ack_copies: int, ack_every: float, req_c
             n = v["have"]
             if resync_every and v["backoff"] % resync_every == 0 and 0 < n < N - 1:
                 sim.send(t, "c", ("req", n - 1))
+            elif last_alone and resync_every and v["backoff"] % resync_every == 0 and n == N - 1:
+                sim.send(t, "c", ("req", n - 1))
+                v_wait(t)
+                continue
             for k in range(req_copies):
                 sim.send(t + 5.0 * k, "c", ("req", n))
             v_wait(t)
@@ -178,15 +185,16 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
     print(f"loss {args.loss:.0%} each way, {args.trials} transfers of {N} items each")
-    for name, every, copies, spacing, req in [
-        ("upload, plain re-requests, ACK x4 at 80 ms", 0, 4, 80.0, 1),
-        ("upload, resync every re-request, ACK x4 at 80 ms", 1, 4, 80.0, 1),
-        ("upload, resync every 2nd re-request, ACK x4 at 80 ms", 2, 4, 80.0, 1),
-        ("upload, resync every 2nd re-request, ACK x7 at 250 ms", 2, 7, 250.0, 1),
+    for name, every, copies, spacing, req, last in [
+        ("upload, plain re-requests, ACK x4 at 80 ms", 0, 4, 80.0, 1, False),
+        ("upload, resync every re-request, ACK x4 at 80 ms", 1, 4, 80.0, 1, False),
+        ("upload, resync every 2nd re-request, ACK x4 at 80 ms", 2, 4, 80.0, 1, False),
+        ("upload, resync every 2nd re-request, ACK x7 at 250 ms", 2, 7, 250.0, 1, False),
         # MAVSDK counts the second copy as a retry of the item it just sent.
-        ("upload, as above, every request sent twice 5 ms apart", 2, 7, 250.0, 2),
+        ("upload, as above, every request sent twice 5 ms apart", 2, 7, 250.0, 2, False),
+        ("upload, resync every 2nd, ACK x7, the last item's resync alone", 2, 7, 250.0, 1, True),
     ]:
-        lost = rate(args.trials, args.seed, lambda s: upload(s, every, copies, spacing, req))
+        lost = rate(args.trials, args.seed, lambda s: upload(s, every, copies, spacing, req, last))
         print(f"  {name}: {lost:.2f} % lost")
     for window in (2, 3):
         lost = rate(args.trials, args.seed, lambda s: download(s, window, 10))

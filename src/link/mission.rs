@@ -21,6 +21,8 @@
 //!   give up after 5 in a row. Before the first request it is the
 //!   MISSION_COUNT that is sent again. Never on a clean link, where a naive script
 //!   reading 'the next MISSION_ITEM' must not see one it did not ask for.
+//!   Items ahead of the awaited one go to MAVSDK only ([`serve_window`]):
+//!   QGC keeps them in arrival order.
 //! - MISSION_CLEAR_ALL → ACK; MISSION_SET_CURRENT → MISSION_CURRENT; a
 //!   MISSION_ACK other than ACCEPTED from the client during an upload
 //!   cancels it (an ACCEPTED one is the end of a download, perhaps late).
@@ -750,13 +752,19 @@ fn upload_item(link: &mut Link, ctx: &mut Ctx, s: &Sender, it: MissionItem, floa
 /// upload at 25 % loss each way found best (`sitl/lossy_model.py`: 6.6 %
 /// of 50-item uploads lost with plain re-requests, 1.1 % alternating,
 /// 5.4 % asking for the item before on every one).
-/// Never for item 0 (there is none before it) nor the last item (a late
-/// duplicate of the one before would put MAVSDK one item back when our
-/// final ACK arrives, and it would read the ACK as a protocol error). QGC
-/// (`PlanManager::_handleMissionRequest`) and pymavlink scripts answer any
-/// request, so the extra one costs them one item sent twice.
+/// Never for item 0 (there is none before it). For the last item the one
+/// before it is asked for alone, the last at the next re-request: a pair
+/// that arrived swapped would leave MAVSDK one item back when our final
+/// ACK comes, a protocol error to it. Without any resync there, a MAVSDK
+/// put one item back by a late request for item n − 2 (a reordered resync
+/// pair for n − 1) ignores every request for the last item ("sequence
+/// incorrect", its wait not restarted) and gives up: 2 of 20 round trips
+/// at 25 % loss with the proxy's 3 % reordering (`tests/link_lossy.rs`,
+/// seed 3). QGC (`PlanManager::_handleMissionRequest`) and pymavlink
+/// scripts answer any request, so the extra one costs them one item sent
+/// twice.
 fn resync(backoff: u32, awaited: u16, count: u16) -> bool {
-    backoff.is_multiple_of(2) && awaited > 0 && awaited + 1 < count
+    backoff.is_multiple_of(2) && awaited > 0 && awaited < count
 }
 
 /// True for the home row 0 of a WPL file as `wp load` sends it.
@@ -1164,10 +1172,13 @@ pub fn tick(link: &mut Link, ctx: &mut Ctx) {
         u.backoff += 1;
         u.deadline = now + u.rtt.interval(u.backoff);
         let awaited = u.items.len() as u16;
-        if resync(u.backoff, awaited, u.count) {
+        let resync = resync(u.backoff, awaited, u.count);
+        if resync {
             ctx.send(Dest::Peer(u.sender.peer), request(u, awaited - 1));
         }
-        ctx.send(Dest::Peer(u.sender.peer), request(u, awaited));
+        if !resync || awaited + 1 < u.count {
+            ctx.send(Dest::Peer(u.sender.peer), request(u, awaited));
+        }
     }
     for k in cancelled {
         if let Some(u) = link.mission.uploads.remove(&k) {
@@ -1264,13 +1275,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_second_re_request_but_of_the_first_and_last_item_resyncs() {
+    fn every_second_re_request_but_of_the_first_item_resyncs() {
         // Item 7 of 50: re-requests 2, 4, ... ask for item 6 first.
         let asks: Vec<bool> = (1..=6).map(|b| resync(b, 7, 50)).collect();
         assert_eq!(asks, [false, true, false, true, false, true]);
         assert!(!resync(2, 0, 50), "no item before the first");
-        assert!(!resync(2, 49, 50), "not for the last");
+        assert!(resync(2, 49, 50), "the last (item 48 alone)");
         assert!(resync(2, 48, 50));
+        assert!(!resync(2, 50, 50), "nothing awaited past the end");
     }
 
     #[test]
