@@ -3,7 +3,7 @@
 //! `COM_LOW_BAT_ACT=3` the critical level returns the vehicle home, where it
 //! lands with charge left.
 
-mod common;
+use crate::common;
 
 use common::vehicle::{self, texts};
 use nalgebra::Vector3;

@@ -7,7 +7,7 @@
 //! stick sample plus its timeout, the power module's reading, the measured
 //! position outside the fence, the estimator's GPS loss.
 
-mod common;
+use crate::common;
 
 use common::vehicle::{airborne, fly, offboard};
 use nalgebra::Vector3;

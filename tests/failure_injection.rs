@@ -3,7 +3,7 @@
 //! is not simulated, and an accepted GPS-off that the estimator notices and
 //! the GPS-loss failsafe lands on; then a motor-off at the sim level.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

@@ -8,7 +8,7 @@
 //! a goto outside the fence is refused, and RTL lands at the nearest rally
 //! point.
 
-mod common;
+use crate::common;
 
 use common::vehicle::{self, texts};
 use nalgebra::{Vector2, Vector3};

@@ -4,7 +4,7 @@
 //! MAV_MISSION_INVALID and a STATUSTEXT naming the item; bad fence items are
 //! refused naming theirs, the previous fence kept.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

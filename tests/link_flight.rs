@@ -1,7 +1,7 @@
 //! Flights over loopback UDP at `--speed 10`, checked against the vehicle's
 //! true state (read from the in-process daemon, not from telemetry).
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

@@ -5,7 +5,7 @@
 
 #![allow(deprecated)]
 
-mod common;
+use crate::common;
 
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};

@@ -12,7 +12,7 @@
 
 #![allow(deprecated)]
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

@@ -7,7 +7,7 @@
 // The float MISSION_ITEM / MISSION_REQUEST are exercised on purpose.
 #![allow(deprecated)]
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

@@ -3,7 +3,7 @@
 
 #![allow(deprecated)] // PING and SET_MODE are what clients still send
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

@@ -4,7 +4,7 @@
 //! estimate rather than the truth, and arming is refused with a reason until
 //! the estimator has converged.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

@@ -6,7 +6,7 @@
 //! key. And the target: 0 of 10,000 unsigned, replayed or altered commands
 //! executed (through `Link::handle_datagram`, the daemon's receive path).
 
-mod common;
+use crate::common;
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};

@@ -3,7 +3,7 @@
 //! restart; a truncated state file is reported to the client, set aside as
 //! `*.bad`, and the rest of the state is restored.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

@@ -8,7 +8,7 @@ use std::net::SocketAddr;
 use std::path::Path;
 use std::time::Instant;
 
-mod common;
+use crate::common;
 
 use mavlink::dialects::common::{MavCmd, MavMessage, MavMissionType, MISSION_COUNT_DATA};
 use mavlink::MavHeader;

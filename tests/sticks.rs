@@ -6,7 +6,7 @@
 //! vehicle, and Follow Me keeps station behind a moving target (to the
 //! decimetre on the paper's measurement, in its own frame with the EKF).
 
-mod common;
+use crate::common;
 
 use common::vehicle::{airborne, fly, ready, texts};
 use nalgebra::Vector3;

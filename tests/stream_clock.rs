@@ -5,7 +5,7 @@
 //! client (at `max` on the ground, at any speed between arm and takeoff), so
 //! a client has the real seconds of `COM_DISARM_PRFLT`.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 
