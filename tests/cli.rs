@@ -271,7 +271,7 @@ fn readme_parameter_table_is_fresh() {
     assert!(
         readme[start..stop] == fresh,
         "README's parameter section is stale: regenerate it with \
-         `UPDATE_README=1 cargo test --release --test cli readme`"
+         `UPDATE_README=1 cargo test --release --test suite cli::readme`"
     );
 }
 

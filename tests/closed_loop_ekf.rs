@@ -43,6 +43,7 @@ fn flights(scenario: &str, pct: f64, seeds: std::ops::RangeInclusive<u64>) -> Ve
                 max_error_m: 6.0,
                 ..Default::default()
             };
+            let _cpu = crate::common::background();
             fly(&sc, &opt, None).expect("flight starts")
         })
         .collect()
@@ -121,6 +122,7 @@ fn circle_on_the_estimator_over_40_seeds_and_both_signs() {
 /// and the estimator fuses GPS again once it returns.
 #[test]
 fn gps_off_for_10_s_in_a_hover_lands_and_the_estimator_recovers() {
+    let _cpu = crate::common::background();
     use quadsitl::flight::{Command, FlightMode, Vehicle};
     use quadsitl::params::Params;
     let mut p = Params::default();

@@ -29,6 +29,7 @@ fn run_seed(
     seed: Option<u64>,
 ) -> FlightReport {
     let sc = Scenario::load(scenario).expect("built-in scenario");
+    let _cpu = crate::common::background();
     fly(&sc, &options(kind, overrides, seed), None).expect("flight starts")
 }
 

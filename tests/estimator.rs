@@ -87,6 +87,7 @@ fn gps_latency_is_compensated() {
 }
 
 fn fly_circle(seed: u64, flight: &CircleFlight, cfg: &EkfConfig) {
+    let _cpu = crate::common::background();
     let flight = *flight;
     let mut sensors = SensorSuite::new(&SuiteConfig::default(), seed);
     let mut est = Estimator::new(*cfg);
@@ -221,6 +222,7 @@ fn fly_with_fault(
     fault: &mut dyn FnMut(u64, &mut SensorSuite),
     check: &mut dyn FnMut(f64, &Estimate, &QuadState, &Estimator),
 ) -> SensorSuite {
+    let _cpu = crate::common::background();
     let flight = CircleFlight::paper();
     let mut sensors = SensorSuite::new(&SuiteConfig::default(), seed);
     let mut est = Estimator::new(EkfConfig::default());

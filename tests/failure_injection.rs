@@ -241,7 +241,10 @@ fn a_battery_off_reads_empty_and_lands_a_wrong_one_reads_half() {
 
 #[test]
 fn an_rc_signal_off_makes_the_rc_loss_failsafe_return() {
-    let (h, mut c) = flying(&[]);
+    // COM_RC_LOSS_T 2 s of sim time (0.4 s of wall at 5x), not PX4's 0.5 s:
+    // with 0.1 s of wall a client thread descheduled for two stick periods
+    // (the suite runs many tests at once) lost RC before the injection.
+    let (h, mut c) = flying(&[("COM_RC_LOSS_T", 2.0)]);
     let centred = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
         x: 0,
         y: 0,
@@ -272,10 +275,9 @@ fn an_rc_signal_off_makes_the_rc_loss_failsafe_return() {
         MavResult::MAV_RESULT_ACCEPTED
     );
     // The client keeps sending; the radio delivers none of it: RC loss
-    // (COM_RC_LOSS_T 0.5 s of sim time, 0.1 s of wall at 5x) and
-    // NAV_RCL_ACT 2 returns.
+    // (COM_RC_LOSS_T, 0.4 s of wall) and NAV_RCL_ACT 2 returns.
     let mut returned = false;
-    for _ in 0..20 {
+    for _ in 0..40 {
         sticks(&mut c, 0.05);
         if h.status().mode == Some(FlightMode::Rtl) {
             returned = true;

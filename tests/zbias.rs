@@ -21,6 +21,7 @@ const SEEDS: [u64; 3] = [1, 2, 3];
 
 /// (mean ref_z − z after the 10 s transient, position RMS) of one flight.
 fn fly(ctl: ControllerKind, pct: f64, seed: u64, extra: &[(&str, f64)]) -> (f64, f64) {
+    let _cpu = crate::common::background();
     let sc = Scenario::load("circle").unwrap();
     let mut overrides = vec![
         ("SIM_UNC_PCT".to_string(), pct),

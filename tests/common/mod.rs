@@ -43,6 +43,35 @@ pub fn start_cfg(speed: f64, mut cfg: Config) -> (DaemonHandle, SocketAddr) {
     (h, addr)
 }
 
+/// Held by a CPU-bound headless flight: until it drops, the calling thread
+/// runs under Linux's `SCHED_IDLE`, so the tests beside it in the suite
+/// (tests/suite.rs runs many at once on two cores) whose daemons and
+/// clients keep wall-clock time (ACK latencies, stream rates, speed
+/// factors, RC and offboard timeouts) get a core whenever they wake. The
+/// flight's result does not depend on when it runs, only its wall time.
+pub struct Background {
+    idle: bool,
+}
+
+pub fn background() -> Background {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread and `param` outlives the call;
+    // lowering one's own policy needs no privilege.
+    let idle = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0;
+    Background { idle }
+}
+
+impl Drop for Background {
+    fn drop(&mut self) {
+        if self.idle {
+            let param = libc::sched_param { sched_priority: 0 };
+            // SAFETY: as above. Back to the default policy at the process's
+            // niceness (libtest may run another test on this thread).
+            unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+        }
+    }
+}
+
 /// A fresh, empty directory under the system's temporary directory, unique
 /// to this process and `tag`.
 pub fn temp_dir(tag: &str) -> std::path::PathBuf {

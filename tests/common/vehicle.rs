@@ -10,6 +10,7 @@ use quadsitl::params::Params;
 /// Steps `v` for `secs` of sim time; `each` runs every 50 steps (20 Hz, as
 /// clients send sticks and setpoints) with the time since the start, s.
 pub fn fly(v: &mut Vehicle, secs: f64, mut each: impl FnMut(&mut Vehicle, f64)) {
+    let _cpu = super::background();
     let n = (secs / v.dt()).round() as usize;
     for k in 0..n {
         if k % 50 == 0 {
