@@ -40,7 +40,20 @@ pub fn start_cfg(speed: f64, mut cfg: Config) -> (DaemonHandle, SocketAddr) {
     cfg.links = vec!["udpin:127.0.0.1:0".parse().unwrap()];
     let h = daemon::spawn(cfg).expect("daemon starts");
     let addr = h.local_addrs[0];
+    speeds().insert(addr, speed);
     (h, addr)
+}
+
+/// The speed factor each daemon of `start_cfg` was started at, by its link
+/// address, for `wait_status`.
+fn speeds() -> std::sync::MutexGuard<'static, std::collections::HashMap<SocketAddr, f64>> {
+    static SPEEDS: std::sync::OnceLock<
+        std::sync::Mutex<std::collections::HashMap<SocketAddr, f64>>,
+    > = std::sync::OnceLock::new();
+    SPEEDS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
 }
 
 /// Held by a CPU-bound headless flight: until it drops, the calling thread
@@ -365,19 +378,34 @@ pub fn airborne(h: &DaemonHandle, c: &mut Client, timeout: Duration) {
     );
 }
 
-/// Polls `f` on the daemon status until it holds or `timeout` passes.
+/// Polls `f` on the daemon status until it holds or `timeout` passes. For a
+/// daemon of `start_cfg` at factor S, `timeout` also means `timeout` × S of
+/// sim time: while a loaded machine keeps the sim behind its factor
+/// ("Sim overrun: cannot keep up"), the wait goes on until the vehicle has
+/// had that sim time (at most 4 × `timeout` of wall), so what a test allows
+/// the vehicle is the same on a busy machine as on a quiet one.
 pub fn wait_status(
     h: &DaemonHandle,
     c: &mut Client,
     timeout: Duration,
     f: impl Fn(&daemon::Status) -> bool,
 ) -> bool {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if f(&h.status()) {
+    let t0 = Instant::now();
+    let sim_budget = h
+        .local_addrs
+        .first()
+        .and_then(|a| speeds().get(a).copied())
+        .map(|speed| (h.status().sim_time, timeout.as_secs_f64() * speed));
+    loop {
+        let st = h.status();
+        if f(&st) {
             return true;
+        }
+        let wall = t0.elapsed();
+        let sim_short = sim_budget.is_some_and(|(sim0, budget)| st.sim_time - sim0 < budget);
+        if wall >= timeout && !(sim_short && wall < 4 * timeout) {
+            return false;
         }
         c.pump(Duration::from_millis(50));
     }
-    false
 }
