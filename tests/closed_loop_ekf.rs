@@ -5,22 +5,28 @@
 //! Headless, fixed simulated durations.
 //!
 //! The issue's "true tracking error exceeds the estimator's own position
-//! error by at most 2 cm RMS" is measured on seeds 21–40 (held out from the
-//! filter's design, made on seeds 1–6 and the analytic flights of
-//! tests/estimator.rs) and printed, not asserted: it is not met on every
-//! flight (worst 25.5 / 24.9 / 19.9 mm on hover / sinusoid / circle; the
-//! mean over the 40 flights is −5.0 / −0.8 / −0.1 mm). With the GPS's slow
-//! error a state of the filter the estimate's error is nearly constant over
-//! a flight, so the excess of one flight is mostly the controller's own
-//! tracking error (against the estimate) projected on that constant offset:
-//! ± its mean, e.g. 4 cm in x on the sinusoid at −30 % after the shock
-//! (the paper-mode flight of that seed tracks to 79 mm RMS).
+//! error by at most 2 cm RMS" (RMS(true − reference) − RMS(true −
+//! estimate), both over the scenario's window after its 10 s transient) is
+//! asserted per flight on seeds 21–40, held out from the design of the
+//! filter and of `EKF2_TAU_DERIV` (made on seeds 1–20), and printed for
+//! seeds 1–20. It is set by how well the controller tracks its own
+//! estimate: with the estimate's error E nearly constant over a flight,
+//! the excess is about Ê·mean(c) + RMS(c)²/(2|E|), c = estimate −
+//! reference. The controllers take as velocity the derivative of the
+//! position they track (`Estimate::pos_deriv_enu`); on the inertial
+//! velocity the GPS's steady pull on the position (cm/s) left the SMDO a
+//! steady c of pull / SMC_C (5 cm), and the worst held-out excess was
+//! 29.1 / 27.6 / 22.5 mm (hover / sinusoid / circle). What is left on the
+//! sinusoid is mostly the literal shock's own recovery (its mean error
+//! over the window, 15 mm in x in the paper-mode flight of seed 12)
+//! projected on E.
 
 use quadsitl::control::ControllerKind;
 use quadsitl::fly::{fly, FlightReport, FlyOptions};
 use quadsitl::scenario::Scenario;
 
-/// Seeds 1–20 were looked at while designing the filter; 21–40 were not.
+/// Seeds 1–20 were looked at while designing the filter and the
+/// controllers' velocity (`EKF2_TAU_DERIV`); 21–40 were not.
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=40;
 const HELD_OUT_FROM: u64 = 21;
 
@@ -51,6 +57,8 @@ fn flights(scenario: &str, pct: f64, seeds: std::ops::RangeInclusive<u64>) -> Ve
 fn check(scenario: &str, pct: f64) {
     let rs = flights(scenario, pct, SEEDS);
     let mut worst_excess: f64 = f64::NEG_INFINITY;
+    let mut worst_design: f64 = f64::NEG_INFINITY;
+    let mut over = Vec::new();
     let (mut sum_excess, mut n_held) = (0.0, 0);
     let mut worst_att: f64 = 0.0;
     let mut worst_at = (0, 0);
@@ -79,10 +87,18 @@ fn check(scenario: &str, pct: f64) {
             "{scenario} seed {seed}: velocity error {vel:.3} m/s"
         );
         worst_att = worst_att.max(att);
+        let excess = r.pos_rms_m.unwrap() - est;
         if seed < HELD_OUT_FROM {
+            worst_design = worst_design.max(excess);
             continue;
         }
-        let excess = r.pos_rms_m.unwrap() - est;
+        if excess > MAX_EXCESS_M {
+            over.push(format!(
+                "seed {seed} at {sign:+} x {pct} %: true error {:.4} m RMS, the estimate's \
+                 {est:.4} m, excess {excess:.4} m",
+                r.pos_rms_m.unwrap()
+            ));
+        }
         sum_excess += excess;
         n_held += 1;
         if excess > worst_excess {
@@ -93,11 +109,16 @@ fn check(scenario: &str, pct: f64) {
     println!(
         "{scenario}: {} flights ok; worst attitude error {worst_att:.3} deg; on the held-out \
          seeds true error minus estimate error at worst {worst_excess:.4} m RMS (seed {}, \
-         {:+} x {pct} %), mean {:.4} m (target {MAX_EXCESS_M} m per flight, not asserted)",
+         {:+} x {pct} %), mean {:.4} m (target {MAX_EXCESS_M} m per flight); seeds 1-20 \
+         at worst {worst_design:.4} m",
         rs.len(),
         worst_at.0,
         worst_at.1,
         sum_excess / n_held as f64
+    );
+    assert!(
+        over.is_empty(),
+        "{scenario}: excess over {MAX_EXCESS_M} m on held-out flights: {over:#?}"
     );
 }
 

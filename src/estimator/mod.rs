@@ -134,6 +134,10 @@ pub struct EkfConfig {
     pub tau_att_s: f64,
     pub tau_vel_s: f64,
     pub tau_pos_s: f64,
+    /// Time constant of the low pass on the output's position correction
+    /// rate that makes [`Estimate::pos_deriv_enu`], s (`EKF2_TAU_DERIV`; 0:
+    /// off, the inertial velocity).
+    pub tau_pos_deriv_s: f64,
 }
 
 impl Default for EkfConfig {
@@ -184,6 +188,7 @@ impl Default for EkfConfig {
             tau_att_s: 0.25,
             tau_vel_s: 0.25,
             tau_pos_s: 0.25,
+            tau_pos_deriv_s: 1.0,
         }
     }
 }
@@ -198,6 +203,18 @@ pub struct Estimate {
     pub pos_enu: Vector3<f64>,
     /// Velocity, world ENU, m/s.
     pub vel_enu: Vector3<f64>,
+    /// The derivative of `pos_enu`, world ENU, m/s: the velocity plus the
+    /// rate at which the filter's corrections move the output position,
+    /// low-passed (`tau_pos_deriv_s`). What the controllers take as
+    /// velocity: the GPS fixes pull the position at a mean rate that the
+    /// inertial velocity does not show (cm/s, for tens of seconds, as the
+    /// filter splits the receiver's slow error between position and its
+    /// own error state), and a position loop damped on a velocity that
+    /// disagrees with its position settles off by rate × (damping /
+    /// stiffness): σ = ė + c e = 0 leaves e = −rate / c, 5 cm at 6 cm/s
+    /// for the SMDO. PX4's output predictor keeps a vertical position
+    /// derivative for the same reason.
+    pub pos_deriv_enu: Vector3<f64>,
     /// Attitude, body FLU → world ENU.
     pub q_enu_flu: UnitQuaternion<f64>,
     /// Euler angles ZYX (φ, θ, ψ), rad.
@@ -215,11 +232,12 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// The estimate in the form the controllers take.
+    /// The estimate in the form the controllers take: the velocity is the
+    /// position's derivative ([`Estimate::pos_deriv_enu`]).
     pub fn as_state(&self) -> QuadState {
         QuadState {
             pos_enu: self.pos_enu,
-            vel_enu: self.vel_enu,
+            vel_enu: self.pos_deriv_enu,
             euler: self.euler,
             omega_flu: self.omega_flu,
         }
@@ -343,6 +361,8 @@ pub struct Estimator {
     last_mag_us: Option<u64>,
     ratios: TestRatios,
     rejected: Rejections,
+    /// Low-passed rate of the position corrections of the output, m/s.
+    pos_corr_rate: Vector3<f64>,
 }
 
 /// Bounded push: drop the oldest rather than grow (no allocation after `new`).
@@ -383,6 +403,7 @@ impl Estimator {
             last_mag_us: None,
             ratios: TestRatios::default(),
             rejected: Rejections::default(),
+            pos_corr_rate: Vector3::zeros(),
             cfg,
         }
     }
@@ -414,6 +435,7 @@ impl Estimator {
             t_us: self.now_us,
             pos_enu: self.out.pos,
             vel_enu: self.out.vel,
+            pos_deriv_enu: self.out.vel + self.pos_corr_rate,
             q_enu_flu: self.out.q,
             euler: Vector3::new(r, p, y),
             omega_flu: self.omega,
@@ -803,6 +825,10 @@ impl Estimator {
         let kp = (c.dt / self.cfg.tau_pos_s).min(1.0);
         let rot = UnitQuaternion::from_scaled_axis(dth * ka);
         let (dv, dp) = (dv * kv, dp * kp);
+        if self.cfg.tau_pos_deriv_s > 0.0 {
+            let kd = (c.dt / self.cfg.tau_pos_deriv_s).min(1.0);
+            self.pos_corr_rate += (dp / c.dt - self.pos_corr_rate) * kd;
+        }
         let apply = |o: &mut OutState| {
             o.q = rot * o.q;
             o.vel += dv;

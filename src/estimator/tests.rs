@@ -202,3 +202,37 @@ fn at_rest_the_filter_is_accurate_and_converges() {
     assert_eq!(s.pos_enu, e.pos_enu);
     assert_eq!(s.euler, e.euler);
 }
+
+#[test]
+fn the_velocity_controllers_see_is_the_derivative_of_the_position() {
+    // Given a vehicle at rest whose GPS fixes drift east at 5 cm/s (a
+    // steady pull of the receiver's slow error), the filter moves the
+    // output position at some of that rate while its inertial velocity
+    // stays near 0; `pos_deriv_enu`, averaged, is the position's rate.
+    let mut rig = Rig::at_rest(Vector3::zeros(), 3);
+    let mut est = Estimator::new(EkfConfig::default());
+    rig.run(&mut est, 0, 20_000, &mut |_| {});
+    let t0_us = 20_000_000u64;
+    let mut drift = |g: &mut GpsSample| {
+        g.pos_enu.x += 0.05 * (g.t_us.saturating_sub(t0_us)) as f64 * 1e-6;
+    };
+    rig.run(&mut est, 20_000, 20_000, &mut drift);
+    let start = est.estimate().unwrap();
+    let (mut deriv, mut vel, n) = (0.0, 0.0, 1000);
+    for k in 0..n {
+        rig.run(&mut est, 40_000 + k * 10, 10, &mut drift);
+        let e = est.estimate().unwrap();
+        deriv += e.pos_deriv_enu.x / n as f64;
+        vel += e.vel_enu.x / n as f64;
+    }
+    let end = est.estimate().unwrap();
+    let rate = (end.pos_enu.x - start.pos_enu.x) / 10.0;
+    assert!(
+        (rate - vel).abs() > 0.01,
+        "no pull to test: position rate {rate} m/s, velocity {vel} m/s"
+    );
+    assert!(
+        (deriv - rate).abs() < 0.1 * (rate - vel).abs(),
+        "position rate {rate} m/s, derivative {deriv} m/s, velocity {vel} m/s"
+    );
+}

@@ -358,4 +358,6 @@ pub static PARAMS: &[ParamDef] = &[
     f("HINF_MEAS_KC", 3.0, 0.0, 1000.0, "rad/s", "HINF", Controller, "Cross-over of the complementary filter (integrated measured rates, corrected by the measured angles) on the attitude the paper's controller sees, instead of the HINF_MEAS_TAU low pass on the angles; 0: off"),
     f("SMC_MEAS_KC", 10.0, 0.0, 1000.0, "rad/s", "SMC", Controller, "Cross-over of the complementary filter (integrated measured velocity, corrected by the measured position) on the position the SMDO sees; 0: off (the measurement)"),
     f("SMC_VZ_TAU", 0.005, 0.0, 0.1, "s", "SMC", Controller, "Time constant of a first-order low pass on the measured vertical velocity the SMDO sees (the collective's noise path); 0: none (the paper's)"),
+    // ---- Estimator: velocity consistent with the position (issue 10, excess over the estimate error) ----
+    f("EKF2_TAU_DERIV", 1.0, 0.0, 10.0, "s", "EKF2", StartUp, "Output predictor: time constant of the low pass on the rate of its position corrections, added to the velocity the controllers see so it is the derivative of the position they track (a steady GPS pull otherwise leaves an offset of rate x damping / stiffness); 0: off (the inertial velocity)"),
 ];

@@ -47,6 +47,7 @@ fn ekf_config(p: &Params) -> EkfConfig {
         mag_gate: p.get("EKF2_MAG_GATE"),
         tau_vel_s: p.get("EKF2_TAU_VEL"),
         tau_pos_s: p.get("EKF2_TAU_POS"),
+        tau_pos_deriv_s: p.get("EKF2_TAU_DERIV"),
         ..EkfConfig::default()
     }
 }
