@@ -205,7 +205,7 @@ pub struct Estimate {
     pub vel_enu: Vector3<f64>,
     /// The derivative of `pos_enu`, world ENU, m/s: the velocity plus the
     /// rate at which the filter's corrections move the output position,
-    /// low-passed (`tau_pos_deriv_s`). What the controllers take as
+    /// low-passed (`tau_pos_deriv_s`, two stages). What the controllers take as
     /// velocity: the GPS fixes pull the position at a mean rate that the
     /// inertial velocity does not show (cm/s, for tens of seconds, as the
     /// filter splits the receiver's slow error between position and its
@@ -361,8 +361,9 @@ pub struct Estimator {
     last_mag_us: Option<u64>,
     ratios: TestRatios,
     rejected: Rejections,
-    /// Low-passed rate of the position corrections of the output, m/s.
-    pos_corr_rate: Vector3<f64>,
+    /// Low-passed rate of the position corrections of the output, m/s:
+    /// the first stage and the second (the output).
+    pos_corr_rate: [Vector3<f64>; 2],
 }
 
 /// Bounded push: drop the oldest rather than grow (no allocation after `new`).
@@ -403,7 +404,7 @@ impl Estimator {
             last_mag_us: None,
             ratios: TestRatios::default(),
             rejected: Rejections::default(),
-            pos_corr_rate: Vector3::zeros(),
+            pos_corr_rate: [Vector3::zeros(); 2],
             cfg,
         }
     }
@@ -435,7 +436,7 @@ impl Estimator {
             t_us: self.now_us,
             pos_enu: self.out.pos,
             vel_enu: self.out.vel,
-            pos_deriv_enu: self.out.vel + self.pos_corr_rate,
+            pos_deriv_enu: self.out.vel + self.pos_corr_rate[1],
             q_enu_flu: self.out.q,
             euler: Vector3::new(r, p, y),
             omega_flu: self.omega,
@@ -826,8 +827,14 @@ impl Estimator {
         let rot = UnitQuaternion::from_scaled_axis(dth * ka);
         let (dv, dp) = (dv * kv, dp * kp);
         if self.cfg.tau_pos_deriv_s > 0.0 {
-            let kd = (c.dt / self.cfg.tau_pos_deriv_s).min(1.0);
-            self.pos_corr_rate += (dp / c.dt - self.pos_corr_rate) * kd;
+            // Two first-order stages of τ/2 (mean delay τ): the rate is a
+            // sawtooth at the GPS rate (each fix's step, spread over
+            // `tau_pos_s`), which one stage of 1 s let through at 3 % and
+            // the controllers turned into rotor chatter (2.5×); two leave 0.4 %.
+            let kd = (c.dt / (0.5 * self.cfg.tau_pos_deriv_s)).min(1.0);
+            let [a, b] = &mut self.pos_corr_rate;
+            *a += (dp / c.dt - *a) * kd;
+            *b += (*a - *b) * kd;
         }
         let apply = |o: &mut OutState| {
             o.q = rot * o.q;
