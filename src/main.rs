@@ -229,14 +229,31 @@ fn run_config(a: &RunArgs) -> Result<quadsitl::daemon::Config, String> {
 }
 
 fn cmd_run(a: RunArgs) -> ExitCode {
+    // Off the loop thread (`daemon::spool::LogSink`): a slow stderr must not
+    // stall the control loop. Leaked: the subscriber lives as long as the
+    // process, and the sink is flushed before every return below.
+    let sink: &'static quadsitl::daemon::spool::LogSink =
+        match quadsitl::daemon::spool::LogSink::start(std::io::stderr()) {
+            Ok(s) => Box::leak(Box::new(s)),
+            Err(e) => {
+                eprintln!("quadsitl run: cannot start the log thread: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
-        .with_writer(std::io::stderr)
+        .with_writer(move || sink.line())
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
+    let code = run_daemon(a);
+    sink.flush(std::time::Duration::from_secs(2));
+    code
+}
+
+fn run_daemon(a: RunArgs) -> ExitCode {
     let cfg = match run_config(&a) {
         Ok(c) => c,
         Err(e) => {

@@ -170,6 +170,86 @@ impl Write for SpoolFile {
     }
 }
 
+/// The daemon's log on stderr, written by a thread of its own for the same
+/// reason as the records: stderr is often a file (the Python launcher's) or
+/// a pipe to a slow reader. Lines are handed over whole (the `tracing`
+/// formatter writes each event with one `write_all`); when
+/// [`MAX_LOG_LINES`] wait, further lines are dropped and counted, and the
+/// count is written before the next line that gets through.
+pub struct LogSink {
+    tx: SyncSender<LogMsg>,
+    dropped: Arc<std::sync::atomic::AtomicU64>,
+}
+
+/// Log lines that may wait for stderr.
+pub const MAX_LOG_LINES: usize = 4096;
+
+enum LogMsg {
+    Line(Vec<u8>),
+    Flush(SyncSender<()>),
+}
+
+/// One event's writer, made per event by the `tracing` formatter.
+pub struct LogLine<'a>(&'a LogSink);
+
+impl LogSink {
+    /// Starts the thread that writes to `out` (stderr in the daemon).
+    pub fn start(mut out: impl Write + Send + 'static) -> io::Result<Self> {
+        let (tx, rx) = mpsc::sync_channel::<LogMsg>(MAX_LOG_LINES);
+        let dropped = Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let lost = dropped.clone();
+        std::thread::Builder::new()
+            .name("log".into())
+            .spawn(move || {
+                for m in rx {
+                    match m {
+                        LogMsg::Line(bytes) => {
+                            let n = lost.swap(0, std::sync::atomic::Ordering::Relaxed);
+                            if n > 0 {
+                                let _ = writeln!(out, "({n} log lines dropped: stderr too slow)");
+                            }
+                            let _ = out.write_all(&bytes);
+                        }
+                        LogMsg::Flush(ack) => {
+                            let _ = out.flush();
+                            let _ = ack.send(());
+                        }
+                    }
+                }
+            })?;
+        Ok(Self { tx, dropped })
+    }
+
+    /// A writer for one event.
+    pub fn line(&self) -> LogLine<'_> {
+        LogLine(self)
+    }
+
+    /// Waits (at most `wait`) until every line handed over so far is out:
+    /// at exit, so that the last lines are not lost.
+    pub fn flush(&self, wait: Duration) {
+        let (ack_tx, ack) = mpsc::sync_channel(1);
+        if self.tx.send(LogMsg::Flush(ack_tx)).is_ok() {
+            let _ = ack.recv_timeout(wait);
+        }
+    }
+}
+
+impl Write for LogLine<'_> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        if self.0.tx.try_send(LogMsg::Line(buf.to_vec())).is_err() {
+            self.0
+                .dropped
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -199,6 +279,76 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&a).unwrap(), want);
         assert_eq!(std::fs::read_to_string(&b).unwrap(), "bee");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A `Write` into shared memory, to read what the log thread wrote.
+    #[derive(Clone, Default)]
+    struct Shared(Arc<Mutex<Vec<u8>>>);
+
+    impl Write for Shared {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn log_lines_come_out_whole_and_in_order() {
+        let out = Shared::default();
+        let sink = LogSink::start(out.clone()).unwrap();
+        for k in 0..100 {
+            sink.line()
+                .write_all(format!("line {k}\n").as_bytes())
+                .unwrap();
+        }
+        sink.flush(Duration::from_secs(5));
+        let want: String = (0..100).map(|k| format!("line {k}\n")).collect();
+        assert_eq!(
+            String::from_utf8(out.0.lock().unwrap().clone()).unwrap(),
+            want
+        );
+    }
+
+    #[test]
+    fn a_stalled_stderr_drops_and_counts_instead_of_blocking() {
+        // A writer that blocks until released, as a full pipe would.
+        struct Stalled(Receiver<()>, Shared);
+        impl Write for Stalled {
+            fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+                let _ = self.0.recv();
+                self.1.write(buf)
+            }
+            fn flush(&mut self) -> io::Result<()> {
+                Ok(())
+            }
+        }
+        let (release, gate) = mpsc::channel();
+        let out = Shared::default();
+        let sink = LogSink::start(Stalled(gate, out.clone())).unwrap();
+        let t0 = std::time::Instant::now();
+        for _ in 0..(MAX_LOG_LINES + 500) {
+            sink.line().write_all(b"x\n").unwrap();
+        }
+        // Handing over never waited for the stalled writer.
+        assert!(t0.elapsed() < Duration::from_secs(2));
+        assert!(sink.dropped.load(std::sync::atomic::Ordering::Relaxed) >= 499);
+        for _ in 0..(2 * MAX_LOG_LINES + 1000) {
+            let _ = release.send(());
+        }
+        // Once the backlog is out, a line gets through again.
+        sink.flush(Duration::from_secs(5));
+        sink.line().write_all(b"after\n").unwrap();
+        sink.flush(Duration::from_secs(5));
+        let text = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();
+        assert!(
+            text.contains("log lines dropped"),
+            "{}",
+            &text[text.len() - 60..]
+        );
+        assert!(text.ends_with("after\n"));
     }
 
     #[test]
