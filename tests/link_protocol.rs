@@ -502,7 +502,15 @@ fn a_speed_the_cpu_cannot_reach_counts_overruns_and_still_serves() {
     let mut p = quadsitl::params::Params::default();
     p.set("COM_DISARM_PRFLT", 0.0).unwrap();
     const SPEED: f64 = 10_000.0;
-    let (h, addr) = start_with(SPEED, p);
+    // Streams on the wall clock (`--stream-clock wall`): on the sim clock a
+    // daemon running 1000-3000x sends its telemetry that many times over,
+    // which overflows this client's socket buffer whenever the suite's other
+    // tests hold the CPU and drops the ACK there (seen at 8 test threads).
+    // That flood is not what is measured here: the requested
+    // SERVO_OUTPUT_RAW and the ACKs are sent at once on either clock.
+    let mut cfg = quadsitl::daemon::Config::new(p, quadsitl::control::ControllerKind::ALL[0]);
+    cfg.wall_streams = true;
+    let (h, addr) = start_cfg(SPEED, cfg);
     let mut c = Client::new(addr);
     c.heartbeat_of_vehicle();
     let a = c.command_long(
