@@ -39,6 +39,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
+use crate::math::atan::Anchored;
 use crate::msg::QuadState;
 use crate::sensors::baro::{BaroConfig, BaroSample};
 use crate::sensors::gps::{FixType, GpsConfig, GpsSample};
@@ -351,6 +352,35 @@ pub fn euler_zyx(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
     (roll, pitch, yaw)
 }
 
+/// [`euler_zyx`] for an attitude that moves a little between calls: the
+/// output predictor's, after every IMU sample (1 kHz). The same arguments,
+/// each angle by [`Anchored::atan2`] (the angle of the last full
+/// evaluation plus a short series for the small step since; a full atan2
+/// whenever the step passes 0.45°), so about a third of the instructions of
+/// three full atan2 and the same angles to rounding (tested).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EulerZyxTrack {
+    roll: Anchored,
+    pitch: Anchored,
+    yaw: Anchored,
+}
+
+impl EulerZyxTrack {
+    /// (φ, θ, ψ) of `q`, as [`euler_zyx`].
+    #[inline]
+    pub fn angles(&mut self, q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
+        let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+        let (ct_sf, ct_cf) = (2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
+        let roll = self.roll.atan2(ct_sf, ct_cf);
+        let st = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0);
+        let pitch = self.pitch.atan2(st, (ct_sf * ct_sf + ct_cf * ct_cf).sqrt());
+        let yaw = self
+            .yaw
+            .atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z));
+        (roll, pitch, yaw)
+    }
+}
+
 /// The estimator: alignment, delayed-horizon EKF, output predictor.
 #[derive(Debug, Clone)]
 pub struct Estimator {
@@ -368,6 +398,9 @@ pub struct Estimator {
     baro_buf: VecDeque<BaroSample>,
     mag_buf: VecDeque<MagSample>,
     out: OutState,
+    /// Euler angles of `out.q`, updated with it (see [`EulerZyxTrack`]).
+    euler: Vector3<f64>,
+    euler_track: EulerZyxTrack,
     /// Corrections of `out` so far (see [`OutShift`]).
     shift: OutShift,
     omega: Vector3<f64>,
@@ -413,6 +446,8 @@ impl Estimator {
                 vel: Vector3::zeros(),
                 pos: Vector3::zeros(),
             },
+            euler: Vector3::zeros(),
+            euler_track: EulerZyxTrack::default(),
             shift: OutShift {
                 q: UnitQuaternion::identity(),
                 vel: Vector3::zeros(),
@@ -452,7 +487,6 @@ impl Estimator {
     /// The current-time estimate (None until aligned).
     pub fn estimate(&self) -> Option<Estimate> {
         let e = self.ekf.as_ref()?;
-        let (r, p, y) = euler_zyx(&self.out.q);
         // The nine variances wanted, not the whole diagonal (this runs after
         // every IMU sample).
         let var =
@@ -463,7 +497,7 @@ impl Estimator {
             vel_enu: self.out.vel,
             pos_deriv_enu: self.out.vel + self.pos_corr_rate[1],
             q_enu_flu: self.out.q,
-            euler: Vector3::new(r, p, y),
+            euler: self.euler,
             omega_flu: self.omega,
             gyro_bias: e.x.bg,
             accel_bias: e.x.ba,
@@ -549,6 +583,9 @@ impl Estimator {
         self.now_us = s.t_us;
         if self.ekf.is_none() {
             self.accumulate_alignment(s);
+            if self.ekf.is_some() {
+                self.update_euler();
+            }
             return;
         }
         let Some(ekf) = self.ekf.as_ref() else { return };
@@ -600,6 +637,15 @@ impl Estimator {
                 self.filter_step(&c);
             }
         }
+        self.update_euler();
+    }
+
+    /// The Euler angles of the output attitude, after every change of it
+    /// (each IMU sample; the filter's corrections come within one): the
+    /// controllers read them at every control tick.
+    fn update_euler(&mut self) {
+        let (r, p, y) = self.euler_track.angles(&self.out.q);
+        self.euler = Vector3::new(r, p, y);
     }
 
     fn accumulate_alignment(&mut self, s: &ImuSample) {

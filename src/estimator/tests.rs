@@ -236,3 +236,47 @@ fn the_velocity_controllers_see_is_the_derivative_of_the_position() {
         "position rate {rate} m/s, derivative {deriv} m/s, velocity {vel} m/s"
     );
 }
+
+#[test]
+fn euler_track_is_euler_zyx_to_rounding() {
+    use rand::{Rng, SeedableRng};
+    // An attitude turning at up to 10 rad/s in 1 ms steps, with the odd
+    // jump (a filter reset), through yaw ±π and near pitch ±90°.
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(3);
+    let mut q = UnitQuaternion::from_euler_angles(0.1, -0.2, 3.1);
+    let mut track = EulerZyxTrack::default();
+    let mut worst = 0.0_f64;
+    for k in 0..400_000 {
+        let rate = if k % 4000 < 2000 { 0.2 } else { 10.0 };
+        let w = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        ) * rate
+            * 1e-3;
+        q = if k % 50_000 == 49_999 {
+            UnitQuaternion::from_euler_angles(0.0, 1.57, rng.random_range(-3.0..3.0))
+        } else {
+            q * UnitQuaternion::from_scaled_axis(w)
+        };
+        let (r, p, y) = track.angles(&q);
+        let (r0, p0, y0) = euler_zyx(&q);
+        for (a, b) in [(r, r0), (p, p0), (y, y0)] {
+            let d = (a - b).abs() / b.abs().max(1.0);
+            worst = worst.max(d);
+            assert!(d <= 1e-15, "{k}: {a} vs {b}");
+        }
+    }
+    assert!(worst > 0.0, "not trivially the full evaluation");
+}
+
+#[test]
+fn the_estimate_carries_the_euler_angles_of_its_attitude() {
+    let euler = Vector3::new(0.1, -0.05, 2.0);
+    let mut rig = Rig::at_rest(euler, 9);
+    let mut est = Estimator::new(EkfConfig::default());
+    rig.run(&mut est, 0, 3000, &mut |_| {});
+    let e = est.estimate().expect("aligned");
+    let (r, p, y) = euler_zyx(&e.q_enu_flu);
+    assert!((e.euler - Vector3::new(r, p, y)).amax() < 1e-15);
+}

@@ -96,6 +96,72 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     }
 }
 
+/// Largest |t| for which [`atan_small`] is exact to rounding: the first
+/// dropped term of its series, t⁹/9, is then below 1.2e-20 (2⁻⁶³/9), a
+/// tenth of an ulp of t from |t| = 2⁻⁶⁰ up, and under 1e-20 absolute below.
+pub const SMALL_T: f64 = 1.0 / 128.0;
+
+/// atan t for |t| ≤ [`SMALL_T`]: t − t³/3 + t⁵/5 − t⁷/7 (four terms
+/// instead of the general kernel's nine and no table or unfolding).
+#[inline(always)]
+pub fn atan_small(t: f64) -> f64 {
+    let z = t * t;
+    t - t * z * (1.0 / 3.0 - z * (1.0 / 5.0 - z * (1.0 / 7.0)))
+}
+
+/// atan2 of a pair that moves a little between calls (the Euler angles of
+/// an attitude sampled at 1 kHz): the angle is the one of the last pair
+/// evaluated in full (the anchor) plus the small angle between the anchor
+/// and the new pair, atan2(y x₀ − x y₀, x x₀ + y y₀) = atan t by
+/// [`atan_small`]. One division and a short series instead of
+/// [`atan2`]'s two divisions, table and unfolding. Not a running sum: every
+/// result is the anchor's angle plus one small step, so rounding does not
+/// pile up from call to call. A full [`atan2`] (which becomes the new
+/// anchor) is taken when the step from the anchor passes [`SMALL_T`]
+/// (0.45°), when the pair points away from the anchor, for non-finite or
+/// zero pairs (the ratio is then NaN or infinite) and when the sum would
+/// leave [−π, π] (no wrapping to round).
+#[derive(Debug, Clone, Copy)]
+pub struct Anchored {
+    x: f64,
+    y: f64,
+    angle: f64,
+}
+
+impl Default for Anchored {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Anchored {
+    /// No anchor yet: the first call evaluates in full.
+    pub const fn new() -> Self {
+        Self {
+            x: f64::NAN,
+            y: f64::NAN,
+            angle: f64::NAN,
+        }
+    }
+
+    /// atan2(y, x), radians in [−π, π] (within rounding of [`atan2`]).
+    #[inline(always)]
+    pub fn atan2(&mut self, y: f64, x: f64) -> f64 {
+        let dot = x * self.x + y * self.y;
+        let t = (y * self.x - x * self.y) / dot;
+        // Written so that NaN (no anchor, a zero or non-finite pair) fails.
+        if dot > 0.0 && t.abs() <= SMALL_T {
+            let r = self.angle + atan_small(t);
+            if r.abs() <= PI_HI {
+                return r;
+            }
+        }
+        let angle = atan2(y, x);
+        *self = Self { x, y, angle };
+        angle
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,5 +231,53 @@ mod tests {
             assert!(ulps(a, b) <= 2, "atan2({y}, {x}): {a} vs {b}");
         }
         assert!(atan2(f64::NAN, 1.0).is_nan());
+    }
+
+    #[test]
+    fn small_series_is_atan_to_rounding() {
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(7);
+        for k in 0..1_000_000 {
+            let t = rng.random_range(-SMALL_T..SMALL_T) * 10f64.powi(-(k % 12));
+            let (a, b) = (atan_small(t), t.atan());
+            assert!(ulps(a.abs(), b.abs()) <= 1, "atan({t:e}): {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn anchored_follows_a_moving_pair() {
+        // A pair turning by random steps of up to 0.02 rad (some beyond
+        // the anchor's reach), its length changing, crossing ±π and
+        // passing near the origin: within 1e-15 of the angle (4.5 ulp:
+        // the anchor's own 2 and the step's rounding) plus 1e-17 (the
+        // step's rounding, about 1e-16 of a step of up to 0.0078, is
+        // absolute: it shows in ulps where the pair passes an axis).
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(11);
+        let mut a = Anchored::new();
+        let (mut phi, mut len) = (3.0_f64, 1.0_f64);
+        let (mut anchored, mut worst) = (0, 0.0_f64);
+        for k in 0..1_000_000 {
+            phi += rng.random_range(-0.02..0.02) * if k % 1000 < 500 { 0.05 } else { 1.0 };
+            phi = crate::math::wrap_pi(phi);
+            len = (len * (1.0 + rng.random_range(-0.01..0.01))).clamp(1e-6, 10.0);
+            let (s, c) = phi.sin_cos();
+            let (y, x) = (len * s, len * c);
+            let before = a.angle;
+            let got = a.atan2(y, x);
+            anchored += (a.angle == before) as u32;
+            let want = y.atan2(x);
+            let tol = 1e-15 * want.abs() + 1e-17;
+            worst = worst.max((got - want).abs() / tol);
+            assert!(
+                (got - want).abs() <= tol,
+                "{k}: atan2({y:e}, {x:e}): {got} vs {want}"
+            );
+        }
+        eprintln!("anchored: worst {worst:.2} of the tolerance");
+        assert!(anchored > 500_000, "the small path runs: {anchored}");
+        // A zero pair and a reversed one go to atan2.
+        assert_eq!(a.atan2(0.0, 0.0), 0.0);
+        a.atan2(0.1, 1.0);
+        assert_eq!(a.atan2(-0.1, -1.0), atan2(-0.1, -1.0));
+        assert!(a.atan2(f64::NAN, 1.0).is_nan());
     }
 }
