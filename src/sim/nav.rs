@@ -159,8 +159,16 @@ pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, trig: &[(f64, f64); 3]) -
     let re = q_est.to_rotation_matrix().into_inner();
     let e = |a: usize, b: usize| re.column(a).dot(&r.column(b));
     let vee = Vector3::new(e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1));
-    let cos2 = e(0, 0) + e(1, 1) + e(2, 2) - 1.0;
-    crate::math::atan::atan2(vee.norm(), cos2)
+    let (sin2, cos2) = (vee.norm(), e(0, 0) + e(1, 1) + e(2, 2) - 1.0);
+    // A converged filter's error is about a milliradian: below 0.45° the
+    // four-term series of atan(tan a) is exact to rounding and costs a
+    // fifth of a full atan2 (written so that NaN takes the full one).
+    use crate::math::atan::{atan2, atan_small, SMALL_T};
+    if cos2 > 0.0 && sin2 <= SMALL_T * cos2 {
+        atan_small(sin2 / cos2)
+    } else {
+        atan2(sin2, cos2)
+    }
 }
 
 #[cfg(test)]
