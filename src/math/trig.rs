@@ -21,6 +21,10 @@
 /// Largest |x| reduced here; beyond, libm (k·P1 stays exact up to 2²⁰·π/2).
 pub const REDUCE_MAX: f64 = 1.0e5;
 
+/// 1.5·2⁵²: x + this − this rounds x to an integer (ties to even) for
+/// |x| < 2⁵¹, in the current (round-to-nearest) mode.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+
 /// π/2 to 33 significant bits (fdlibm's `pio2_1`, 1.57079632673412561417).
 const PIO2_1: f64 = f64::from_bits(0x3FF9_21FB_5440_0000);
 /// π/2 − PIO2_1 (fdlibm's `pio2_1t`, 6.07710050650619224932e-11).
@@ -76,7 +80,13 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
         // Also NaN and ±inf: libm's answer (NaN).
         return x.sin_cos();
     }
-    let k = (x * std::f64::consts::FRAC_2_PI).round();
+    // Nearest integer by adding and removing 1.5·2⁵² (exact for |q| < 2⁵¹,
+    // here |q| < 6.4e4): two additions instead of a call to libm's `round`
+    // (about 24 instructions; x86-64 without SSE4.1 has no rounding
+    // instruction). Ties go to even instead of away from zero, where either
+    // k leaves |r| = π/4, inside the kernel's range.
+    let q = x * std::f64::consts::FRAC_2_PI;
+    let k = (q + ROUND_MAGIC) - ROUND_MAGIC;
     let r = (x - k * PIO2_1) - k * PIO2_1T;
     let (s, c) = kernel(r);
     match (k as i64) & 3 {

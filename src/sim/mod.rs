@@ -83,6 +83,9 @@ pub struct Sim {
     pub steps: u64,
     /// Physics step, s.
     pub dt: f64,
+    /// The step in µs, rounded once here: `time_us` runs every step (the
+    /// sensors' clock) and `round` is a libm call of about 24 instructions.
+    dt_us: u64,
     ctl_div: u64,
     /// Last measurement the controller saw.
     pub meas: QuadState,
@@ -108,6 +111,7 @@ impl Sim {
         }
         let controller = control::build(kind, &params)?;
         design_check(kind, &params)?;
+        let dt = 1.0 / sim_hz as f64;
         Ok(Self {
             plant: Plant::new(&params, initial),
             sensors: Sensors::new(&params),
@@ -115,7 +119,8 @@ impl Sim {
             controller,
             kind,
             steps: 0,
-            dt: 1.0 / sim_hz as f64,
+            dt,
+            dt_us: (dt * 1e6).round() as u64,
             ctl_div: (sim_hz / ctl_hz) as u64,
             meas: initial,
             out: ControlOutput::default(),
@@ -131,7 +136,7 @@ impl Sim {
 
     /// Simulation time in microseconds.
     pub fn time_us(&self) -> u64 {
-        self.steps * (self.dt * 1e6).round() as u64
+        self.steps * self.dt_us
     }
 
     /// True when the next step runs the controller.
