@@ -31,6 +31,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
+use crate::math::bounds::{at_least, at_most};
 use crate::math::wrap_pi;
 use crate::msg::Reference;
 use crate::scenario::Scenario;
@@ -287,13 +288,17 @@ impl Metrics {
         // Squared norms throughout: the square root is taken once, at the end.
         let en2 = e.norm_squared();
         let eyaw = wrap_pi(r.yaw - s.euler.z);
+        // The running extremes start finite and stay so, so the plain
+        // compare-and-selects of `math::bounds` give what `f64::max`/`min`
+        // give (a NaN sample leaves them as they are) for about a fifth of
+        // the instructions (six extremes per step).
         self.rotor_max = sim
             .out
             .rotor_cmd
             .iter()
-            .fold(self.rotor_max, |a, b| a.max(*b));
+            .fold(self.rotor_max, |a, b| at_least(*b, a));
         let cos_tilt = sim.plant.cos_tilt();
-        self.tilt_cos_min = self.tilt_cos_min.min(cos_tilt);
+        self.tilt_cos_min = at_most(cos_tilt, self.tilt_cos_min);
         if cos_tilt < 0.0 && self.flip_t.is_none() {
             self.flip_t = Some(t);
         }
@@ -314,7 +319,7 @@ impl Metrics {
             self.sum_e2 += en2;
             self.sum_yaw2 += eyaw * eyaw;
             self.n += 1;
-            self.e2_max = self.e2_max.max(en2);
+            self.e2_max = at_least(en2, self.e2_max);
         }
         if let Some((step, yaw_step)) = self.step {
             for i in 0..3 {
