@@ -485,6 +485,7 @@ impl Estimator {
     }
 
     /// The current-time estimate (None until aligned).
+    #[inline]
     pub fn estimate(&self) -> Option<Estimate> {
         let e = self.ekf.as_ref()?;
         // The nine variances wanted, not the whole diagonal (this runs after

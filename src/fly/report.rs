@@ -308,9 +308,13 @@ impl Metrics {
         self.hf.sample(t, &sim.out.rotor_cmd);
         if t >= self.transient - 1e-9 {
             if let Some(e) = sim.nav.as_ref().and_then(|n| n.estimate()) {
-                let att = crate::sim::nav::attitude_error_rad(&e.q_enu_flu, sim.plant.euler_trig());
-                self.est_sum[0] += (e.pos_enu - s.pos_enu).norm_squared();
-                self.est_sum[1] += (e.vel_enu - s.vel_enu).norm_squared();
+                // The three fields by value: a reference into `e` handed to
+                // the (not inlined) error function made the whole estimate
+                // be built on the stack (33 fields, about 40 instructions).
+                let (q, pos, vel) = (e.q_enu_flu, e.pos_enu, e.vel_enu);
+                let att = crate::sim::nav::attitude_error_rad(&q, sim.plant.euler_trig());
+                self.est_sum[0] += (pos - s.pos_enu).norm_squared();
+                self.est_sum[1] += (vel - s.vel_enu).norm_squared();
                 self.est_sum[2] += att * att;
                 self.est_n += 1;
             }

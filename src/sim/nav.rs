@@ -28,9 +28,6 @@ pub struct Nav {
     pub gps: Option<GpsSample>,
     pub baro: Option<BaroSample>,
     pub mag: Option<MagSample>,
-    /// The estimate after the last fusion (one per sensor sample, not per
-    /// reader: the quaternion-to-Euler conversion is not free).
-    last: Option<Estimate>,
     /// The status after the last fusion: the commander, the pre-arm check
     /// and the published status each read it every step.
     status: Status,
@@ -74,7 +71,6 @@ impl Nav {
             gps: None,
             baro: None,
             mag: None,
-            last: None,
             status: Status::default(),
             status_horizon_us: None,
         }
@@ -107,7 +103,6 @@ impl Nav {
         if let Some(s) = r.mag {
             self.mag = Some(s);
         }
-        self.last = self.est.estimate();
         // The status is a function of the filter (its covariance, horizon
         // and fusion times), which moves only when a filter step runs (at
         // `EKF2` rate, 100 Hz) or the alignment completes: recomputing it
@@ -119,9 +114,14 @@ impl Nav {
         }
     }
 
-    /// The estimate, once the filter is aligned.
+    /// The estimate, once the filter is aligned. Built at the read: the
+    /// estimator keeps its Euler angles (converted once per IMU sample), so
+    /// the estimate is field copies, and inlined a reader copies only the
+    /// fields it uses (the controller's state, the metrics' errors) instead
+    /// of every step storing all 33.
+    #[inline]
     pub fn estimate(&self) -> Option<Estimate> {
-        self.last
+        self.est.estimate()
     }
 
     pub fn status(&self) -> Status {
