@@ -306,6 +306,10 @@ pub struct Ekf {
     pub gps_drive: Vector2<f64>,
     pub p: Cov,
     pub noise: ProcessNoise,
+    /// The last step's GPS decay factors with what they were computed from
+    /// (Δt, τ_s, τ): the interval is the same 10 ms in nearly every
+    /// predict, and the two `exp` calls cost about a tenth of one.
+    decay: Option<([f64; 3], (f64, f64))>,
 }
 
 impl Ekf {
@@ -316,6 +320,22 @@ impl Ekf {
             gps_drive: Vector2::zeros(),
             p,
             noise,
+            decay: None,
+        }
+    }
+
+    /// [`ProcessNoise::gps_decay`], recomputed only when its inputs change
+    /// (the same bits either way).
+    fn gps_decay(&mut self, dt: f64) -> (f64, f64) {
+        let n = &self.noise;
+        let key = [dt, n.gps_bias_smooth_s, n.gps_bias_tau_s];
+        match self.decay {
+            Some((k, d)) if k == key => d,
+            _ => {
+                let d = n.gps_decay(dt);
+                self.decay = Some((key, d));
+                d
+            }
         }
     }
 
@@ -331,8 +351,8 @@ impl Ekf {
         let (next, mut f) = self.x.predict_with_blocks(dtheta, dvel, dt);
         self.x = next;
         // The GPS error's lag and decay are rows of F of their own.
+        let (a_s, a) = self.gps_decay(dt);
         let n = &self.noise;
-        let (a_s, a) = n.gps_decay(dt);
         (f.a_s, f.a) = (a_s, a);
         self.gps_bias = self.gps_bias * a_s + self.gps_drive * (1.0 - a_s);
         self.gps_drive *= a;
