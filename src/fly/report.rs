@@ -31,6 +31,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
+use crate::math::bounds::{at_least, at_most};
 use crate::math::wrap_pi;
 use crate::msg::Reference;
 use crate::scenario::Scenario;
@@ -287,13 +288,17 @@ impl Metrics {
         // Squared norms throughout: the square root is taken once, at the end.
         let en2 = e.norm_squared();
         let eyaw = wrap_pi(r.yaw - s.euler.z);
+        // The running extremes start finite and stay so, so the plain
+        // compare-and-selects of `math::bounds` give what `f64::max`/`min`
+        // give (a NaN sample leaves them as they are) for about a fifth of
+        // the instructions (six extremes per step).
         self.rotor_max = sim
             .out
             .rotor_cmd
             .iter()
-            .fold(self.rotor_max, |a, b| a.max(*b));
+            .fold(self.rotor_max, |a, b| at_least(*b, a));
         let cos_tilt = sim.plant.cos_tilt();
-        self.tilt_cos_min = self.tilt_cos_min.min(cos_tilt);
+        self.tilt_cos_min = at_most(cos_tilt, self.tilt_cos_min);
         if cos_tilt < 0.0 && self.flip_t.is_none() {
             self.flip_t = Some(t);
         }
@@ -303,9 +308,13 @@ impl Metrics {
         self.hf.sample(t, &sim.out.rotor_cmd);
         if t >= self.transient - 1e-9 {
             if let Some(e) = sim.nav.as_ref().and_then(|n| n.estimate()) {
-                let att = crate::sim::nav::attitude_error_rad(&e.q_enu_flu, sim.plant.euler_trig());
-                self.est_sum[0] += (e.pos_enu - s.pos_enu).norm_squared();
-                self.est_sum[1] += (e.vel_enu - s.vel_enu).norm_squared();
+                // The three fields by value: a reference into `e` handed to
+                // the (not inlined) error function made the whole estimate
+                // be built on the stack (33 fields, about 40 instructions).
+                let (q, pos, vel) = (e.q_enu_flu, e.pos_enu, e.vel_enu);
+                let att = crate::sim::nav::attitude_error_rad(&q, sim.plant.euler_trig());
+                self.est_sum[0] += (pos - s.pos_enu).norm_squared();
+                self.est_sum[1] += (vel - s.vel_enu).norm_squared();
                 self.est_sum[2] += att * att;
                 self.est_n += 1;
             }
@@ -314,7 +323,7 @@ impl Metrics {
             self.sum_e2 += en2;
             self.sum_yaw2 += eyaw * eyaw;
             self.n += 1;
-            self.e2_max = self.e2_max.max(en2);
+            self.e2_max = at_least(en2, self.e2_max);
         }
         if let Some((step, yaw_step)) = self.step {
             for i in 0..3 {

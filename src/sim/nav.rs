@@ -28,9 +28,6 @@ pub struct Nav {
     pub gps: Option<GpsSample>,
     pub baro: Option<BaroSample>,
     pub mag: Option<MagSample>,
-    /// The estimate after the last fusion (one per sensor sample, not per
-    /// reader: the quaternion-to-Euler conversion is not free).
-    last: Option<Estimate>,
     /// The status after the last fusion: the commander, the pre-arm check
     /// and the published status each read it every step.
     status: Status,
@@ -74,7 +71,6 @@ impl Nav {
             gps: None,
             baro: None,
             mag: None,
-            last: None,
             status: Status::default(),
             status_horizon_us: None,
         }
@@ -107,7 +103,6 @@ impl Nav {
         if let Some(s) = r.mag {
             self.mag = Some(s);
         }
-        self.last = self.est.estimate();
         // The status is a function of the filter (its covariance, horizon
         // and fusion times), which moves only when a filter step runs (at
         // `EKF2` rate, 100 Hz) or the alignment completes: recomputing it
@@ -119,9 +114,14 @@ impl Nav {
         }
     }
 
-    /// The estimate, once the filter is aligned.
+    /// The estimate, once the filter is aligned. Built at the read: the
+    /// estimator keeps its Euler angles (converted once per IMU sample), so
+    /// the estimate is field copies, and inlined a reader copies only the
+    /// fields it uses (the controller's state, the metrics' errors) instead
+    /// of every step storing all 33.
+    #[inline]
     pub fn estimate(&self) -> Option<Estimate> {
-        self.last
+        self.est.estimate()
     }
 
     pub fn status(&self) -> Status {
@@ -159,8 +159,16 @@ pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, trig: &[(f64, f64); 3]) -
     let re = q_est.to_rotation_matrix().into_inner();
     let e = |a: usize, b: usize| re.column(a).dot(&r.column(b));
     let vee = Vector3::new(e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1));
-    let cos2 = e(0, 0) + e(1, 1) + e(2, 2) - 1.0;
-    crate::math::atan::atan2(vee.norm(), cos2)
+    let (sin2, cos2) = (vee.norm(), e(0, 0) + e(1, 1) + e(2, 2) - 1.0);
+    // A converged filter's error is about a milliradian: below 0.45° the
+    // four-term series of atan(tan a) is exact to rounding and costs a
+    // fifth of a full atan2 (written so that NaN takes the full one).
+    use crate::math::atan::{atan2, atan_small, SMALL_T};
+    if cos2 > 0.0 && sin2 <= SMALL_T * cos2 {
+        atan_small(sin2 / cos2)
+    } else {
+        atan2(sin2, cos2)
+    }
 }
 
 #[cfg(test)]
