@@ -6,7 +6,7 @@
 //! corrected body rate) instead of the truth. Sim time in µs, world ENU,
 //! body FLU, SI units.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::estimator::{EkfConfig, Estimate, Estimator, Status, TestRatios};
 use crate::msg::QuadState;
@@ -144,18 +144,14 @@ impl Nav {
 /// `sin_cos` calls per step).
 pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, trig: &[(f64, f64); 3]) -> f64 {
     let [(sf, cf), (st, ct), (sp, cp)] = *trig;
-    // R = Rz(ψ) Ry(θ) Rx(φ), body FLU → world ENU.
-    let r = Matrix3::new(
-        cp * ct,
-        cp * st * sf - sp * cf,
-        cp * st * cf + sp * sf,
-        sp * ct,
-        sp * st * sf + cp * cf,
-        sp * st * cf - cp * sf,
-        -st,
-        ct * sf,
-        ct * cf,
-    );
+    let r = crate::math::rotation::rot_from_trig(&crate::math::EulerTrig {
+        sf,
+        cf,
+        st,
+        ct,
+        sp,
+        cp,
+    });
     let re = q_est.to_rotation_matrix().into_inner();
     let e = |a: usize, b: usize| re.column(a).dot(&r.column(b));
     let vee = Vector3::new(e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1));
