@@ -199,8 +199,21 @@ fn a_sender_without_the_key_is_not_streamed_to() {
     let mut wrong = Client::with_ids(addr, 254, 190);
     wrong.signer = Some(signer(OTHER, 0));
     wrong.heartbeat();
-    for (who, c) in [("unsigned", &plain), ("foreign key", &wrong)] {
-        let n = raw_frames(&c.sock, Duration::from_millis(1200)).len();
+    // Nor does a datagram with no frame in it: garbage, empty, oversized.
+    let junk: Vec<UdpSocket> = (0..3)
+        .map(|_| {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+            s
+        })
+        .collect();
+    junk[0].send_to(&[0x55; 40], addr).unwrap();
+    junk[1].send_to(&[], addr).unwrap();
+    junk[2].send_to(&[0xFD; 6000], addr).unwrap();
+    let mut senders = vec![("unsigned", &plain.sock), ("foreign key", &wrong.sock)];
+    senders.extend(["garbage", "empty", "oversized"].into_iter().zip(&junk));
+    for (who, sock) in senders {
+        let n = raw_frames(sock, Duration::from_millis(1200)).len();
         assert_eq!(n, 0, "{who}: {n} frames streamed to it");
     }
     let st = h.status().signing;

@@ -691,8 +691,16 @@ impl State {
 
     fn datagram(&mut self, k: usize, from: SocketAddr, bytes: &[u8]) {
         let now = Instant::now();
+        // With signing enforced only a frame that passed it teaches a peer:
+        // without the key a sender (a spoofed source address, say) must not
+        // have the telemetry streamed to it, whether its datagram held
+        // refused frames, garbage, nothing at all, or too much.
+        let enforced =
+            self.link.signing.key().is_some() && self.vehicle.params().get("MAV_SIGN_CFG") != 0.0;
         if bytes.len() > MAX_DATAGRAM {
-            learn(&mut self.endpoints, k, from, now);
+            if !enforced {
+                learn(&mut self.endpoints, k, from, now);
+            }
             if let Some(ep) = self.endpoints.get_mut(k) {
                 ep.peers.oversized(from);
                 self.link.stats.oversized += 1;
@@ -703,7 +711,7 @@ impl State {
             link: k,
             addr: from,
         };
-        let (frames, refused) = (self.link.stats.frames, self.link.signing.stats.refused());
+        let frames = self.link.stats.frames;
         let mut out = Vec::new();
         let mut ctx = Ctx {
             vehicle: &mut self.vehicle,
@@ -711,12 +719,8 @@ impl State {
             now,
         };
         let clean = self.link.handle_datagram(&mut ctx, peer, bytes);
-        // A datagram whose every frame signing refused teaches no peer:
-        // without the key a sender (a spoofed source address, say) must not
-        // have the telemetry streamed to it.
-        let refused_only =
-            self.link.stats.frames == frames && self.link.signing.stats.refused() > refused;
-        if !refused_only && learn(&mut self.endpoints, k, from, now) {
+        let teaches = !enforced || self.link.stats.frames > frames;
+        if teaches && learn(&mut self.endpoints, k, from, now) {
             for n in &self.notes {
                 self.link.statustext_to(
                     &mut ctx,
@@ -726,7 +730,9 @@ impl State {
                 );
             }
         }
-        if let Some(ep) = self.endpoints.get_mut(k) {
+        // A refused datagram neither establishes a peer (so that a flood
+        // could no longer evict it) nor counts as its malformed traffic.
+        if let Some(ep) = self.endpoints.get_mut(k).filter(|_| teaches) {
             ep.peers.judged(from, clean);
         }
         self.forward();

@@ -173,11 +173,35 @@ impl Records {
             drop((tlog, csv, ulog));
             let (failed, pending) = spool.close();
             self.closing.extend(pending);
+            // The writer itself failed (an unwritable --log-dir shows here
+            // first): said once, not again at every arming.
+            self.broken |= failed.is_some();
             match (queued, failed) {
                 (Ok(()), None) => tracing::info!("records closed: {}", stem.display()),
                 (Err(e), _) => tracing::warn!("closing {}: {e}", stem.display()),
                 (_, Some(e)) => tracing::warn!("closing {}: {e}", stem.display()),
             }
+        }
+    }
+
+    /// Stops recording this flight after a failed write. Its writer is
+    /// closed like a disarm's (joined at shutdown if the disk is slow); only
+    /// a failure of the writer itself, not a disk that fell behind for a
+    /// while, keeps the next flights from being recorded.
+    fn abandon(&mut self, what: &str, e: &std::io::Error) {
+        tracing::warn!("{what}: {e}; recording stopped");
+        if let Some(Open {
+            tlog,
+            csv,
+            ulog,
+            spool,
+            ..
+        }) = self.open.take()
+        {
+            drop((tlog, csv, ulog));
+            let (failed, pending) = spool.close();
+            self.closing.extend(pending);
+            self.broken |= failed.is_some();
         }
     }
 
@@ -198,9 +222,7 @@ impl Records {
                 .write_all(&now_us().to_be_bytes())
                 .and_then(|_| o.tlog.write_all(bytes));
             if let Err(e) = r {
-                tracing::warn!("tlog: {e}; recording stopped");
-                self.open = None;
-                self.broken = true;
+                self.abandon("tlog", &e);
             }
         }
     }
@@ -209,9 +231,7 @@ impl Records {
     pub fn event(&mut self, level: u8, t_us: u64, text: &str) {
         if let Some(o) = &mut self.open {
             if let Err(e) = o.ulog.text(level, t_us, text) {
-                tracing::warn!("ulg: {e}; recording stopped");
-                self.open = None;
-                self.broken = true;
+                self.abandon("ulg", &e);
             }
         }
     }
@@ -226,9 +246,7 @@ impl Records {
         if let Some(o) = &mut self.open {
             let r = write_row(&mut o.csv, &v.record_row()).and_then(|_| o.ulog.sample(v.status()));
             if let Err(e) = r {
-                tracing::warn!("records: {e}; recording stopped");
-                self.open = None;
-                self.broken = true;
+                self.abandon("records", &e);
             }
         }
     }

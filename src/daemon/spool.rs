@@ -228,10 +228,22 @@ impl LogSink {
     /// Waits (at most `wait`) until every line handed over so far is out:
     /// at exit, so that the last lines are not lost.
     pub fn flush(&self, wait: Duration) {
+        // Not a blocking send: with stderr stalled the queue stays full, and
+        // the daemon must still exit.
+        let end = std::time::Instant::now() + wait;
         let (ack_tx, ack) = mpsc::sync_channel(1);
-        if self.tx.send(LogMsg::Flush(ack_tx)).is_ok() {
-            let _ = ack.recv_timeout(wait);
+        let mut msg = LogMsg::Flush(ack_tx);
+        loop {
+            match self.tx.try_send(msg) {
+                Ok(()) => break,
+                Err(TrySendError::Full(m)) if std::time::Instant::now() < end => {
+                    msg = m;
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(_) => return,
+            }
         }
+        let _ = ack.recv_timeout(end.saturating_duration_since(std::time::Instant::now()));
     }
 }
 
@@ -335,6 +347,10 @@ mod tests {
         // Handing over never waited for the stalled writer.
         assert!(t0.elapsed() < Duration::from_secs(2));
         assert!(sink.dropped.load(std::sync::atomic::Ordering::Relaxed) >= 499);
+        // Nor does the flush at exit, with the queue full: it gives up.
+        let t1 = std::time::Instant::now();
+        sink.flush(Duration::from_millis(200));
+        assert!(t1.elapsed() < Duration::from_secs(1), "{:?}", t1.elapsed());
         for _ in 0..(2 * MAX_LOG_LINES + 1000) {
             let _ = release.send(());
         }

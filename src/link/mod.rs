@@ -481,6 +481,9 @@ impl Link {
             sysid,
             compid,
         };
+        // Frames that passed the signing check, the ones of commands and
+        // mission items this dialect does not know included.
+        self.stats.frames += (d.unknown_commands.len() + d.unknown_items.len()) as u64;
         for unk in d.unknown_commands {
             if ours(unk.target_system) && !self.silenced(peer.link) {
                 command::ack_unknown(ctx, &from(unk.sysid, unk.compid), unk.command);
