@@ -143,15 +143,10 @@ impl Nav {
 /// with no trigonometry (the half-angle quaternion of the truth cost three
 /// `sin_cos` calls per step).
 pub fn attitude_error_rad(q_est: &UnitQuaternion<f64>, trig: &[(f64, f64); 3]) -> f64 {
-    let [(sf, cf), (st, ct), (sp, cp)] = *trig;
-    let r = crate::math::rotation::rot_from_trig(&crate::math::EulerTrig {
-        sf,
-        cf,
-        st,
-        ct,
-        sp,
-        cp,
-    });
+    let [roll, pitch, yaw] = *trig;
+    let r = crate::math::rotation::rot_from_trig(&crate::math::EulerTrig::from_sin_cos(
+        roll, pitch, yaw,
+    ));
     let re = q_est.to_rotation_matrix().into_inner();
     let e = |a: usize, b: usize| re.column(a).dot(&r.column(b));
     let vee = Vector3::new(e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1));
