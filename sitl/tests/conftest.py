@@ -27,11 +27,13 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   for a client that cannot take X times the traffic): it gets the traffic
   of 1x at any speed. With sim-clock streams it lost its MISSION_ACK at 4
   (3 of 4 runs, load average 16-18) and at 10 (once).
-- Tests run in parallel (pytest-xdist, sitl/pytest.ini, six workers): most of their time
+- Tests run in parallel (pytest-xdist, sitl/pytest.ini, three workers): most of their time
   is waiting on sim time, not CPU. The tests add up to about 313 s; alone on
   the quiet 2-core machine the suite took 111 s with three workers, 89 s
   with four and 79 s with six, where the offboard circle (62 s) and the
-  daemons' start-up set the floor. Each worker tags its daemons (RUN_TAG in
+  daemons' start-up set the floor; but with six, in a fresh-clone .ci/run
+  beside the test build, the offboard circle failed its 1 s-average bound
+  once (2.45 cm, bound 2.14) in three runs, so the suite stays at three. Each worker tags its daemons (RUN_TAG in
   their environment), and its session ends by checking that none of its
   daemons is still running ("no daemon process left behind").
 - The CPU-bound tests (matplotlib: the figures of the hover flight, of the
