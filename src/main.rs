@@ -240,17 +240,32 @@ fn cmd_run(a: RunArgs) -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(move || sink.line())
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    {
+        use tracing_subscriber::layer::SubscriberExt;
+        use tracing_subscriber::util::SubscriberInitExt;
+        tracing_subscriber::fmt()
+            .with_max_level(tracing::Level::TRACE)
+            .with_writer(move || sink.line())
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .finish()
+            .with(log_filter())
+            .init();
+    }
     let code = run_daemon(a);
     sink.flush(std::time::Duration::from_secs(2));
     code
+}
+
+/// The log filter from `RUST_LOG` (`info`, `quadsitl::link=debug,warn`, …:
+/// a default level and per-target levels, as `tracing_subscriber::filter::Targets`
+/// reads them); `info` when it is unset or does not parse.
+fn log_filter() -> tracing_subscriber::filter::Targets {
+    std::env::var("RUST_LOG")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            tracing_subscriber::filter::Targets::new().with_default(tracing::Level::INFO)
+        })
 }
 
 fn run_daemon(a: RunArgs) -> ExitCode {

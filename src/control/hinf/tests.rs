@@ -7,7 +7,7 @@ fn design(order: f64) -> TaylorDesign {
     TaylorDesign::new(&p, &VehicleParams::nominal(&p)).unwrap()
 }
 
-fn random_x(rng: &mut rand::rngs::StdRng, scale: f64) -> [f64; NX] {
+fn random_x(rng: &mut rand::rngs::SmallRng, scale: f64) -> [f64; NX] {
     let mut x = [0.0; NX];
     for v in x.iter_mut() {
         *v = scale * rng.random_range(-1.0..1.0);
@@ -75,7 +75,7 @@ fn taylor_terms_satisfy_the_homological_equations() {
     // ∇V⁽ᵐ⁾ · A_cl x = RHS_m at random points, for m = 3 and 4.
     let d = design(4.0);
     let a_cl = &d.are.a_cl;
-    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(7);
     for (v, rhs) in [
         (&d.series.v3, &d.series.rhs3),
         (&d.series.v4, &d.series.rhs4),
@@ -123,7 +123,7 @@ fn hji_remainder_has_the_degree_of_the_truncation() {
     // o + 1: halving the state along a ray divides it by about 2^(o+1). A
     // wrong coefficient would leave a lower-degree remainder.
     let d = design(4.0);
-    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(11);
     for _ in 0..5 {
         let dir = random_x(&mut rng, 1.0);
         for order in 2..=4u8 {
@@ -148,7 +148,7 @@ fn law_matches_the_gradient_of_v() {
     let d = design(4.0);
     let v = d.series.value(4);
     let grad = v.grad();
-    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(3);
     for _ in 0..10 {
         let x = random_x(&mut rng, 2.0);
         let u = d.law.eval(&x);
