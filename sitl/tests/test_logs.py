@@ -9,6 +9,8 @@ PX4 forwards it, and the daemon's first words on stdout say how to connect."""
 
 from __future__ import annotations
 
+import asyncio
+
 import math
 import time
 from pathlib import Path
@@ -117,6 +119,17 @@ def test_ulog_and_log_protocol_with_pymavlink(daemon):
     m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     try:
         top = _fly_one_hop(m)
+        # A log is listed once its writer has put it all on the disk
+        # (src/link/logs.rs): on a busy machine that can be after the
+        # disarm, so the client asks again, as QGC's Refresh does.
+        deadline = time.monotonic() + 5.0
+        while True:
+            m.mav.log_request_list_send(m.target_system, 1, 0, 0xFFFF)
+            e = m.recv_match(type="LOG_ENTRY", blocking=True, timeout=3)
+            assert e is not None, "no LOG_ENTRY"
+            if e.num_logs or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
         files = _ulogs(d)
         assert len(files) == 1, f"one flight, one .ulg: {files}"
         ulg = files[0]
@@ -156,9 +169,6 @@ def test_ulog_and_log_protocol_with_pymavlink(daemon):
 
         # --- the log protocol ---------------------------------------------
         size = ulg.stat().st_size
-        m.mav.log_request_list_send(m.target_system, 1, 0, 0xFFFF)
-        e = m.recv_match(type="LOG_ENTRY", blocking=True, timeout=3)
-        assert e is not None, "no LOG_ENTRY"
         assert (e.id, e.num_logs, e.last_log_num, e.size) == (0, 1, 0, size)
         assert abs(e.time_utc - ulg.stat().st_mtime) < 5
         t0 = time.monotonic()
@@ -208,7 +218,12 @@ async def test_mavsdk_log_files_list_and_download(daemon, tmp_path):
     assert len(files) == 2, files
     async with mavsdk_system(d.api_mavsdk) as drone:
         lf = LogFilesAsync(drone)
+        # Listed once on the disk whole (test above): asked again meanwhile.
+        deadline = time.monotonic() + 5.0
         entries = await lf.get_entries()
+        while len(entries) < 2 and time.monotonic() < deadline:
+            await asyncio.sleep(0.2)
+            entries = await lf.get_entries()
         assert [e.id for e in entries] == [0, 1]
         assert [e.size_bytes for e in entries] == [f.stat().st_size for f in files]
         for e, f in zip(entries, files):

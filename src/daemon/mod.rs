@@ -858,8 +858,12 @@ impl State {
             }
         }
         if let Some(r) = &mut self.records {
+            let was = r.recording();
             r.follow(&self.vehicle);
-            self.link.logs.recording = r.current_ulog();
+            if r.reap() || was != r.recording() {
+                self.link.logs.recording = r.current_ulog();
+                self.link.logs.finishing = r.finishing_ulogs().cloned().collect();
+            }
         }
     }
 

@@ -48,9 +48,10 @@ pub struct Records {
     home: Geo,
     open: Option<Open>,
     broken: bool,
-    /// Writer threads of closed flights still finishing on a slow disk;
-    /// joined at shutdown so that every record is complete on exit.
-    closing: Vec<JoinHandle<()>>,
+    /// Writer threads of closed flights still finishing on a slow disk,
+    /// with their ULog (not listed for download until complete); joined at
+    /// shutdown so that every record is complete on exit.
+    closing: Vec<(PathBuf, JoinHandle<()>)>,
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC for a Unix time in seconds.
@@ -101,6 +102,19 @@ impl Records {
     /// The ULog being written, if a flight is being recorded.
     pub fn current_ulog(&self) -> Option<PathBuf> {
         self.open.as_ref().map(|o| o.stem.with_extension("ulg"))
+    }
+
+    /// Forgets the writers that have finished; true if one had (the set of
+    /// [`Records::finishing_ulogs`] changed).
+    pub fn reap(&mut self) -> bool {
+        let n = self.closing.len();
+        self.closing.retain(|(_, t)| !t.is_finished());
+        self.closing.len() != n
+    }
+
+    /// ULogs of closed flights whose writer is still at work.
+    pub fn finishing_ulogs(&self) -> impl Iterator<Item = &PathBuf> {
+        self.closing.iter().map(|(p, _)| p)
     }
 
     fn start(&mut self, v: &Vehicle) {
@@ -157,7 +171,6 @@ impl Records {
     /// files are complete when this returns; on a busy one their writer
     /// finishes on its own ([`super::spool::Spool::close`]).
     pub fn stop(&mut self) {
-        self.closing.retain(|t| !t.is_finished());
         if let Some(o) = self.open.take() {
             let Open {
                 mut tlog,
@@ -172,7 +185,8 @@ impl Records {
                 .and_then(|_| ulog.flush());
             drop((tlog, csv, ulog));
             let (failed, pending) = spool.close();
-            self.closing.extend(pending);
+            self.closing
+                .extend(pending.map(|t| (stem.with_extension("ulg"), t)));
             // The writer itself failed (an unwritable --log-dir shows here
             // first): said once, not again at every arming.
             self.broken |= failed.is_some();
@@ -195,12 +209,13 @@ impl Records {
             csv,
             ulog,
             spool,
-            ..
+            stem,
         }) = self.open.take()
         {
             drop((tlog, csv, ulog));
             let (failed, pending) = spool.close();
-            self.closing.extend(pending);
+            self.closing
+                .extend(pending.map(|t| (stem.with_extension("ulg"), t)));
             self.broken |= failed.is_some();
         }
     }
@@ -255,7 +270,7 @@ impl Records {
 impl Drop for Records {
     fn drop(&mut self) {
         self.stop();
-        for t in self.closing.drain(..) {
+        for (_, t) in self.closing.drain(..) {
             let _ = t.join();
         }
     }

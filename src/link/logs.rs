@@ -82,6 +82,10 @@ pub struct LogServer {
     dir: Option<PathBuf>,
     /// The log being written (set by the daemon): LOG_ERASE leaves it.
     pub recording: Option<PathBuf>,
+    /// Logs of finished flights whose last buffers are still on their way
+    /// to the disk (set by the daemon): neither listed, so that no client
+    /// downloads them short, nor erased.
+    pub finishing: Vec<PathBuf>,
     entries: Option<Vec<Entry>>,
     transfer: Option<Transfer>,
     next: Option<Instant>,
@@ -98,7 +102,9 @@ impl LogServer {
 
     fn entries(&mut self) -> &[Entry] {
         if self.entries.is_none() {
-            self.entries = Some(self.dir.as_deref().map(list).unwrap_or_default());
+            let mut all = self.dir.as_deref().map(list).unwrap_or_default();
+            all.retain(|e| !self.finishing.contains(&e.path));
+            self.entries = Some(all);
         }
         self.entries.as_deref().unwrap_or_default()
     }
@@ -192,7 +198,7 @@ pub fn handle_log_erase(link: &mut Link, _ctx: &mut Ctx, _s: &Sender, _m: &LOG_E
         return;
     };
     for e in list(&dir) {
-        if link.logs.recording.as_ref() == Some(&e.path) {
+        if link.logs.recording.as_ref() == Some(&e.path) || link.logs.finishing.contains(&e.path) {
             continue;
         }
         for ext in [EXT, "tlog", "csv"] {
@@ -274,5 +280,28 @@ mod tests {
         assert!(l[0].time_utc > 1_700_000_000);
         std::fs::remove_dir_all(&dir).unwrap();
         assert!(list(&dir).is_empty());
+    }
+
+    #[test]
+    fn a_log_still_being_written_out_is_not_listed() {
+        let dir = std::env::temp_dir().join(format!("quadsitl-logs-fin-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (done, late) = (
+            dir.join("20260101-000000-1.ulg"),
+            dir.join("20260102-000000-1.ulg"),
+        );
+        std::fs::write(&done, [1u8; 5]).unwrap();
+        std::fs::write(&late, [1u8; 3]).unwrap();
+        let mut srv = LogServer::new(Some(dir.clone()));
+        srv.finishing = vec![late.clone()];
+        assert_eq!(
+            srv.entries().iter().map(|e| &e.path).collect::<Vec<_>>(),
+            [&done]
+        );
+        // Listed at the next LOG_REQUEST_LIST after its writer is done.
+        srv.finishing.clear();
+        srv.entries = None;
+        assert_eq!(srv.entries().len(), 2);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
