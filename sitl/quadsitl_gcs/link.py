@@ -73,15 +73,31 @@ class SimClock:
     closest to when the vehicle sent it. Taking the last one put the
     estimate 77 ms of sim time (mean; p90 108 ms) behind the vehicle at
     --speed 4 under a load average of 15, which an offboard stream then
-    carries as a constant lag of its setpoints (3 cm on the paper's circle)."""
+    carries as a constant lag of its setpoints (3 cm on the paper's circle).
+
+    A slip of the vehicle's clock is the other way round: when the daemon
+    falls more than 100 ms behind `--speed` it gives the lost time up
+    (src/daemon/clock.rs, an overrun), so every later sample is late by the
+    same amount and the least-delayed one is from before the slip. Kept, it
+    put the estimate up to 250 ms of sim time ahead of the vehicle for the
+    whole envelope, and through the rate fit for seconds after (the offboard
+    circle in the six-worker suite, two overruns of 100-135 ms). So when
+    every sample of the last SLIP_CONFIRM_S is behind the envelope's best by
+    more than SLIP_S of wall time, the samples before them are dropped, and
+    the rate stays at its last fitted value until enough new ones are in."""
 
     # Wall seconds of samples the least-delayed one is chosen from: long
     # enough to hold an undelayed sample (50 Hz), short enough that a rate
     # error or a stall of the vehicle's clock ages out quickly.
     ENVELOPE_S = 1.0
+    # A slip is at least the daemon's catch-up limit (100 ms of wall time);
+    # receive delays of every sample for this long are far rarer than that.
+    SLIP_S = 0.08
+    SLIP_CONFIRM_S = 0.15
 
     def __init__(self, speed_hint: float = 1.0):
         self.speed_hint = speed_hint
+        self._fitted = None  # the last rate fitted from enough samples
         self._pts = deque(maxlen=400)
         self._lock = threading.Lock()
 
@@ -95,12 +111,14 @@ class SimClock:
         with self._lock:
             pts = list(self._pts)
         if len(pts) < 10 or pts[-1][0] - pts[0][0] < 1.0:
-            return self.speed_hint
+            return self._fitted or self.speed_hint
         w = np.array([p[0] for p in pts])
         s = np.array([p[1] for p in pts])
         w = w - w.mean()
         r = float((w * (s - s.mean())).sum() / (w * w).sum())
-        return r if r > 0 else self.speed_hint
+        if r > 0:
+            self._fitted = r
+        return r if r > 0 else self._fitted or self.speed_hint
 
     def now(self) -> float:
         with self._lock:
@@ -109,7 +127,16 @@ class SimClock:
             last_wall = self._pts[-1][0]
             recent = [p for p in reversed(self._pts) if last_wall - p[0] <= self.ENVELOPE_S]
         rate = self.rate()
-        wall, sim = max(recent, key=lambda p: p[1] - rate * p[0])
+        offset = lambda p: p[1] - rate * p[0]  # noqa: E731
+        best = max(recent, key=offset)
+        tail = [p for p in recent if last_wall - p[0] <= self.SLIP_CONFIRM_S]
+        if len(tail) >= 3 and max(map(offset, tail)) < offset(best) - self.SLIP_S * rate:
+            tail_start = min(p[0] for p in tail)
+            with self._lock:
+                while self._pts and self._pts[0][0] < tail_start:
+                    self._pts.popleft()
+            best = max(tail, key=offset)
+        wall, sim = best
         return sim + (time.monotonic() - wall) * rate
 
 

@@ -27,15 +27,27 @@ sockets with the real clients (pymavlink, MAVSDK-Python 4.x, MAVProxy).
   for a client that cannot take X times the traffic): it gets the traffic
   of 1x at any speed. With sim-clock streams it lost its MISSION_ACK at 4
   (3 of 4 runs, load average 16-18) and at 10 (once).
-- Tests run in parallel (pytest-xdist, sitl/pytest.ini, three workers): most of their time
-  is waiting on sim time, not CPU. The tests add up to about 313 s; alone on
-  the quiet 2-core machine the suite took 111 s with three workers, 89 s
-  with four and 79 s with six, where the offboard circle (62 s) and the
-  daemons' start-up set the floor; but with six, in a fresh-clone .ci/run
-  beside the test build, the offboard circle failed its 1 s-average bound
-  once (2.45 cm, bound 2.14) in three runs, so the suite stays at three. Each worker tags its daemons (RUN_TAG in
-  their environment), and its session ends by checking that none of its
-  daemons is still running ("no daemon process left behind").
+- Tests run in parallel (pytest-xdist, sitl/pytest.ini, six workers): most
+  of their time is waiting on sim time, not CPU. The tests add up to about
+  330 s; alone on the 2-core machine the suite took 110 s with three
+  workers and 79-81 s with six (2026-12-18, beside two helpers' builds at
+  autogroup nice 19), where the offboard circle (60 s) and the daemons'
+  start-up set the floor. Each worker tags its daemons (RUN_TAG in their
+  environment), and its session ends by checking that none of its daemons
+  is still running ("no daemon process left behind").
+- Latency-bound flights: the offboard flights (their setpoints follow the
+  script's estimate of the vehicle's clock) and the pymavlink stick pilot
+  (a leg lasts until its loop centres the sticks) measure the client's
+  timing as much as the vehicle. At six workers, among flights at 10x
+  whose Python clients parse several thousand messages a second, they
+  failed their bounds (offboard circle 1 s-average 2.20 cm against 2.14, a
+  12.0 m stick leg against 10 +- 1.5): so they run PRIORITY_NICE below the
+  rest (`run_script(priority=True)`, the `priority` fixture), where the
+  process may raise itself (root, as in CI); elsewhere they run as they
+  are. The same runs showed the daemon giving up 100-135 ms of sim time
+  (overruns) while a wake-up probe at the same priority never waited over
+  25 ms: the cause is not found (docs/daemon.md). The scripts' clock
+  (link.SimClock) follows such a slip within 0.15 s of wall time.
 - The CPU-bound tests (matplotlib: the figures of the hover flight, of the
   headless CSVs and of the small campaign) are one xdist group, PLOTS:
   one worker draws them one after another, so at most one core goes to
@@ -187,11 +199,42 @@ def daemon():
         d.stop()
 
 
-def run_script(name: str, *args, timeout: float = 240.0, env=None):
-    """Run `python sitl/<name>.py args…`; returns CompletedProcess (text)."""
+# How much the latency-bound flights are raised above the rest of the suite
+# (module docs, "Latency-bound flights"): a nice difference of 10 is a CPU
+# weight ratio of about 9 to 1 in the kernel's scheduler.
+PRIORITY_NICE = -10
+
+
+def raise_priority() -> None:
+    """In a child before exec: nice PRIORITY_NICE below its parent, where
+    allowed (root, or CAP_SYS_NICE); elsewhere it runs as it is."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, os.getpriority(os.PRIO_PROCESS, 0) + PRIORITY_NICE)
+    except OSError:
+        pass
+
+
+@pytest.fixture
+def priority():
+    """For a latency-bound test flown in the worker's own process (a
+    pymavlink pilot timing its sticks): this process, and the daemons it
+    starts meanwhile, PRIORITY_NICE below the suite for the test's length."""
+    old = os.getpriority(os.PRIO_PROCESS, 0)
+    raise_priority()
+    yield
+    os.setpriority(os.PRIO_PROCESS, 0, old)
+
+
+def run_script(name: str, *args, timeout: float = 240.0, env=None, priority: bool = False):
+    """Run `python sitl/<name>.py args…`; returns CompletedProcess (text).
+
+    priority: the script and everything it starts (its daemon, mavsdk_server)
+    run PRIORITY_NICE below the suite, for flights whose result depends on
+    the client's timing."""
     cmd = [PYTHON, str(SITL / name), *map(str, args)]
     e = dict(os.environ)
     e.update(env or {})
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO_DIR, env=e)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO_DIR, env=e,
+                       preexec_fn=raise_priority if priority else None)
     print(f"$ {' '.join(cmd)}\n--- stdout ---\n{r.stdout}\n--- stderr ---\n{r.stderr[-3000:]}")
     return r

@@ -99,6 +99,36 @@ def test_sim_clock_extrapolates_the_least_delayed_sample(monkeypatch):
     assert truth - (last_sim + (now - last_wall) * clock.rate()) > 0.05
 
 
+def test_sim_clock_follows_a_slip_of_the_vehicle_clock(monkeypatch):
+    """link.SimClock at 2x when the daemon gives 135 ms of wall time up (an
+    overrun: 270 ms of sim time never simulated), as measured in the
+    six-worker suite. 0.2 s of wall time after the slip the estimate is back
+    on the vehicle's clock within 10 ms of sim time; keeping the samples from
+    before the slip would put it 270 ms ahead for the whole 1 s envelope.
+    Receive delays of 20-60 ms on every sample (the test above) are no slip."""
+    from quadsitl_gcs import link
+
+    rng = np.random.default_rng(2)
+    clock = link.SimClock(speed_hint=2.0)
+    lost = 0.0
+    wall = 100.0
+    for k in range(1000):  # 100 Hz of wall time, 5 s
+        sent = 100.0 + k / 100
+        if sent >= 104.0:
+            lost = 0.27
+        if 104.0 <= sent < 104.135:
+            continue  # the daemon's loop stalled: nothing sent
+        wall = sent + rng.uniform(0.0, 0.01)
+        clock.add(wall, 2.0 * (sent - 100.0) - lost)
+        if sent >= 104.2:
+            break
+    now = wall + 0.005
+    monkeypatch.setattr(link.time, "monotonic", lambda: now)
+    truth = 2.0 * (now - 100.0) - lost
+    assert clock.now() == pytest.approx(truth, abs=0.01)
+    assert clock.rate() == pytest.approx(2.0, rel=0.02)
+
+
 @pytest.mark.xdist_group(PLOTS)  # the CPU-bound plotting one at a time (conftest PLOTS)
 @pytest.mark.parametrize("sc", PAPER)
 def test_plot_csv(headless_csv, tmp_path, sc):

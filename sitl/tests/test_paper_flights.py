@@ -36,10 +36,11 @@ def samples_per_s(res) -> float:
     return res["samples"] / (t1 - t0)
 
 
-def fly(script, tmp_path, *args, timeout=240, speed=SPEED):
+def fly(script, tmp_path, *args, timeout=240, speed=SPEED, priority=False):
     out = tmp_path / "result.json"
     logs = tmp_path / "logs"
-    r = run_script(script, "--speed", speed, "--json", out, "--log-dir", logs, *args, timeout=timeout)
+    r = run_script(script, "--speed", speed, "--json", out, "--log-dir", logs, *args, timeout=timeout,
+                   priority=priority)
     assert r.returncode == 0, f"{script} failed:\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
     res = json.loads(out.read_text())
     return res, logs, r
@@ -122,7 +123,8 @@ def test_daemon_flight_records(hover, tmp_path):
 
 
 def test_sinusoid_offboard_with_shock(tmp_path):
-    res, _, _ = fly("fly_sinusoid.py", tmp_path, speed=OFFBOARD_SPEED)
+    # Latency-bound: raised above the rest of the suite (conftest module docs).
+    res, _, _ = fly("fly_sinusoid.py", tmp_path, speed=OFFBOARD_SPEED, priority=True)
     # ~48 s of sim (the recovery excluded), at least half of the samples at 12.5 Hz.
     assert res["samples"] > 0.5 * OLD_PER_S * 48, res
     # Tracking RMS from telemetry outside the shock's recovery. Measured
@@ -152,7 +154,7 @@ CIRCLE_NOISE_FLOOR_M = {"mission": math.sqrt(2e-3), "orbit": math.sqrt(2e-3), "o
 @pytest.mark.parametrize("method", ["mission", "orbit", "offboard"])
 def test_circle_with_noise_and_uncertainty(tmp_path, method):
     speed = OFFBOARD_SPEED if method == "offboard" else SPEED
-    res, _, _ = fly("fly_circle.py", tmp_path, "--method", method, speed=speed)
+    res, _, _ = fly("fly_circle.py", tmp_path, "--method", method, speed=speed, priority=method == "offboard")
     assert res["samples"] > 0.5 * OLD_PER_S * 50, res  # >= 50 s of circle after the transient
     # The 1 s average divides the noise by sqrt(samples averaged): the bound
     # takes those received, and never more noise than at 12.5 per second.

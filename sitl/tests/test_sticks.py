@@ -33,6 +33,7 @@ class Pilot:
     def __init__(self, m, speed):
         self.m, self.speed = m, speed
         self.pos = None
+        self.sim_t = None  # the vehicle's clock, s: the last LOCAL_POSITION_NED's time_boot_ms
         self.texts: list[str] = []
         self.custom_mode = None
         self._hb = 0.0
@@ -44,18 +45,27 @@ class Pilot:
             t = msg.get_type()
             if t == "LOCAL_POSITION_NED":
                 self.pos = (msg.x, msg.y, msg.z)
+                self.sim_t = msg.time_boot_ms / 1e3
             elif t == "STATUSTEXT":
                 self.texts.append(msg.text)
             elif t == "HEARTBEAT":
                 self.custom_mode = msg.custom_mode
 
     def fly(self, sim_s, x=0, y=0, z=500, r=0, send=True):
-        """Holds the sticks (MANUAL_CONTROL axes) for `sim_s` of sim time."""
+        """Holds the sticks (MANUAL_CONTROL axes) for `sim_s` of sim time,
+        by the vehicle's clock once telemetry is in: a loaded machine then
+        lengthens a leg by how late the pilot sees it end, not by how late
+        its loop wakes up, and sim time the daemon gives up (an overrun)
+        does not shorten it. Before any telemetry, by wall time."""
+        self._drain()
+        start = self.sim_t
         end = time.monotonic() + sim_s / self.speed
+        # If telemetry stops, the leg still ends (the RC-loss test sends none).
+        give_up = time.monotonic() + 3 * sim_s / self.speed + 2.0
         tick = time.monotonic()
         while True:
             now = time.monotonic()
-            if now >= end:
+            if (now >= end if start is None else self.sim_t - start >= sim_s) or now >= give_up:
                 break
             if now - self._hb >= 1.0:
                 self.m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -78,8 +88,11 @@ class Pilot:
         raise AssertionError(f"no COMMAND_ACK for {cmd}")
 
 
-def test_pymavlink_flies_a_10_m_square_on_manual_control_and_rc_loss_returns(daemon):
+def test_pymavlink_flies_a_10_m_square_on_manual_control_and_rc_loss_returns(priority, daemon):
     # Full stick = 2 m/s (MPC_VEL_MANUAL), so 5 s of full stick is 10 m.
+    # Latency-bound (conftest `priority`): a leg lasts as long as the pilot's
+    # loop takes to centre the sticks; in the six-worker suite without the
+    # priority one leg came out 12.0 m long.
     d = daemon(speed=STICK_SPEED, params={"MPC_VEL_MANUAL": 2.0})
     m = mavutil.mavlink_connection(d.gcs_pymavlink, source_system=254)
     try:
