@@ -181,10 +181,16 @@ class Vehicle:
         # to a port nobody listens on yet. Taken already (a client waiting on
         # a fixed --instance port): trust a process that stays up.
         listener = _bind_if_free(self.api_port)
+        # Its own process group, so that killpg reaches its children too;
+        # but not its own session: with the kernel's autogroup scheduling a
+        # session is a scheduling group of its own, weighed against every
+        # other whatever the niceness inside it, and a daemon in one waited
+        # up to 128 ms for the CPU in the six-worker suite (a wake-up probe
+        # in its starter's session, at the same nice, never over 25 ms).
+        group = {"process_group": 0} if sys.version_info >= (3, 11) else {"preexec_fn": os.setpgrp}
         self.proc = subprocess.Popen(
             self.command(), stdin=subprocess.DEVNULL, stdout=self._stdout_file,
-            stderr=self._stderr_file, cwd=self.cwd,
-            start_new_session=True)  # own process group: killpg reaches children too
+            stderr=self._stderr_file, cwd=self.cwd, **group)
         self._started()
         try:
             self._wait_first_heartbeat(listener)
