@@ -53,6 +53,9 @@ impl Mixer {
         4.0 * self.t_max
     }
 
+    // Once per control tick in every controller: inlined, it spares the
+    // call, its frame and the result's trip through memory.
+    #[inline(always)]
     pub fn allocate(&self, w: &Wrench) -> Allocation {
         let mut saturated = false;
         let wanted = if w.thrust.is_finite() { w.thrust } else { 0.0 };

@@ -163,7 +163,9 @@ impl Smdo {
 
     /// [`Smdo::control`] on a position and velocity alone (the law reads no
     /// other state; spares the caller a filtered copy of the whole state).
-    #[inline]
+    // Inlined into the 1 kHz tick: spares the call and the result's trip
+    // through memory.
+    #[inline(always)]
     pub fn control_pv(
         &mut self,
         pos: &Vector3<f64>,
@@ -193,7 +195,8 @@ impl Smdo {
     /// Advances z with the acceleration actually applied this tick.
     pub fn observe(&mut self, u_applied: &Vector3<f64>) {
         let zd = (u_applied - self.psi0) - self.v_sw;
-        if zd.iter().all(|x| x.is_finite()) {
+        // x·0 is 0 for a finite x and NaN otherwise: one test, not three.
+        if zd.x * 0.0 + zd.y * 0.0 + zd.z * 0.0 == 0.0 {
             self.z += zd * self.dt;
         }
     }
