@@ -39,6 +39,8 @@ pub struct Inversion {
     tan_tilt_max: f64,
     /// Largest acceleration the thrust limit allows, thrust_max / mass, m/s².
     a_max: f64,
+    /// a_max², kept to spare a multiply per tick.
+    a_max2: f64,
     /// Minimum vertical acceleration incl. gravity, m/s².
     pub az_min: f64,
     /// Maximum collective thrust, N.
@@ -75,6 +77,10 @@ impl Inversion {
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
             thrust_full: thrust_max,
             a_max: thrust_max * p.get("CTL_THR_MAX") / mass,
+            a_max2: {
+                let a_max = thrust_max * p.get("CTL_THR_MAX") / mass;
+                a_max * a_max
+            },
             cos_tilt_max: p.get("CTL_TILT_MAX").to_radians().cos(),
         }
     }
@@ -85,7 +91,8 @@ impl Inversion {
     /// cannot ask for more than the tilt limit would, and capped at the
     /// thrust limit.
     pub fn boost(&self, ta: &ThrustAttitude, cos_tilt: f64) -> f64 {
-        let c = if cos_tilt.is_finite() {
+        // x·0 is 0 for a finite x and NaN otherwise.
+        let c = if cos_tilt * 0.0 == 0.0 {
             at_least(cos_tilt, self.cos_tilt_max)
         } else {
             1.0
@@ -143,11 +150,11 @@ impl Inversion {
         // square roots are only taken when the limit bites.
         let h2 = a.x * a.x + a.y * a.y;
         let tilt_h = a.z * self.tan_tilt_max;
-        let h_max2 = at_most(tilt_h * tilt_h, at_least(a_max * a_max - a.z * a.z, 0.0));
+        let h_max2 = at_most(tilt_h * tilt_h, at_least(self.a_max2 - a.z * a.z, 0.0));
         if h2 > h_max2 {
-            let k = (h_max2 / h2).sqrt();
-            a.x *= k;
-            a.y *= k;
+            // Out of line: LLVM otherwise takes the division and the square
+            // root on every tick and blends the result in.
+            scale_horizontal(&mut a, (h_max2 / h2).sqrt());
             limited = true;
         }
         let n = a.norm();
@@ -159,6 +166,15 @@ impl Inversion {
             limited,
         }
     }
+}
+
+/// The horizontal part of `a` scaled by `k` (the inversion's tilt and
+/// thrust limits; rare).
+#[cold]
+#[inline(never)]
+fn scale_horizontal(a: &mut Vector3<f64>, k: f64) {
+    a.x *= k;
+    a.y *= k;
 }
 
 #[cfg(test)]

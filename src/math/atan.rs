@@ -63,7 +63,8 @@ fn kernel(u: f64) -> (f64, f64) {
 /// atan(y / x) in the quadrant of (x, y), radians in [−π, π].
 #[inline(always)]
 pub fn atan2(y: f64, x: f64) -> f64 {
-    if !(x.is_finite() && y.is_finite()) || (x == 0.0 && y == 0.0) {
+    // x·0 + y·0 is 0 when both are finite and NaN otherwise: one test.
+    if x * 0.0 + y * 0.0 != 0.0 || (x == 0.0 && y == 0.0) {
         return y.atan2(x);
     }
     let (ax, ay) = (x.abs(), y.abs());
@@ -77,23 +78,37 @@ pub fn atan2(y: f64, x: f64) -> f64 {
         kernel((t - c) / (1.0 + t * c))
     };
     // r = atan t as hi + (lo + u + tail), summed small to large.
-    let (mut hi, mut lo) = (hi, lo + tail + u);
-    if swap {
-        // π/2 − r.
-        hi = PIO2_HI - hi;
-        lo = PIO2_LO - lo;
-    }
-    if x < 0.0 {
-        // π − r.
-        hi = PI_HI - hi;
-        lo = PI_LO - lo;
-    }
-    let r = hi + lo;
+    let lo = lo + tail + u;
+    // |y| ≤ x (the usual case of every caller) needs no unfolding: one
+    // test, where LLVM turned the two unfoldings into blends that ran on
+    // every call.
+    let r = if !swap && x >= 0.0 {
+        hi + lo
+    } else {
+        unfold(hi, lo, swap, x < 0.0)
+    };
     if y.is_sign_negative() {
         -r
     } else {
         r
     }
+}
+
+/// [`atan2`]'s r = hi + lo moved to the octant of (x, y): π/2 − r when
+/// |y| > |x|, then π − r when x < 0 (each on the two parts, so each
+/// unfolding rounds once).
+#[cold]
+#[inline(never)]
+fn unfold(mut hi: f64, mut lo: f64, swap: bool, x_negative: bool) -> f64 {
+    if swap {
+        hi = PIO2_HI - hi;
+        lo = PIO2_LO - lo;
+    }
+    if x_negative {
+        hi = PI_HI - hi;
+        lo = PI_LO - lo;
+    }
+    hi + lo
 }
 
 /// Largest |t| for which [`atan_small`] is exact to rounding: the first

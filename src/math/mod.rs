@@ -13,8 +13,9 @@ use nalgebra::{Matrix3, Vector3};
 
 /// Wraps an angle to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
-    // Most angles are already wrapped; skip the (slow) remainder for them.
-    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+    // Most angles are already wrapped; skip the (slow) remainder for them
+    // (one compare; ±π itself takes the remainder, which gives the same).
+    if a.abs() < std::f64::consts::PI {
         return a;
     }
     let two_pi = std::f64::consts::TAU;

@@ -185,6 +185,10 @@ enum Law {
 #[inline]
 fn wrap_near(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
+    // The usual case first, in one compare (±π take the tests below).
+    if a.abs() < PI {
+        return a;
+    }
     if a > PI && a <= 3.0 * PI {
         a - TAU
     } else if a <= -PI && a > -3.0 * PI {
