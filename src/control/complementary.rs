@@ -86,6 +86,21 @@ impl Complementary {
         }
     }
 
+    /// The update with a non-finite measurement: that axis skips its tick,
+    /// so it cannot poison the state for the rest of the flight. Out of
+    /// line (rare), so the usual path keeps `pred` and `e` in registers.
+    #[cold]
+    #[inline(never)]
+    fn skip_non_finite(&self, pred: [f64; 3], e: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|k| {
+            if e[k].is_finite() {
+                pred[k] + self.alpha * e[k]
+            } else {
+                self.eta[k]
+            }
+        })
+    }
+
     #[inline(always)]
     fn step<const ANGLES: bool>(
         &mut self,
@@ -111,15 +126,7 @@ impl Complementary {
         let eta = if e[0] * 0.0 + e[1] * 0.0 + e[2] * 0.0 == 0.0 {
             [0, 1, 2].map(|k| pred[k] + alpha * e[k])
         } else {
-            // A non-finite measurement must not poison the state for the
-            // rest of the flight: skip that axis' tick.
-            [0, 1, 2].map(|k| {
-                if e[k].is_finite() {
-                    pred[k] + alpha * e[k]
-                } else {
-                    self.eta[k]
-                }
-            })
+            self.skip_non_finite(pred, e)
         };
         self.eta = Vector3::new(
             eta[0],

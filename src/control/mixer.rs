@@ -109,19 +109,9 @@ impl Mixer {
         let per_rotor = if fits {
             full
         } else {
-            let mut ky: f64 = 1.0;
-            for i in 0..4 {
-                if y[i] > 0.0 {
-                    ky = ky.min((self.t_max - t[i]) / y[i]);
-                } else if y[i] < 0.0 {
-                    ky = ky.min(t[i] / -y[i]);
-                }
-            }
-            let ky = ky.max(0.0);
-            if ky < 1.0 {
-                saturated = true;
-            }
-            [0, 1, 2, 3].map(|i| (t[i] + ky * y[i]).clamp(0.0, self.t_max))
+            let (cut, yaw_cut) = self.scale_yaw(t, y);
+            saturated |= yaw_cut;
+            cut
         };
         let mut rotors = [0.0; 4];
         let mut thrust = 0.0;
@@ -134,6 +124,29 @@ impl Mixer {
             thrust,
             saturated,
         }
+    }
+
+    /// The per-rotor thrusts `t` plus the largest share ky ∈ [0, 1] of the
+    /// yaw increments `y` that keeps every rotor within [0, t_max] (each
+    /// result clamped there as well), and whether the yaw was cut. Out of
+    /// line: it only runs when the full yaw does not fit, and inlined it
+    /// made the usual path keep its operands on the stack.
+    #[cold]
+    #[inline(never)]
+    fn scale_yaw(&self, t: [f64; 4], y: [f64; 4]) -> ([f64; 4], bool) {
+        let mut ky: f64 = 1.0;
+        for i in 0..4 {
+            if y[i] > 0.0 {
+                ky = ky.min((self.t_max - t[i]) / y[i]);
+            } else if y[i] < 0.0 {
+                ky = ky.min(t[i] / -y[i]);
+            }
+        }
+        let ky = ky.max(0.0);
+        (
+            [0, 1, 2, 3].map(|i| (t[i] + ky * y[i]).clamp(0.0, self.t_max)),
+            ky < 1.0,
+        )
     }
 }
 

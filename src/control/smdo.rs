@@ -182,9 +182,14 @@ impl Smdo {
             }
         }
         let s = sigma + self.z;
+        // sw(0) = 0: s(0) = 0 exactly at reset. The law is matched once,
+        // not per axis.
+        let sw = match self.switching {
+            Switching::Sign => s.map(|sk| Switching::Sign.eval(sk)),
+            bl @ Switching::BoundaryLayer { .. } => s.map(|sk| bl.eval(sk)),
+        };
         for k in 0..3 {
-            // sw(0) = 0: s(0) = 0 exactly at reset.
-            self.v_sw[k] = self.gain_sw[k] * self.switching.eval(s[k]);
+            self.v_sw[k] = self.gain_sw[k] * sw[k];
             self.filt[k].update(self.v_sw[k]);
         }
         self.sigma = sigma;
