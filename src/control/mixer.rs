@@ -61,13 +61,12 @@ impl Mixer {
         let tq = &w.torque_flu;
         // A non-finite entry counts as zero. x·0 is 0 for a finite x and
         // NaN otherwise: one test for the usual all-finite wrench.
-        let (wanted, tx, ty, tz) =
-            if w.thrust * 0.0 + tq.x * 0.0 + tq.y * 0.0 + tq.z * 0.0 == 0.0 {
-                (w.thrust, tq.x, tq.y, tq.z)
-            } else {
-                let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
-                (finite(w.thrust), finite(tq.x), finite(tq.y), finite(tq.z))
-            };
+        let (wanted, tx, ty, tz) = if w.thrust * 0.0 + tq.x * 0.0 + tq.y * 0.0 + tq.z * 0.0 == 0.0 {
+            (w.thrust, tq.x, tq.y, tq.z)
+        } else {
+            let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+            (finite(w.thrust), finite(tq.x), finite(tq.y), finite(tq.z))
+        };
         let c_cmd = (wanted / 4.0).clamp(0.0, self.t_max);
         saturated |= c_cmd * 4.0 != wanted;
 
