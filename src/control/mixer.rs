@@ -53,14 +53,22 @@ impl Mixer {
         4.0 * self.t_max
     }
 
+    // Once per control tick in every controller: inlined, it spares the
+    // call, its frame and the result's trip through memory.
+    #[inline(always)]
     pub fn allocate(&self, w: &Wrench) -> Allocation {
         let mut saturated = false;
-        let wanted = if w.thrust.is_finite() { w.thrust } else { 0.0 };
+        let tq = &w.torque_flu;
+        // A non-finite entry counts as zero. x·0 is 0 for a finite x and
+        // NaN otherwise: one test for the usual all-finite wrench.
+        let (wanted, tx, ty, tz) = if w.thrust * 0.0 + tq.x * 0.0 + tq.y * 0.0 + tq.z * 0.0 == 0.0 {
+            (w.thrust, tq.x, tq.y, tq.z)
+        } else {
+            let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+            (finite(w.thrust), finite(tq.x), finite(tq.y), finite(tq.z))
+        };
         let c_cmd = (wanted / 4.0).clamp(0.0, self.t_max);
         saturated |= c_cmd * 4.0 != wanted;
-        let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
-        let tq = &w.torque_flu;
-        let (tx, ty, tz) = (finite(tq.x), finite(tq.y), finite(tq.z));
 
         // Per-rotor thrust increments (N): rotor 1 +x, 2 +y, 3 −x, 4 −y.
         let rx = tx * self.inv_2arm;
@@ -100,19 +108,9 @@ impl Mixer {
         let per_rotor = if fits {
             full
         } else {
-            let mut ky: f64 = 1.0;
-            for i in 0..4 {
-                if y[i] > 0.0 {
-                    ky = ky.min((self.t_max - t[i]) / y[i]);
-                } else if y[i] < 0.0 {
-                    ky = ky.min(t[i] / -y[i]);
-                }
-            }
-            let ky = ky.max(0.0);
-            if ky < 1.0 {
-                saturated = true;
-            }
-            [0, 1, 2, 3].map(|i| (t[i] + ky * y[i]).clamp(0.0, self.t_max))
+            let (cut, yaw_cut) = self.scale_yaw(t, y);
+            saturated |= yaw_cut;
+            cut
         };
         let mut rotors = [0.0; 4];
         let mut thrust = 0.0;
@@ -125,6 +123,29 @@ impl Mixer {
             thrust,
             saturated,
         }
+    }
+
+    /// The per-rotor thrusts `t` plus the largest share ky ∈ [0, 1] of the
+    /// yaw increments `y` that keeps every rotor within [0, t_max] (each
+    /// result clamped there as well), and whether the yaw was cut. Out of
+    /// line: it only runs when the full yaw does not fit, and inlined it
+    /// made the usual path keep its operands on the stack.
+    #[cold]
+    #[inline(never)]
+    fn scale_yaw(&self, t: [f64; 4], y: [f64; 4]) -> ([f64; 4], bool) {
+        let mut ky: f64 = 1.0;
+        for i in 0..4 {
+            if y[i] > 0.0 {
+                ky = ky.min((self.t_max - t[i]) / y[i]);
+            } else if y[i] < 0.0 {
+                ky = ky.min(t[i] / -y[i]);
+            }
+        }
+        let ky = ky.max(0.0);
+        (
+            [0, 1, 2, 3].map(|i| (t[i] + ky * y[i]).clamp(0.0, self.t_max)),
+            ky < 1.0,
+        )
     }
 }
 

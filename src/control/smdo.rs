@@ -163,7 +163,9 @@ impl Smdo {
 
     /// [`Smdo::control`] on a position and velocity alone (the law reads no
     /// other state; spares the caller a filtered copy of the whole state).
-    #[inline]
+    // Inlined into the 1 kHz tick: spares the call and the result's trip
+    // through memory.
+    #[inline(always)]
     pub fn control_pv(
         &mut self,
         pos: &Vector3<f64>,
@@ -180,9 +182,14 @@ impl Smdo {
             }
         }
         let s = sigma + self.z;
+        // sw(0) = 0: s(0) = 0 exactly at reset. The law is matched once,
+        // not per axis.
+        let sw = match self.switching {
+            Switching::Sign => s.map(|sk| Switching::Sign.eval(sk)),
+            bl @ Switching::BoundaryLayer { .. } => s.map(|sk| bl.eval(sk)),
+        };
         for k in 0..3 {
-            // sw(0) = 0: s(0) = 0 exactly at reset.
-            self.v_sw[k] = self.gain_sw[k] * self.switching.eval(s[k]);
+            self.v_sw[k] = self.gain_sw[k] * sw[k];
             self.filt[k].update(self.v_sw[k]);
         }
         self.sigma = sigma;
@@ -193,7 +200,8 @@ impl Smdo {
     /// Advances z with the acceleration actually applied this tick.
     pub fn observe(&mut self, u_applied: &Vector3<f64>) {
         let zd = (u_applied - self.psi0) - self.v_sw;
-        if zd.iter().all(|x| x.is_finite()) {
+        // x·0 is 0 for a finite x and NaN otherwise: one test, not three.
+        if zd.x * 0.0 + zd.y * 0.0 + zd.z * 0.0 == 0.0 {
             self.z += zd * self.dt;
         }
     }

@@ -185,6 +185,10 @@ enum Law {
 #[inline]
 fn wrap_near(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
+    // The usual case first, in one compare (±π take the tests below).
+    if a.abs() < PI {
+        return a;
+    }
     if a > PI && a <= 3.0 * PI {
         a - TAU
     } else if a <= -PI && a > -3.0 * PI {
@@ -313,7 +317,8 @@ impl HinfAttitude {
                 ax[2].torque(self.inertia.z, e_int.z, e.z, ed.z, rdd.z),
             ),
         };
-        if tau.iter().all(|t| t.is_finite()) {
+        // t·0 is 0 for a finite t and NaN otherwise: one test, not three.
+        if tau.x * 0.0 + tau.y * 0.0 + tau.z * 0.0 == 0.0 {
             self.e_int_prev = self.e_int;
             self.e_int = e_int;
             tau
