@@ -29,14 +29,17 @@ const M53: f64 = 9_007_199_254_740_992.0;
 struct Tables {
     /// Acceptance bound per layer: j < k[i] lies inside the next layer up.
     k: [u64; LAYERS],
-    /// Layer edge x_i / 2⁵³.
-    w: [f64; LAYERS],
+    /// Layer edge x_i / 2⁵³, and at i + 128 its negative: indexed by the
+    /// word's low eight bits (layer and sign), the product j·w carries the
+    /// draw's sign, which IEEE multiplication gives exactly (no separate
+    /// sign flip per draw).
+    w: [f64; 2 * LAYERS],
     /// Density exp(−x_i²/2) at each layer edge.
     f: [f64; LAYERS],
 }
 
 static TABLES: LazyLock<Tables> = LazyLock::new(|| {
-    let (mut k, mut w, mut f) = ([0u64; LAYERS], [0f64; LAYERS], [0f64; LAYERS]);
+    let (mut k, mut w, mut f) = ([0u64; LAYERS], [0f64; 2 * LAYERS], [0f64; LAYERS]);
     let pdf = |x: f64| (-0.5 * x * x).exp();
     // The base strip: width V / f(R), of which [0, R) is the rectangle and
     // the rest stands for the tail.
@@ -54,6 +57,9 @@ static TABLES: LazyLock<Tables> = LazyLock::new(|| {
         x_prev = x;
         f[i] = pdf(x);
         w[i] = x / M53;
+    }
+    for i in 0..LAYERS {
+        w[LAYERS + i] = -w[i];
     }
     Tables { k, w, f }
 });
@@ -86,13 +92,12 @@ fn draw(rng: &mut impl RngCore, t: &Tables) -> f64 {
     let u = rng.next_u64();
     let i = (u & (LAYERS as u64 - 1)) as usize;
     let j = u >> 11;
-    let sign = (u & 0x80) << 56;
     if j < t.k[i] {
-        // Below 2⁵³ the signed conversion is exact and one instruction.
-        let x = (j as i64) as f64 * t.w[i];
-        return f64::from_bits(x.to_bits() ^ sign);
+        // Below 2⁵³ the signed conversion is exact and one instruction;
+        // bit 7 picks the negated edge.
+        return (j as i64) as f64 * t.w[(u & 0xff) as usize];
     }
-    slow(rng, t, i, j, sign != 0)
+    slow(rng, t, i, j, u & 0x80 != 0)
 }
 
 /// The wedges and the tail (about 1 % of draws); a rejected point starts
