@@ -241,23 +241,25 @@ impl Plant {
         self.impact_enu = Vector3::zeros();
         self.level_rate_flu = Vector3::zeros();
         let mut omega = [0.0; 4];
-        // Exact discretisation of the first-order motor lag over one step.
-        let lag = (self.mot_tau > 0.0).then(|| 1.0 - (-dt / self.mot_tau).exp());
         for (k, w) in omega.iter_mut().enumerate() {
             let cmd = if rotor_cmd[k].is_finite() {
                 rotor_cmd[k]
             } else {
                 0.0
             };
-            let target = if self.motor_fail & (1 << k) != 0 {
+            *w = if self.motor_fail & (1 << k) != 0 {
                 0.0
             } else {
                 cmd.clamp(0.0, self.params.rotor_max) * self.mot_speed_scale[k]
             };
-            *w = match lag {
-                Some(a) => self.rotor_applied[k] + (target - self.rotor_applied[k]) * a,
-                None => target,
-            };
+        }
+        // Tested once per step, not per rotor: the paper's motors have no lag.
+        if self.mot_tau > 0.0 {
+            // Exact discretisation of the first-order motor lag over one step.
+            let a = 1.0 - (-dt / self.mot_tau).exp();
+            for (w, prev) in omega.iter_mut().zip(self.rotor_applied) {
+                *w = prev + (*w - prev) * a;
+            }
         }
         self.rotor_applied = omega;
         // The infinite battery of the paper's scenarios costs nothing.
@@ -374,6 +376,27 @@ impl Plant {
     }
 
     fn check(&self) -> Result<(), PlantFault> {
+        let s = &self.state;
+        // The common case in one pass: a component within its bound is
+        // finite (a NaN compares false), so only the Euler angles need the
+        // finiteness test; any failure goes through the full check below,
+        // which names the fault.
+        let within = |v: &Vector3<f64>, lim: f64| {
+            (v.x.abs() <= lim) & (v.y.abs() <= lim) & (v.z.abs() <= lim)
+        };
+        let e = &s.euler;
+        if within(&s.pos_enu, 1e5)
+            & within(&s.vel_enu, 500.0)
+            & within(&s.omega_flu, 200.0)
+            & (e.x * 0.0 + e.y * 0.0 + e.z * 0.0 == 0.0)
+            & (self.trig[1].1.abs() >= 1e-3)
+        {
+            return Ok(());
+        }
+        self.full_check()
+    }
+
+    fn full_check(&self) -> Result<(), PlantFault> {
         let s = &self.state;
         // x·0 is 0 for every finite x and NaN for NaN and ±inf: one sum
         // instead of twelve tests and branches.
