@@ -29,20 +29,41 @@ pub struct AxisRef {
     /// rad
     #[serde(default)]
     pub phase: f64,
-    /// (sin, cos) of `phase`, filled by [`TrajectorySpec::prepare`] so that
-    /// axes sharing `omega` share one sin/cos per evaluation.
+    /// What evaluation needs, filled by [`TrajectorySpec::prepare`] so that
+    /// axes sharing `omega` share one sin/cos per evaluation and nothing
+    /// constant is recomputed at every step.
     #[serde(skip)]
-    phase_sc: Option<(f64, f64)>,
+    prepared: Option<Prepared>,
+}
+
+/// An axis reduced to the numbers its evaluation needs (the same IEEE
+/// operations as [`AxisRef::eval`], the constant ones done once).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Prepared {
+    /// `offset + amp·cos(phase)`, at rest.
+    Constant(f64),
+    /// cos(ωt + φ) from (sin ωt, cos ωt) and the cached (sin φ, cos φ);
+    /// velocity −amp·ω·sin, acceleration −amp·ω²·cos.
+    Moving {
+        sin_phase: f64,
+        cos_phase: f64,
+        /// −amp·ω, m/s (or rad/s)
+        vel: f64,
+        /// −amp·ω², m/s² (or rad/s²)
+        acc: f64,
+    },
 }
 
 impl AxisRef {
     /// Value and its first two time derivatives at `t`.
     pub fn eval(&self, t: f64) -> (f64, f64, f64) {
+        if let Some(Prepared::Constant(v)) = self.prepared {
+            // libm's cos cost about 100 instructions per step for the
+            // circle's constant z and yaw.
+            return (v, 0.0, 0.0);
+        }
         if self.is_constant() {
-            // The cached cos(phase) when prepared: libm's cos cost about
-            // 100 instructions per step for the circle's constant z and yaw.
-            let c = self.phase_sc.map_or_else(|| self.phase.cos(), |(_, c)| c);
-            return (self.offset + self.amp * c, 0.0, 0.0);
+            return (self.offset + self.amp * self.phase.cos(), 0.0, 0.0);
         }
         let arg = self.omega * t + self.phase;
         let (s, c) = crate::math::trig::sin_cos(arg);
@@ -69,44 +90,55 @@ pub struct TrajectorySpec {
 }
 
 impl AxisRef {
-    /// [`AxisRef::eval`] given (sin, cos) of `omega·t`, when the phase's
-    /// sin/cos are cached: cos(ωt + φ) = cos ωt cos φ − sin ωt sin φ.
-    fn eval_shared(&self, wt_sc: (f64, f64)) -> Option<(f64, f64, f64)> {
-        let (sp, cp) = self.phase_sc?;
-        let (sw, cw) = wt_sc;
-        let (s, c) = (sw * cp + cw * sp, cw * cp - sw * sp);
-        Some((
-            self.offset + self.amp * c,
-            -self.amp * self.omega * s,
-            -self.amp * self.omega * self.omega * c,
-        ))
+    fn prepare(&mut self) {
+        let (sin_phase, cos_phase) = self.phase.sin_cos();
+        self.prepared = Some(if self.is_constant() {
+            Prepared::Constant(self.offset + self.amp * cos_phase)
+        } else {
+            let vel = -self.amp * self.omega;
+            Prepared::Moving {
+                sin_phase,
+                cos_phase,
+                vel,
+                acc: vel * self.omega,
+            }
+        });
     }
 }
 
 impl TrajectorySpec {
-    /// Caches what evaluation can share (the phases' sin/cos).
+    /// Caches what evaluation can share or compute once (the phases'
+    /// sin/cos, the constant axes' values, the derivatives' factors).
     pub fn prepare(&mut self) {
         for a in [&mut self.x, &mut self.y, &mut self.z, &mut self.yaw] {
-            a.phase_sc = Some(a.phase.sin_cos());
+            a.prepare();
         }
     }
 
     pub fn at(&self, t: f64) -> Reference {
         // The circle's x and y turn at one rate: one sin/cos serves both.
         let mut shared: Option<(f64, (f64, f64))> = None;
-        let mut eval = |a: &AxisRef| {
-            if a.is_constant() {
-                return a.eval(t);
+        let mut eval = |a: &AxisRef| match a.prepared {
+            Some(Prepared::Constant(v)) => (v, 0.0, 0.0),
+            Some(Prepared::Moving {
+                sin_phase: sp,
+                cos_phase: cp,
+                vel,
+                acc,
+            }) => {
+                let (sw, cw) = match shared {
+                    Some((w, sc)) if w == a.omega => sc,
+                    _ => {
+                        let sc = crate::math::trig::sin_cos(a.omega * t);
+                        shared = Some((a.omega, sc));
+                        sc
+                    }
+                };
+                // sin and cos of ωt + φ by the angle-sum identities.
+                let (s, c) = (sw * cp + cw * sp, cw * cp - sw * sp);
+                (a.offset + a.amp * c, vel * s, acc * c)
             }
-            let wt_sc = match shared {
-                Some((w, sc)) if w == a.omega => sc,
-                _ => {
-                    let sc = crate::math::trig::sin_cos(a.omega * t);
-                    shared = Some((a.omega, sc));
-                    sc
-                }
-            };
-            a.eval_shared(wt_sc).unwrap_or_else(|| a.eval(t))
+            None => a.eval(t),
         };
         let (x, vx, ax) = eval(&self.x);
         let (y, vy, ay) = eval(&self.y);
@@ -283,7 +315,7 @@ mod tests {
         let s = Scenario::load("circle").unwrap();
         let mut raw = s.reference;
         for a in [&mut raw.x, &mut raw.y, &mut raw.z, &mut raw.yaw] {
-            a.phase_sc = None;
+            a.prepared = None;
         }
         for k in 0..100 {
             let t = k as f64 * 0.77;
