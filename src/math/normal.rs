@@ -10,9 +10,9 @@
 //! the top 53 bits are the magnitude, so values are quantised to 2⁻⁵³ of the
 //! layer's width (2⁻⁵³·3.44 at most), below f64 resolution of the result.
 //!
-//! Cost (callgrind, `quadsitl bench`): about 20 instructions per draw plus
-//! the generator's, against rand_distr's 256-layer `StandardNormal` at about
-//! 48 with its generator. Moments and tail probabilities are tested below.
+//! Cost (callgrind, `quadsitl bench`): about 31 instructions per draw with
+//! the generator's 13 (twelve draws in 375), against rand_distr's 256-layer
+//! `StandardNormal` at about 48 with its generator. Moments and tail probabilities are tested below.
 
 use rand::RngCore;
 use std::sync::LazyLock;
