@@ -508,6 +508,10 @@ impl Commander {
         self.sources.scenario.as_ref()
     }
 
+    pub fn scenario_mut(&mut self) -> Option<&mut ScenarioSource> {
+        self.sources.scenario.as_mut()
+    }
+
     /// Why arming would be refused now (`Ok` = armable; SYS_STATUS PREARM_CHECK).
     pub fn prearm(&self, inp: &Inputs) -> Result<(), Denied> {
         if let Some((f, _)) = &self.fault {
@@ -769,8 +773,9 @@ impl Commander {
     }
 
     /// One physics step of `dt` seconds: mode logic, failsafes, and the
-    /// reference to fly (`None` = motors off).
-    pub fn update(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
+    /// reference to fly (`None` = motors off), lent: it is also
+    /// [`Commander::last_reference`] until the next step.
+    pub fn update(&mut self, inp: &Inputs, dt: f64) -> Option<&Reference> {
         if let Some((_, t)) = &self.fault {
             if !self.armed && inp.t - t >= FAULT_HOLD_S {
                 self.fault = None;
@@ -807,13 +812,12 @@ impl Commander {
                 self.geofence_handled();
             }
         }
-        let r = if self.armed {
+        self.last_ref = if self.armed {
             self.armed_step(inp, dt)
         } else {
             None
         };
-        self.last_ref = r;
-        r
+        self.last_ref.as_ref()
     }
 
     /// What the current mode already amounts to, for the priority.
@@ -1043,8 +1047,11 @@ impl Commander {
                 thrust: inp.thrust,
                 vel: s.vel_enu.into(),
                 rate: s.omega_flu.into(),
-                ref_vz: self.last_ref.map_or(0.0, |r| r.vel_enu.z),
-                ref_below: self.last_ref.map_or(0.0, |r| s.pos_enu.z - r.pos_enu.z),
+                ref_vz: self.last_ref.as_ref().map_or(0.0, |r| r.vel_enu.z),
+                ref_below: self
+                    .last_ref
+                    .as_ref()
+                    .map_or(0.0, |r| s.pos_enu.z - r.pos_enu.z),
             });
             if stage == Stage::Landed {
                 self.touch_down(inp);

@@ -124,6 +124,15 @@ impl LandDetector {
         let [vx, vy, vz] = o.vel;
         let descend = o.ref_vz < -DESCENT_DEMAND || o.ref_below > PUSH_M;
         let contact_now = descend && vz.abs() < Z_VEL_MAX && o.thrust < GROUND_THRUST;
+        if !contact_now {
+            // Every later stage needs contact: all timers restart (nearly
+            // every step in flight, so the rest is skipped).
+            self.contact_since = None;
+            self.maybe_since = None;
+            self.landed_since = None;
+            self.stage = Stage::InAir;
+            return self.stage;
+        }
         let contact = held(&mut self.contact_since, contact_now);
         let rate = o.rate.iter().map(|w| w * w).sum::<f64>().sqrt();
         let maybe_now =

@@ -265,18 +265,27 @@ impl Vehicle {
     /// puts the vehicle back on the ground where it was, so the daemon keeps
     /// running; the reason and the sim time are returned in `Err`.
     pub fn step(&mut self, link_ok: bool) -> Result<Option<Reference>, StepFault> {
-        let (state, thrust, t) = self.snapshot();
+        self.advance(link_ok)?;
+        Ok(self.commander.last_reference())
+    }
+
+    /// [`Vehicle::step`] without copying the reference out (136 bytes): for
+    /// the headless runner, which reads the reference where it is
+    /// ([`Commander::last_reference`], the scenario source).
+    pub fn advance(&mut self, link_ok: bool) -> Result<(), StepFault> {
+        // The commander reads the measurement in place (the sim is not
+        // stepped until the commander is done).
         let inp = Inputs {
-            t,
-            state: &state,
-            thrust,
+            t: self.sim.time(),
+            state: &self.sim.meas,
+            thrust: self.sim.out.wrench_sp.thrust / self.hover_n,
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),
             battery: battery_reading(&self.sim, self.world).0,
         };
         let r = self.commander.update(&inp, self.sim.dt);
-        if let Err(e) = self.sim.step(r.as_ref()) {
+        if let Err(e) = self.sim.step(r) {
             let fault = StepFault {
                 reason: e.to_string(),
                 t: self.sim.time(),
@@ -288,7 +297,14 @@ impl Vehicle {
             return Err(fault);
         }
         self.publish();
-        Ok(r)
+        Ok(())
+    }
+
+    /// The loop (read-only) and the commander together, for a runner that
+    /// reads the one while it polls the other: the headless runner measures
+    /// the loop against the scenario source's reference, lent in place.
+    pub fn sim_and_commander(&mut self) -> (&Sim, &mut Commander) {
+        (&self.sim, &mut self.commander)
     }
 
     fn reset_on_ground(&mut self) {

@@ -136,7 +136,7 @@ pub fn fly_recorded(
             armed = true;
         }
         let control_tick = v.sim().is_control_tick();
-        if let Err(f) = v.step(true) {
+        if let Err(f) = v.advance(true) {
             failure = Some((f.reason, f.t));
             break;
         }
@@ -144,22 +144,32 @@ pub fn fly_recorded(
             m.control_tick(v.sim().out.saturated);
         }
         // Metrics compare the state after the step with the reference at
-        // that time, which is also the next step's input.
-        let sim = v.sim();
-        // Through the plugged-in source: the next step flies this very
+        // that time, which is also the next step's input. Through the
+        // plugged-in source, lent in place: the next step flies this very
         // reference, and the source evaluates it once for both.
-        let r_after = v
-            .commander
-            .scenario()
-            .map_or_else(|| sc.reference.at(sim.time()), |s| s.reference(sim.time()));
-        m.sample(sim, &r_after);
+        let (sim, commander) = v.sim_and_commander();
+        let t_after = sim.time();
+        let fallback;
+        let r_after = match commander.scenario_mut() {
+            Some(s) => s.reference(t_after),
+            None => {
+                fallback = sc.reference.at(t_after);
+                &fallback
+            }
+        };
+        m.sample(sim, r_after);
+        if samples.is_none() && csv.is_none() {
+            continue;
+        }
+        // A row reads the whole vehicle: the reference is copied out first.
+        let r_after = *r_after;
         if let Some(s) = samples.as_deref_mut() {
-            if sim.steps.is_multiple_of(plot_every) {
+            if v.sim().steps.is_multiple_of(plot_every) {
                 s.push(v.row_with(&r_after));
             }
         }
         if let Some(w) = csv.as_deref_mut() {
-            if sim.steps.is_multiple_of(opt.csv_every.max(1)) {
+            if v.sim().steps.is_multiple_of(opt.csv_every.max(1)) {
                 write_row(w, &v.row_with(&r_after)).map_err(|e| FlyError::Io(e.to_string()))?;
             }
         }

@@ -102,7 +102,9 @@ pub struct FlightReport {
 
 /// Running metrics of a flight.
 pub(super) struct Metrics {
-    transient: f64,
+    /// Start of the measured window: the transient less 1e-9 s (a sample
+    /// at the transient's own time counts despite rounding), s.
+    window_t0: f64,
     step: Option<(Vector3<f64>, f64)>,
     shock_t: Option<f64>,
     sum_e2: f64,
@@ -140,7 +142,8 @@ pub(super) struct Metrics {
 /// (a ring of 2h + 1 samples, the centre one compared with the ring's mean)
 /// and the total variation.
 struct RotorEffort {
-    transient: f64,
+    /// As [`Metrics`]' `window_t0`, s.
+    window_t0: f64,
     half: usize,
     /// The last 2h + 1 samples (time, rotor commands); once full, the
     /// oldest is at `head` and is overwritten by the next sample (a plain
@@ -160,7 +163,7 @@ impl RotorEffort {
     fn new(transient: f64, dt: f64) -> Self {
         let half = ((HF_WINDOW_S / 2.0) / dt).round().max(1.0) as usize;
         Self {
-            transient,
+            window_t0: transient - 1e-9,
             half,
             ring: Vec::with_capacity(2 * half + 1),
             head: 0,
@@ -175,7 +178,7 @@ impl RotorEffort {
     }
 
     fn sample(&mut self, t: f64, w: &[f64; 4]) {
-        let in_window = t >= self.transient - 1e-9;
+        let in_window = t >= self.window_t0;
         if in_window {
             if let Some(last) = self.last {
                 self.tv += w.iter().zip(&last).map(|(a, b)| (a - b).abs()).sum::<f64>() / 4.0;
@@ -207,7 +210,7 @@ impl RotorEffort {
         }
         let centre = self.head + self.half;
         let (tc, c) = self.ring[if centre >= len { centre - len } else { centre }];
-        if tc >= self.transient - 1e-9 {
+        if tc >= self.window_t0 {
             let n = len as f64;
             self.hf_sum2 += c
                 .iter()
@@ -250,7 +253,7 @@ impl Metrics {
         let d = &sim.plant.disturbance;
         let has_shock = d.shove_force.norm() > 0.0 || d.shove_torque.norm() > 0.0;
         Self {
-            transient,
+            window_t0: transient - 1e-9,
             step,
             shock_t: (d.shove_t >= 0.0 && has_shock && d.shove_t < duration).then_some(d.shove_t),
             sum_e2: 0.0,
@@ -306,7 +309,7 @@ impl Metrics {
         self.asked_to_fly |= r.pos_enu.z >= AIRBORNE_M;
         self.last_e2 = en2;
         self.hf.sample(t, &sim.out.rotor_cmd);
-        if t >= self.transient - 1e-9 {
+        if t >= self.window_t0 {
             if let Some(e) = sim.nav.as_ref().and_then(|n| n.estimate()) {
                 // The three fields by value: a reference into `e` handed to
                 // the (not inlined) error function made the whole estimate
@@ -318,8 +321,6 @@ impl Metrics {
                 self.est_sum[2] += att * att;
                 self.est_n += 1;
             }
-        }
-        if t >= self.transient - 1e-9 {
             self.sum_e2 += en2;
             self.sum_yaw2 += eyaw * eyaw;
             self.n += 1;

@@ -87,6 +87,8 @@ pub struct Sim {
     /// sensors' clock) and `round` is a libm call of about 24 instructions.
     dt_us: u64,
     ctl_div: u64,
+    /// The control period, s (`dt` times `ctl_div`, once here).
+    ctl_dt: f64,
     /// Last measurement the controller saw.
     pub meas: QuadState,
     /// Last controller output (held between control ticks).
@@ -122,6 +124,7 @@ impl Sim {
             dt,
             dt_us: (dt * 1e6).round() as u64,
             ctl_div: (sim_hz / ctl_hz) as u64,
+            ctl_dt: dt * (sim_hz / ctl_hz) as u64 as f64,
             meas: initial,
             out: ControlOutput::default(),
             active: false,
@@ -172,7 +175,7 @@ impl Sim {
                     }
                     let input = ControlInput {
                         t,
-                        dt: self.dt * self.ctl_div as f64,
+                        dt: self.ctl_dt,
                         meas: &self.meas,
                         reference: r,
                     };

@@ -25,7 +25,7 @@ fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
             // Keep the generator on the reference so that a later hand-over
             // to Hold starts from where the vehicle is.
             c.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
-            Some(r)
+            Some(*r)
         }
         SourceTarget::Land => {
             c.enter(FlightMode::Land);

@@ -7,7 +7,7 @@
 use super::SourceTarget;
 use crate::mission::executor::{Executor, MissionEvent, MissionState};
 use crate::mission::Mission;
-use crate::msg::QuadState;
+use crate::msg::{QuadState, Reference};
 use crate::params::Params;
 
 /// A gap between two polls longer than this many steps means the commander
@@ -19,6 +19,8 @@ pub struct MissionSource {
     pub exec: Executor,
     events: Vec<MissionEvent>,
     last_t: Option<f64>,
+    /// The reference of the last poll (lent to the commander).
+    last: Reference,
 }
 
 impl MissionSource {
@@ -27,6 +29,7 @@ impl MissionSource {
             exec: Executor::new(mission, params),
             events: Vec::new(),
             last_t: None,
+            last: Reference::hold(nalgebra::Vector3::zeros(), 0.0),
         }
     }
 
@@ -49,7 +52,7 @@ impl MissionSource {
 impl MissionSource {
     /// The reference at sim time `t` after a step of `dt` (s), given the
     /// state estimate.
-    pub fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
+    pub fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget<'_> {
         match self.last_t {
             // Resumed after Hold: the vehicle is no longer where the
             // executor left its reference.
@@ -68,7 +71,8 @@ impl MissionSource {
             self.last_t = None;
             return SourceTarget::Landed;
         }
-        SourceTarget::Reference(out.reference)
+        self.last = out.reference;
+        SourceTarget::Reference(&self.last)
     }
 }
 
@@ -87,22 +91,22 @@ mod tests {
         validate(&[t, l], home).unwrap()
     }
 
-    /// The vehicle follows the reference exactly (a point mass).
-    fn fly(src: &mut MissionSource, s: &mut QuadState, t: &mut f64, secs: f64) -> SourceTarget {
+    /// The vehicle follows the reference exactly (a point mass); true when
+    /// the source said it has landed.
+    fn fly(src: &mut MissionSource, s: &mut QuadState, t: &mut f64, secs: f64) -> bool {
         let dt = 0.001;
-        let mut last = SourceTarget::Hold;
         for _ in 0..(secs / dt) as usize {
-            last = src.target(*t, dt, s);
-            if let SourceTarget::Reference(r) = last {
+            let target = src.target(*t, dt, s);
+            if let SourceTarget::Reference(r) = target {
                 s.pos_enu = r.pos_enu;
                 s.vel_enu = r.vel_enu;
             }
             *t += dt;
-            if last == SourceTarget::Landed {
-                break;
+            if target == SourceTarget::Landed {
+                return true;
             }
         }
-        last
+        false
     }
 
     #[test]
@@ -110,7 +114,7 @@ mod tests {
         let mut src = MissionSource::new(mission(), &Params::default());
         let mut s = QuadState::default();
         let mut t = 0.0;
-        assert_eq!(fly(&mut src, &mut s, &mut t, 60.0), SourceTarget::Landed);
+        assert!(fly(&mut src, &mut s, &mut t, 60.0), "not landed");
         assert!(src.exec.is_complete());
         let ev = src.take_events();
         assert!(ev.contains(&MissionEvent::Complete), "{ev:?}");

@@ -5,7 +5,9 @@
 //!
 //! Each source is polled once per physics step (1 kHz) while its mode is
 //! active, with sim time (s), the step (s) and the state estimate, and
-//! answers with a [`SourceTarget`]. World ENU, SI units.
+//! answers with a [`SourceTarget`]. A source keeps the reference it answers
+//! with and lends it: the commander copies it once, into the reference it
+//! flies. World ENU, SI units.
 
 pub mod mission;
 pub mod offboard;
@@ -43,9 +45,9 @@ impl SourceKind {
 
 /// What a source wants this step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SourceTarget {
+pub enum SourceTarget<'a> {
     /// Track this reference as it is (the source makes it smooth itself).
-    Reference(Reference),
+    Reference(&'a Reference),
     /// Hand over to Land.
     Land,
     /// Hand over to RTL.
@@ -118,7 +120,13 @@ impl Sources {
     }
 
     /// Polls the source of kind `k` (Hold when it is missing).
-    pub fn target(&mut self, k: SourceKind, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
+    pub fn target(
+        &mut self,
+        k: SourceKind,
+        t: f64,
+        dt: f64,
+        state: &QuadState,
+    ) -> SourceTarget<'_> {
         let target = match k {
             SourceKind::Mission => self.mission.as_mut().map(|s| s.target(t, dt, state)),
             SourceKind::Offboard => self.offboard.as_mut().map(|s| s.target(t, dt, state)),

@@ -102,6 +102,9 @@ pub struct OffboardSource {
     sp_t: Option<f64>,
     /// Filter state = the reference.
     r: Reference,
+    /// The last attitude poll's reference: `r` with the attitude target
+    /// (lent to the commander).
+    att_out: Reference,
     started: bool,
     /// Start from the measured state rather than `from` (the daemon).
     seed_from_state: bool,
@@ -120,6 +123,7 @@ impl OffboardSource {
             sp: Setpoint::default(),
             sp_t: None,
             r: from,
+            att_out: from,
             started: false,
             seed_from_state: false,
             last_t: None,
@@ -156,7 +160,7 @@ impl OffboardSource {
 impl OffboardSource {
     /// The reference at sim time `t` after a step of `dt` (s), given the
     /// state estimate.
-    pub fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget {
+    pub fn target(&mut self, t: f64, dt: f64, state: &QuadState) -> SourceTarget<'_> {
         let gap = self.last_t.is_some_and(|l| t - l > GAP_STEPS * dt);
         if (!self.started && self.seed_from_state) || gap {
             // Taking over from another mode: start where the vehicle is
@@ -207,13 +211,19 @@ impl OffboardSource {
         };
         r.yaw = wrap_pi(r.yaw + r.yaw_rate * dt);
         r.yaw_rate = (r.yaw_rate + yaw_acc * dt).clamp(-YAW_RATE_MAX, YAW_RATE_MAX);
-        SourceTarget::Reference(*r)
+        SourceTarget::Reference(r)
     }
 
     /// An attitude or rate sample: the reference holds the measured
     /// position and velocity (so a later position sample starts from the
     /// vehicle) and carries the attitude target.
-    fn attitude(&mut self, a: &AttSetpoint, dt: f64, state: &QuadState, gap: bool) -> SourceTarget {
+    fn attitude(
+        &mut self,
+        a: &AttSetpoint,
+        dt: f64,
+        state: &QuadState,
+        gap: bool,
+    ) -> SourceTarget<'_> {
         let (euler, yaw_rate) = match a.euler {
             Some(e) => {
                 self.rate_att = None;
@@ -236,13 +246,14 @@ impl OffboardSource {
             yaw_rate,
             ..Reference::at_state(state)
         };
-        SourceTarget::Reference(Reference {
+        self.att_out = Reference {
             attitude: Some(AttitudeTarget {
                 euler,
                 thrust: a.thrust,
             }),
             ..self.r
-        })
+        };
+        SourceTarget::Reference(&self.att_out)
     }
 }
 
@@ -270,7 +281,7 @@ mod tests {
                 assert!((r.vel_enu - p.vel_enu).norm() < 0.01);
                 assert!((r.acc_enu - p.acc_enu).norm() < JERK_MAX * DT * 1.01);
             }
-            prev = Some(r);
+            prev = Some(*r);
             *t += DT;
         }
     }

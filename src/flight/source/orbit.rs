@@ -14,6 +14,8 @@ pub struct OrbitSource {
     traj: Trajectory,
     pub spec: OrbitSpec,
     limits: Limits,
+    /// The reference of the last poll (lent to the commander).
+    last: Reference,
 }
 
 impl OrbitSource {
@@ -22,7 +24,12 @@ impl OrbitSource {
         let limits = Limits::from_params(params);
         let mut traj = Trajectory::new(from.pos_enu, from.yaw);
         traj.push(Cmd::Orbit { spec, limits });
-        Self { traj, spec, limits }
+        Self {
+            traj,
+            spec,
+            limits,
+            last: *from,
+        }
     }
 
     /// A new orbit replaces this one: brake smoothly, then fly it.
@@ -40,11 +47,11 @@ impl OrbitSource {
     }
 
     /// The reference after a step of `dt` s.
-    pub fn target(&mut self, dt: f64) -> SourceTarget {
-        let r = self.traj.step(dt);
+    pub fn target(&mut self, dt: f64) -> SourceTarget<'_> {
+        self.last = self.traj.step(dt);
         if !self.traj.is_busy() {
             return SourceTarget::Hold;
         }
-        SourceTarget::Reference(r)
+        SourceTarget::Reference(&self.last)
     }
 }

@@ -4,8 +4,6 @@
 //! reference is analytic in sim time (s), ENU, SI units; it is evaluated at
 //! the time at the start of each physics step.
 
-use std::cell::Cell;
-
 use super::SourceTarget;
 use crate::msg::Reference;
 use crate::scenario::TrajectorySpec;
@@ -13,33 +11,34 @@ use crate::scenario::TrajectorySpec;
 /// The scenario reference plugged into Scenario mode.
 pub struct ScenarioSource {
     spec: TrajectorySpec,
-    /// The last evaluation: the headless runner's metrics read the reference
-    /// at the end of a step, which is the one the next step flies, and one
-    /// evaluation (two sin/cos and a dozen products) serves both.
-    last: Cell<Option<(f64, Reference)>>,
+    /// The last evaluation and its sim time (NaN before the first): the
+    /// headless runner's metrics read the reference at the end of a step,
+    /// which is the one the next step flies, and one evaluation (two sin/cos
+    /// and a dozen products) serves both. Plain fields, lent by reference:
+    /// a `Cell` memo had to be copied out (136 bytes) at every read.
+    last_t: f64,
+    last: Reference,
 }
 
 impl ScenarioSource {
     pub fn new(spec: TrajectorySpec) -> Self {
         Self {
             spec,
-            last: Cell::new(None),
+            last_t: f64::NAN,
+            last: Reference::hold(nalgebra::Vector3::zeros(), 0.0),
         }
     }
 
     /// The reference at sim time `t`, s.
-    pub fn reference(&self, t: f64) -> Reference {
-        match self.last.get() {
-            Some((tl, r)) if tl == t => r,
-            _ => {
-                let r = self.spec.at(t);
-                self.last.set(Some((t, r)));
-                r
-            }
+    pub fn reference(&mut self, t: f64) -> &Reference {
+        if self.last_t != t {
+            self.last = self.spec.at(t);
+            self.last_t = t;
         }
+        &self.last
     }
 
-    pub fn target(&mut self, t: f64) -> SourceTarget {
+    pub fn target(&mut self, t: f64) -> SourceTarget<'_> {
         SourceTarget::Reference(self.reference(t))
     }
 }
@@ -52,9 +51,9 @@ mod tests {
     #[test]
     fn the_memo_gives_what_the_spec_gives() {
         let spec = Scenario::load("circle").unwrap().reference;
-        let src = ScenarioSource::new(spec);
+        let mut src = ScenarioSource::new(spec);
         for t in [0.0, 0.001, 0.001, 7.5, 0.001] {
-            assert_eq!(src.reference(t), spec.at(t), "t = {t}");
+            assert_eq!(*src.reference(t), spec.at(t), "t = {t}");
         }
     }
 }
