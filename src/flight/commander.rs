@@ -184,6 +184,8 @@ pub(super) struct Config {
     bat_low: f64,
     bat_crit: f64,
     bat_emergency: f64,
+    /// The highest of the three: at or above it every level is Ok.
+    bat_any: f64,
     bat_act: u8,
     disarm_land: f64,
     disarm_prflt: f64,
@@ -205,6 +207,10 @@ impl Config {
             bat_low: p.get("BAT_LOW_THR"),
             bat_crit: p.get("BAT_CRIT_THR"),
             bat_emergency: p.get("BAT_EMERGEN_THR"),
+            bat_any: p
+                .get("BAT_LOW_THR")
+                .max(p.get("BAT_CRIT_THR"))
+                .max(p.get("BAT_EMERGEN_THR")),
             bat_act: p.get("COM_LOW_BAT_ACT") as u8,
             disarm_land: p.get("COM_DISARM_LAND"),
             disarm_prflt: p.get("COM_DISARM_PRFLT"),
@@ -804,7 +810,9 @@ impl Commander {
         }
         let fence = self.geofence_failsafe(inp);
         let fenced = fence.is_some();
-        requests.extend(fence);
+        if let Some(r) = fence {
+            requests.push(r);
+        }
         if !requests.is_empty() {
             self.run_failsafes(requests);
             if fenced {
@@ -952,6 +960,10 @@ impl Commander {
     /// below `BAT_EMERGEN_THR` land (actions 2 and 3). Each level fires once.
     fn battery_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         let c = self.cfg;
+        if inp.battery >= c.bat_any {
+            // Level Ok, the lowest: nothing can fire (nearly every step).
+            return None;
+        }
         let level = if inp.battery < c.bat_emergency {
             BatteryLevel::Emergency
         } else if inp.battery < c.bat_crit {

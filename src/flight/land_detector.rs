@@ -110,7 +110,9 @@ impl LandDetector {
         self.stage == Stage::Landed
     }
 
-    /// One step; returns the stage reached.
+    /// One step; returns the stage reached. Inlined: in flight it is a
+    /// few compares, and the caller's observation need not be built.
+    #[inline]
     pub fn update(&mut self, o: &Observation) -> Stage {
         let third = self.trigger_s / 3.0;
         let held = |since: &mut Option<f64>, cond: bool| -> bool {

@@ -144,7 +144,8 @@ impl Sim {
 
     /// True when the next step runs the controller.
     pub fn is_control_tick(&self) -> bool {
-        self.steps.is_multiple_of(self.ctl_div)
+        // Controller at the physics rate (the default): no division.
+        self.ctl_div == 1 || self.steps.is_multiple_of(self.ctl_div)
     }
 
     /// Advances one physics step. With `reference` the controller flies it;
@@ -180,7 +181,10 @@ impl Sim {
                         reference: r,
                     };
                     self.out = self.controller.update(&input);
-                    if !self.out.rotor_cmd.iter().all(|w| w.is_finite()) {
+                    // x·0 is 0 for a finite x and NaN for NaN and ±inf: one
+                    // test for the four rotors.
+                    let w = &self.out.rotor_cmd;
+                    if w[0] * 0.0 + w[1] * 0.0 + w[2] * 0.0 + w[3] * 0.0 != 0.0 {
                         return Err(Fault::ControllerNotFinite);
                     }
                 }
