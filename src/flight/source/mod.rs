@@ -119,7 +119,9 @@ impl Sources {
         }
     }
 
-    /// Polls the source of kind `k` (Hold when it is missing).
+    /// Polls the source of kind `k` (Hold when it is missing). Inlined
+    /// into its one caller (the follow modes): a dispatch on `k`.
+    #[inline]
     pub fn target(
         &mut self,
         k: SourceKind,
