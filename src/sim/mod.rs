@@ -134,7 +134,9 @@ impl Sim {
 
     /// Simulation time at the start of the next step, s.
     pub fn time(&self) -> f64 {
-        self.steps as f64 * self.dt
+        // Through i64: one conversion instruction (cvtsi2sd) where u64 takes
+        // six, read four times a step; the same value below 2^63 steps.
+        self.steps as i64 as f64 * self.dt
     }
 
     /// Simulation time in microseconds.
