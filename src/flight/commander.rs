@@ -291,7 +291,9 @@ pub struct Commander {
     obl_seen: (u64, f64),
     /// The offboard-loss failsafe fired for the current silence.
     obl_fired: bool,
-    last_ref: Option<Reference>,
+    /// The reference of this step once the mode's behaviour has set it
+    /// (`None`: motors off); the last step's before.
+    pub(super) last_ref: Option<Reference>,
     events: Vec<Event>,
     /// The sticks and the reference the manual modes fly from them.
     pub(super) manual: Manual,
@@ -820,11 +822,11 @@ impl Commander {
                 self.geofence_handled();
             }
         }
-        self.last_ref = if self.armed {
-            self.armed_step(inp, dt)
+        if self.armed {
+            self.armed_step(inp, dt);
         } else {
-            None
-        };
+            self.last_ref = None;
+        }
         self.last_ref.as_ref()
     }
 
@@ -1023,7 +1025,9 @@ impl Commander {
         Some(Request::new(Trigger::GcsLink, action, ""))
     }
 
-    fn armed_step(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
+    /// Sets this step's reference, `last_ref` (`None`: motors off); until
+    /// then it holds the last step's, which the land detector reads.
+    fn armed_step(&mut self, inp: &Inputs, dt: f64) {
         if !self.in_air {
             let stick_liftoff =
                 self.mode.info().class == ModeClass::Manual && self.manual.wants_climb(inp.t);
@@ -1049,7 +1053,8 @@ impl Commander {
                         "Disarmed: no takeoff"
                     });
                 }
-                return None;
+                self.last_ref = None;
+                return;
             }
         }
         if inp.t - self.liftoff_t >= LIFTOFF_GRACE_S {
@@ -1067,10 +1072,12 @@ impl Commander {
             });
             if stage == Stage::Landed {
                 self.touch_down(inp);
-                return None;
+                self.last_ref = None;
+                return;
             }
         }
-        (self.mode.info().behaviour.step)(self, inp, dt)
+        self.last_ref = None;
+        (self.mode.info().behaviour.step)(self, inp, dt);
     }
 
     fn lift_off(&mut self, t: f64) {

@@ -6,7 +6,6 @@
 use super::{Behaviour, FlightMode};
 use crate::flight::commander::{Commander, Inputs};
 use crate::flight::source::SourceTarget;
-use crate::msg::Reference;
 
 pub(super) const BEHAVIOUR: Behaviour = Behaviour {
     // The source makes its own reference; the generator is kept on it.
@@ -15,7 +14,7 @@ pub(super) const BEHAVIOUR: Behaviour = Behaviour {
     landing: |_| false,
 };
 
-fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+fn step(c: &mut Commander, inp: &Inputs, dt: f64) {
     let target = match c.mode.info().source {
         Some(k) => c.sources.target(k, inp.t, dt, inp.state),
         None => SourceTarget::Hold,
@@ -25,23 +24,21 @@ fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
             // Keep the generator on the reference so that a later hand-over
             // to Hold starts from where the vehicle is.
             c.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
-            Some(*r)
+            c.last_ref = Some(*r);
         }
         SourceTarget::Land => {
             c.enter(FlightMode::Land);
-            Some(c.gen.step(dt))
+            c.last_ref = Some(c.gen.step(dt));
         }
         SourceTarget::Rtl => {
             c.enter(FlightMode::Rtl);
-            Some(c.gen.step(dt))
+            c.last_ref = Some(c.gen.step(dt));
         }
         SourceTarget::Hold => {
             c.enter(FlightMode::Hold);
-            Some(c.gen.step(dt))
+            c.last_ref = Some(c.gen.step(dt));
         }
-        SourceTarget::Landed => {
-            c.touch_down(inp);
-            None
-        }
+        // Motors off: the commander has set `last_ref` to `None`.
+        SourceTarget::Landed => c.touch_down(inp),
     }
 }

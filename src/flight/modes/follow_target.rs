@@ -17,7 +17,6 @@ use nalgebra::Vector3;
 
 use super::{hold, Behaviour};
 use crate::flight::commander::{Commander, Inputs, Severity};
-use crate::msg::Reference;
 use crate::params::Params;
 
 pub(super) const BEHAVIOUR: Behaviour = Behaviour {
@@ -148,7 +147,7 @@ fn enter(c: &mut Commander) {
     c.apply_limits();
 }
 
-fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+fn step(c: &mut Commander, inp: &Inputs, dt: f64) {
     let home = c.home;
     match c.follow.station(inp.t, dt, &inp.state.pos_enu, &home) {
         Some((p, vel, yaw)) => {
@@ -168,7 +167,7 @@ fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
         }
         None => {}
     }
-    Some(c.gen.step(dt))
+    c.last_ref = Some(c.gen.step(dt));
 }
 
 #[cfg(test)]

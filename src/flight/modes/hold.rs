@@ -4,7 +4,6 @@
 
 use super::Behaviour;
 use crate::flight::commander::{Commander, Inputs};
-use crate::msg::Reference;
 
 pub(super) const BEHAVIOUR: Behaviour = Behaviour {
     enter,
@@ -17,6 +16,6 @@ fn enter(c: &mut Commander) {
     c.gen.set_target(sp);
 }
 
-fn step(c: &mut Commander, _inp: &Inputs, dt: f64) -> Option<Reference> {
-    Some(c.gen.step(dt))
+fn step(c: &mut Commander, _inp: &Inputs, dt: f64) {
+    c.last_ref = Some(c.gen.step(dt));
 }

@@ -6,7 +6,6 @@ use nalgebra::Vector2;
 
 use super::Behaviour;
 use crate::flight::commander::{Commander, Inputs};
-use crate::msg::Reference;
 
 pub(super) const BEHAVIOUR: Behaviour = Behaviour {
     enter,
@@ -23,6 +22,6 @@ fn enter(c: &mut Commander) {
 /// The descent shared with RTL's last phase; the reference keeps going
 /// down through the ground, so the controller lowers the thrust once the
 /// vehicle stands, which is what the land detector looks for.
-pub(super) fn descend(c: &mut Commander, _inp: &Inputs, dt: f64) -> Option<Reference> {
-    Some(c.gen.step(dt))
+pub(super) fn descend(c: &mut Commander, _inp: &Inputs, dt: f64) {
+    c.last_ref = Some(c.gen.step(dt));
 }

@@ -7,7 +7,6 @@
 
 use super::{hold, Behaviour};
 use crate::flight::commander::{Commander, Inputs};
-use crate::msg::Reference;
 
 pub(super) const POSITION: Behaviour = Behaviour {
     enter,
@@ -28,28 +27,28 @@ fn enter(c: &mut Commander) {
     (hold::BEHAVIOUR.enter)(c);
 }
 
-fn position(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+fn position(c: &mut Commander, inp: &Inputs, dt: f64) {
     let Some(s) = c.manual.live(inp.t) else {
         c.manual.restart();
         return (hold::BEHAVIOUR.step)(c, inp, dt);
     };
     if landed(c, inp) {
-        return None;
+        return;
     }
     let r = c.manual.position(Some(s), inp.state, dt);
     // The generator follows, so that a later Hold starts from here.
     c.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
-    Some(r)
+    c.last_ref = Some(r);
 }
 
-fn altitude(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+fn altitude(c: &mut Commander, inp: &Inputs, dt: f64) {
     if landed(c, inp) {
-        return None;
+        return;
     }
     let s = c.manual.live(inp.t);
     let r = c.manual.altitude(s, inp.state, dt);
     c.gen.reset(r.pos_enu, r.vel_enu, r.yaw);
-    Some(r)
+    c.last_ref = Some(r);
 }
 
 /// On the ground the sticks fly nothing until they ask for a climb (the

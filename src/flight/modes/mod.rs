@@ -26,7 +26,6 @@ use super::commander::{Commander, Inputs};
 pub use follow_target::FollowTarget;
 
 use super::source::SourceKind;
-use crate::msg::Reference;
 
 /// PX4 flight modes the vehicle offers (and the headless scenario mode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -65,9 +64,12 @@ pub enum ModeClass {
 pub struct Behaviour {
     /// Sets the trajectory generator up when the mode is entered in the air.
     pub enter: fn(&mut Commander),
-    /// One armed, airborne physics step of `dt` s: the reference to fly
-    /// (`None` = motors off, the vehicle is down).
-    pub step: fn(&mut Commander, &Inputs, f64) -> Option<Reference>,
+    /// One armed, airborne physics step of `dt` s: sets the reference to
+    /// fly, `Commander::last_ref` (the commander sets it to `None` = motors
+    /// off before the call). Set in place rather than returned: a follow
+    /// mode copies its source's reference once, straight there (returned,
+    /// the 136 bytes were copied twice).
+    pub step: fn(&mut Commander, &Inputs, f64),
     /// True while the mode is bringing the vehicle down (LANDING state,
     /// landing descent speed limit).
     pub landing: fn(&Commander) -> bool,

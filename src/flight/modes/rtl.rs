@@ -8,7 +8,6 @@ use nalgebra::{Vector2, Vector3};
 use super::{land, Behaviour};
 use crate::flight::commander::{Commander, Inputs, RtlPhase, Severity};
 use crate::mission::fence::rtl_destination;
-use crate::msg::Reference;
 
 /// Where this RTL lands (chosen on entry).
 fn dest(c: &Commander) -> Vector3<f64> {
@@ -29,20 +28,19 @@ fn enter(c: &mut Commander) {
     c.gen.set_target(Vector3::new(sp.x, sp.y, z));
 }
 
-fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
+fn step(c: &mut Commander, inp: &Inputs, dt: f64) {
     match c.rtl {
         RtlPhase::Climb => {
-            let r = c.gen.step(dt);
+            c.last_ref = Some(c.gen.step(dt));
             if c.gen.settled(0.2) {
                 c.rtl = RtlPhase::Return;
                 let z = c.gen.target().z;
                 let d = dest(c);
                 c.gen.set_target(Vector3::new(d.x, d.y, z));
             }
-            Some(r)
         }
         RtlPhase::Return => {
-            let r = c.gen.step(dt);
+            c.last_ref = Some(c.gen.step(dt));
             let e = c.gen.pos() - c.gen.target();
             if (e.x * e.x + e.y * e.y).sqrt() < c.cfg.acc_rad && c.gen.vel().norm() < 0.2 {
                 c.rtl = RtlPhase::Descend;
@@ -57,7 +55,6 @@ fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
                 };
                 c.event(Severity::Info, text);
             }
-            Some(r)
         }
         RtlPhase::Descend => land::descend(c, inp, dt),
     }

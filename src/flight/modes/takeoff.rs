@@ -3,7 +3,6 @@
 
 use super::{Behaviour, FlightMode};
 use crate::flight::commander::{Commander, Inputs, Severity};
-use crate::msg::Reference;
 
 /// Takeoff is complete within this height of the target, m.
 const TAKEOFF_TOL: f64 = 0.15;
@@ -15,8 +14,8 @@ pub(super) const BEHAVIOUR: Behaviour = Behaviour {
     landing: |_| false,
 };
 
-fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
-    let r = c.gen.step(dt);
+fn step(c: &mut Commander, inp: &Inputs, dt: f64) {
+    c.last_ref = Some(c.gen.step(dt));
     if c.gen.settled(0.05) && (inp.state.pos_enu.z - c.takeoff_target.z).abs() < TAKEOFF_TOL {
         c.event(Severity::Info, "Takeoff complete");
         c.enter(FlightMode::Hold);
@@ -24,5 +23,4 @@ fn step(c: &mut Commander, inp: &Inputs, dt: f64) -> Option<Reference> {
         // reference was declared close enough.
         c.gen.set_target(c.takeoff_target);
     }
-    Some(r)
 }
