@@ -152,7 +152,9 @@ impl Sim {
 
     /// Advances one physics step. With `reference` the controller flies it;
     /// with `None` the motors are off (disarmed). The first step with a
-    /// reference after one without resets the controller.
+    /// reference after one without resets the controller. Inlined into
+    /// its one caller in the loop, [`crate::flight::Vehicle::advance`].
+    #[inline]
     pub fn step(&mut self, reference: Option<&Reference>) -> Result<(), Fault> {
         let t = self.time();
         let t_us = self.time_us();
