@@ -8,8 +8,10 @@
 //! and the daemon reads it a few hundred times per second, not 1,000.
 //!
 //! Pure: no sockets, no wall clock. The daemon and the headless runner
-//! (`crate::fly`) both call [`Vehicle::step`] at the physics rate (1 kHz)
-//! and [`Vehicle::command`] / [`Vehicle::set_param`] / [`Vehicle::load_mission`]
+//! (`crate::fly`) both step the vehicle at the physics rate (1 kHz) with
+//! [`Vehicle::step`] (the headless runner with [`Vehicle::advance`], which
+//! leaves the reference where it is instead of copying it out) and call
+//! [`Vehicle::command`] / [`Vehicle::set_param`] / [`Vehicle::load_mission`]
 //! when something arrives; only the pacing and the link differ. Telemetry
 //! reads [`Vehicle::status`] only; the references flown come from
 //! [`crate::trajectory`].
