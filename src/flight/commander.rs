@@ -184,6 +184,8 @@ pub(super) struct Config {
     bat_low: f64,
     bat_crit: f64,
     bat_emergency: f64,
+    /// The highest of the three: at or above it every level is Ok.
+    bat_any: f64,
     bat_act: u8,
     disarm_land: f64,
     disarm_prflt: f64,
@@ -205,6 +207,10 @@ impl Config {
             bat_low: p.get("BAT_LOW_THR"),
             bat_crit: p.get("BAT_CRIT_THR"),
             bat_emergency: p.get("BAT_EMERGEN_THR"),
+            bat_any: p
+                .get("BAT_LOW_THR")
+                .max(p.get("BAT_CRIT_THR"))
+                .max(p.get("BAT_EMERGEN_THR")),
             bat_act: p.get("COM_LOW_BAT_ACT") as u8,
             disarm_land: p.get("COM_DISARM_LAND"),
             disarm_prflt: p.get("COM_DISARM_PRFLT"),
@@ -285,7 +291,9 @@ pub struct Commander {
     obl_seen: (u64, f64),
     /// The offboard-loss failsafe fired for the current silence.
     obl_fired: bool,
-    last_ref: Option<Reference>,
+    /// The reference of this step once the mode's behaviour has set it
+    /// (`None`: motors off); the last step's before.
+    pub(super) last_ref: Option<Reference>,
     events: Vec<Event>,
     /// The sticks and the reference the manual modes fly from them.
     pub(super) manual: Manual,
@@ -506,6 +514,10 @@ impl Commander {
     /// The plugged-in scenario, if any.
     pub fn scenario(&self) -> Option<&ScenarioSource> {
         self.sources.scenario.as_ref()
+    }
+
+    pub fn scenario_mut(&mut self) -> Option<&mut ScenarioSource> {
+        self.sources.scenario.as_mut()
     }
 
     /// Why arming would be refused now (`Ok` = armable; SYS_STATUS PREARM_CHECK).
@@ -769,8 +781,9 @@ impl Commander {
     }
 
     /// One physics step of `dt` seconds: mode logic, failsafes, and the
-    /// reference to fly (`None` = motors off).
-    pub fn update(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
+    /// reference to fly (`None` = motors off), lent: it is also
+    /// [`Commander::last_reference`] until the next step.
+    pub fn update(&mut self, inp: &Inputs, dt: f64) -> Option<&Reference> {
         if let Some((_, t)) = &self.fault {
             if !self.armed && inp.t - t >= FAULT_HOLD_S {
                 self.fault = None;
@@ -799,7 +812,9 @@ impl Commander {
         }
         let fence = self.geofence_failsafe(inp);
         let fenced = fence.is_some();
-        requests.extend(fence);
+        if let Some(r) = fence {
+            requests.push(r);
+        }
         if !requests.is_empty() {
             self.run_failsafes(requests);
             if fenced {
@@ -807,13 +822,12 @@ impl Commander {
                 self.geofence_handled();
             }
         }
-        let r = if self.armed {
-            self.armed_step(inp, dt)
+        if self.armed {
+            self.armed_step(inp, dt);
         } else {
-            None
-        };
-        self.last_ref = r;
-        r
+            self.last_ref = None;
+        }
+        self.last_ref.as_ref()
     }
 
     /// What the current mode already amounts to, for the priority.
@@ -948,6 +962,10 @@ impl Commander {
     /// below `BAT_EMERGEN_THR` land (actions 2 and 3). Each level fires once.
     fn battery_failsafe(&mut self, inp: &Inputs) -> Option<Request> {
         let c = self.cfg;
+        if inp.battery >= c.bat_any {
+            // Level Ok, the lowest: nothing can fire (nearly every step).
+            return None;
+        }
         let level = if inp.battery < c.bat_emergency {
             BatteryLevel::Emergency
         } else if inp.battery < c.bat_crit {
@@ -1007,7 +1025,9 @@ impl Commander {
         Some(Request::new(Trigger::GcsLink, action, ""))
     }
 
-    fn armed_step(&mut self, inp: &Inputs, dt: f64) -> Option<Reference> {
+    /// Sets this step's reference, `last_ref` (`None`: motors off); until
+    /// then it holds the last step's, which the land detector reads.
+    fn armed_step(&mut self, inp: &Inputs, dt: f64) {
         if !self.in_air {
             let stick_liftoff =
                 self.mode.info().class == ModeClass::Manual && self.manual.wants_climb(inp.t);
@@ -1033,7 +1053,8 @@ impl Commander {
                         "Disarmed: no takeoff"
                     });
                 }
-                return None;
+                self.last_ref = None;
+                return;
             }
         }
         if inp.t - self.liftoff_t >= LIFTOFF_GRACE_S {
@@ -1043,15 +1064,20 @@ impl Commander {
                 thrust: inp.thrust,
                 vel: s.vel_enu.into(),
                 rate: s.omega_flu.into(),
-                ref_vz: self.last_ref.map_or(0.0, |r| r.vel_enu.z),
-                ref_below: self.last_ref.map_or(0.0, |r| s.pos_enu.z - r.pos_enu.z),
+                ref_vz: self.last_ref.as_ref().map_or(0.0, |r| r.vel_enu.z),
+                ref_below: self
+                    .last_ref
+                    .as_ref()
+                    .map_or(0.0, |r| s.pos_enu.z - r.pos_enu.z),
             });
             if stage == Stage::Landed {
                 self.touch_down(inp);
-                return None;
+                self.last_ref = None;
+                return;
             }
         }
-        (self.mode.info().behaviour.step)(self, inp, dt)
+        self.last_ref = None;
+        (self.mode.info().behaviour.step)(self, inp, dt);
     }
 
     fn lift_off(&mut self, t: f64) {

@@ -87,6 +87,8 @@ pub struct Sim {
     /// sensors' clock) and `round` is a libm call of about 24 instructions.
     dt_us: u64,
     ctl_div: u64,
+    /// The control period, s (`dt` times `ctl_div`, once here).
+    ctl_dt: f64,
     /// Last measurement the controller saw.
     pub meas: QuadState,
     /// Last controller output (held between control ticks).
@@ -122,6 +124,7 @@ impl Sim {
             dt,
             dt_us: (dt * 1e6).round() as u64,
             ctl_div: (sim_hz / ctl_hz) as u64,
+            ctl_dt: dt * (sim_hz / ctl_hz) as u64 as f64,
             meas: initial,
             out: ControlOutput::default(),
             active: false,
@@ -131,7 +134,9 @@ impl Sim {
 
     /// Simulation time at the start of the next step, s.
     pub fn time(&self) -> f64 {
-        self.steps as f64 * self.dt
+        // Through i64: one conversion instruction (cvtsi2sd) where u64 takes
+        // six, read four times a step; the same value below 2^63 steps.
+        self.steps as i64 as f64 * self.dt
     }
 
     /// Simulation time in microseconds.
@@ -141,12 +146,15 @@ impl Sim {
 
     /// True when the next step runs the controller.
     pub fn is_control_tick(&self) -> bool {
-        self.steps.is_multiple_of(self.ctl_div)
+        // Controller at the physics rate (the default): no division.
+        self.ctl_div == 1 || self.steps.is_multiple_of(self.ctl_div)
     }
 
     /// Advances one physics step. With `reference` the controller flies it;
     /// with `None` the motors are off (disarmed). The first step with a
-    /// reference after one without resets the controller.
+    /// reference after one without resets the controller. Inlined into
+    /// its one caller in the loop, [`crate::flight::Vehicle::advance`].
+    #[inline]
     pub fn step(&mut self, reference: Option<&Reference>) -> Result<(), Fault> {
         let t = self.time();
         let t_us = self.time_us();
@@ -172,12 +180,15 @@ impl Sim {
                     }
                     let input = ControlInput {
                         t,
-                        dt: self.dt * self.ctl_div as f64,
+                        dt: self.ctl_dt,
                         meas: &self.meas,
                         reference: r,
                     };
                     self.out = self.controller.update(&input);
-                    if !self.out.rotor_cmd.iter().all(|w| w.is_finite()) {
+                    // x·0 is 0 for a finite x and NaN for NaN and ±inf: one
+                    // test for the four rotors.
+                    let w = &self.out.rotor_cmd;
+                    if w[0] * 0.0 + w[1] * 0.0 + w[2] * 0.0 + w[3] * 0.0 != 0.0 {
                         return Err(Fault::ControllerNotFinite);
                     }
                 }
