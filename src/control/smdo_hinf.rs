@@ -37,7 +37,8 @@ use super::mixer::Mixer;
 use super::smdo::Smdo;
 use super::{ControlError, ControlInput, Controller};
 use crate::math::filters::LowPass1;
-use crate::math::{wrap_pi, EulerTrig};
+use crate::math::trig::{sin_cos, sin_cos2};
+use crate::math::{euler_rates_from_trig, wrap_pi, EulerTrig};
 use crate::model::{VehicleParams, G};
 use crate::msg::{ControlOutput, QuadState, Reference, Wrench};
 use crate::params::Params;
@@ -192,18 +193,25 @@ impl Controller for SmdoHinf {
 
     fn update(&mut self, input: &ControlInput) -> ControlOutput {
         let (m, r) = (input.meas, input.reference);
-        // The attitude this controller acts on: the complementary filter's
-        // estimate (its Euler rates from the previous estimate, which is
-        // far less noisy than the raw angles), or the raw measurement.
-        let (att, rates) = match &mut self.att_est {
-            Some(f) => {
-                let rates = EulerTrig::new(&f.eta).euler_rates(&m.omega_flu);
-                (f.update(&m.euler, &rates), rates)
-            }
-            None => (m.euler, EulerTrig::new(&m.euler).euler_rates(&m.omega_flu)),
+        // The Euler rates come from the complementary filter's previous
+        // estimate (far less noisy than the raw angles) or the raw angles;
+        // the raw angles' sin/cos also serve the inversion and the thrust
+        // axis. Roll and pitch two at a time, kept in registers (each pair
+        // read from adjacent fields, which is what lets them share
+        // instructions).
+        let (s, c) = sin_cos2([m.euler.x, m.euler.y]);
+        let (sb, cb) = match &self.att_est {
+            Some(f) => sin_cos2([f.eta.x, f.eta.y]),
+            None => (s, c),
         };
-        // One sin/cos per angle serves the inversion and the thrust axis.
-        let trig = EulerTrig::new(&m.euler);
+        let trig = EulerTrig::from_sin_cos((s[0], c[0]), (s[1], c[1]), sin_cos(m.euler.z));
+        let rates = euler_rates_from_trig((sb[0], cb[0]), (sb[1], cb[1]), &m.omega_flu);
+        // The attitude this controller acts on: the complementary filter's
+        // estimate, or the raw measurement.
+        let att = match &mut self.att_est {
+            Some(f) => f.update(&m.euler, &rates),
+            None => m.euler,
+        };
         // Filtered as the tracking error (its derivative the velocity
         // error): the same as filtering the position for a reference that is
         // a consistent position/velocity pair, and exact for one that follows

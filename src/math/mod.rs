@@ -54,13 +54,20 @@ pub struct EulerTrig {
 }
 
 impl EulerTrig {
+    /// Roll and pitch in one pass of [`trig::sin_cos2`] (the same bits as
+    /// a [`trig::sin_cos`] call each).
     #[inline]
     pub fn new(euler: &Vector3<f64>) -> Self {
-        Self::from_sin_cos(
-            trig::sin_cos(euler.x),
-            trig::sin_cos(euler.y),
-            trig::sin_cos(euler.z),
-        )
+        let ([sf, st], [cf, ct]) = trig::sin_cos2([euler.x, euler.y]);
+        let (sp, cp) = trig::sin_cos(euler.z);
+        Self {
+            sf,
+            cf,
+            st,
+            ct,
+            sp,
+            cp,
+        }
     }
 
     /// From (sin, cos) of roll, pitch and yaw computed elsewhere.
@@ -86,16 +93,26 @@ impl EulerTrig {
     /// See [`euler_rates`].
     #[inline]
     pub fn euler_rates(&self, omega: &Vector3<f64>) -> Vector3<f64> {
-        let (sf, cf, st, ct) = (self.sf, self.cf, self.st, self.ct);
-        // One reciprocal instead of two divisions (this runs in every RK4 stage).
-        let inv_ct = 1.0 / ct;
-        let tt = st * inv_ct;
-        Vector3::new(
-            omega.x + sf * tt * omega.y + cf * tt * omega.z,
-            cf * omega.y - sf * omega.z,
-            (sf * omega.y + cf * omega.z) * inv_ct,
-        )
+        euler_rates_from_trig((self.sf, self.cf), (self.st, self.ct), omega)
     }
+}
+
+/// [`euler_rates`] from (sin, cos) of roll and pitch (the rates do not
+/// depend on yaw).
+#[inline]
+pub fn euler_rates_from_trig(
+    (sf, cf): (f64, f64),
+    (st, ct): (f64, f64),
+    omega: &Vector3<f64>,
+) -> Vector3<f64> {
+    // One reciprocal instead of two divisions (this runs in every RK4 stage).
+    let inv_ct = 1.0 / ct;
+    let tt = st * inv_ct;
+    Vector3::new(
+        omega.x + sf * tt * omega.y + cf * tt * omega.z,
+        cf * omega.y - sf * omega.z,
+        (sf * omega.y + cf * omega.z) * inv_ct,
+    )
 }
 
 /// Scales the horizontal part of `v` down to a norm of at most `max`,

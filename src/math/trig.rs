@@ -97,6 +97,32 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// (sin, cos) of two angles at once (roll and pitch), the same bits as a
+/// [`sin_cos`] call each. When both are within ±π/4 (flight attitudes, by
+/// far the common case) the two kernels run side by side in straight-line
+/// code, which the compiler keeps in registers and evaluates two lanes per
+/// SSE2 instruction; through [`sin_cos`] each angle cost a call, and each
+/// call pushed every live float of the controller's tick onto the stack.
+#[inline(always)]
+pub fn sin_cos2(x: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+    let pi4 = std::f64::consts::FRAC_PI_4;
+    if !(x[0].abs() <= pi4 && x[1].abs() <= pi4) {
+        return reduced2(x);
+    }
+    let (s0, c0) = kernel(x[0]);
+    let (s1, c1) = kernel(x[1]);
+    ([s0, s1], [c0, c1])
+}
+
+/// [`sin_cos2`] with an angle beyond ±π/4 (or NaN): one [`sin_cos`] each.
+/// Out of line, so the usual path stays in registers.
+#[cold]
+#[inline(never)]
+fn reduced2(x: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+    let ((s0, c0), (s1, c1)) = (sin_cos(x[0]), sin_cos(x[1]));
+    ([s0, s1], [c0, c1])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,5 +165,40 @@ mod tests {
             let (sl, cl) = x.sin_cos();
             assert!((s - sl).abs() < 4e-16 && (c - cl).abs() < 4e-16, "{k}");
         }
+    }
+
+    #[test]
+    fn lanes_are_the_scalar_bits() {
+        let same = |x: [f64; 3]| {
+            let (s01, c01) = sin_cos2([x[0], x[1]]);
+            let (s12, c12) = sin_cos2([x[1], x[2]]);
+            let (s, c) = ([s01[0], s01[1], s12[1]], [c01[0], c01[1], c12[1]]);
+            assert_eq!(
+                (s01[1].to_bits(), c01[1].to_bits()),
+                (s12[0].to_bits(), c12[0].to_bits())
+            );
+            for i in 0..3 {
+                let (ss, cs) = sin_cos(x[i]);
+                assert_eq!(
+                    (s[i].to_bits(), c[i].to_bits()),
+                    (ss.to_bits(), cs.to_bits()),
+                    "{}",
+                    x[i]
+                );
+            }
+        };
+        for i in 0..400_000 {
+            let t = i as f64;
+            same([-4.0 + 8.0 * t / 4e5, 1e4 * (t / 4e5) - 7.3e-3, -2e-3 * t]);
+        }
+        let pi4 = std::f64::consts::FRAC_PI_4;
+        for k in -8..=8 {
+            let x = k as f64 * pi4;
+            same([x, x.next_up(), x.next_down()]);
+        }
+        same([0.0, -0.0, 1e-300]);
+        same([f64::NAN, 0.3, -2.0]);
+        same([3.0e7, f64::INFINITY, -f64::INFINITY]);
+        same([1.0e5, -1.0e5, 1.0e5.next_up()]);
     }
 }
