@@ -5,6 +5,9 @@
 //! not change between ticks (1 − a, ω², 2ω) is computed once at
 //! construction. Each is the same IEEE operation on the same operands as
 //! the per-tick expression it replaces, so the outputs are the same bits.
+//! Filters that share their coefficients (roll and pitch's command filters,
+//! the three feed-forward low passes) are stored side by side as lanes of
+//! one struct, which saves moving each one's fields in and out per tick.
 
 /// First-order low pass 1/(τs + 1), discretised exactly: y ← a y + (1 − a) x,
 /// a = e^(−Δt/τ) (CONTROL.md §3, rule 2).
@@ -68,28 +71,55 @@ impl LowPass2 {
     }
 }
 
+/// [`LowPass1`] on `N` signals with the same time constant, stored side by
+/// side so that one tick updates them together (the same operations per
+/// lane, so the same bits as `N` separate [`LowPass1`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowPassLanes<const N: usize> {
+    a: f64,
+    /// 1 − a.
+    b: f64,
+    pub y: [f64; N],
+}
+
+impl<const N: usize> LowPassLanes<N> {
+    pub fn new(tau: f64, dt: f64) -> Self {
+        let LowPass1 { a, b, .. } = LowPass1::new(tau, dt);
+        Self { a, b, y: [0.0; N] }
+    }
+    #[inline]
+    pub fn update(&mut self, x: [f64; N]) -> [f64; N] {
+        for (y, x) in self.y.iter_mut().zip(x) {
+            *y = self.a * *y + self.b * x;
+        }
+        self.y
+    }
+}
+
 /// Second-order command filter ω²/(s² + 2ζωs + ω²) giving the filtered
 /// command and its first two derivatives (CONTROL.md §4), integrated with
 /// the exact discretisation of the critically damped case (ζ = 1) so it is
-/// stable at any step.
+/// stable at any step. `N` commands with the same ω are filtered side by
+/// side (roll and pitch share `CTL_CF_W_RP`), each lane with the same
+/// operations, so the same bits, as a filter of its own.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CommandFilter {
+pub struct CommandFilter<const N: usize> {
     /// ω², rad²/s².
     w2: f64,
     /// 2ζω with ζ = 1, rad/s.
     two_w: f64,
     /// Filtered value.
-    pub x: f64,
+    pub x: [f64; N],
     /// First derivative.
-    pub xd: f64,
+    pub xd: [f64; N],
     /// Second derivative (from the last update).
-    pub xdd: f64,
+    pub xdd: [f64; N],
     // Exact ZOH state transition of [x, xd] for ζ = 1.
     phi: [[f64; 2]; 2],
     gam: [f64; 2],
 }
 
-impl CommandFilter {
+impl<const N: usize> CommandFilter<N> {
     pub fn new(w: f64, dt: f64) -> Self {
         let e = (-w * dt).exp();
         let phi = [
@@ -100,30 +130,31 @@ impl CommandFilter {
         Self {
             w2: w * w,
             two_w: 2.0 * w,
-            x: 0.0,
-            xd: 0.0,
-            xdd: 0.0,
+            x: [0.0; N],
+            xd: [0.0; N],
+            xdd: [0.0; N],
             phi,
             gam,
         }
     }
 
-    /// Resets to rest at `x`.
-    pub fn reset(&mut self, x: f64) {
-        self.x = x;
-        self.xd = 0.0;
-        self.xdd = 0.0;
+    /// Resets lane `k` to rest at `x`.
+    pub fn reset(&mut self, k: usize, x: f64) {
+        self.x[k] = x;
+        self.xd[k] = 0.0;
+        self.xdd[k] = 0.0;
     }
 
-    /// Advances one step with input `u`; returns the filtered value.
+    /// Advances one step with inputs `u`.
     #[inline]
-    pub fn update(&mut self, u: f64) -> f64 {
-        let x = self.phi[0][0] * self.x + self.phi[0][1] * self.xd + self.gam[0] * u;
-        let xd = self.phi[1][0] * self.x + self.phi[1][1] * self.xd + self.gam[1] * u;
-        self.x = x;
-        self.xd = xd;
-        self.xdd = self.w2 * (u - x) - self.two_w * xd;
-        x
+    pub fn update(&mut self, u: [f64; N]) {
+        for k in 0..N {
+            let x = self.phi[0][0] * self.x[k] + self.phi[0][1] * self.xd[k] + self.gam[0] * u[k];
+            let xd = self.phi[1][0] * self.x[k] + self.phi[1][1] * self.xd[k] + self.gam[1] * u[k];
+            self.x[k] = x;
+            self.xd[k] = xd;
+            self.xdd[k] = self.w2 * (u[k] - x) - self.two_w * xd;
+        }
     }
 }
 
@@ -144,14 +175,14 @@ mod tests {
     fn command_filter_matches_continuous_step_response() {
         // Critically damped: x(t) = 1 − (1 + ωt) e^(−ωt).
         let (w, dt) = (20.0, 0.001);
-        let mut f = CommandFilter::new(w, dt);
+        let mut f = CommandFilter::<1>::new(w, dt);
         for _ in 0..100 {
-            f.update(1.0);
+            f.update([1.0]);
         }
         let t: f64 = 0.1;
         let exact = 1.0 - (1.0 + w * t) * (-w * t).exp();
         let exact_d = w * w * t * (-w * t).exp();
-        assert!((f.x - exact).abs() < 1e-12, "{} vs {}", f.x, exact);
-        assert!((f.xd - exact_d).abs() < 1e-9);
+        assert!((f.x[0] - exact).abs() < 1e-12, "{} vs {}", f.x[0], exact);
+        assert!((f.xd[0] - exact_d).abs() < 1e-9);
     }
 }

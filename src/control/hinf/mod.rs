@@ -39,7 +39,7 @@ pub mod taylor;
 use nalgebra::{DMatrix, Vector3};
 
 use crate::control::ControlError;
-use crate::math::filters::{CommandFilter, LowPass1};
+use crate::math::filters::{CommandFilter, LowPassLanes};
 use crate::math::wrap_pi;
 use crate::model::VehicleParams;
 use crate::params::Params;
@@ -206,9 +206,11 @@ pub struct HinfAttitude {
     law: Law,
     inertia: Vector3<f64>,
     coriolis: [f64; 3],
-    cf: [CommandFilter; 3],
-    /// Low pass on η̈_f before the feed-forward (`CTL_CF_FF_TAU`).
-    ff: [LowPass1; 3],
+    /// Command filters of roll and pitch (one ω, side by side) and of yaw.
+    cf_rp: CommandFilter<2>,
+    cf_y: CommandFilter<1>,
+    /// Low pass on η̈_f before the feed-forward (`CTL_CF_FF_TAU`), per axis.
+    ff: LowPassLanes<3>,
     e_int: Vector3<f64>,
     /// ∫e before the last update (restored per axis by anti-windup).
     e_int_prev: Vector3<f64>,
@@ -241,12 +243,9 @@ impl HinfAttitude {
             law,
             inertia: i,
             coriolis: [(i.y - i.z) / i.x, (i.z - i.x) / i.y, (i.x - i.y) / i.z],
-            cf: [
-                CommandFilter::new(w_rp, dt),
-                CommandFilter::new(w_rp, dt),
-                CommandFilter::new(w_y, dt),
-            ],
-            ff: [LowPass1::new(p.get("CTL_CF_FF_TAU"), dt); 3],
+            cf_rp: CommandFilter::new(w_rp, dt),
+            cf_y: CommandFilter::new(w_y, dt),
+            ff: LowPassLanes::new(p.get("CTL_CF_FF_TAU"), dt),
             e_int: Vector3::zeros(),
             e_int_prev: Vector3::zeros(),
             dt,
@@ -255,17 +254,17 @@ impl HinfAttitude {
 
     /// Starts at rest at the measured attitude.
     pub fn reset(&mut self, euler: &Vector3<f64>) {
-        for k in 0..3 {
-            self.cf[k].reset(euler[k]);
-            self.ff[k].y = 0.0;
-        }
+        self.cf_rp.reset(0, euler.x);
+        self.cf_rp.reset(1, euler.y);
+        self.cf_y.reset(0, euler.z);
+        self.ff.y = [0.0; 3];
         self.e_int = Vector3::zeros();
         self.e_int_prev = Vector3::zeros();
     }
 
     /// Filtered attitude reference η_f, rad.
     pub fn filtered(&self) -> Vector3<f64> {
-        Vector3::new(self.cf[0].x, self.cf[1].x, wrap_pi(self.cf[2].x))
+        Vector3::new(self.cf_rp.x[0], self.cf_rp.x[1], wrap_pi(self.cf_y.x[0]))
     }
 
     /// One tick: command (φ_c, θ_c, ψ_c), measured η and η̇ → body torque, N·m.
@@ -278,26 +277,23 @@ impl HinfAttitude {
     ) -> Vector3<f64> {
         // Yaw: feed the filter the command unwrapped next to its own state,
         // so a step across ±π turns the short way; keep the state bounded.
-        let yf = self.cf[2].x;
+        let yf = self.cf_y.x[0];
         if yf.abs() > std::f64::consts::PI {
-            self.cf[2].x = wrap_near(yf);
+            self.cf_y.x[0] = wrap_near(yf);
         }
-        let yaw_in = self.cf[2].x + wrap_near(cmd.z - self.cf[2].x);
-        self.cf[0].update(cmd.x);
-        self.cf[1].update(cmd.y);
-        self.cf[2].update(yaw_in);
+        let yaw_in = self.cf_y.x[0] + wrap_near(cmd.z - self.cf_y.x[0]);
+        self.cf_rp.update([cmd.x, cmd.y]);
+        self.cf_y.update([yaw_in]);
 
-        let mut e = Vector3::zeros();
-        let mut ed = Vector3::zeros();
-        let mut rd = Vector3::zeros();
-        let mut rdd = Vector3::zeros();
-        for k in 0..3 {
-            let diff = euler[k] - self.cf[k].x;
-            e[k] = if k == 2 { wrap_near(diff) } else { diff };
-            ed[k] = euler_rate[k] - self.cf[k].xd;
-            rd[k] = self.cf[k].xd;
-            rdd[k] = self.ff[k].update(self.cf[k].xdd);
-        }
+        let (rp, y) = (&self.cf_rp, &self.cf_y);
+        let e = Vector3::new(
+            euler.x - rp.x[0],
+            euler.y - rp.x[1],
+            wrap_near(euler.z - y.x[0]),
+        );
+        let rd = Vector3::new(rp.xd[0], rp.xd[1], y.xd[0]);
+        let ed = euler_rate - rd;
+        let rdd = Vector3::from(self.ff.update([rp.xdd[0], rp.xdd[1], y.xdd[0]]));
         let e_int = self.e_int + e * self.dt;
         let x = [e_int.x, e.x, ed.x, e_int.y, e.y, ed.y, e_int.z, e.z, ed.z];
         let tau = match &self.law {
@@ -334,20 +330,22 @@ impl HinfAttitude {
     /// per Euler axis (roll, pitch, yaw) the command filter's η_f and η̇_f,
     /// the feed-forward low pass and ∫e.
     pub fn push_state(&self, out: &mut Vec<f64>) {
-        for k in 0..3 {
-            out.extend([self.cf[k].x, self.cf[k].xd, self.ff[k].y, self.e_int[k]]);
-        }
+        let (rp, y) = (&self.cf_rp, &self.cf_y);
+        out.extend([rp.x[0], rp.xd[0], self.ff.y[0], self.e_int.x]);
+        out.extend([rp.x[1], rp.xd[1], self.ff.y[1], self.e_int.y]);
+        out.extend([y.x[0], y.xd[0], self.ff.y[2], self.e_int.z]);
     }
 
     /// Inverse of [`HinfAttitude::push_state`]; returns the values used.
     pub fn set_state(&mut self, x: &[f64]) -> usize {
-        for k in 0..3 {
-            let s = &x[4 * k..4 * k + 4];
-            self.cf[k].x = s[0];
-            self.cf[k].xd = s[1];
-            self.ff[k].y = s[2];
-            self.e_int[k] = s[3];
-        }
+        let axis = |k: usize| &x[4 * k..4 * k + 4];
+        let (r, p, y) = (axis(0), axis(1), axis(2));
+        self.cf_rp.x = [r[0], p[0]];
+        self.cf_rp.xd = [r[1], p[1]];
+        self.cf_y.x = [y[0]];
+        self.cf_y.xd = [y[1]];
+        self.ff.y = [r[2], p[2], y[2]];
+        self.e_int = Vector3::new(r[3], p[3], y[3]);
         self.e_int_prev = self.e_int;
         12
     }
