@@ -71,7 +71,7 @@ fn open01(rng: &mut impl RngCore) -> f64 {
 }
 
 /// One N(0, 1) draw.
-pub fn standard_normal(rng: &mut impl RngCore) -> f64 {
+pub fn standard_normal<R: RngCore + Clone>(rng: &mut R) -> f64 {
     draw(rng, &TABLES)
 }
 
@@ -81,14 +81,24 @@ pub fn standard_normal(rng: &mut impl RngCore) -> f64 {
 pub fn fill<R: RngCore + Clone>(rng: &mut R, out: &mut [f64]) {
     let t: &Tables = &TABLES;
     let mut r = rng.clone();
-    for o in out {
+    // Four draws per pass, written out: the compiler does not unroll a
+    // loop with this body by itself, and each pass's index update, compare
+    // and branch were a tenth of a draw's instructions.
+    let mut quads = out.chunks_exact_mut(4);
+    for q in &mut quads {
+        q[0] = draw(&mut r, t);
+        q[1] = draw(&mut r, t);
+        q[2] = draw(&mut r, t);
+        q[3] = draw(&mut r, t);
+    }
+    for o in quads.into_remainder() {
         *o = draw(&mut r, t);
     }
     *rng = r;
 }
 
 #[inline(always)]
-fn draw(rng: &mut impl RngCore, t: &Tables) -> f64 {
+fn draw<R: RngCore + Clone>(rng: &mut R, t: &Tables) -> f64 {
     let u = rng.next_u64();
     let i = (u & (LAYERS as u64 - 1)) as usize;
     let j = u >> 11;
@@ -97,14 +107,25 @@ fn draw(rng: &mut impl RngCore, t: &Tables) -> f64 {
         // bit 7 picks the negated edge.
         return (j as i64) as f64 * t.w[(u & 0xff) as usize];
     }
-    slow(rng, t, i, j, u & 0x80 != 0)
+    let (x, r) = slow(rng.clone(), t, i, j, u & 0x80 != 0);
+    *rng = r;
+    x
 }
 
 /// The wedges and the tail (about 1 % of draws); a rejected point starts
-/// a fresh draw. Inlined, not cold: a call that takes the generator by
-/// reference would keep its state in memory over the whole batch.
+/// a fresh draw. Out of line, so a batch's loop body is the fast path
+/// alone; the generator goes in and comes back by value, since a call that
+/// took it by reference would keep its state in memory over the whole
+/// batch.
+#[cold]
+#[inline(never)]
+fn slow<R: RngCore>(mut r: R, t: &Tables, i: usize, j: u64, neg: bool) -> (f64, R) {
+    let x = slow_draw(&mut r, t, i, j, neg);
+    (x, r)
+}
+
 #[inline(always)]
-fn slow(rng: &mut impl RngCore, t: &Tables, mut i: usize, mut j: u64, mut neg: bool) -> f64 {
+fn slow_draw(rng: &mut impl RngCore, t: &Tables, mut i: usize, mut j: u64, mut neg: bool) -> f64 {
     let signed = |x: f64, neg: bool| if neg { -x } else { x };
     loop {
         if i == 0 {

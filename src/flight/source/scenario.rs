@@ -27,18 +27,26 @@ impl ScenarioSource {
         }
     }
 
-    /// The reference at sim time `t`, s.
+    /// The reference at sim time `t`, s. The memo's test is inlined into
+    /// the callers (the commander's target, the runner's metrics) and the
+    /// evaluation is not, so that neither depends on how the compiler
+    /// happens to inline the other.
+    #[inline]
     pub fn reference(&self, t: f64) -> Reference {
         match self.last.get() {
             Some((tl, r)) if tl == t => r,
-            _ => {
-                let r = self.spec.at(t);
-                self.last.set(Some((t, r)));
-                r
-            }
+            _ => self.evaluate(t),
         }
     }
 
+    #[inline(never)]
+    fn evaluate(&self, t: f64) -> Reference {
+        let r = self.spec.at(t);
+        self.last.set(Some((t, r)));
+        r
+    }
+
+    #[inline]
     pub fn target(&mut self, t: f64) -> SourceTarget {
         SourceTarget::Reference(self.reference(t))
     }
