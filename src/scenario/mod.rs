@@ -55,6 +55,37 @@ enum Prepared {
 }
 
 impl AxisRef {
+    /// [`AxisRef::eval`] of a prepared axis, reusing `shared` (ω and the
+    /// sin/cos of ωt) when an earlier axis turns at the same ω, and leaving
+    /// its own there. Always inlined: as a closure in
+    /// [`TrajectorySpec::at`] it was inlined or not by the build's
+    /// partitioning, 137 instructions per step apart.
+    #[inline(always)]
+    fn eval_shared(&self, t: f64, shared: &mut Option<(f64, (f64, f64))>) -> (f64, f64, f64) {
+        match self.prepared {
+            Some(Prepared::Constant(v)) => (v, 0.0, 0.0),
+            Some(Prepared::Moving {
+                sin_phase: sp,
+                cos_phase: cp,
+                vel,
+                acc,
+            }) => {
+                let (sw, cw) = match *shared {
+                    Some((w, sc)) if w == self.omega => sc,
+                    _ => {
+                        let sc = crate::math::trig::sin_cos(self.omega * t);
+                        *shared = Some((self.omega, sc));
+                        sc
+                    }
+                };
+                // sin and cos of ωt + φ by the angle-sum identities.
+                let (s, c) = (sw * cp + cw * sp, cw * cp - sw * sp);
+                (self.offset + self.amp * c, vel * s, acc * c)
+            }
+            None => self.eval(t),
+        }
+    }
+
     /// Value and its first two time derivatives at `t`.
     pub fn eval(&self, t: f64) -> (f64, f64, f64) {
         if let Some(Prepared::Constant(v)) = self.prepared {
@@ -117,33 +148,11 @@ impl TrajectorySpec {
 
     pub fn at(&self, t: f64) -> Reference {
         // The circle's x and y turn at one rate: one sin/cos serves both.
-        let mut shared: Option<(f64, (f64, f64))> = None;
-        let mut eval = |a: &AxisRef| match a.prepared {
-            Some(Prepared::Constant(v)) => (v, 0.0, 0.0),
-            Some(Prepared::Moving {
-                sin_phase: sp,
-                cos_phase: cp,
-                vel,
-                acc,
-            }) => {
-                let (sw, cw) = match shared {
-                    Some((w, sc)) if w == a.omega => sc,
-                    _ => {
-                        let sc = crate::math::trig::sin_cos(a.omega * t);
-                        shared = Some((a.omega, sc));
-                        sc
-                    }
-                };
-                // sin and cos of ωt + φ by the angle-sum identities.
-                let (s, c) = (sw * cp + cw * sp, cw * cp - sw * sp);
-                (a.offset + a.amp * c, vel * s, acc * c)
-            }
-            None => a.eval(t),
-        };
-        let (x, vx, ax) = eval(&self.x);
-        let (y, vy, ay) = eval(&self.y);
-        let (z, vz, az) = eval(&self.z);
-        let (yaw, yaw_rate, _) = eval(&self.yaw);
+        let mut shared = None;
+        let (x, vx, ax) = self.x.eval_shared(t, &mut shared);
+        let (y, vy, ay) = self.y.eval_shared(t, &mut shared);
+        let (z, vz, az) = self.z.eval_shared(t, &mut shared);
+        let (yaw, yaw_rate, _) = self.yaw.eval_shared(t, &mut shared);
         Reference {
             pos_enu: Vector3::new(x, y, z),
             vel_enu: Vector3::new(vx, vy, vz),
