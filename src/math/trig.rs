@@ -199,6 +199,6 @@ mod tests {
         same([0.0, -0.0, 1e-300]);
         same([f64::NAN, 0.3, -2.0]);
         same([3.0e7, f64::INFINITY, -f64::INFINITY]);
-        same([1.0e5, -1.0e5, 1.0e5.next_up()]);
+        same([REDUCE_MAX, -REDUCE_MAX, REDUCE_MAX.next_up()]);
     }
 }
