@@ -148,12 +148,12 @@ impl<const N: usize> CommandFilter<N> {
     /// Advances one step with inputs `u`.
     #[inline]
     pub fn update(&mut self, u: [f64; N]) {
-        for k in 0..N {
-            let x = self.phi[0][0] * self.x[k] + self.phi[0][1] * self.xd[k] + self.gam[0] * u[k];
-            let xd = self.phi[1][0] * self.x[k] + self.phi[1][1] * self.xd[k] + self.gam[1] * u[k];
+        for (k, u) in u.into_iter().enumerate() {
+            let x = self.phi[0][0] * self.x[k] + self.phi[0][1] * self.xd[k] + self.gam[0] * u;
+            let xd = self.phi[1][0] * self.x[k] + self.phi[1][1] * self.xd[k] + self.gam[1] * u;
             self.x[k] = x;
             self.xd[k] = xd;
-            self.xdd[k] = self.w2 * (u[k] - x) - self.two_w * xd;
+            self.xdd[k] = self.w2 * (u - x) - self.two_w * xd;
         }
     }
 }
