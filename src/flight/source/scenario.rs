@@ -29,15 +29,25 @@ impl ScenarioSource {
         }
     }
 
-    /// The reference at sim time `t`, s.
+    /// The reference at sim time `t`, s. The memo's test is inlined into
+    /// the callers (the commander's target, the runner's metrics) and the
+    /// evaluation is not, so that neither depends on how the compiler
+    /// happens to inline the other.
+    #[inline]
     pub fn reference(&mut self, t: f64) -> &Reference {
         if self.last_t != t {
-            self.last = self.spec.at(t);
-            self.last_t = t;
+            self.evaluate(t);
         }
         &self.last
     }
 
+    #[inline(never)]
+    fn evaluate(&mut self, t: f64) {
+        self.last = self.spec.at(t);
+        self.last_t = t;
+    }
+
+    #[inline]
     pub fn target(&mut self, t: f64) -> SourceTarget<'_> {
         SourceTarget::Reference(self.reference(t))
     }
