@@ -121,9 +121,7 @@ impl Complementary {
             }
         };
         let e = [err(0), err(1), err(2)];
-        // e·0 is 0 for a finite e and NaN otherwise: one test for the usual
-        // all-finite tick instead of three.
-        let eta = if e[0] * 0.0 + e[1] * 0.0 + e[2] * 0.0 == 0.0 {
+        let eta = if crate::math::all_finite(e) {
             [0, 1, 2].map(|k| pred[k] + alpha * e[k])
         } else {
             self.skip_non_finite(pred, e)

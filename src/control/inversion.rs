@@ -69,6 +69,7 @@ pub struct ThrustAttitude {
 
 impl Inversion {
     pub fn new(p: &Params, mass: f64, thrust_max: f64) -> Self {
+        let a_max = thrust_max * p.get("CTL_THR_MAX") / mass;
         Self {
             mass,
             tilt_max: p.get("CTL_TILT_MAX").to_radians(),
@@ -76,11 +77,8 @@ impl Inversion {
             az_min: p.get("CTL_AZ_MIN") * G,
             thrust_max: thrust_max * p.get("CTL_THR_MAX"),
             thrust_full: thrust_max,
-            a_max: thrust_max * p.get("CTL_THR_MAX") / mass,
-            a_max2: {
-                let a_max = thrust_max * p.get("CTL_THR_MAX") / mass;
-                a_max * a_max
-            },
+            a_max,
+            a_max2: a_max * a_max,
             cos_tilt_max: p.get("CTL_TILT_MAX").to_radians().cos(),
         }
     }
@@ -91,8 +89,7 @@ impl Inversion {
     /// cannot ask for more than the tilt limit would, and capped at the
     /// thrust limit.
     pub fn boost(&self, ta: &ThrustAttitude, cos_tilt: f64) -> f64 {
-        // x·0 is 0 for a finite x and NaN otherwise.
-        let c = if cos_tilt * 0.0 == 0.0 {
+        let c = if crate::math::all_finite([cos_tilt]) {
             at_least(cos_tilt, self.cos_tilt_max)
         } else {
             1.0
@@ -131,8 +128,7 @@ impl Inversion {
     #[inline(always)]
     pub fn invert_sc(&self, u: &Vector3<f64>, sp: f64, cp: f64) -> ThrustAttitude {
         let mut a = u + Vector3::new(0.0, 0.0, G);
-        // x·0 is 0 for a finite x and NaN otherwise: one test, not three.
-        if a.x * 0.0 + a.y * 0.0 + a.z * 0.0 != 0.0 {
+        if !crate::math::all_finite([a.x, a.y, a.z]) {
             a = Vector3::new(0.0, 0.0, G);
         }
         let mut limited = false;

@@ -59,9 +59,9 @@ impl Mixer {
     pub fn allocate(&self, w: &Wrench) -> Allocation {
         let mut saturated = false;
         let tq = &w.torque_flu;
-        // A non-finite entry counts as zero. x·0 is 0 for a finite x and
-        // NaN otherwise: one test for the usual all-finite wrench.
-        let (wanted, tx, ty, tz) = if w.thrust * 0.0 + tq.x * 0.0 + tq.y * 0.0 + tq.z * 0.0 == 0.0 {
+        // A non-finite entry counts as zero; one test for the usual
+        // all-finite wrench.
+        let (wanted, tx, ty, tz) = if crate::math::all_finite([w.thrust, tq.x, tq.y, tq.z]) {
             (w.thrust, tq.x, tq.y, tq.z)
         } else {
             let finite = |x: f64| if x.is_finite() { x } else { 0.0 };

@@ -200,8 +200,7 @@ impl Smdo {
     /// Advances z with the acceleration actually applied this tick.
     pub fn observe(&mut self, u_applied: &Vector3<f64>) {
         let zd = (u_applied - self.psi0) - self.v_sw;
-        // x·0 is 0 for a finite x and NaN otherwise: one test, not three.
-        if zd.x * 0.0 + zd.y * 0.0 + zd.z * 0.0 == 0.0 {
+        if crate::math::all_finite([zd.x, zd.y, zd.z]) {
             self.z += zd * self.dt;
         }
     }

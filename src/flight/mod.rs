@@ -251,8 +251,12 @@ impl Vehicle {
     /// Measured state, thrust set-point (over hover) and sim time: the
     /// commander's inputs.
     fn snapshot(&self) -> (QuadState, f64, f64) {
-        let thrust = self.sim.out.wrench_sp.thrust / self.hover_n;
-        (self.sim.meas, thrust, self.sim.time())
+        (self.sim.meas, self.thrust_over_hover(), self.sim.time())
+    }
+
+    /// The controller's thrust set-point over the hover thrust.
+    fn thrust_over_hover(&self) -> f64 {
+        self.sim.out.wrench_sp.thrust / self.hover_n
     }
 
     /// True when the state estimate is usable (always with the paper's
@@ -280,7 +284,7 @@ impl Vehicle {
         let inp = Inputs {
             t: self.sim.time(),
             state: &self.sim.meas,
-            thrust: self.sim.out.wrench_sp.thrust / self.hover_n,
+            thrust: self.thrust_over_hover(),
             link_ok,
             nav_ok: nav_ok(&self.sim),
             gps_lost: gps_lost(&self.sim),

@@ -63,8 +63,7 @@ fn kernel(u: f64) -> (f64, f64) {
 /// atan(y / x) in the quadrant of (x, y), radians in [−π, π].
 #[inline(always)]
 pub fn atan2(y: f64, x: f64) -> f64 {
-    // x·0 + y·0 is 0 when both are finite and NaN otherwise: one test.
-    if x * 0.0 + y * 0.0 != 0.0 || (x == 0.0 && y == 0.0) {
+    if !super::all_finite([x, y]) || (x == 0.0 && y == 0.0) {
         return y.atan2(x);
     }
     let (ax, ay) = (x.abs(), y.abs());

@@ -11,6 +11,18 @@ pub mod trig;
 
 use nalgebra::{Matrix3, Vector3};
 
+/// True when every `x` is finite. x·0 is 0 for a finite x and NaN for NaN
+/// and ±∞, so the sum is 0 exactly when all are finite: one compare for the
+/// whole set instead of one test per value (the hot paths' guards).
+#[inline(always)]
+pub fn all_finite<const N: usize>(xs: [f64; N]) -> bool {
+    let mut zero = 0.0;
+    for x in xs {
+        zero += x * 0.0;
+    }
+    zero == 0.0
+}
+
 /// Wraps an angle to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     // Most angles are already wrapped; skip the (slow) remainder for them
@@ -59,15 +71,7 @@ impl EulerTrig {
     #[inline]
     pub fn new(euler: &Vector3<f64>) -> Self {
         let ([sf, st], [cf, ct]) = trig::sin_cos2([euler.x, euler.y]);
-        let (sp, cp) = trig::sin_cos(euler.z);
-        Self {
-            sf,
-            cf,
-            st,
-            ct,
-            sp,
-            cp,
-        }
+        Self::from_sin_cos((sf, cf), (st, ct), trig::sin_cos(euler.z))
     }
 
     /// From (sin, cos) of roll, pitch and yaw computed elsewhere.

@@ -388,7 +388,7 @@ impl Plant {
         if within(&s.pos_enu, 1e5)
             & within(&s.vel_enu, 500.0)
             & within(&s.omega_flu, 200.0)
-            & (e.x * 0.0 + e.y * 0.0 + e.z * 0.0 == 0.0)
+            & crate::math::all_finite([e.x, e.y, e.z])
             & (self.trig[1].1.abs() >= 1e-3)
         {
             return Ok(());

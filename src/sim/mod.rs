@@ -114,6 +114,7 @@ impl Sim {
         let controller = control::build(kind, &params)?;
         design_check(kind, &params)?;
         let dt = 1.0 / sim_hz as f64;
+        let ctl_div = (sim_hz / ctl_hz) as u64;
         Ok(Self {
             plant: Plant::new(&params, initial),
             sensors: Sensors::new(&params),
@@ -123,8 +124,8 @@ impl Sim {
             steps: 0,
             dt,
             dt_us: (dt * 1e6).round() as u64,
-            ctl_div: (sim_hz / ctl_hz) as u64,
-            ctl_dt: dt * (sim_hz / ctl_hz) as u64 as f64,
+            ctl_div,
+            ctl_dt: dt * ctl_div as f64,
             meas: initial,
             out: ControlOutput::default(),
             active: false,
@@ -185,10 +186,7 @@ impl Sim {
                         reference: r,
                     };
                     self.out = self.controller.update(&input);
-                    // x·0 is 0 for a finite x and NaN for NaN and ±inf: one
-                    // test for the four rotors.
-                    let w = &self.out.rotor_cmd;
-                    if w[0] * 0.0 + w[1] * 0.0 + w[2] * 0.0 + w[3] * 0.0 != 0.0 {
+                    if !crate::math::all_finite(self.out.rotor_cmd) {
                         return Err(Fault::ControllerNotFinite);
                     }
                 }

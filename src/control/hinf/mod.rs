@@ -313,8 +313,7 @@ impl HinfAttitude {
                 ax[2].torque(self.inertia.z, e_int.z, e.z, ed.z, rdd.z),
             ),
         };
-        // t·0 is 0 for a finite t and NaN otherwise: one test, not three.
-        if tau.x * 0.0 + tau.y * 0.0 + tau.z * 0.0 == 0.0 {
+        if crate::math::all_finite([tau.x, tau.y, tau.z]) {
             self.e_int_prev = self.e_int;
             self.e_int = e_int;
             tau
