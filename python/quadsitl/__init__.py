@@ -7,7 +7,8 @@ ground-station suite (sitl/quadsitl_gcs/daemon.py) builds on it too.
         drone = mavsdk.System(); await drone.connect(v.mavsdk_url)
 
 Ports. The daemon gets `--link udpout:127.0.0.1:<port>` for a GCS and an API
-link on ports the OS reported free, so parallel test runs never collide;
+link on free ports below the kernel's ephemeral range (`free_udp_port`), so
+parallel test runs never collide;
 clients bind them (`udpin`), as QGC binds 14550 and MAVSDK 14540 on PX4 SITL.
 `start()` returns once the daemon's first HEARTBEAT arrived on the API port.
 State (`--state-dir`) and flight records (`--log-dir`) go under `workdir`
@@ -20,6 +21,7 @@ pytest runs the fixture.
 from __future__ import annotations
 
 import os
+import random
 import shutil
 import signal
 import socket
@@ -62,8 +64,41 @@ class VehicleDied(RuntimeError):
         super().__init__(f"{msg} (exit code {returncode})\n--- quadsitl stderr ---\n{tail}")
 
 
+# Where free_udp_port looks: the ports just below the kernel's ephemeral
+# range. A port the OS picked for a bind to port 0 is ephemeral, so any
+# other process's client socket (a daemon's udpout, mavsdk_server, another
+# test's pymavlink) could be handed it before our client binds it; in the
+# six-worker suite a MAVSDK client that binds its port several seconds
+# after the daemon started lost it that way (BIND_ERROR).
+_BELOW_EPHEMERAL = 12_000
+
+
+def _ephemeral_start() -> int:
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768  # Linux's default
+
+
 def free_udp_port(taken: set[int] | frozenset[int] = frozenset()) -> int:
-    """A UDP port nobody is bound to right now (the OS picks it), not in `taken`."""
+    """A UDP port nobody is bound to right now, not in `taken`, and outside
+    the kernel's ephemeral range (see `_BELOW_EPHEMERAL`), so that no other
+    process's bind to port 0 takes it before the client binds it. Falls
+    back to a port the OS picks when that range is too low to leave room."""
+    hi = _ephemeral_start()
+    lo = max(hi - _BELOW_EPHEMERAL, 20_000)
+    rng = random.SystemRandom()
+    for _ in range(200 if hi > lo else 0):
+        port = rng.randrange(lo, hi)
+        if port in taken:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError:
+                continue
+        return port
     while True:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind(("127.0.0.1", 0))
